@@ -1,0 +1,97 @@
+"""FMU wrapper of the adaptive sliding-mode controller of Section 4.2 (eqs 18-28)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from auv import parameters as P
+from auv.components import AdaptiveSMC as SMCModel
+from auv.fmi import ModelSlave, Var
+from auv.parameters import VehicleParameters
+from auv.smc import SMCParameters, pole_placement
+
+AXES = ("u", "w", "r")
+COMMAND = ("u_c", "w_c", "r_c")
+COMMAND_RATE = ("u_c_dot", "w_c_dot", "r_c_dot")
+TAU = ("tau_X", "tau_Z", "tau_N")
+SPEED_UNIT = {"u": "m/s", "w": "m/s", "r": "rad/s"}
+FORCE_UNIT = {"u": "N", "w": "N", "r": "N.m"}
+GAIN_UNIT = {"u": "kg/s", "w": "kg/s", "r": "N.m.s"}  # force per speed
+RATE_UNIT = {"u": "N/m", "w": "N/m", "r": "N.m"}  # force rate per speed
+M_HAT = {"u": P.M11, "w": P.M22, "r": P.M33}
+
+
+def _gain_vars(axis: str) -> tuple[Var, ...]:
+    nominal = pole_placement(M_HAT[axis])
+    return (
+        Var(f"lambda_{axis}", "parameter", "1/s",
+            f"surface bandwidth Lambda of the {axis} axis, eq 18", nominal.lam),
+        Var(f"k_s_{axis}", "parameter", GAIN_UNIT[axis],
+            f"sliding gain K_s of the {axis} axis, eq 28", nominal.k_s),
+        Var(f"gamma_{axis}", "parameter", RATE_UNIT[axis],
+            f"adaptation rate Gamma of the {axis} axis, eq 27", nominal.gamma),
+    )
+
+
+class AdaptiveSMC(ModelSlave):
+    """Adaptive sliding-mode velocity controller: commanded speeds to forces (Zhu et al. 2014)."""
+
+    VARIABLES = (
+        Var("u_c", "input", "m/s", "commanded surge speed"),
+        Var("w_c", "input", "m/s", "commanded heave speed"),
+        Var("r_c", "input", "rad/s", "commanded yaw rate"),
+        Var("u_c_dot", "input", "m/s2", "time derivative of u_c"),
+        Var("w_c_dot", "input", "m/s2", "time derivative of w_c"),
+        Var("r_c_dot", "input", "rad/s2", "time derivative of r_c"),
+        Var("u", "input", "m/s", "vehicle surge speed"),
+        Var("w", "input", "m/s", "vehicle heave speed"),
+        Var("r", "input", "rad/s", "vehicle yaw rate"),
+        Var("tau_X", "output", "N", "surge force demand, eq 28"),
+        Var("tau_Z", "output", "N", "heave force demand, eq 28"),
+        Var("tau_N", "output", "N.m", "yaw moment demand, eq 28"),
+        *(Var(f"s_{a}", "output", SPEED_UNIT[a], f"sliding variable of the {a} axis")
+          for a in AXES),
+        *(Var(f"tau_est_{a}", "output", FORCE_UNIT[a],
+              f"adaptive estimate of the unknown {a}-axis force, eq 27") for a in AXES),
+        *(v for a in AXES for v in _gain_vars(a)),
+        Var("m11_hat", "parameter", "kg", "model estimate of m11", P.M11),
+        Var("m22_hat", "parameter", "kg", "model estimate of m22", P.M22),
+        Var("m33_hat", "parameter", "kg.m2", "model estimate of m33", P.M33),
+        Var("d11_hat", "parameter", "kg/s", "model estimate of d11", P.D11),
+        Var("d22_hat", "parameter", "kg/s", "model estimate of d22", P.D22),
+        Var("d33_hat", "parameter", "N.m.s", "model estimate of d33", P.D33),
+        Var("d11q_hat", "parameter", "kg/m", "model estimate of d11q", P.D11Q),
+        Var("d22q_hat", "parameter", "kg/m", "model estimate of d22q", P.D22Q),
+        Var("d33q_hat", "parameter", "kg.m2", "model estimate of d33q", P.D33Q),
+    )
+
+    def configure(self) -> None:
+        model = VehicleParameters(*(getattr(self, f"{n}_hat") for n in (
+            "m11", "m22", "m33", "d11", "d22", "d33", "d11q", "d22q", "d33q")))
+        params = SMCParameters(
+            lam=np.array([getattr(self, f"lambda_{a}") for a in AXES]),
+            k_s=np.array([getattr(self, f"k_s_{a}") for a in AXES]),
+            gamma=np.array([getattr(self, f"gamma_{a}") for a in AXES]),
+            model=model,
+        )
+        if not hasattr(self, "smc"):
+            self.smc = SMCModel(params)
+        self.smc.params = params
+
+    def reset_state(self) -> None:
+        self.smc.reset()
+
+    def _signals(self, names: tuple[str, ...]) -> np.ndarray:
+        return np.array([getattr(self, n) for n in names], dtype=float)
+
+    def compute_outputs(self) -> None:
+        tau, s = self.smc.outputs(self._signals(COMMAND), self._signals(COMMAND_RATE),
+                                  self._signals(AXES))
+        for name, value in zip(TAU, tau):
+            setattr(self, name, float(value))
+        for a, s_i, est in zip(AXES, s, self.smc.tau_est):
+            setattr(self, f"s_{a}", float(s_i))
+            setattr(self, f"tau_est_{a}", float(est))
+
+    def advance(self, h: float) -> None:
+        self.smc.advance(self._signals(COMMAND), self._signals(AXES), h)

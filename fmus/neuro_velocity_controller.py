@@ -1,0 +1,82 @@
+"""FMU wrapper of the velocity controller of Section 4.1 (eqs 13, 16, 17)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from auv import parameters as P
+from auv.components import VelocityController
+from auv.fmi import ModelSlave, Var, inputs
+from auv.parameters import KinematicGains
+
+ETA = ("x", "y", "z", "psi")
+Q = ("u", "w", "r")
+ETA_D = ("x_d", "y_d", "z_d", "psi_d")
+Q_D = ("u_d", "w_d", "r_d")
+COMMAND = ("u_c", "w_c", "r_c")
+COMMAND_RATE = ("u_c_dot", "w_c_dot", "r_c_dot")
+ERRORS = ("e_x", "e_y", "e_z", "e_psi")
+ACTIVITIES = ("V1", "V2", "V3", "V4")
+
+
+class NeuroVelocityController(ModelSlave):
+    """Backstepping velocity law (13), optionally through shunting neurons (17)."""
+
+    VARIABLES = (
+        *inputs("x", "y", "z", unit="m", description="vehicle position {name}, earth frame"),
+        Var("psi", "input", "rad", "vehicle heading, continuous"),
+        Var("u", "input", "m/s", "vehicle surge speed"),
+        Var("w", "input", "m/s", "vehicle heave speed"),
+        Var("r", "input", "rad/s", "vehicle yaw rate"),
+        *inputs("x_d", "y_d", "z_d", unit="m", description="reference position {name}"),
+        Var("psi_d", "input", "rad", "reference heading, continuous"),
+        Var("u_d", "input", "m/s", "reference surge speed"),
+        Var("w_d", "input", "m/s", "reference heave speed"),
+        Var("r_d", "input", "rad/s", "reference yaw rate"),
+        Var("u_c", "output", "m/s", "commanded surge speed, eq 13/17"),
+        Var("w_c", "output", "m/s", "commanded heave speed, eq 13/17"),
+        Var("r_c", "output", "rad/s", "commanded yaw rate, eq 13/17"),
+        Var("u_c_dot", "output", "m/s2", "analytic time derivative of u_c"),
+        Var("w_c_dot", "output", "m/s2", "analytic time derivative of w_c"),
+        Var("r_c_dot", "output", "rad/s2", "analytic time derivative of r_c"),
+        Var("e_x", "output", "m", "tracking error x_d - x"),
+        Var("e_y", "output", "m", "tracking error y_d - y"),
+        Var("e_z", "output", "m", "tracking error z_d - z"),
+        Var("e_psi", "output", "rad", "heading error psi_d - psi, wrapped to (-pi, pi]"),
+        *(Var(n, "output", "1", f"shunting neuron activity {n}, eq 16 (0 without neurons)")
+          for n in ACTIVITIES),
+        Var("neurodynamics", "parameter", "1",
+            "true: hybrid law (17) with neurons; false: plain backstepping (13)", True,
+            fixed=True),
+        Var("k_v", "parameter", "1/s", "along-track gain k_v", P.K_V),
+        Var("k_z", "parameter", "1/s", "depth gain k_z", P.K_Z),
+        Var("k_psi", "parameter", "rad/s", "heading gain k_psi", P.K_PSI),
+        Var("A", "parameter", "1/s", "neuron passive decay rate A (> 0)", P.NEURON_A),
+        Var("B", "parameter", "1", "neuron upper activity bound B", P.NEURON_B),
+        Var("D", "parameter", "1", "neuron lower activity bound D (activity >= -D)",
+            P.NEURON_D),
+    )
+
+    def configure(self) -> None:
+        gains = KinematicGains(self.k_v, self.k_z, self.k_psi, self.A, self.B, self.D)
+        if not hasattr(self, "model"):
+            self.model = VelocityController()
+        self.model.gains = gains
+        self.model.neurodynamics = bool(self.neurodynamics)
+
+    def reset_state(self) -> None:
+        self.model.reset()
+
+    def _signals(self, names: tuple[str, ...]) -> np.ndarray:
+        return np.array([getattr(self, n) for n in names], dtype=float)
+
+    def compute_outputs(self) -> None:
+        q_c, q_c_dot, e = self.model.outputs(self._signals(ETA), self._signals(Q),
+                                             self._signals(ETA_D), self._signals(Q_D))
+        for names, values in ((COMMAND, q_c), (COMMAND_RATE, q_c_dot), (ERRORS, e),
+                              (ACTIVITIES, self.model.activity)):
+            for name, value in zip(names, values):
+                setattr(self, name, float(value))
+
+    def advance(self, h: float) -> None:
+        self.model.advance(self._signals(ETA), self._signals(ETA_D), h)

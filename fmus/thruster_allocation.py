@@ -1,0 +1,37 @@
+"""FMU wrapper of the thruster allocation of Section 3 (eqs 7-11)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from auv import parameters as P
+from auv.components import ThrusterAllocation as AllocationModel
+from auv.fmi import ModelSlave, Var
+from auv.parameters import ThrusterParameters
+
+TAU = ("tau_X", "tau_Z", "tau_N")
+COMMANDS = ("T1", "T2", "T3", "T4")
+
+
+class ThrusterAllocation(ModelSlave):
+    """Surge/heave force and yaw moment to four normalized thruster commands (eq 11)."""
+
+    VARIABLES = (
+        Var("tau_X", "input", "N", "surge force demand"),
+        Var("tau_Z", "input", "N", "heave force demand"),
+        Var("tau_N", "input", "N.m", "yaw moment demand"),
+        *(Var(n, "output", "1", f"demanded normalized command of thruster {n[1]}, T/Tm, "
+              "never clipped") for n in COMMANDS),
+        Var("K", "parameter", "1", "thruster force factor K of eq 7", P.K_THRUST),
+        Var("R", "parameter", "m", "yaw moment arm R of the horizontal thrusters, eq 7",
+            P.R_ARM),
+        Var("Tm", "parameter", "N", "maximum force of one thruster", P.T_MAX),
+    )
+
+    def configure(self) -> None:
+        self.model = AllocationModel(ThrusterParameters(self.K, self.R, self.Tm))
+
+    def compute_outputs(self) -> None:
+        commands = self.model.outputs(np.array([self.tau_X, self.tau_Z, self.tau_N]))
+        for name, value in zip(COMMANDS, commands):
+            setattr(self, name, float(value))

@@ -1,0 +1,187 @@
+"""FMI interface declared once, as data, and the pythonfmu base class of the five FMUs.
+
+Each FMU script in ``fmus/`` lists its variables as :class:`Var` rows; :class:`ModelSlave`
+registers them with pythonfmu, keeps the parameter objects in sync with the parameter
+values, and implements the stepping convention of :mod:`auv.components`:
+
+* outputs are a function of the inputs and the state, recomputed when read after a set
+  (direct feedthrough, also during initialization mode);
+* ``do_step(t, h)`` advances the state from t to t + h with the inputs held, then computes
+  the outputs at t + h.
+
+``build.py`` reads the same rows to add units to the model description.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import ClassVar, Literal
+
+from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Real, String
+from pythonfmu.enums import Fmi2Initial
+
+Causality = Literal["input", "output", "parameter", "local"]
+
+
+@dataclass(frozen=True)
+class Var:
+    """One FMU variable: name, causality, unit (SI symbol, '1' for none), description, start.
+
+    The FMI type follows from the start value (bool -> Boolean, str -> String, else Real).
+    ``fixed`` parameters can only change before the end of initialization.
+    """
+
+    name: str
+    causality: Causality
+    unit: str
+    description: str
+    start: float | bool | str = 0.0
+    fixed: bool = False
+
+    @property
+    def type_name(self) -> str:
+        """FMI type: 'Real', 'Boolean' or 'String'."""
+        if isinstance(self.start, bool):
+            return "Boolean"
+        if isinstance(self.start, str):
+            return "String"
+        return "Real"
+
+    def described(self) -> str:
+        """Description with the unit appended, as shown in tools that ignore units."""
+        return f"{self.description} [{self.unit}]"
+
+    def to_pythonfmu(self) -> Real | Boolean | String:
+        """The pythonfmu variable object for this row."""
+        cls = {"Real": Real, "Boolean": Boolean, "String": String}[self.type_name]
+        causality = Fmi2Causality[self.causality]
+        kwargs: dict = {"causality": causality, "description": self.described()}
+        if self.causality == "parameter":
+            kwargs["variability"] = (
+                Fmi2Variability.fixed if self.fixed else Fmi2Variability.tunable
+            )
+        else:
+            discrete = self.type_name != "Real"
+            kwargs["variability"] = (
+                Fmi2Variability.discrete if discrete else Fmi2Variability.continuous
+            )
+            if self.causality in ("output", "local"):
+                kwargs["initial"] = Fmi2Initial.exact
+        return cls(self.name, **kwargs)
+
+
+def inputs(*names: str, unit: str, description: str) -> tuple[Var, ...]:
+    """Several Real inputs sharing a unit; ``description`` may contain ``{name}``."""
+    return tuple(Var(n, "input", unit, description.format(name=n)) for n in names)
+
+
+class ModelSlave(Fmi2Slave):
+    """Base of the FMU wrappers: registers ``VARIABLES`` and runs the stepping convention.
+
+    Subclasses implement :meth:`configure` (build the math objects from the parameter
+    attributes), :meth:`reset_state` (initial state from the parameters),
+    :meth:`compute_outputs` and :meth:`advance`.
+    """
+
+    VARIABLES: ClassVar[tuple[Var, ...]] = ()
+    author = "auv-cosim"
+    license = "MIT"
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__(**kwargs)
+        self.description = self.__class__.__doc__.strip().splitlines()[0]
+        for var in self.VARIABLES:
+            setattr(self, var.name, var.start)
+            self.register_variable(var.to_pythonfmu())
+        self._parameter_refs = {
+            vr for vr, v in self.vars.items() if v.causality == Fmi2Causality.parameter
+        }
+        self.time = 0.0
+        self._initializing = True
+        self._params_dirty = True
+        self._outputs_dirty = False
+
+    # -- hooks for subclasses -------------------------------------------------------------
+    def configure(self) -> None:
+        """Rebuild the math objects from the current parameter values."""
+
+    def reset_state(self) -> None:
+        """Set the state from the parameters (called during initialization only)."""
+
+    def compute_outputs(self) -> None:
+        """Set the output attributes from the inputs and the state at ``self.time``."""
+
+    def advance(self, h: float) -> None:
+        """Advance the state from ``self.time`` by ``h`` with the inputs held."""
+
+    # -- FMI --------------------------------------------------------------------------------
+    def _refresh(self) -> None:
+        if self._params_dirty:
+            self.configure()
+            if self._initializing:
+                self.reset_state()
+            self._params_dirty = False
+        self.compute_outputs()
+        self._outputs_dirty = False
+
+    def _mark(self, vrs) -> None:
+        self._outputs_dirty = True
+        if not self._params_dirty and any(vr in self._parameter_refs for vr in vrs):
+            self._params_dirty = True
+
+    def setup_experiment(self, start_time, stop_time, tolerance) -> None:
+        self.time = float(start_time)
+
+    def exit_initialization_mode(self) -> None:
+        self._refresh()
+        self._initializing = False
+
+    def do_step(self, current_time: float, step_size: float) -> bool:
+        if self._params_dirty:
+            self.configure()
+            self._params_dirty = False
+        self.time = float(current_time)
+        self.advance(float(step_size))
+        self.time = float(current_time) + float(step_size)
+        self.compute_outputs()
+        self._outputs_dirty = False
+        return True
+
+    def set_real(self, vrs, values) -> None:
+        super().set_real(vrs, values)
+        self._mark(vrs)
+
+    def set_boolean(self, vrs, values) -> None:
+        super().set_boolean(vrs, values)
+        self._mark(vrs)
+
+    def set_string(self, vrs, values) -> None:
+        super().set_string(vrs, values)
+        self._mark(vrs)
+
+    def get_real(self, vrs):
+        if self._outputs_dirty or self._params_dirty:
+            self._refresh()
+        return super().get_real(vrs)
+
+
+#: SI base-unit exponents of every unit symbol the FMUs use (FMI 2.0 ``BaseUnit``).
+UNITS: dict[str, dict[str, int]] = {
+    "1": {},
+    "s": {"s": 1},
+    "1/s": {"s": -1},
+    "m": {"m": 1},
+    "rad": {"rad": 1},
+    "m/s": {"m": 1, "s": -1},
+    "rad/s": {"rad": 1, "s": -1},
+    "m/s2": {"m": 1, "s": -2},
+    "rad/s2": {"rad": 1, "s": -2},
+    "kg": {"kg": 1},
+    "kg.m2": {"kg": 1, "m": 2},
+    "kg/s": {"kg": 1, "s": -1},
+    "kg/m": {"kg": 1, "m": -1},
+    "N": {"kg": 1, "m": 1, "s": -2},
+    "N/m": {"kg": 1, "s": -2},
+    "N.m": {"kg": 1, "m": 2, "s": -2},
+    "N.m.s": {"kg": 1, "m": 2, "s": -1},
+}

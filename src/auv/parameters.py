@@ -1,0 +1,92 @@
+"""Parameter sets of the vehicle and the controllers, with the defaults used everywhere.
+
+Every default that the paper does not give is chosen once by a rule stated in
+``docs/paper-notes.md``; the rule is repeated in one line beside each number.
+Frames: earth-fixed NED-like frame for the pose ``eta = [x, y, z, psi]``, body frame for
+the velocities ``q = [u, w, r]`` (Fossen's notation; sway v = 0 as in Section 3).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+# Table 1 of the paper (magnitudes; the table prints the drag as negative derivatives).
+M11 = 80.0  # kg, surge inertia incl. added mass
+M22 = 133.0  # kg, the table's "v" row, used for heave (Section 3 decouples surge/heave/yaw)
+M33 = 112.0  # kg m^2, yaw inertia incl. added inertia
+D11 = 15.0  # kg/s (the table's "kg/m" is a misprint for a linear drag)
+D22 = 12.0  # kg/s
+D33 = 48.0  # N m s
+# Quadratic drag (not in the paper): equal to the linear drag at 1 m/s (1 rad/s).
+D11Q = 15.0  # kg/m
+D22Q = 12.0  # kg/m
+D33Q = 48.0  # N m s^2
+# Thrusters (not in the paper): aligned thrusters (K = 1), a 0.3 m yaw arm, and a maximum
+# thrust giving a 2x margin over the most demanding steady motion of the paper's missions
+# (the helix's yaw: d33*0.5 + d33q*0.5^2 = 36 N m  ->  2*R*Tm = 72 N m).
+K_THRUST = 1.0  # 1, force delivered to the body per unit thruster force
+R_ARM = 0.3  # m, yaw moment arm of each horizontal thruster
+T_MAX = 120.0  # N, maximum force of one thruster
+
+
+@dataclass(frozen=True)
+class VehicleParameters:
+    """Decoupled surge/heave/yaw model of eqs (4)-(6), magnitudes (all >= 0)."""
+
+    m11: float = M11
+    m22: float = M22
+    m33: float = M33
+    d11: float = D11
+    d22: float = D22
+    d33: float = D33
+    d11q: float = D11Q
+    d22q: float = D22Q
+    d33q: float = D33Q
+
+
+@dataclass(frozen=True)
+class ThrusterParameters:
+    """Thruster constants of eqs (7)-(11)."""
+
+    K: float = K_THRUST
+    R: float = R_ARM
+    Tm: float = T_MAX
+
+
+# Kinematic loop: small-error convergence rate 0.5 1/s in every channel.
+K_V = 0.5  # 1/s, along-track gain
+K_Z = 0.5  # 1/s, depth gain
+K_PSI = 2.0  # rad/s; damping >= 1/sqrt(2) of the cross-track/heading pair up to 0.5 m/s
+# Shunting neuron: 4x faster than the kinematic loop, unit small-signal gain (B/A = 1).
+NEURON_A = 2.0  # 1/s, passive decay rate
+NEURON_B = 2.0  # upper bound of the activity (m or rad)
+NEURON_D = 2.0  # lower bound of the activity (m or rad)
+
+
+@dataclass(frozen=True)
+class KinematicGains:
+    """Gains of the backstepping velocity law (13)/(17) and of the neurons (16)."""
+
+    k_v: float = K_V
+    k_z: float = K_Z
+    k_psi: float = K_PSI
+    A: float = NEURON_A
+    B: float = NEURON_B
+    D: float = NEURON_D
+
+
+# Dynamic loop: all three closed-loop poles of each axis at -LAMBDA, 4x the kinematic loop.
+LAMBDA = 2.0  # rad/s
+
+
+@dataclass(frozen=True)
+class SMCGains:
+    """Gains of the adaptive sliding-mode controller, eqs (18)-(28), for one axis.
+
+    With a perfect model the error obeys (d/dt + lam)^3 of the integral of e = 0 when
+    ``k_s = 2*m_hat*lam`` and ``gamma = m_hat*lam**2`` (see :func:`auv.smc.pole_placement`).
+    """
+
+    lam: float
+    k_s: float
+    gamma: float

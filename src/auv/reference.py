@@ -1,0 +1,143 @@
+"""Reference trajectories of Section 5: the helix, the broken line, timed waypoints, tables.
+
+Each trajectory maps time t [s] to ``(eta_d, q_d)``: ``eta_d = [x_d, y_d, z_d, psi_d]``
+[m, m, m, rad] with a continuous heading, and ``q_d = [u_d, w_d, r_d]`` [m/s, m/s, rad/s],
+the body-frame velocities that move a sway-free vehicle along it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+REFERENCE_COLUMNS = ("x_d", "y_d", "z_d", "psi_d", "u_d", "w_d", "r_d")
+
+
+class Trajectory(Protocol):
+    """Anything that gives the reference pose and velocity at a time."""
+
+    def __call__(self, t: float) -> NDArray[np.float64]:
+        """``[x_d, y_d, z_d, psi_d, u_d, w_d, r_d]`` at time ``t`` [s]."""
+        ...
+
+
+@dataclass(frozen=True)
+class Helix:
+    """Section 5.2: ``x = R sin(w t)``, ``y = -R cos(w t)``, ``z = c t``, ``psi = w t``."""
+
+    radius: float = 1.0
+    omega: float = 0.5
+    climb_rate: float = 0.2
+
+    def __call__(self, t: float) -> NDArray[np.float64]:
+        """Reference at ``t`` [s]."""
+        a = self.omega * t
+        return np.array(
+            [
+                self.radius * math.sin(a),
+                -self.radius * math.cos(a),
+                self.climb_rate * t,
+                a,
+                self.radius * self.omega,
+                self.climb_rate,
+                self.omega,
+            ]
+        )
+
+
+class Waypoints:
+    """Piecewise-linear path through timed waypoints ``(t_i, x_i, y_i, z_i)``.
+
+    Segment i holds on ``[t_i, t_{i+1})`` and the last segment's velocity continues after the
+    last waypoint. The heading is that of the horizontal velocity (``atan2``), made
+    continuous across segments (the smallest turn); a segment without horizontal motion keeps
+    the previous heading. ``r_d = 0`` on every segment.
+    """
+
+    def __init__(self, points: NDArray[np.float64]) -> None:
+        pts = np.asarray(points, dtype=float)
+        if pts.ndim != 2 or pts.shape[1] != 4 or pts.shape[0] < 2:
+            raise ValueError("waypoints need at least two rows of (t, x, y, z)")
+        if not np.all(np.isfinite(pts)):
+            raise ValueError("waypoints must be finite numbers")
+        if np.any(np.diff(pts[:, 0]) <= 0.0):
+            raise ValueError("waypoint times must increase strictly")
+        self.points = pts
+        self.velocity = np.diff(pts[:, 1:], axis=0) / np.diff(pts[:, 0])[:, None]
+        headings = []
+        previous = 0.0
+        for vx, vy, _ in self.velocity:
+            if math.hypot(vx, vy) > 1e-12:
+                raw = math.atan2(vy, vx)
+                previous = previous + math.remainder(raw - previous, 2.0 * math.pi)
+            headings.append(previous)
+        self.heading = np.array(headings)
+
+    def __call__(self, t: float) -> NDArray[np.float64]:
+        """Reference at ``t`` [s]."""
+        times = self.points[:, 0]
+        i = int(np.searchsorted(times, t, side="right")) - 1
+        i = min(max(i, 0), len(self.velocity) - 1)
+        vel = self.velocity[i]
+        pos = self.points[i, 1:] + vel * (t - times[i])
+        return np.array(
+            [pos[0], pos[1], pos[2], self.heading[i], math.hypot(vel[0], vel[1]), vel[2], 0.0]
+        )
+
+
+#: Section 5.1: the broken line, as timed waypoints (0.3 m/s per axis, corners at 10 s, 20 s).
+BROKEN_LINE_POINTS = np.array(
+    [
+        [0.0, 3.0, 0.0, 0.0],
+        [10.0, 6.0, 3.0, 3.0],
+        [20.0, 9.0, 3.0, 3.0],
+        [30.0, 12.0, 6.0, 6.0],
+    ]
+)
+
+
+def broken_line() -> Waypoints:
+    """The broken line of Section 5.1."""
+    return Waypoints(BROKEN_LINE_POINTS)
+
+
+def parse_waypoints(text: str) -> NDArray[np.float64]:
+    """Parse ``"t x y z; t x y z; ..."`` (commas or blanks between numbers)."""
+    rows = [row.replace(",", " ").split() for row in text.split(";") if row.strip()]
+    try:
+        return np.array([[float(v) for v in row] for row in rows], dtype=float)
+    except ValueError as exc:
+        raise ValueError(f"waypoints: {exc}") from None
+
+
+class Table:
+    """Reference read from a CSV table, linearly interpolated, held beyond its ends.
+
+    The file has a header with ``time`` and the columns ``x_d y_d z_d psi_d u_d w_d r_d``.
+    """
+
+    def __init__(self, path: str | Path) -> None:
+        path = Path(path)
+        try:
+            data = np.genfromtxt(path, delimiter=",", names=True, dtype=float)
+        except OSError as exc:
+            raise ValueError(f"reference table {path}: {exc}") from None
+        names = data.dtype.names or ()
+        missing = [c for c in ("time", *REFERENCE_COLUMNS) if c not in names]
+        if missing:
+            raise ValueError(f"reference table {path} lacks columns {', '.join(missing)}")
+        self.time = np.atleast_1d(data["time"])
+        self.values = np.column_stack([np.atleast_1d(data[c]) for c in REFERENCE_COLUMNS])
+        if len(self.time) < 2 or np.any(np.diff(self.time) <= 0.0):
+            raise ValueError(f"reference table {path}: time must increase, two rows at least")
+        if not np.all(np.isfinite(self.values)):
+            raise ValueError(f"reference table {path} has non-finite values")
+
+    def __call__(self, t: float) -> NDArray[np.float64]:
+        """Reference at ``t`` [s]."""
+        return np.array([np.interp(t, self.time, col) for col in self.values.T])

@@ -1,0 +1,61 @@
+"""Python entry points: run a scenario and get a DataFrame, or write CSV results."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from . import results
+from . import scenario as scenarios
+from .errors import SimulationError
+from .master import Divergence, Master, Progress, Result
+from .paths import results_dir
+
+
+def prepare(
+    scenario: str | Path | scenarios.Scenario, *, controller: str | None = None,
+    plant: str | Path | None = None, step: float | None = None, stop: float | None = None,
+) -> scenarios.Scenario:
+    """Load a scenario (name, path or loaded) and apply the run options."""
+    sc = scenario if isinstance(scenario, scenarios.Scenario) else scenarios.load(scenario)
+    return sc.with_options(controller=controller, plant=None if plant is None else Path(plant),
+                           step=step, stop=stop)
+
+
+def simulate(
+    scenario: str | Path | scenarios.Scenario, progress: Progress | None = None, **options
+) -> tuple[Result, list[str]]:
+    """Run a scenario; return the result and any warnings. Options as :func:`prepare`."""
+    master = Master(prepare(scenario, **options))
+    return master.run(progress), master.warnings
+
+
+def run_scenario(scenario: str | Path | scenarios.Scenario, **options):
+    """Run a scenario and return its result as a pandas DataFrame (``time`` first).
+
+    Options: ``controller`` ('hybrid' or 'backstepping' in the paper's scenarios),
+    ``plant`` (path of a replacement plant FMU), ``step`` and ``stop`` [s].
+    """
+    result, _ = simulate(scenario, **options)
+    return result.to_dataframe()
+
+
+def default_output(sc: scenarios.Scenario) -> Path:
+    """``results/<scenario>-<controller>.csv``."""
+    suffix = f"-{sc.controller}" if sc.controller else ""
+    return results_dir() / f"{sc.name}{suffix}.csv"
+
+
+def run_to_csv(
+    scenario: str | Path, out: Path | None = None, *, progress: Progress | None = None,
+    **options,
+) -> tuple[Path, list[str]]:
+    """Run and write the CSV and sidecar; on divergence write ``<name>.incomplete.csv``."""
+    sc = prepare(scenario, **options)
+    out = Path(out) if out is not None else default_output(sc)
+    master = Master(sc)
+    try:
+        result = master.run(progress)
+    except Divergence as exc:
+        partial = results.write(exc.result, results.incomplete_path(out))
+        raise SimulationError(f"{exc}; partial result in {partial}", partial) from None
+    return results.write(result, out), master.warnings

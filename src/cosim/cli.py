@@ -1,0 +1,113 @@
+"""Command line of auv-cosim.
+
+Examples::
+
+    python -m cosim helix                       # = python -m cosim run helix
+    python -m cosim run broken-line --controller backstepping --out bl.csv
+    python -m cosim run helix --plant my/AUVPlant.fmu --step 0.005
+    python -m cosim list
+
+Exit status: 0 success, 1 the simulation failed, 2 bad input.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from . import __version__, api
+from . import scenario as scenarios
+from .errors import CosimError
+
+COMMANDS = ("run", "list")
+LATER = tuple(c for c in scenarios.RESERVED if c not in COMMANDS)
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors (exit status 2)."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        sys.stderr.write(f"cosim: error: {message}\n")
+        raise SystemExit(2)
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="python -m cosim", description=__doc__,
+                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--version", action="version", version=f"auv-cosim {__version__}")
+    sub = parser.add_subparsers(dest="command", parser_class=_Parser)
+    run = sub.add_parser("run", help="run a scenario and write a CSV",
+                         description="Run a scenario (a name in scenarios/ or a .toml path).")
+    run.add_argument("scenario", help="scenario name or path")
+    run.add_argument("--controller", help="controller variant (hybrid, backstepping)")
+    run.add_argument("--plant", type=Path, help="plant FMU to swap in (AUVPlant contract)")
+    run.add_argument("--out", type=Path, help="CSV to write (default results/<scenario>-"
+                     "<controller>.csv)")
+    run.add_argument("--step", type=float, help="communication step size [s]")
+    run.add_argument("--stop", type=float, help="stop time [s]")
+    run.add_argument("--quiet", action="store_true", help="no progress bar")
+    sub.add_parser("list", help="list the scenarios in scenarios/")
+    return parser
+
+
+def _progress(label: str):
+    if not sys.stderr.isatty():
+        return None
+
+    def show(done: int, total: int) -> None:
+        width = 30
+        filled = width * done // total
+        sys.stderr.write(f"\r{label} [{'#' * filled}{' ' * (width - filled)}] "
+                         f"{100 * done // total:3d}%")
+        if done == total:
+            sys.stderr.write("\n")
+        sys.stderr.flush()
+
+    return show
+
+
+def _run(args: argparse.Namespace) -> int:
+    label = Path(str(args.scenario)).stem
+    path, warnings = api.run_to_csv(
+        args.scenario, args.out, controller=args.controller, plant=args.plant,
+        step=args.step, stop=args.stop, progress=None if args.quiet else _progress(label),
+    )
+    for line in warnings:
+        sys.stderr.write(line + "\n")
+    print(path)
+    return 0
+
+
+def _list() -> int:
+    for name in scenarios.available():
+        try:
+            description = scenarios.load(name).description
+        except CosimError as exc:
+            description = f"(invalid: {exc})"
+        print(f"{name:20s} {description}")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point; returns the exit status."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv and argv[0] in LATER:
+        sys.stderr.write(f"cosim: error: '{argv[0]}' is not available in this version\n")
+        return 2
+    if argv and not argv[0].startswith("-") and argv[0] not in COMMANDS:
+        argv.insert(0, "run")
+    args = _parser().parse_args(argv)
+    try:
+        if args.command == "run":
+            return _run(args)
+        if args.command == "list":
+            return _list()
+        _parser().print_help()
+        return 2
+    except CosimError as exc:
+        sys.stderr.write(f"cosim: error: {exc}\n")
+        return exc.exit_code
+    except KeyboardInterrupt:
+        sys.stderr.write("cosim: interrupted\n")
+        return 130

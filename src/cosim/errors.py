@@ -1,0 +1,30 @@
+"""Errors the command line turns into one line on stderr and an exit status."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+
+class CosimError(Exception):
+    """Base class: a failure the user can act on. ``exit_code`` is the CLI's status."""
+
+    exit_code = 1
+
+
+class InputError(CosimError):
+    """Bad input: scenario, wiring, parameter, FMU file or option (exit status 2)."""
+
+    exit_code = 2
+
+
+class SimulationError(CosimError):
+    """The simulation ran but failed (divergence, FMU error): exit status 1.
+
+    ``partial`` is the path of the incomplete result written, if any.
+    """
+
+    exit_code = 1
+
+    def __init__(self, message: str, partial: Path | None = None) -> None:
+        super().__init__(message)
+        self.partial = partial

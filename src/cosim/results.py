@@ -1,0 +1,52 @@
+"""Writing results: CSV at full precision plus a JSON sidecar, both atomically."""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from pathlib import Path
+
+from .master import Result
+
+
+def _atomic_write(path: Path, text: str) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as handle:
+            handle.write(text)
+            handle.flush()
+            os.fsync(handle.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def csv_text(result: Result) -> str:
+    """CSV with a header of exact variable names; numbers in shortest round-trip form."""
+    lines = [",".join(result.columns)]
+    lines += [",".join(map(repr, row)) for row in result.data.tolist()]
+    return "\n".join(lines) + "\n"
+
+
+def sidecar_path(csv_path: Path) -> Path:
+    """``name.json`` beside ``name.csv``."""
+    return csv_path.with_suffix(".json")
+
+
+def write(result: Result, csv_path: Path) -> Path:
+    """Write ``csv_path`` and its JSON sidecar (units, provenance); return the CSV path."""
+    csv_path = Path(csv_path)
+    meta = {**result.metadata, "complete": result.complete, "rows": len(result.data),
+            "units": result.units}
+    _atomic_write(csv_path, csv_text(result))
+    _atomic_write(sidecar_path(csv_path), json.dumps(meta, indent=2) + "\n")
+    return csv_path
+
+
+def incomplete_path(csv_path: Path) -> Path:
+    """``name.incomplete.csv`` beside the requested ``name.csv``."""
+    csv_path = Path(csv_path)
+    return csv_path.with_name(f"{csv_path.stem}.incomplete.csv")

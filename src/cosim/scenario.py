@@ -1,0 +1,307 @@
+"""Scenario files: TOML data describing components, parameters, wiring and the experiment.
+
+A scenario is data, never code. Every key is checked; an unknown key, a wrong type or a
+non-finite number is an :class:`~cosim.errors.InputError` naming it. The format is
+documented in ``docs/scenario-format.md``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import tomllib
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+from . import paths
+from .errors import InputError
+
+#: Subcommands of the CLI: never scenario names.
+RESERVED = (
+    "run", "list", "compare", "report", "export-ssp", "export-osp", "check",
+    "compare-plants", "sweep",
+)
+ALGORITHMS = ("gauss-seidel", "jacobi")
+ParameterValue = bool | int | float | str
+
+_TOP_KEYS = {
+    "name", "description", "start_time", "stop_time", "step_size", "algorithm", "order",
+    "record", "default_controller", "components", "connections", "controllers",
+}
+_COMPONENT_KEYS = {"fmu", "parameters"}
+_CONNECTION_KEYS = {"from", "to", "variables", "to_variables"}
+
+
+@dataclass(frozen=True)
+class Component:
+    """One FMU instance: its name in the scenario, its file, its parameter values."""
+
+    name: str
+    fmu: Path
+    parameters: dict[str, ParameterValue] = field(default_factory=dict)
+    replaced: bool = False  # FMU swapped in from the command line (lenient parameters)
+
+
+@dataclass(frozen=True)
+class Connection:
+    """Output ``source.source_var`` feeds input ``target.target_var``."""
+
+    source: str
+    source_var: str
+    target: str
+    target_var: str
+
+    def __str__(self) -> str:
+        return f"{self.source}.{self.source_var} -> {self.target}.{self.target_var}"
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A validated scenario. Components are in stepping (signal-flow) order."""
+
+    name: str
+    path: Path
+    sha256: str
+    description: str
+    start_time: float
+    stop_time: float
+    step_size: float
+    algorithm: str
+    components: tuple[Component, ...]
+    connections: tuple[Connection, ...]
+    record: tuple[str, ...]
+    controllers: dict[str, dict[str, dict[str, ParameterValue]]]
+    default_controller: str | None
+    controller: str | None = None
+
+    @property
+    def n_steps(self) -> int:
+        """Number of macro steps from start to stop."""
+        return steps_between(self.start_time, self.stop_time, self.step_size)
+
+    def component(self, name: str) -> Component:
+        """The component called ``name``."""
+        for c in self.components:
+            if c.name == name:
+                return c
+        raise InputError(f"scenario {self.name}: no component named {name!r}")
+
+    def with_options(
+        self, controller: str | None = None, plant: Path | None = None,
+        step: float | None = None, stop: float | None = None,
+    ) -> Scenario:
+        """Apply the command-line options; each is checked like the file itself."""
+        out = self
+        if step is not None:
+            out = replace(out, step_size=_positive(step, "--step"))
+        if stop is not None:
+            out = replace(out, stop_time=_finite(stop, "--stop"))
+        _check_grid(out.start_time, out.stop_time, out.step_size, f"scenario {out.name}")
+        chosen = controller or out.default_controller
+        if chosen is not None:
+            if chosen not in out.controllers:
+                known = ", ".join(sorted(out.controllers)) or "none"
+                raise InputError(
+                    f"scenario {out.name}: unknown controller {chosen!r} (known: {known})")
+            overrides = out.controllers[chosen]
+            comps = tuple(
+                replace(c, parameters={**c.parameters, **overrides.get(c.name, {})})
+                for c in out.components
+            )
+            out = replace(out, components=comps, controller=chosen)
+        if plant is not None:
+            plant = Path(plant)
+            names = [c.name for c in out.components]
+            if "plant" not in names:
+                raise InputError(f"scenario {out.name}: --plant needs a component named 'plant'")
+            comps = tuple(
+                replace(c, fmu=plant, replaced=True) if c.name == "plant" else c
+                for c in out.components
+            )
+            out = replace(out, components=comps)
+        return out
+
+
+def steps_between(start: float, stop: float, step: float) -> int:
+    """Whole number of steps of size ``step`` in [start, stop] (checked by the loader)."""
+    return int(round((stop - start) / step))
+
+
+def _check_grid(start: float, stop: float, step: float, where: str) -> None:
+    if stop <= start:
+        raise InputError(f"{where}: stop_time {stop!r} must be greater than start_time {start!r}")
+    n = round((stop - start) / step)
+    if abs(n * step - (stop - start)) > 1e-9 * max(1.0, abs(stop)):
+        raise InputError(
+            f"{where}: stop_time - start_time = {stop - start!r} is not a whole number of "
+            f"steps of {step!r}")
+
+
+def _finite(value: Any, where: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise InputError(f"{where} must be a number, not {value!r}")
+    if not math.isfinite(value):
+        raise InputError(f"{where} must be finite, not {value!r}")
+    return float(value)
+
+
+def _positive(value: Any, where: str) -> float:
+    number = _finite(value, where)
+    if number <= 0.0:
+        raise InputError(f"{where} must be positive, not {value!r}")
+    return number
+
+
+def _string(value: Any, where: str) -> str:
+    if not isinstance(value, str) or not value:
+        raise InputError(f"{where} must be a non-empty string, not {value!r}")
+    return value
+
+
+def _table(value: Any, where: str, allowed: set[str] | None = None) -> dict[str, Any]:
+    if not isinstance(value, dict):
+        raise InputError(f"{where} must be a table, not {value!r}")
+    if allowed is not None:
+        unknown = sorted(set(value) - allowed)
+        if unknown:
+            raise InputError(f"{where}: unknown key {unknown[0]!r}")
+    return value
+
+
+def _strings(value: Any, where: str) -> tuple[str, ...]:
+    if not isinstance(value, list) or not value:
+        raise InputError(f"{where} must be a non-empty list of strings")
+    return tuple(_string(v, f"{where}[{i}]") for i, v in enumerate(value))
+
+
+def _parameters(value: Any, where: str) -> dict[str, ParameterValue]:
+    table = _table(value, where)
+    out: dict[str, ParameterValue] = {}
+    for key, v in table.items():
+        if isinstance(v, bool | str):
+            out[key] = v
+        elif isinstance(v, int | float):
+            out[key] = _finite(v, f"{where}.{key}")
+        else:
+            raise InputError(f"{where}.{key} must be a number, a boolean or a string")
+    return out
+
+
+def resolve(reference: str | Path) -> Path:
+    """Path of a scenario given by name (in ``scenarios/``) or by path."""
+    text = str(reference)
+    candidate = Path(text)
+    if candidate.suffix == ".toml" or candidate.parent != Path("."):
+        if not candidate.is_file():
+            raise InputError(f"scenario file {candidate} not found")
+        return candidate
+    if text in RESERVED:
+        raise InputError(f"{text!r} is a command, not a scenario")
+    named = paths.scenario_dir() / f"{text}.toml"
+    if not named.is_file():
+        known = ", ".join(available()) or "none"
+        raise InputError(f"unknown scenario {text!r} (known: {known})")
+    return named
+
+
+def available() -> list[str]:
+    """Names of the scenarios in ``scenarios/``."""
+    folder = paths.scenario_dir()
+    return sorted(p.stem for p in folder.glob("*.toml")) if folder.is_dir() else []
+
+
+def _fmu_path(value: Any, where: str, base: Path) -> Path:
+    text = _string(value, where)
+    if text.endswith(".fmu") or "/" in text:
+        path = Path(text)
+        return path if path.is_absolute() else base / path
+    return paths.fmu_dir() / f"{text}.fmu"
+
+
+def load(reference: str | Path) -> Scenario:
+    """Read and validate a scenario by name or path."""
+    path = resolve(reference)
+    raw = path.read_bytes()
+    try:
+        data = tomllib.loads(raw.decode("utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise InputError(f"{path}: not valid TOML: {exc}") from None
+    where = str(path)
+    _table(data, where, _TOP_KEYS)
+    for key in ("stop_time", "step_size", "components", "connections"):
+        if key not in data:
+            raise InputError(f"{where}: missing key {key!r}")
+    name = _string(data.get("name", path.stem), f"{where}: name")
+    start = _finite(data.get("start_time", 0.0), f"{where}: start_time")
+    stop = _finite(data["stop_time"], f"{where}: stop_time")
+    step = _positive(data["step_size"], f"{where}: step_size")
+    _check_grid(start, stop, step, where)
+    algorithm = data.get("algorithm", "gauss-seidel")
+    if algorithm not in ALGORITHMS:
+        raise InputError(f"{where}: algorithm must be one of {', '.join(ALGORITHMS)}")
+
+    components: dict[str, Component] = {}
+    for cname, spec in _table(data["components"], f"{where}: components").items():
+        cwhere = f"{where}: components.{cname}"
+        spec = _table(spec, cwhere, _COMPONENT_KEYS)
+        if "fmu" not in spec:
+            raise InputError(f"{cwhere}: missing key 'fmu'")
+        components[cname] = Component(
+            cname, _fmu_path(spec["fmu"], f"{cwhere}.fmu", path.parent),
+            _parameters(spec.get("parameters", {}), f"{cwhere}.parameters"),
+        )
+    if not components:
+        raise InputError(f"{where}: no components")
+    order = _strings(data["order"], f"{where}: order") if "order" in data else tuple(components)
+    if sorted(order) != sorted(components):
+        raise InputError(f"{where}: order must list every component exactly once")
+
+    connections = []
+    if not isinstance(data["connections"], list):
+        raise InputError(f"{where}: connections must be an array of tables")
+    for i, spec in enumerate(data["connections"]):
+        cw = f"{where}: connections[{i}]"
+        spec = _table(spec, cw, _CONNECTION_KEYS)
+        for key in ("from", "to", "variables"):
+            if key not in spec:
+                raise InputError(f"{cw}: missing key {key!r}")
+        src, dst = _string(spec["from"], f"{cw}.from"), _string(spec["to"], f"{cw}.to")
+        for comp in (src, dst):
+            if comp not in components:
+                raise InputError(f"{cw}: unknown component {comp!r}")
+        out_vars = _strings(spec["variables"], f"{cw}.variables")
+        in_vars = _strings(spec.get("to_variables", list(out_vars)), f"{cw}.to_variables")
+        if len(in_vars) != len(out_vars):
+            raise InputError(f"{cw}: to_variables must be as long as variables")
+        connections += [Connection(src, a, dst, b) for a, b in zip(out_vars, in_vars)]
+    targets = [(c.target, c.target_var) for c in connections]
+    for t in targets:
+        if targets.count(t) > 1:
+            raise InputError(f"{where}: input {t[0]}.{t[1]} is connected twice")
+
+    record = _strings(data["record"], f"{where}: record") if "record" in data else ()
+    for item in record:
+        comp, _, _var = item.partition(".")
+        if comp not in components or not _var:
+            raise InputError(f"{where}: record entry {item!r} must be 'component.variable'")
+
+    controllers: dict[str, dict[str, dict[str, ParameterValue]]] = {}
+    for ctrl, overrides in _table(data.get("controllers", {}), f"{where}: controllers").items():
+        cw = f"{where}: controllers.{ctrl}"
+        controllers[ctrl] = {}
+        for comp, params in _table(overrides, cw).items():
+            if comp not in components:
+                raise InputError(f"{cw}: unknown component {comp!r}")
+            controllers[ctrl][comp] = _parameters(params, f"{cw}.{comp}")
+    default = data.get("default_controller")
+    if default is not None and default not in controllers:
+        raise InputError(f"{where}: default_controller {default!r} is not in controllers")
+
+    return Scenario(
+        name=name, path=path, sha256=hashlib.sha256(raw).hexdigest(),
+        description=str(data.get("description", "")), start_time=start, stop_time=stop,
+        step_size=step, algorithm=algorithm,
+        components=tuple(components[n] for n in order), connections=tuple(connections),
+        record=record, controllers=controllers, default_controller=default,
+    )
