@@ -45,8 +45,9 @@ def content_hash(script: Path) -> str:
     import pythonfmu
 
     digest = hashlib.sha256(pythonfmu.__version__.encode())
-    for path in [script, *_package_files()]:
-        digest.update(path.relative_to(ROOT).as_posix().encode())
+    digest.update(script.read_bytes())
+    for path in _package_files():
+        digest.update(path.relative_to(PACKAGE).as_posix().encode())
         digest.update(path.read_bytes())
     return digest.hexdigest()[:12]
 
@@ -93,11 +94,10 @@ def add_units(fmu: Path, variables, units: dict[str, dict[str, int]]) -> None:
     tmp.replace(fmu)
 
 
-def build_one(model_id: str, out: Path) -> Path:
-    """Build one FMU into ``out`` and return its path."""
+def build_fmu(script: Path, model_id: str, out: Path) -> Path:
+    """Build the FMU whose wrapper class ``model_id`` is in ``script`` into ``out``."""
     from pythonfmu import FmuBuilder
 
-    script = ROOT / "fmus" / FMUS[model_id]
     with tempfile.TemporaryDirectory(prefix="auv-cosim-build-") as tmp:
         staged, package_dir = stage(model_id, script, Path(tmp))
         fmu = FmuBuilder.build_FMU(
@@ -118,7 +118,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     for model_id in FMUS:
-        path = build_one(model_id, args.out)
+        path = build_fmu(ROOT / "fmus" / FMUS[model_id], model_id, args.out)
         print(f"built {path}")
     return 0
 

@@ -1,0 +1,36 @@
+"""Shared fixtures: one fresh build of the five FMUs per test session."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+SCENARIOS = ROOT / "scenarios"
+MODEL_IDS = (
+    "ReferenceTrajectory", "NeuroVelocityController", "AdaptiveSMC", "ThrusterAllocation",
+    "AUVPlant",
+)
+
+
+@pytest.fixture(scope="session")
+def fmu_dir(tmp_path_factory) -> Path:
+    """Folder with the five FMUs, built by ``build.py`` for this session.
+
+    ``COSIM_FMU_DIR`` points the master (in this process and in subprocesses) at it.
+    """
+    out = tmp_path_factory.mktemp("fmus")
+    subprocess.run([sys.executable, str(ROOT / "build.py"), "--out", str(out)], check=True,
+                   capture_output=True)
+    os.environ["COSIM_FMU_DIR"] = str(out)
+    return out
+
+
+def run_cli(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
+    """Run ``python -m cosim ARGS`` and capture its output."""
+    return subprocess.run([sys.executable, "-m", "cosim", *args], capture_output=True,
+                          text=True, cwd=cwd, env=os.environ.copy(), timeout=600)

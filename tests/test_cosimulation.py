@@ -1,0 +1,138 @@
+"""The co-simulation against an independent in-process composition of the same math.
+
+The loop below is written here, not taken from the master: it restates the coupling the
+master documents. Gauss-Seidel in the order reference, velocity, smc, allocation, plant:
+at step k each block sees the outputs at t_{k+1} of the blocks before it and those at t_k
+of the plant. Jacobi: every block sees outputs at t_k.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+
+import numpy as np
+import pytest
+from conftest import ROOT, SCENARIOS
+from numpy.testing import assert_allclose
+
+from auv.components import AdaptiveSMC, Plant, ThrusterAllocation, VelocityController
+from auv.parameters import KinematicGains
+from auv.reference import Helix, broken_line
+from cosim import run_scenario, simulate
+from cosim.api import prepare
+
+SIGNALS = ["x", "y", "z", "psi", "u", "w", "r", "x_d", "y_d", "z_d", "psi_d", "u_c", "w_c",
+           "r_c", "tau_X", "tau_Z", "tau_N", "T1", "T2", "T3", "T4"]
+
+
+def compose(name: str, controller: str, jacobi: bool = False, stop: float | None = None):
+    """Run the five blocks in-process; return the recorded SIGNALS, one row per t_k."""
+    sc = prepare(SCENARIOS / f"{name}.toml", controller=controller, stop=stop)
+    plant_p = sc.component("plant").parameters
+    ref_p = sc.component("reference").parameters
+    reference = broken_line() if ref_p["path"] == "broken_line" else Helix()
+    plant = Plant()
+    plant.reset(np.array([plant_p[k] for k in ("x0", "y0", "z0", "psi0")]))
+    velocity = VelocityController(KinematicGains(),
+                                  sc.component("velocity").parameters["neurodynamics"])
+    smc, allocation = AdaptiveSMC(), ThrusterAllocation()
+    h, n = sc.step_size, sc.n_steps
+
+    y = plant.outputs()
+    ref = reference(sc.start_time)
+    q_c, q_c_dot, _ = velocity.outputs(y[:4], y[4:], ref[:4], ref[4:])
+    tau, _ = smc.outputs(q_c, q_c_dot, y[4:])
+    t_bar = allocation.outputs(tau)
+    rows = [np.concatenate((y, ref[:4], q_c, tau, t_bar))]
+    for k in range(n):
+        t = sc.start_time + k * h
+        ref_new = reference(t + h)
+        # velocity controller: sees the new reference (GS) or the old one (Jacobi)
+        ref_in = ref if jacobi else ref_new
+        velocity.advance(y[:4], ref_in[:4], h)
+        q_c_new, q_c_dot_new, _ = velocity.outputs(y[:4], y[4:], ref_in[:4], ref_in[4:])
+        qc_in, qcd_in = (q_c, q_c_dot) if jacobi else (q_c_new, q_c_dot_new)
+        smc.advance(qc_in, y[4:], h)
+        tau_new, _ = smc.outputs(qc_in, qcd_in, y[4:])
+        t_bar_new = allocation.outputs(tau if jacobi else tau_new)
+        plant.advance(t_bar if jacobi else t_bar_new, np.zeros(3), h)
+        y = plant.outputs()
+        ref, q_c, q_c_dot, tau, t_bar = ref_new, q_c_new, q_c_dot_new, tau_new, t_bar_new
+        rows.append(np.concatenate((y, ref[:4], q_c, tau, t_bar)))
+    return np.array(rows)
+
+
+@pytest.mark.parametrize("controller", ["hybrid", "backstepping"])
+@pytest.mark.parametrize("name", ["broken-line", "helix"])
+def test_cosimulation_equals_in_process_composition(fmu_dir, name, controller):
+    df = run_scenario(SCENARIOS / f"{name}.toml", controller=controller)
+    expected = compose(name, controller)
+    assert df.shape[0] == expected.shape[0]
+    assert_allclose(df[SIGNALS].to_numpy(), expected, rtol=0, atol=1e-9)
+    h = df["time"].iloc[1]
+    assert np.array_equal(df["time"].to_numpy(), np.arange(len(df)) * h)
+
+
+def test_jacobi_coupling_sees_outputs_at_t_k(fmu_dir, tmp_path):
+    text = (SCENARIOS / "helix.toml").read_text().replace(
+        'algorithm = "gauss-seidel"', 'algorithm = "jacobi"')
+    path = tmp_path / "helix-jacobi.toml"
+    path.write_text(text)
+    df = run_scenario(path, stop=10.0)
+    assert_allclose(df[SIGNALS].to_numpy(), compose("helix", "hybrid", jacobi=True, stop=10.0),
+                    rtol=0, atol=1e-9)
+    # and it differs from Gauss-Seidel: the coupling is really what the option says
+    gs = compose("helix", "hybrid", stop=10.0)
+    assert np.max(np.abs(df[SIGNALS].to_numpy() - gs)) > 1e-3
+
+
+def position_error(df) -> np.ndarray:
+    return np.sqrt((df.x - df.x_d) ** 2 + (df.y - df.y_d) ** 2 + (df.z - df.z_d) ** 2)
+
+
+@pytest.mark.parametrize("name", ["broken-line", "helix"])
+def test_hybrid_converges(fmu_dir, name):
+    df = run_scenario(name, controller="hybrid")
+    err = position_error(df)
+    last = df.time >= df.time.iloc[-1] - 10.0
+    assert err[last].max() < 0.05
+
+
+@pytest.mark.parametrize("name", ["broken-line", "helix"])
+def test_halving_the_step_changes_the_metrics_little(fmu_dir, name):
+    """RMS error changes < 2 mm, final error < 5 mm (it is ~|v_d| h: the GS one-step lead)."""
+    metrics = []
+    for step in (0.01, 0.005):
+        df = run_scenario(name, controller="hybrid", step=step)
+        err = position_error(df)
+        metrics.append((np.sqrt(np.mean(err**2)), err.iloc[-1]))
+    (rms1, final1), (rms2, final2) = metrics
+    assert abs(rms1 - rms2) < 2e-3
+    assert abs(final1 - final2) < 5e-3
+
+
+def _load_build_script():
+    spec = importlib.util.spec_from_file_location("auv_cosim_build", ROOT / "build.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_plant_swap_sets_known_parameters_and_warns_about_the_rest(fmu_dir, tmp_path):
+    """A plant variant without ``thrust_saturation`` and with doubled surge drag."""
+    source = (ROOT / "fmus" / "auv_plant.py").read_text()
+    line = next(s for s in source.splitlines() if 'Var("thrust_saturation"' in s)
+    start = source.index(line)
+    end = source.index("False),", start) + len("False),")
+    variant = source[:start] + source[end:] + "\nAUVPlant.thrust_saturation = False\n"
+    variant = variant.replace('"linear surge drag magnitude (Table 1)", P.D11)',
+                              '"linear surge drag magnitude (Table 1)", 2 * P.D11)')
+    script = tmp_path / "variant_plant.py"
+    script.write_text(variant)
+    fmu = _load_build_script().build_fmu(script, "AUVPlant", tmp_path / "variant")
+    result, warnings = simulate("helix", plant=fmu, stop=2.0)
+    assert len(warnings) == 1 and "thrust_saturation" in warnings[0]
+    swapped = result.to_dataframe()
+    nominal = run_scenario("helix", stop=2.0)
+    assert swapped.x.iloc[0] == nominal.x.iloc[0] == -0.5  # x0 was set on the variant
+    assert np.max(np.abs(swapped.u - nominal.u)) > 1e-3  # and it is another plant

@@ -1,0 +1,101 @@
+"""The built FMUs: validation, the interface contract, self-containment."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import zipfile
+
+import pytest
+from conftest import MODEL_IDS
+from fmpy import read_model_description
+from fmpy.validation import validate_fmu
+
+CONTRACT = {
+    "AUVPlant": {
+        "input": ["T1", "T2", "T3", "T4", "X_ext", "Z_ext", "N_ext"],
+        "output": ["x", "y", "z", "psi", "u", "w", "r"],
+        "parameter": ["x0", "y0", "z0", "psi0", "m11", "m22", "m33", "d11", "d22", "d33",
+                      "d11q", "d22q", "d33q", "K", "R", "Tm", "thrust_saturation"],
+    },
+    "NeuroVelocityController": {
+        "input": ["x", "y", "z", "psi", "u", "w", "r", "x_d", "y_d", "z_d", "psi_d", "u_d",
+                  "w_d", "r_d"],
+        "output": ["u_c", "w_c", "r_c", "u_c_dot", "w_c_dot", "r_c_dot"],
+        "parameter": ["neurodynamics", "k_v", "k_psi", "k_z", "A", "B", "D"],
+    },
+    "AdaptiveSMC": {
+        "input": ["u_c", "w_c", "r_c", "u_c_dot", "w_c_dot", "r_c_dot", "u", "w", "r"],
+        "output": ["tau_X", "tau_Z", "tau_N"],
+        "parameter": ["lambda_u", "k_s_u", "gamma_u", "m11_hat", "d11_hat", "d11q_hat"],
+    },
+    "ThrusterAllocation": {
+        "input": ["tau_X", "tau_Z", "tau_N"],
+        "output": ["T1", "T2", "T3", "T4"],
+        "parameter": ["K", "R", "Tm"],
+    },
+    "ReferenceTrajectory": {
+        "input": [],
+        "output": ["x_d", "y_d", "z_d", "psi_d", "u_d", "w_d", "r_d"],
+        "parameter": ["path", "waypoints", "table_file"],
+    },
+}
+BOOLEANS = {"thrust_saturation", "neurodynamics"}
+
+
+@pytest.mark.parametrize("model_id", MODEL_IDS)
+def test_fmu_passes_fmpy_validate(fmu_dir, model_id):
+    assert validate_fmu(str(fmu_dir / f"{model_id}.fmu")) == []
+
+
+@pytest.mark.parametrize("model_id", MODEL_IDS)
+def test_fmu_honours_the_contract(fmu_dir, model_id):
+    md = read_model_description(str(fmu_dir / f"{model_id}.fmu"))
+    assert md.fmiVersion == "2.0"
+    assert md.coSimulation.modelIdentifier == model_id
+    assert md.coSimulation.needsExecutionTool is False
+    variables = {v.name: v for v in md.modelVariables}
+    for causality, names in CONTRACT[model_id].items():
+        for name in names:
+            assert name in variables, f"{model_id} lacks {name}"
+            var = variables[name]
+            assert var.causality == causality, f"{model_id}.{name} is {var.causality}"
+            assert var.type == ("Boolean" if name in BOOLEANS else
+                                "String" if name in ("path", "waypoints", "table_file")
+                                else "Real")
+    for var in md.modelVariables:
+        assert var.description, f"{model_id}.{var.name} has no description"
+        if var.type == "Real":
+            assert var.unit, f"{model_id}.{var.name} has no unit"
+            assert f"[{var.unit}]" in var.description
+
+
+def test_every_fmu_bundles_uniquely_named_modules(fmu_dir):
+    modules, packages = set(), set()
+    for model_id in MODEL_IDS:
+        with zipfile.ZipFile(fmu_dir / f"{model_id}.fmu") as archive:
+            modules.add(archive.read("resources/slavemodule.txt").decode().strip())
+            packages |= {n.split("/")[1] for n in archive.namelist()
+                         if n.startswith("resources/auv_") and n.count("/") >= 2}
+            assert f"binaries/linux64/{model_id}.so" in archive.namelist()
+    assert len(modules) == len(MODEL_IDS)
+    assert len(packages) == len(MODEL_IDS)
+
+
+def test_fmus_run_without_this_repository(fmu_dir, tmp_path):
+    """With the repository's packages made unimportable, every FMU still simulates."""
+    script = f"""
+import sys
+sys.modules['auv'] = None        # the repository's math package cannot be imported
+sys.modules['cosim'] = None
+from fmpy import simulate_fmu
+for model_id in {list(MODEL_IDS)!r}:
+    result = simulate_fmu(r'{fmu_dir}/' + model_id + '.fmu', stop_time=0.1, step_size=0.01,
+                          output_interval=0.01)
+    assert len(result) == 11, model_id
+print('ok')
+"""
+    done = subprocess.run([sys.executable, "-c", script], cwd=tmp_path, capture_output=True,
+                          text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip().endswith("ok")
