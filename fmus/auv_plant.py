@@ -49,7 +49,7 @@ class AUVPlant(ModelSlave):
         Var("R", "parameter", "m", "yaw moment arm R of the horizontal thrusters, eq 7",
             P.R_ARM),
         Var("Tm", "parameter", "N", "maximum force of one thruster", P.T_MAX),
-        Var("thrust_saturation", "parameter", "1",
+        Var("thrust_saturation", "parameter", "",
             "clip each thruster command to [-1, 1] before applying it", False),
     )
 

@@ -45,7 +45,7 @@ class NeuroVelocityController(ModelSlave):
         Var("e_psi", "output", "rad", "heading error psi_d - psi, wrapped to (-pi, pi]"),
         *(Var(n, "output", "1", f"shunting neuron activity {n}, eq 16 (0 without neurons)")
           for n in ACTIVITIES),
-        Var("neurodynamics", "parameter", "1",
+        Var("neurodynamics", "parameter", "",
             "true: hybrid law (17) with neurons; false: plain backstepping (13)", True,
             fixed=True),
         Var("k_v", "parameter", "1/s", "along-track gain k_v", P.K_V),

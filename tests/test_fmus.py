@@ -99,3 +99,15 @@ print('ok')
                           text=True, timeout=300)
     assert done.returncode == 0, done.stderr
     assert done.stdout.strip().endswith("ok")
+
+
+def test_interface_doc_is_generated_from_the_variable_rows():
+    import importlib.util
+
+    from conftest import ROOT
+
+    spec = importlib.util.spec_from_file_location("auv_cosim_build_doc", ROOT / "build.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    assert (ROOT / "docs" / "interface.md").read_text() == module.interface_markdown(), (
+        "docs/interface.md is stale: run python build.py --interface docs/interface.md")

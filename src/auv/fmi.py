@@ -48,8 +48,8 @@ class Var:
         return "Real"
 
     def described(self) -> str:
-        """Description with the unit appended, as shown in tools that ignore units."""
-        return f"{self.description} [{self.unit}]"
+        """Description, with the unit appended for Reals (for tools that ignore units)."""
+        return f"{self.description} [{self.unit}]" if self.type_name == "Real" else self.description
 
     def to_pythonfmu(self) -> Real | Boolean | String:
         """The pythonfmu variable object for this row."""
