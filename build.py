@@ -6,7 +6,9 @@ one interpreter and ``sys.modules`` (pythonfmu issue #228), so the bundled scrip
 package get module names unique to the FMU and to the code's content hash. The model
 description is then completed with units (from the ``Var`` rows) and checked.
 
-Usage: ``python build.py [--out DIR]``
+Usage: ``python build.py [--out DIR]``; a variant of one FMU (say, a plant with other
+dynamics, importing ``auv`` like the scripts in ``fmus/``):
+``python build.py --script my_plant.py --model-id AUVPlant --out variants/``
 """
 
 from __future__ import annotations
@@ -99,6 +101,9 @@ def build_fmu(script: Path, model_id: str, out: Path) -> Path:
     """Build the FMU whose wrapper class ``model_id`` is in ``script`` into ``out``."""
     from pythonfmu import FmuBuilder
 
+    if not FmuBuilder.has_binary():  # e.g. an FMU's bundled pythonfmu shadows the real one
+        raise SystemExit(f"build.py: pythonfmu at {FmuBuilder.__module__} has no binaries; "
+                         "build in a fresh process")
     with tempfile.TemporaryDirectory(prefix="auv-cosim-build-") as tmp:
         staged, package_dir = stage(model_id, script, Path(tmp))
         fmu = FmuBuilder.build_FMU(
@@ -140,10 +145,18 @@ def main(argv: list[str] | None = None) -> int:
                         help=f"output folder (default {DEFAULT_OUT.relative_to(ROOT)})")
     parser.add_argument("--interface", type=Path, metavar="FILE",
                         help="write the variable tables (Markdown) to FILE and stop")
+    parser.add_argument("--script", type=Path,
+                        help="build only this wrapper script (e.g. a plant variant)")
+    parser.add_argument("--model-id", help="class name in --script (its modelIdentifier)")
     args = parser.parse_args(argv)
     if args.interface:
         args.interface.write_text(interface_markdown())
         print(f"wrote {args.interface}")
+        return 0
+    if args.script or args.model_id:
+        if not (args.script and args.model_id):
+            parser.error("--script and --model-id go together")
+        print(f"built {build_fmu(args.script.resolve(), args.model_id, args.out)}")
         return 0
     args.out.mkdir(parents=True, exist_ok=True)
     for model_id in FMUS:

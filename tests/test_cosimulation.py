@@ -8,7 +8,8 @@ of the plant. Jacobi: every block sees outputs at t_k.
 
 from __future__ import annotations
 
-import importlib.util
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -111,13 +112,6 @@ def test_halving_the_step_changes_the_metrics_little(fmu_dir, name):
     assert abs(final1 - final2) < 5e-3
 
 
-def _load_build_script():
-    spec = importlib.util.spec_from_file_location("auv_cosim_build", ROOT / "build.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
 def test_plant_swap_sets_known_parameters_and_warns_about_the_rest(fmu_dir, tmp_path):
     """A plant variant without ``thrust_saturation`` and with doubled surge drag."""
     source = (ROOT / "fmus" / "auv_plant.py").read_text()
@@ -129,7 +123,11 @@ def test_plant_swap_sets_known_parameters_and_warns_about_the_rest(fmu_dir, tmp_
                               '"linear surge drag magnitude (Table 1)", 2 * P.D11)')
     script = tmp_path / "variant_plant.py"
     script.write_text(variant)
-    fmu = _load_build_script().build_fmu(script, "AUVPlant", tmp_path / "variant")
+    # build in a fresh process: FMUs run here put their bundled pythonfmu on sys.path
+    subprocess.run([sys.executable, str(ROOT / "build.py"), "--script", str(script),
+                    "--model-id", "AUVPlant", "--out", str(tmp_path)], check=True,
+                   capture_output=True)
+    fmu = tmp_path / "AUVPlant.fmu"
     result, warnings = simulate("helix", plant=fmu, stop=2.0)
     assert len(warnings) == 1 and "thrust_saturation" in warnings[0]
     swapped = result.to_dataframe()

@@ -13,7 +13,7 @@ from numpy.testing import assert_allclose
 from auv import allocation, kinematic, neuron, plant, smc
 from auv.components import AdaptiveSMC, Plant, VelocityController
 from auv.parameters import KinematicGains, ThrusterParameters, VehicleParameters
-from auv.reference import Helix, Waypoints, broken_line, parse_waypoints
+from auv.reference import Helix, Table, Waypoints, broken_line, parse_waypoints
 
 finite = st.floats(min_value=-1e6, max_value=1e6, allow_nan=False)
 
@@ -268,3 +268,18 @@ def test_waypoint_heading_is_continuous():
 def test_bad_waypoints_are_rejected(text):
     with pytest.raises(ValueError):
         Waypoints(parse_waypoints(text))
+
+
+def test_table_reference_interpolates_and_holds(tmp_path):
+    path = tmp_path / "ref.csv"
+    path.write_text("time,x_d,y_d,z_d,psi_d,u_d,w_d,r_d\n0,0,0,0,0,1,0,0\n2,2,0,1,1,1,0.5,0.5\n")
+    ref = Table(path)
+    assert_allclose(ref(1.0), [1, 0, 0.5, 0.5, 1, 0.25, 0.25])
+    assert_allclose(ref(5.0), [2, 0, 1, 1, 1, 0.5, 0.5])
+
+
+def test_table_without_a_column_is_rejected(tmp_path):
+    path = tmp_path / "ref.csv"
+    path.write_text("time,x_d,y_d\n0,0,0\n1,1,1\n")
+    with pytest.raises(ValueError, match="z_d"):
+        Table(path)

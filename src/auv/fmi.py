@@ -17,6 +17,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import ClassVar, Literal
 
+import numpy as np
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Real, String
 from pythonfmu.enums import Fmi2Initial
 
@@ -116,6 +117,10 @@ class ModelSlave(Fmi2Slave):
 
     # -- FMI --------------------------------------------------------------------------------
     def _refresh(self) -> None:
+        with np.errstate(all="ignore"):  # non-finite values are the master's to report
+            self._refresh_outputs()
+
+    def _refresh_outputs(self) -> None:
         if self._params_dirty:
             self.configure()
             if self._initializing:
@@ -141,9 +146,10 @@ class ModelSlave(Fmi2Slave):
             self.configure()
             self._params_dirty = False
         self.time = float(current_time)
-        self.advance(float(step_size))
-        self.time = float(current_time) + float(step_size)
-        self.compute_outputs()
+        with np.errstate(all="ignore"):  # non-finite values are the master's to report
+            self.advance(float(step_size))
+            self.time = float(current_time) + float(step_size)
+            self.compute_outputs()
         self._outputs_dirty = False
         return True
 

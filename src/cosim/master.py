@@ -35,6 +35,7 @@ from fmpy.fmi2 import (
 )
 from fmpy.model_description import ModelDescription, ScalarVariable
 
+from . import paths
 from .errors import InputError, SimulationError
 from .scenario import Component, Scenario
 
@@ -105,7 +106,8 @@ class _Instance:
 def _open(component: Component, stack: ExitStack) -> _Instance:
     path = component.fmu
     if not path.is_file():
-        hint = ": run python build.py" if path.parent.name == "fmus" else ""
+        built_here = path.parent.resolve() == paths.fmu_dir().resolve()
+        hint = ": run python build.py" if built_here else ""
         raise InputError(f"FMU {path} of component {component.name!r} not found{hint}")
     try:
         md = read_model_description(str(path), validate=False)
@@ -244,8 +246,7 @@ class Master:
                 units[header] = by_name[comp].variables[var].unit or ""
             metadata = self._metadata(instances)
 
-            callbacks = _Callbacks({i.name: i for i in instances})
-            stack.callback(lambda: callbacks)  # keep the C callbacks alive until the end
+            callbacks = _Callbacks({i.name: i for i in instances})  # alive until freed
             for inst in instances:
                 self._instantiate(inst, callbacks, stack)
                 for var, value in params[inst.name]:
@@ -262,6 +263,7 @@ class Master:
             h = sc.step_size
             every = max(1, n // 100)
             jacobi = sc.algorithm == "jacobi"
+            inst = instances[0]
             for k in range(n):
                 t = data[k, 0]
                 try:
@@ -278,7 +280,7 @@ class Master:
                             inst.slave.fmi2DoStep(inst.slave.component, t, h, 1)
                             self._get_outputs(inst, buffer)
                 except FMICallException as exc:
-                    raise self._fmi_error(instances, exc, t) from None
+                    raise _fmi_error(inst, exc, t) from None
                 data[k + 1, 1:] = buffer[record_idx]
                 self._check_finite(data, k + 1, headers, units, metadata)
                 if progress is not None and (k + 1) % every == 0:
@@ -292,7 +294,7 @@ class Master:
         slave = FMU2Slave(guid=inst.md.guid, unzipDirectory=inst.unzipdir,
                           modelIdentifier=cs.modelIdentifier, instanceName=inst.name)
         try:
-            slave.instantiate(callbacks=callbacks.functions)
+            slave.instantiate(callbacks=callbacks.functions, loggingOn=True)
         except Exception as exc:
             raise SimulationError(f"{inst.name}: fmi2Instantiate failed: {exc}") from None
         inst.slave = slave
@@ -306,8 +308,8 @@ class Master:
         try:
             setter([var.valueReference], [value])
         except FMICallException as exc:
-            raise SimulationError(f"{inst.name}: setting {var.name} = {value!r} failed "
-                                  f"({exc}){_last_log(inst)}") from None
+            raise SimulationError(f"{inst.name}: setting {var.name} = {value!r} failed: "
+                                  f"{str(exc).rstrip('.')}{_last_log(inst)}") from None
 
     @staticmethod
     def _set_inputs(inst: _Instance, buffer: np.ndarray) -> None:
@@ -326,6 +328,7 @@ class Master:
     def _initialize(self, instances: list[_Instance], buffer: np.ndarray) -> None:
         """Enter initialization, propagate outputs to a fixed point in stepping order, exit."""
         t = self.scenario.start_time
+        inst = instances[0]
         try:
             for inst in instances:
                 inst.slave.enterInitializationMode()
@@ -347,13 +350,7 @@ class Master:
             for inst in instances:
                 self._get_outputs(inst, buffer)
         except FMICallException as exc:
-            raise self._fmi_error(instances, exc, t) from None
-
-    def _fmi_error(self, instances: list[_Instance], exc: FMICallException, t: float):
-        culprit = next((i for i in instances if i.log), None)
-        where = f"{culprit.name}: " if culprit else ""
-        log = _last_log(culprit) if culprit else ""
-        return SimulationError(f"{where}{exc} at t = {t!r}{log}")
+            raise _fmi_error(inst, exc, t) from None
 
     @staticmethod
     def _check_finite(data, row: int, headers, units, metadata) -> None:
@@ -399,4 +396,12 @@ def index_start(index: dict[tuple[str, str], int], inst: _Instance) -> int:
 
 
 def _last_log(inst: _Instance) -> str:
-    return f": {inst.log[-1]}" if inst.log else ""
+    """The instance's last log message, on one line."""
+    if not inst.log:
+        return ""
+    return ": " + " ".join(inst.log[-1].split())
+
+
+def _fmi_error(inst: _Instance, exc: FMICallException, t: float) -> SimulationError:
+    call = str(exc).rstrip(".")
+    return SimulationError(f"{inst.name}: {call} at t = {t!r}{_last_log(inst)}")
