@@ -34,3 +34,22 @@ def run_cli(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
     """Run ``python -m cosim ARGS`` and capture its output."""
     return subprocess.run([sys.executable, "-m", "cosim", *args], capture_output=True,
                           text=True, cwd=cwd, env=os.environ.copy(), timeout=600)
+
+
+_EXIT_STATUS = [0]
+
+
+def pytest_sessionfinish(session, exitstatus):
+    _EXIT_STATUS[0] = int(exitstatus)
+
+
+@pytest.hookimpl(trylast=True)
+def pytest_unconfigure(config):
+    """End the test process without interpreter teardown (see cosim.cli.exit_with).
+
+    The tests load pythonfmu FMUs into this interpreter; its teardown can corrupt the heap
+    after every result is reported. The reported exit status is kept.
+    """
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(_EXIT_STATUS[0])

@@ -87,17 +87,9 @@ def _missing_fmu(tmp_path: Path, case: str, monkeypatch) -> tuple:
 
 
 @pytest.mark.parametrize("case", ["unknown-fmu", "empty-fmu-dir"])
-def test_missing_fmu_is_bad_input(tmp_path, fmu_dir, monkeypatch, case):
-    proc, needle = _missing_fmu(tmp_path, case, monkeypatch)
-    _bad_input(proc, tmp_path, needle, "not found")
-
-
-@pytest.mark.xfail(strict=True, reason="master.py:108 gives the build hint only when the FMU "
-                   "folder is literally named 'fmus' (not fmus0, not a custom COSIM_FMU_DIR)")
-@pytest.mark.parametrize("case", ["unknown-fmu", "empty-fmu-dir"])
 def test_missing_fmu_says_run_build(tmp_path, fmu_dir, monkeypatch, case):
-    proc, _ = _missing_fmu(tmp_path, case, monkeypatch)
-    _bad_input(proc, tmp_path, "run python build.py")
+    proc, needle = _missing_fmu(tmp_path, case, monkeypatch)
+    _bad_input(proc, tmp_path, needle, "not found", "run python build.py")
 
 
 # -- 5. wiring names a variable the FMU lacks -------------------------------------------------
@@ -162,32 +154,22 @@ def diverged(fmu_dir, tmp_path_factory):
 def test_divergence_keeps_partial_result(diverged):
     where, proc = diverged
     assert proc.returncode == 1, (proc.stdout, proc.stderr)
-    assert "Traceback" not in proc.stderr, proc.stderr
-    line = proc.stderr.strip().splitlines()[-1]
+    line = _one_line(proc.stderr)
     match = re.search(r"diverged at t = (.+?): (\S+) = ", line)
     assert match, line
+    assert "div.incomplete.csv" in line
     assert not (where / "div.csv").exists()
     assert not (where / "div.json").exists()
     partial = where / "div.incomplete.csv"
     assert partial.is_file()
-    assert "div.incomplete.csv" in line
     rows = partial.read_text().splitlines()
-    header = rows[0].split(",")
     assert rows[0].startswith("time,x,y,z,psi")
-    assert match.group(2) in header
+    assert match.group(2) in rows[0].split(",")
     assert 1 < len(rows) - 1 < 101  # stopped before the 1 s stop time
     last = [float(v) for v in rows[-1].split(",")]
     assert not all(map(math.isfinite, last))  # the non-finite row is kept
     meta = json.loads((where / "div.incomplete.json").read_text())
     assert meta["complete"] is False
-
-
-@pytest.mark.xfail(strict=True, reason="numpy RuntimeWarnings raised by the FMUs' Python code "
-                   "(pythonfmu runs it in the master's interpreter) reach stderr")
-def test_divergence_reports_one_line(diverged):
-    _, proc = diverged
-    line = _one_line(proc.stderr)
-    assert "t = " in line
 
 
 # -- positive controls ------------------------------------------------------------------------

@@ -1,5 +1,5 @@
 """``python -m cosim``: see :mod:`cosim.cli`."""
 
-from cosim.cli import main
+from cosim.cli import exit_with
 
-raise SystemExit(main())
+exit_with()

@@ -52,6 +52,7 @@ def run_to_csv(
     """Run and write the CSV and sidecar; on divergence write ``<name>.incomplete.csv``."""
     sc = prepare(scenario, **options)
     out = Path(out) if out is not None else default_output(sc)
+    results.check_writable(out)
     master = Master(sc)
     try:
         result = master.run(progress)

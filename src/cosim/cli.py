@@ -13,6 +13,7 @@ Exit status: 0 success, 1 the simulation failed, 2 bad input.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
@@ -111,3 +112,16 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         sys.stderr.write("cosim: interrupted\n")
         return 130
+
+
+def exit_with(argv: list[str] | None = None) -> None:
+    """Run :func:`main` and end the process with its status, skipping interpreter teardown.
+
+    pythonfmu 0.7 FMUs run in this interpreter; tearing it down after they were freed
+    corrupted the heap in about 1 run in 100 (``corrupted double-linked list``, status 134),
+    after all results were written. Results are complete and fsync'ed before this point.
+    """
+    code = main(argv)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)

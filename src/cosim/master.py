@@ -41,6 +41,7 @@ from .scenario import Component, Scenario
 
 Progress = Callable[[int, int], None]
 MAX_INIT_PASSES = 20
+MAX_RECORD_BYTES = 4 * 2**30
 
 
 @dataclass
@@ -137,7 +138,8 @@ def _coerce(var: ScalarVariable, value, where: str):
             raise InputError(f"{where} is a String: give text, not {value!r}")
         return value
     if var.type in ("Integer", "Enumeration"):
-        if isinstance(value, bool) or not float(value).is_integer():
+        if not isinstance(value, int | float) or isinstance(value, bool) or \
+                not float(value).is_integer():
             raise InputError(f"{where} is an {var.type}: give a whole number, not {value!r}")
         return int(value)
     raise InputError(f"{where} has unsupported type {var.type}")
@@ -254,6 +256,10 @@ class Master:
 
             buffer = np.zeros(len(index))
             n = sc.n_steps
+            size = (n + 1) * len(headers) * 8
+            if size > MAX_RECORD_BYTES:
+                raise InputError(f"recording {n} steps of {len(headers)} columns needs "
+                                 f"{size / 2**30:.1f} GiB: use a larger step or an earlier stop")
             data = np.empty((n + 1, len(headers)))
             data[:, 0] = sc.start_time + np.arange(n + 1) * sc.step_size
             self._initialize(instances, buffer)
@@ -298,7 +304,9 @@ class Master:
         except Exception as exc:
             raise SimulationError(f"{inst.name}: fmi2Instantiate failed: {exc}") from None
         inst.slave = slave
-        stack.callback(slave.freeInstance)
+        # fmi2FreeInstance only: unloading a pythonfmu library while the shared interpreter
+        # still holds objects it made corrupted the heap at exit (about 1 run in 100).
+        stack.callback(slave.fmi2FreeInstance, slave.component)
         slave.setupExperiment(startTime=self.scenario.start_time, stopTime=self.scenario.stop_time)
 
     @staticmethod
@@ -360,8 +368,8 @@ class Master:
         col = int(np.flatnonzero(~np.isfinite(values))[0])
         partial = Result(headers, data[: row + 1].copy(), units, metadata, complete=False)
         raise Divergence(
-            f"simulation diverged at t = {values[0]!r}: {headers[col]} = {values[col]!r}",
-            partial)
+            f"simulation diverged at t = {float(values[0])!r}: {headers[col]} = "
+            f"{float(values[col])!r}", partial)
 
     def _metadata(self, instances: list[_Instance]) -> dict:
         sc = self.scenario

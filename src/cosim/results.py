@@ -7,12 +7,29 @@ import os
 import tempfile
 from pathlib import Path
 
+from .errors import InputError
 from .master import Result
 
 
+def check_writable(path: Path) -> None:
+    """Fail early, before a run, if ``path`` cannot become a file."""
+    path = Path(path)
+    if path.is_dir():
+        raise InputError(f"output {path} is a folder, not a file")
+    for parent in path.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise InputError(f"output {path}: {parent} is not a folder")
+            break
+
+
 def _atomic_write(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    check_writable(path)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    except OSError as exc:
+        raise InputError(f"cannot write {path}: {exc.strerror or exc}") from None
     try:
         with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as handle:
             handle.write(text)

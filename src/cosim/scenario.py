@@ -23,6 +23,7 @@ RESERVED = (
     "compare-plants", "sweep",
 )
 ALGORITHMS = ("gauss-seidel", "jacobi")
+MAX_STEPS = 1e9
 ParameterValue = bool | int | float | str
 
 _TOP_KEYS = {
@@ -131,7 +132,10 @@ def steps_between(start: float, stop: float, step: float) -> int:
 def _check_grid(start: float, stop: float, step: float, where: str) -> None:
     if stop <= start:
         raise InputError(f"{where}: stop_time {stop!r} must be greater than start_time {start!r}")
-    n = round((stop - start) / step)
+    steps = (stop - start) / step
+    if not math.isfinite(steps) or steps > MAX_STEPS:
+        raise InputError(f"{where}: {steps:.3g} steps of {step!r} is more than {MAX_STEPS:.0e}")
+    n = round(steps)
     if abs(n * step - (stop - start)) > 1e-9 * max(1.0, abs(stop)):
         raise InputError(
             f"{where}: stop_time - start_time = {stop - start!r} is not a whole number of "
@@ -156,6 +160,12 @@ def _positive(value: Any, where: str) -> float:
 def _string(value: Any, where: str) -> str:
     if not isinstance(value, str) or not value:
         raise InputError(f"{where} must be a non-empty string, not {value!r}")
+    return value
+
+
+def _text(value: Any, where: str) -> str:
+    if not isinstance(value, str):
+        raise InputError(f"{where} must be a string, not {value!r}")
     return value
 
 
@@ -300,7 +310,8 @@ def load(reference: str | Path) -> Scenario:
 
     return Scenario(
         name=name, path=path, sha256=hashlib.sha256(raw).hexdigest(),
-        description=str(data.get("description", "")), start_time=start, stop_time=stop,
+        description=_text(data.get("description", ""), f"{where}: description"),
+        start_time=start, stop_time=stop,
         step_size=step, algorithm=algorithm,
         components=tuple(components[n] for n in order), connections=tuple(connections),
         record=record, controllers=controllers, default_controller=default,
