@@ -177,6 +177,27 @@ def test_command_rate_is_the_derivative_of_the_command():
         assert_allclose(rate, numeric, rtol=1e-4, atol=1e-4)
 
 
+def test_law_is_invariant_to_whole_turns_of_the_headings():
+    rng = np.random.default_rng(2)
+    gains = KinematicGains()
+    for _ in range(20):
+        eta, q = rng.normal(size=4), rng.normal(size=3)
+        eta_d, q_d = rng.normal(size=4), rng.normal(size=3)
+        e = kinematic.tracking_error(eta, eta_d)
+        e_dot = kinematic.tracking_error_rate(eta, q, eta_d, q_d)
+        for turns in (-3, 1, 5):
+            eta_t = eta_d + np.array([0, 0, 0, 2 * math.pi * turns])
+            e_t = kinematic.tracking_error(eta, eta_t)
+            assert_allclose(e_t, e, atol=1e-12)
+            assert_allclose(kinematic.velocity_command(e_t, eta[3], eta_t[3], q_d, gains),
+                            kinematic.velocity_command(e, eta[3], eta_d[3], q_d, gains),
+                            atol=1e-12)
+            assert_allclose(
+                kinematic.velocity_command_rate(e_t, e_dot, eta[3], eta_t[3], q, q_d, gains),
+                kinematic.velocity_command_rate(e, e_dot, eta[3], eta_d[3], q, q_d, gains),
+                atol=1e-12)
+
+
 def test_wrap_angle():
     assert kinematic.wrap_angle(3 * math.pi) == pytest.approx(math.pi)
     assert kinematic.wrap_angle(-math.pi) == pytest.approx(math.pi)

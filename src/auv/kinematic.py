@@ -23,6 +23,15 @@ def wrap_angle(angle: float) -> float:
     return math.pi if wrapped == -math.pi else wrapped
 
 
+def mean_heading(psi: float, psi_d: float) -> float:
+    """``(psi_d + psi)/2`` taken across the wrapped difference: ``psi + wrap(psi_d - psi)/2``.
+
+    With continuous headings that differ by whole turns, the plain mean would flip the sign
+    of cos and sin of the mean heading in eq (13).
+    """
+    return psi + 0.5 * wrap_angle(psi_d - psi)
+
+
 def tracking_error(eta: NDArray[np.float64], eta_d: NDArray[np.float64]) -> NDArray[np.float64]:
     """Earth-frame tracking error ``e = eta_d - eta`` [m, m, m, rad], heading wrapped."""
     e = np.asarray(eta_d, dtype=float) - np.asarray(eta, dtype=float)
@@ -62,7 +71,7 @@ def velocity_command(
     """
     s1, s2, s3, s4 = s
     u_d, w_d, r_d = q_d
-    mean = 0.5 * (psi_d + psi)
+    mean = mean_heading(psi, psi_d)
     u_c = u_d + gains.k_v * (s1 * math.cos(psi) + s2 * math.sin(psi))
     r_c = (
         r_d
@@ -87,7 +96,7 @@ def velocity_command_rate(
     r = q[2]
     u_d, r_d = q_d[0], q_d[2]
     c, sn = math.cos(psi), math.sin(psi)
-    mean = 0.5 * (psi_d + psi)
+    mean = mean_heading(psi, psi_d)
     mean_dot = 0.5 * (r_d + r)
     cm, sm = math.cos(mean), math.sin(mean)
     u_c_dot = gains.k_v * (d1 * c + d2 * sn + (s2 * c - s1 * sn) * r)

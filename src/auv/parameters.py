@@ -76,7 +76,7 @@ class KinematicGains:
 
 
 # Dynamic loop: all three closed-loop poles of each axis at -LAMBDA, 4x the kinematic loop.
-LAMBDA = 2.0  # rad/s
+LAMBDA = 2.0  # 1/s
 
 
 @dataclass(frozen=True)
