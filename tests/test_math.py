@@ -157,14 +157,19 @@ def test_kinematic_law_with_the_printed_sign_diverges():
     assert np.linalg.norm(e[:3]) > 5.0
 
 
-def test_command_rate_is_the_derivative_of_the_command():
-    rng = np.random.default_rng(1)
-    gains = KinematicGains()
-    for _ in range(20):
+def _random_states(rng, n=20):
+    """Random (eta, q, eta_d, q_d) with their tracking error and its rate."""
+    for _ in range(n):
         eta, q = rng.normal(size=4), rng.normal(size=3)
         eta_d, q_d = rng.normal(size=4), rng.normal(size=3)
         e = kinematic.tracking_error(eta, eta_d)
-        e_dot = kinematic.tracking_error_rate(eta, q, eta_d, q_d)
+        yield eta, q, eta_d, q_d, e, kinematic.tracking_error_rate(eta, q, eta_d, q_d)
+
+
+def test_command_rate_is_the_derivative_of_the_command():
+    rng = np.random.default_rng(1)
+    gains = KinematicGains()
+    for eta, q, eta_d, q_d, e, e_dot in _random_states(rng):
         rate = kinematic.velocity_command_rate(e, e_dot, eta[3], eta_d[3], q, q_d, gains)
         dt = 1e-6
         eta2 = eta + dt * plant.kinematics(eta[3], *q)
@@ -180,11 +185,7 @@ def test_command_rate_is_the_derivative_of_the_command():
 def test_law_is_invariant_to_whole_turns_of_the_headings():
     rng = np.random.default_rng(2)
     gains = KinematicGains()
-    for _ in range(20):
-        eta, q = rng.normal(size=4), rng.normal(size=3)
-        eta_d, q_d = rng.normal(size=4), rng.normal(size=3)
-        e = kinematic.tracking_error(eta, eta_d)
-        e_dot = kinematic.tracking_error_rate(eta, q, eta_d, q_d)
+    for eta, q, eta_d, q_d, e, e_dot in _random_states(rng):
         for turns in (-3, 1, 5):
             eta_t = eta_d + np.array([0, 0, 0, 2 * math.pi * turns])
             e_t = kinematic.tracking_error(eta, eta_t)
