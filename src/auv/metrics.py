@@ -34,6 +34,62 @@ def tracking_summary(df: pd.DataFrame, last: float = 10.0) -> dict[str, float]:
     }
 
 
+THRUSTERS = ("T1", "T2", "T3", "T4")
+COMMANDS = ("u_c", "w_c", "r_c")
+
+
+def settling_time(time: np.ndarray, err: np.ndarray, tol: float = 0.1) -> float:
+    """First time after which ``err`` stays below ``tol`` (NaN if it never does)."""
+    above = np.flatnonzero(err >= tol)
+    if len(above) == 0:
+        return float(time[0])
+    if above[-1] == len(err) - 1:
+        return math.nan
+    return float(time[above[-1] + 1])
+
+
+def metrics(df: pd.DataFrame, after: float = 20.0, start: float = 1.0,
+            window: tuple[float, float] = (9.5, 11.0), tol: float = 0.1) -> dict[str, float]:
+    """The comparison metrics of one run, from its result table.
+
+    ``after`` [s]: RMS and max position error are taken over t >= after; ``start`` [s]: the
+    "at the start" peaks are over t <= start; ``window`` [s]: the corner window of the broken
+    line for the thrust peaks; ``tol`` [m]: the settling tolerance. Keys are listed in
+    ``docs/metrics.md``.
+    """
+    t = df.time.to_numpy()
+    err = position_error(df)
+    out: dict[str, float] = {}
+    early = t <= start
+    for name in COMMANDS:
+        values = np.abs(df[name].to_numpy())
+        k = int(np.argmax(values))
+        out[f"peak_{name}"] = float(values[k])
+        out[f"t_peak_{name}"] = float(t[k])
+        out[f"peak_{name}_start"] = float(values[early].max())
+    thrust = np.abs(df[list(THRUSTERS)].to_numpy())
+    in_window = (t >= window[0]) & (t <= window[1])
+    for i, name in enumerate(THRUSTERS):
+        out[f"peak_{name}"] = float(thrust[:, i].max())
+        out[f"peak_{name}_start"] = float(thrust[early, i].max())
+        out[f"peak_{name}_window"] = float(thrust[in_window, i].max()) if in_window.any() \
+            else math.nan
+    over = (thrust > 1.0).any(axis=1)
+    duration = float(t[-1] - t[0])
+    out["fraction_over_limit"] = float(np.mean(over))
+    tail = t >= after
+    out["rms_position_error_after"] = float(np.sqrt(np.mean(err[tail] ** 2)))
+    out["max_position_error_after"] = float(err[tail].max())
+    out["final_position_error"] = float(err[-1])
+    out["final_heading_error"] = float(abs(heading_error(df)[-1]))
+    out["settling_time"] = settling_time(t, err, tol)
+    raw = df[list(THRUSTERS)].to_numpy()
+    out["chattering_index"] = float(np.abs(np.diff(raw, axis=0)).sum() / duration)
+    effort = thrust.sum(axis=1)
+    out["control_effort"] = float(np.sum(0.5 * (effort[1:] + effort[:-1]) * np.diff(t)))
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     """Print the summary of each CSV given on the command line."""
     files = sys.argv[1:] if argv is None else argv
