@@ -17,6 +17,7 @@ from conftest import ROOT, SCENARIOS
 from numpy.testing import assert_allclose
 
 from auv.components import AdaptiveSMC, Plant, ThrusterAllocation, VelocityController
+from auv.metrics import position_error
 from auv.parameters import KinematicGains
 from auv.reference import Helix, broken_line
 from cosim import run_scenario, simulate
@@ -87,15 +88,11 @@ def test_jacobi_coupling_sees_outputs_at_t_k(fmu_dir, tmp_path):
     assert np.max(np.abs(df[SIGNALS].to_numpy() - gs)) > 1e-3
 
 
-def position_error(df) -> np.ndarray:
-    return np.sqrt((df.x - df.x_d) ** 2 + (df.y - df.y_d) ** 2 + (df.z - df.z_d) ** 2)
-
-
 @pytest.mark.parametrize("name", ["broken-line", "helix"])
 def test_hybrid_converges(fmu_dir, name):
     df = run_scenario(name, controller="hybrid")
     err = position_error(df)
-    last = df.time >= df.time.iloc[-1] - 10.0
+    last = (df.time >= df.time.iloc[-1] - 10.0).to_numpy()
     assert err[last].max() < 0.05
 
 
@@ -106,7 +103,7 @@ def test_halving_the_step_changes_the_metrics_little(fmu_dir, name):
     for step in (0.01, 0.005):
         df = run_scenario(name, controller="hybrid", step=step)
         err = position_error(df)
-        metrics.append((np.sqrt(np.mean(err**2)), err.iloc[-1]))
+        metrics.append((np.sqrt(np.mean(err**2)), err[-1]))
     (rms1, final1), (rms2, final2) = metrics
     assert abs(rms1 - rms2) < 2e-3
     assert abs(final1 - final2) < 5e-3

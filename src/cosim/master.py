@@ -87,8 +87,6 @@ class _Instance:
     outputs: list[ScalarVariable]
     slave: FMU2Slave | None = None
     log: list[str] = field(default_factory=list)
-    in_src: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.intp))
-    out_start: int = 0
 
     @property
     def name(self) -> str:
@@ -172,11 +170,15 @@ class Master:
         self.warnings: list[str] = []
 
     # ---------------------------------------------------------------------------- setup --
-    def _resolve(self, instances: list[_Instance]) -> tuple[list[str], np.ndarray, dict]:
+    def _resolve(
+        self, instances: list[_Instance]
+    ) -> tuple[list[tuple[str, str]], np.ndarray, dict[tuple[str, str], int]]:
         """Check the wiring and parameters; bind buffers; return columns and indices."""
         by_name = {i.name: i for i in instances}
         index: dict[tuple[str, str], int] = {}
+        starts: dict[str, int] = {}  # each instance's outputs are contiguous in the buffer
         for inst in instances:
+            starts[inst.name] = len(index)
             for var in inst.outputs:
                 index[(inst.name, var.name)] = len(index)
         sources: dict[str, list[tuple[int, int]]] = {i.name: [] for i in instances}
@@ -193,7 +195,7 @@ class Master:
             sources[dst.name].append((inp.valueReference, index[(src.name, out.name)]))
         for inst in instances:
             pairs = sources[inst.name]
-            inst.bind([vr for vr, _ in pairs], [s for _, s in pairs], index_start(index, inst))
+            inst.bind([vr for vr, _ in pairs], [s for _, s in pairs], starts[inst.name])
         columns = self._columns(instances, index)
         return columns, np.array([index[c] for c in columns], dtype=np.intp), index
 
@@ -394,13 +396,6 @@ class Master:
                 for i in instances
             },
         }
-
-
-def index_start(index: dict[tuple[str, str], int], inst: _Instance) -> int:
-    """Buffer position of the first output of ``inst`` (outputs are contiguous)."""
-    if not inst.outputs:
-        return len(index)
-    return index[(inst.name, inst.outputs[0].name)]
 
 
 def _last_log(inst: _Instance) -> str:
