@@ -7,7 +7,7 @@ import numpy as np
 from auv import parameters as P
 from auv.components import AdaptiveSMC as SMCModel
 from auv.fmi import ModelSlave, Var
-from auv.parameters import VehicleParameters
+from auv.parameters import ThrusterParameters, VehicleParameters
 from auv.smc import SMCParameters, pole_placement
 
 AXES = ("u", "w", "r")
@@ -63,6 +63,24 @@ class AdaptiveSMC(ModelSlave):
         Var("d11q_hat", "parameter", "kg/m", "model estimate of d11q", P.D11Q),
         Var("d22q_hat", "parameter", "kg/m", "model estimate of d22q", P.D22Q),
         Var("d33q_hat", "parameter", "kg.m2", "model estimate of d33q", P.D33Q),
+        Var("switching_law", "parameter", "",
+            "true: conventional law (25), tau_eq + k_sw sgn(s); false: adaptive law (28)",
+            False, fixed=True),
+        *(Var(f"k_sw_{a}", "parameter", FORCE_UNIT[a],
+              f"switching gain of the {a} axis for law (25)", float(k))
+          for a, k in zip(AXES, P.SWITCHING_GAIN)),
+        Var("surface_integral", "parameter", "",
+            "true: s = e + Lambda*integral(e); false: s = e", True, fixed=True),
+        Var("differentiate_command", "parameter", "",
+            "true: use the backward difference of q_c over one step, not the q_c_dot inputs",
+            False, fixed=True),
+        Var("anti_windup", "parameter", "",
+            "true: stop integrating while the allocated demand exceeds |T| = 1", False,
+            fixed=True),
+        Var("K", "parameter", "1", "thruster force factor K of eq 7 (for anti-windup)",
+            P.K_THRUST),
+        Var("R", "parameter", "m", "yaw moment arm R of eq 7 (for anti-windup)", P.R_ARM),
+        Var("Tm", "parameter", "N", "maximum force of one thruster (for anti-windup)", P.T_MAX),
     )
 
     def configure(self) -> None:
@@ -73,10 +91,16 @@ class AdaptiveSMC(ModelSlave):
             k_s=np.array([getattr(self, f"k_s_{a}") for a in AXES]),
             gamma=np.array([getattr(self, f"gamma_{a}") for a in AXES]),
             model=model,
+            k_sw=np.array([getattr(self, f"k_sw_{a}") for a in AXES]),
+            switching_law=bool(self.switching_law),
+            surface_integral=bool(self.surface_integral),
+            anti_windup=bool(self.anti_windup),
+            thrusters=ThrusterParameters(self.K, self.R, self.Tm),
         )
         if not hasattr(self, "smc"):
             self.smc = SMCModel(params)
         self.smc.params = params
+        self.smc.differentiate_command = bool(self.differentiate_command)
 
     def reset_state(self) -> None:
         self.smc.reset()
@@ -94,4 +118,5 @@ class AdaptiveSMC(ModelSlave):
             setattr(self, f"tau_est_{a}", float(est))
 
     def advance(self, h: float) -> None:
-        self.smc.advance(self._signals(COMMAND), self._signals(AXES), h)
+        self.smc.advance(self._signals(COMMAND), self._signals(COMMAND_RATE),
+                         self._signals(AXES), h)

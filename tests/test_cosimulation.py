@@ -54,7 +54,7 @@ def compose(name: str, controller: str, jacobi: bool = False, stop: float | None
         velocity.advance(y[:4], ref_in[:4], h)
         q_c_new, q_c_dot_new, _ = velocity.outputs(y[:4], y[4:], ref_in[:4], ref_in[4:])
         qc_in, qcd_in = (q_c, q_c_dot) if jacobi else (q_c_new, q_c_dot_new)
-        smc.advance(qc_in, y[4:], h)
+        smc.advance(qc_in, qcd_in, y[4:], h)
         tau_new, _ = smc.outputs(qc_in, qcd_in, y[4:])
         t_bar_new = allocation.outputs(tau if jacobi else tau_new)
         plant.advance(t_bar if jacobi else t_bar_new, np.zeros(3), h)

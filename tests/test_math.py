@@ -218,7 +218,7 @@ def _smc_velocity_run(model: VehicleParameters, disturbance, gamma_on=True, t_en
     for _ in range(int(t_end / h)):
         q = state[4:]
         tau, _ = ctrl.outputs(q_c, np.zeros(3), q)
-        ctrl.advance(q_c, q, h)
+        ctrl.advance(q_c, np.zeros(3), q, h)
         state = plant.rk4_step(state, tau + disturbance, model, h)
     return q_c - state[4:], ctrl
 
@@ -305,3 +305,64 @@ def test_table_without_a_column_is_rejected(tmp_path):
     path.write_text("time,x_d,y_d\n0,0,0\n1,1,1\n")
     with pytest.raises(ValueError, match="z_d"):
         Table(path)
+
+
+def _velocity_loop_taus(p: smc.SMCParameters, steps: int = 2000):
+    ctrl = AdaptiveSMC(p)
+    model, dist = VehicleParameters(), np.array([-12.0, 12.0, -3.6])
+    state, h, q_c = np.zeros(7), 0.01, np.array([0.5, 0.2, 0.3])
+    taus = []
+    for _ in range(steps):
+        tau, _ = ctrl.outputs(q_c, np.zeros(3), state[4:])
+        ctrl.advance(q_c, np.zeros(3), state[4:], h)
+        state = plant.rk4_step(state, tau + dist, model, h)
+        taus.append(tau)
+    return q_c - state[4:], np.array(taus), ctrl
+
+
+def test_switching_law_rejects_the_disturbance_it_was_sized_for_and_chatters():
+    base = smc.SMCParameters.default()
+    switching = smc.SMCParameters(base.lam, base.k_s, base.gamma, base.model,
+                                  switching_law=True)
+    e_sw, tau_sw, ctrl = _velocity_loop_taus(switching)
+    e_ad, tau_ad, _ = _velocity_loop_taus(base)
+    assert np.max(np.abs(e_sw)) < 0.01 and np.max(np.abs(e_ad)) < 1e-4
+    assert np.all(ctrl.tau_est == 0.0)
+    # total variation of the force over the last 10 s: the sign term chatters
+    tv_sw = np.abs(np.diff(tau_sw[1000:], axis=0)).sum()
+    tv_ad = np.abs(np.diff(tau_ad[1000:], axis=0)).sum()
+    assert tv_sw > 100 * max(tv_ad, 1e-9)
+
+
+def test_anti_windup_stops_integration_while_saturating():
+    base = smc.SMCParameters.default()
+    weak = ThrusterParameters(1.0, 0.3, 1.0)  # 1 N thrusters: every demand saturates
+    for anti_windup, moves in ((True, False), (False, True)):
+        p = smc.SMCParameters(base.lam, base.k_s, base.gamma, base.model,
+                              anti_windup=anti_windup, thrusters=weak)
+        ctrl = AdaptiveSMC(p)
+        for _ in range(10):
+            ctrl.advance(np.array([1.0, 0.0, 0.0]), np.zeros(3), np.zeros(3), 0.01)
+        assert (np.abs(ctrl.integral).max() > 0) == moves
+        assert (np.abs(ctrl.tau_est).max() > 0) == moves
+
+
+def test_differencing_uses_the_backward_difference_of_q_c():
+    ctrl = AdaptiveSMC(differentiate_command=True)
+    analytic = np.array([9.0, 9.0, 9.0])
+    h = 0.01
+    for k in range(3):
+        q_c = np.array([0.1, 0.2, 0.3]) * k * h
+        ctrl.advance(q_c, analytic, np.zeros(3), h)
+        expected = analytic if k == 0 else np.array([0.1, 0.2, 0.3])
+        assert_allclose(ctrl._rate(analytic), expected, atol=1e-12)
+
+
+def test_surface_without_integral_is_s_equals_e():
+    base = smc.SMCParameters.default()
+    p = smc.SMCParameters(base.lam, base.k_s, base.gamma, base.model, surface_integral=False)
+    e = np.array([0.1, -0.2, 0.3])
+    integral = np.array([5.0, 5.0, 5.0])
+    assert_allclose(smc.sliding_variable(e, integral, p), e)
+    new_integral, _ = smc.advance(e, np.zeros(3), integral, np.zeros(3), p, 0.01)
+    assert_allclose(new_integral, integral)

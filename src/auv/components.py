@@ -88,26 +88,51 @@ class VelocityController:
 
 @dataclass
 class AdaptiveSMC:
-    """Adaptive sliding-mode controller of Section 4.2, eq (28)."""
+    """Sliding-mode controller of Section 4.2: adaptive (eq 28) or switching (eq 25).
+
+    With ``differentiate_command`` it ignores its ``q_c_dot`` input and uses the backward
+    difference of ``q_c`` over the last step (the first step uses the input).
+    """
 
     params: smc.SMCParameters = field(default_factory=smc.SMCParameters.default)
+    differentiate_command: bool = False
     integral: Vector = field(default_factory=lambda: np.zeros(3))
     tau_est: Vector = field(default_factory=lambda: np.zeros(3))
+    previous_q_c: Vector | None = None
+    q_c_rate: Vector | None = None
 
     def reset(self) -> None:
-        """Zero integral and adaptive estimate."""
+        """Zero integral and adaptive estimate, no command history."""
         self.integral = np.zeros(3)
         self.tau_est = np.zeros(3)
+        self.previous_q_c = None
+        self.q_c_rate = None
+
+    def _rate(self, q_c_dot: Vector) -> Vector:
+        if self.differentiate_command and self.q_c_rate is not None:
+            return self.q_c_rate
+        return q_c_dot
 
     def outputs(self, q_c: Vector, q_c_dot: Vector, q: Vector) -> tuple[Vector, Vector]:
         """``(tau, s)``: force/torque [N, N, N m] and the sliding variable."""
-        return smc.control_law(q_c, q_c_dot, q, self.integral, self.tau_est, self.params)
+        return smc.control_law(q_c, self._rate(q_c_dot), q, self.integral, self.tau_est,
+                               self.params)
 
-    def advance(self, q_c: Vector, q: Vector, h: float) -> None:
+    def saturating(self, q_c: Vector, q_c_dot: Vector, q: Vector) -> bool:
+        """Whether the present demand allocates to a thruster command beyond [-1, 1]."""
+        tau, _ = self.outputs(q_c, q_c_dot, q)
+        return bool(np.max(np.abs(allocation.allocate(tau, self.params.thrusters))) > 1.0)
+
+    def advance(self, q_c: Vector, q_c_dot: Vector, q: Vector, h: float) -> None:
         """Integrate the error and the adaptive estimate over ``h`` [s]."""
+        frozen = self.params.anti_windup and self.saturating(q_c, q_c_dot, q)
         self.integral, self.tau_est = smc.advance(
-            q_c, q, self.integral, self.tau_est, self.params, h
+            q_c, q, self.integral, self.tau_est, self.params, h, frozen
         )
+        if self.differentiate_command:
+            if self.previous_q_c is not None:
+                self.q_c_rate = (q_c - self.previous_q_c) / h
+            self.previous_q_c = np.array(q_c, dtype=float)
 
 
 @dataclass

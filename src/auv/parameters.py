@@ -10,6 +10,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
 # Table 1 of the paper (magnitudes; the table prints the drag as negative derivatives).
 M11 = 80.0  # kg, surge inertia incl. added mass
 M22 = 133.0  # kg, the table's "v" row, used for heave (Section 3 decouples surge/heave/yaw)
@@ -77,6 +79,16 @@ class KinematicGains:
 
 # Dynamic loop: all three closed-loop poles of each axis at -LAMBDA, 4x the kinematic loop.
 LAMBDA = 2.0  # 1/s
+
+#: Constant disturbance of the robustness scenarios: 5 % of each axis' maximum force
+#: (2 K Tm = 240 N, 2 K R Tm = 72 N m), on [X_ext, Z_ext, N_ext] [N, N, N m].
+DISTURBANCE = (-12.0, 12.0, -3.6)
+#: Model error of the robustness scenarios: the SMC's estimates are off by 25 %.
+MODEL_ERROR = 0.25
+# Gain of the conventional switching law (25), fixed by the bound of what it must reject:
+# the disturbance plus 25 % of the steady drag at the helix speeds (11.25 N, 2.88 N, 36 N m),
+# rounded up: 12 + 2.8 -> 15 N, 12 + 0.7 -> 13 N, 3.6 + 9 -> 13 N m.
+SWITCHING_GAIN = np.array([15.0, 13.0, 13.0])
 
 
 @dataclass(frozen=True)
