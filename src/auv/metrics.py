@@ -77,9 +77,9 @@ def metrics(df: pd.DataFrame, after: float = 20.0, start: float = 1.0,
     over = (thrust > 1.0).any(axis=1)
     duration = float(t[-1] - t[0])
     out["fraction_over_limit"] = float(np.mean(over))
-    tail = t >= after
-    out["rms_position_error_after"] = float(np.sqrt(np.mean(err[tail] ** 2)))
-    out["max_position_error_after"] = float(err[tail].max())
+    tail = err[t >= after]  # empty if the run ends before ``after``: NaN
+    out["rms_position_error_after"] = float(np.sqrt(np.mean(tail**2))) if len(tail) else math.nan
+    out["max_position_error_after"] = float(tail.max()) if len(tail) else math.nan
     out["final_position_error"] = float(err[-1])
     out["final_heading_error"] = float(abs(heading_error(df)[-1]))
     out["settling_time"] = settling_time(t, err, tol)

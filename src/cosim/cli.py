@@ -20,8 +20,9 @@ from pathlib import Path
 from . import __version__, api
 from . import scenario as scenarios
 from .errors import CosimError
+from .paths import results_dir
 
-COMMANDS = ("run", "list")
+COMMANDS = ("run", "list", "compare")
 LATER = tuple(c for c in scenarios.RESERVED if c not in COMMANDS)
 
 
@@ -49,6 +50,20 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--stop", type=float, help="stop time [s]")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     sub.add_parser("list", help="list the scenarios in scenarios/")
+    cmp = sub.add_parser(
+        "compare", help="run a scenario with several controllers; metrics and figures",
+        description="Run SCENARIO with backstepping and hybrid (or --smc: the adaptive and "
+        "the switching SMC, or --controllers), write the CSVs, metrics.json and "
+        "trajectory/errors/velocities/thrusters.png into DIR.")
+    cmp.add_argument("scenario", help="scenario name or path")
+    cmp.add_argument("--out", type=Path, help="folder (default results/<scenario>-compare/)")
+    group = cmp.add_mutually_exclusive_group()
+    group.add_argument("--smc", action="store_true",
+                       help="compare the adaptive SMC (hybrid) with the switching law")
+    group.add_argument("--controllers", help="comma-separated controller names")
+    cmp.add_argument("--step", type=float, help="communication step size [s]")
+    cmp.add_argument("--stop", type=float, help="stop time [s]")
+    cmp.add_argument("--quiet", action="store_true", help="no progress bar")
     return parser
 
 
@@ -80,6 +95,24 @@ def _run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _compare(args: argparse.Namespace) -> int:
+    from . import compare
+
+    if args.controllers:
+        controllers = tuple(c.strip() for c in args.controllers.split(",") if c.strip())
+    else:
+        controllers = compare.SMC if args.smc else compare.PAPER
+    name = scenarios.load(args.scenario).name
+    out = args.out or results_dir() / f"{name}-compare"
+    label = Path(str(args.scenario)).stem
+    progress = None if args.quiet else (lambda ctrl: _progress(f"{label} {ctrl}"))
+    table = compare.compare(args.scenario, out, controllers, progress=progress,
+                            step=args.step, stop=args.stop)
+    print(compare.format_table(table))
+    print(out)
+    return 0
+
+
 def _list() -> int:
     for name in scenarios.available():
         try:
@@ -104,6 +137,8 @@ def main(argv: list[str] | None = None) -> int:
             return _run(args)
         if args.command == "list":
             return _list()
+        if args.command == "compare":
+            return _compare(args)
         _parser().print_help()
         return 2
     except CosimError as exc:

@@ -23,7 +23,8 @@ def check_writable(path: Path) -> None:
             break
 
 
-def _atomic_write(path: Path, text: str) -> None:
+def write_text(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` atomically (temporary file in the same folder, then rename)."""
     check_writable(path)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -58,8 +59,8 @@ def write(result: Result, csv_path: Path) -> Path:
     csv_path = Path(csv_path)
     meta = {**result.metadata, "complete": result.complete, "rows": len(result.data),
             "units": result.units}
-    _atomic_write(csv_path, csv_text(result))
-    _atomic_write(sidecar_path(csv_path), json.dumps(meta, indent=2) + "\n")
+    write_text(csv_path, csv_text(result))
+    write_text(sidecar_path(csv_path), json.dumps(meta, indent=2) + "\n")
     return csv_path
 
 

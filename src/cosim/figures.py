@@ -1,0 +1,125 @@
+"""The comparison figures (Figs 5-12 of the paper) from result tables, as PNG files.
+
+Each function takes ``{label: DataFrame}`` (the CSVs of ``python -m cosim run``) and a path.
+Backstepping is drawn blue dotted and the hybrid red solid, as in the paper.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import tempfile
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+
+STYLES = {"backstepping": dict(color="tab:blue", linestyle=":", linewidth=1.6),
+          "hybrid": dict(color="tab:red", linestyle="-", linewidth=1.3)}
+OTHERS = ["tab:green", "tab:purple", "tab:orange", "tab:brown", "tab:gray"]
+
+
+def style(label: str, index: int) -> dict:
+    """Line style of a controller: the paper's for its two, distinct colours otherwise."""
+    return STYLES.get(label, dict(color=OTHERS[index % len(OTHERS)], linestyle="-",
+                                  linewidth=1.1))
+
+
+def _save(fig, path: Path) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".png")
+    os.close(fd)
+    try:
+        fig.savefig(tmp, dpi=110, bbox_inches="tight")
+        os.replace(tmp, path)
+    finally:
+        plt.close(fig)
+        Path(tmp).unlink(missing_ok=True)
+    return path
+
+
+def trajectory(runs: dict[str, pd.DataFrame], path: Path, title: str = "") -> Path:
+    """3-D path of each run with the reference (Figs 5 and 9)."""
+    fig = plt.figure(figsize=(7, 6))
+    ax = fig.add_subplot(projection="3d")
+    first = next(iter(runs.values()))
+    ax.plot(first.x_d, first.y_d, first.z_d, color="black", linestyle="--", linewidth=1.0,
+            label="reference")
+    for i, (label, df) in enumerate(runs.items()):
+        ax.plot(df.x, df.y, df.z, label=label, **style(label, i))
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_zlabel("z [m]")
+    ax.set_title(title or "trajectory")
+    ax.legend()
+    return _save(fig, path)
+
+
+def errors(runs: dict[str, pd.DataFrame], path: Path, title: str = "") -> Path:
+    """Tracking errors x - x_d, y - y_d, z - z_d, wrapped psi - psi_d (Figs 6 and 10)."""
+    fig, axes = plt.subplots(4, 1, figsize=(8, 8), sharex=True)
+    labels = [("x", "x_d", "e_x [m]"), ("y", "y_d", "e_y [m]"), ("z", "z_d", "e_z [m]"),
+              ("psi", "psi_d", "e_psi [rad]")]
+    for i, (label, df) in enumerate(runs.items()):
+        for ax, (a, b, name) in zip(axes, labels):
+            diff = (df[a] - df[b]).to_numpy()
+            if a == "psi":
+                diff = np.remainder(diff + math.pi, 2 * math.pi) - math.pi
+            ax.plot(df.time, diff, label=label, **style(label, i))
+            ax.set_ylabel(name)
+    axes[0].set_title(title or "tracking errors")
+    axes[0].legend()
+    axes[-1].set_xlabel("time [s]")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    return _save(fig, path)
+
+
+def velocities(runs: dict[str, pd.DataFrame], path: Path, title: str = "") -> Path:
+    """Commanded (thick) and actual (thin) u, w, r (Figs 7 and 11)."""
+    fig, axes = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
+    rows = [("u_c", "u", "u [m/s]"), ("w_c", "w", "w [m/s]"), ("r_c", "r", "r [rad/s]")]
+    for i, (label, df) in enumerate(runs.items()):
+        st = style(label, i)
+        for ax, (cmd, actual, name) in zip(axes, rows):
+            ax.plot(df.time, df[cmd], label=f"{label} commanded", **st)
+            ax.plot(df.time, df[actual], color=st["color"], linewidth=0.7, alpha=0.6,
+                    label=f"{label} actual")
+            ax.set_ylabel(name)
+    axes[0].set_title(title or "velocities")
+    axes[0].legend(fontsize="small", ncol=2)
+    axes[-1].set_xlabel("time [s]")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    return _save(fig, path)
+
+
+def thrusters(runs: dict[str, pd.DataFrame], path: Path, title: str = "") -> Path:
+    """Demanded normalized thruster commands T1..T4 with the +-1 limits (Figs 8 and 12)."""
+    fig, axes = plt.subplots(4, 1, figsize=(8, 8), sharex=True)
+    for i, (label, df) in enumerate(runs.items()):
+        for ax, name in zip(axes, ("T1", "T2", "T3", "T4")):
+            ax.plot(df.time, df[name], label=label, **style(label, i))
+    for ax, name in zip(axes, ("T1", "T2", "T3", "T4")):
+        for limit in (-1.0, 1.0):
+            ax.axhline(limit, color="black", linewidth=0.8, linestyle="--")
+        ax.set_ylabel(f"{name} [1]")
+        ax.grid(alpha=0.3)
+    axes[0].set_title(title or "normalized thruster commands (demanded)")
+    axes[0].legend()
+    axes[-1].set_xlabel("time [s]")
+    return _save(fig, path)
+
+
+FIGURES = {"trajectory.png": trajectory, "errors.png": errors, "velocities.png": velocities,
+           "thrusters.png": thrusters}
+
+
+def all_figures(runs: dict[str, pd.DataFrame], folder: Path, title: str = "") -> list[Path]:
+    """Write the four figures into ``folder``."""
+    return [make(runs, Path(folder) / name, title) for name, make in FIGURES.items()]

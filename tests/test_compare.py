@@ -1,0 +1,50 @@
+"""``python -m cosim compare``: files, figures, metrics, and the paper's comparison."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import pandas as pd
+import pytest
+from conftest import run_cli
+
+from auv.metrics import metrics
+
+FIGURES = ("trajectory.png", "errors.png", "velocities.png", "thrusters.png")
+
+
+@pytest.fixture(scope="module")
+def compared(fmu_dir, tmp_path_factory):
+    out = tmp_path_factory.mktemp("compare") / "bl"
+    done = run_cli("compare", "broken-line", "--stop", "12", "--out", str(out))
+    return done, out
+
+
+def test_compare_writes_csvs_metrics_and_figures(compared):
+    done, out = compared
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip().splitlines()[-1] == str(out)
+    for ctrl in ("backstepping", "hybrid"):
+        assert (out / f"broken-line-{ctrl}.csv").is_file()
+    for name in FIGURES:
+        data = (out / name).read_bytes()
+        assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 20_000
+    table = json.loads((out / "metrics.json").read_text())
+    assert set(table) == {"backstepping", "hybrid"}
+    # metrics.json is the one metrics function applied to the CSVs
+    df = pd.read_csv(out / "broken-line-hybrid.csv")
+    expected = metrics(df)
+    assert table["hybrid"].keys() == expected.keys()
+    for key, value in expected.items():
+        got = math.nan if table["hybrid"][key] is None else table["hybrid"][key]  # JSON null
+        assert got == pytest.approx(value, nan_ok=True), key
+    assert "peak_u_c_start" in done.stdout  # the printed table
+
+
+def test_compare_names_scenario_and_controller_on_failure(fmu_dir, tmp_path):
+    done = run_cli("compare", "helix", "--controllers", "hybrid,nosuch", "--stop", "1",
+                   "--out", str(tmp_path / "c"))
+    assert done.returncode == 2
+    line = done.stderr.strip()
+    assert "nosuch" in line and "helix" in line and len(line.splitlines()) == 1
