@@ -229,14 +229,48 @@ def _fmu_path(value: Any, where: str, base: Path) -> Path:
     return paths.fmu_dir() / f"{text}.fmu"
 
 
-def load(reference: str | Path) -> Scenario:
-    """Read and validate a scenario by name or path."""
-    path = resolve(reference)
+def _merge(base: dict, over: dict) -> dict:
+    """``over`` on top of ``base``: tables merge key by key, anything else is replaced."""
+    out = dict(base)
+    for key, value in over.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = _merge(out[key], value)
+        else:
+            out[key] = value
+    return out
+
+
+def _read(path: Path, digest, depth: int = 0) -> dict:
+    """Parse ``path`` and the chain of ``base`` files it extends (same folder only)."""
     raw = path.read_bytes()
+    digest.update(raw)
     try:
         data = tomllib.loads(raw.decode("utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise InputError(f"{path}: not valid TOML: {exc}") from None
+    if "base" not in data:
+        return data
+    name = data.pop("base")
+    if not isinstance(name, str) or Path(name).name != name or not name.endswith(".toml"):
+        raise InputError(f"{path}: base must be the name of a .toml file in the same folder")
+    base = path.parent / name
+    if depth >= 4 or not base.is_file():
+        raise InputError(f"{path}: base {name!r} not found (or nested deeper than 4)")
+    inherited = _read(base, digest, depth + 1)
+    for key in ("name", "description"):
+        inherited.pop(key, None)
+    return _merge(inherited, data)
+
+
+def load(reference: str | Path) -> Scenario:
+    """Read and validate a scenario by name or path.
+
+    A file may say ``base = "other.toml"`` (same folder): it then starts from that file's
+    content (but its name and description) and changes or adds tables and keys.
+    """
+    path = resolve(reference)
+    digest = hashlib.sha256()
+    data = _read(path, digest)
     where = str(path)
     _table(data, where, _TOP_KEYS)
     for key in ("stop_time", "step_size", "components", "connections"):
@@ -309,7 +343,7 @@ def load(reference: str | Path) -> Scenario:
         raise InputError(f"{where}: default_controller {default!r} is not in controllers")
 
     return Scenario(
-        name=name, path=path, sha256=hashlib.sha256(raw).hexdigest(),
+        name=name, path=path, sha256=digest.hexdigest(),
         description=_text(data.get("description", ""), f"{where}: description"),
         start_time=start, stop_time=stop,
         step_size=step, algorithm=algorithm,
