@@ -125,7 +125,8 @@ def test_bad_step_or_stop(tmp_path, fmu_dir, options, needle):
 # -- 7. parameters ----------------------------------------------------------------------------
 @pytest.mark.parametrize(("old", "new", "needle"), [
     (SMC, f"{SMC}\nparameters = {{ nonexistent = 1.0 }}", "nonexistent"),
-    ("neurodynamics = true", "neurodynamics = 3.0", "neurodynamics"),  # Boolean
+    ("[controllers.hybrid]\nvelocity = { neurodynamics = true }",
+     "[controllers.hybrid]\nvelocity = { neurodynamics = 3.0 }", "neurodynamics"),  # Boolean
     ("x0 = -0.5", "x0 = true", "x0"),  # Real
     ("x0 = -0.5", 'x0 = "far"', "x0"),  # Real
     ('path = "helix"', "path = 3.0", "path"),  # String

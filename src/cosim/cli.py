@@ -22,7 +22,7 @@ from . import scenario as scenarios
 from .errors import CosimError
 from .paths import results_dir
 
-COMMANDS = ("run", "list", "compare")
+COMMANDS = ("run", "list", "compare", "report")
 LATER = tuple(c for c in scenarios.RESERVED if c not in COMMANDS)
 
 
@@ -64,6 +64,14 @@ def _parser() -> argparse.ArgumentParser:
     cmp.add_argument("--step", type=float, help="communication step size [s]")
     cmp.add_argument("--stop", type=float, help="stop time [s]")
     cmp.add_argument("--quiet", action="store_true", help="no progress bar")
+    rep = sub.add_parser(
+        "report", help="run the paper's and the robustness scenarios; write index.html",
+        description="Run the paper's scenarios and the robustness set and write a "
+        "self-contained DIR/index.html with the claims table, metrics, figures and the "
+        "parameters and FMU versions used.")
+    rep.add_argument("--out", type=Path, default=Path("results") / "report",
+                     help="folder (default results/report)")
+    rep.add_argument("--quiet", action="store_true", help="no progress lines")
     return parser
 
 
@@ -113,6 +121,17 @@ def _compare(args: argparse.Namespace) -> int:
     return 0
 
 
+def _report(args: argparse.Namespace) -> int:
+    from . import report
+
+    def log(text: str) -> None:
+        sys.stderr.write(f"report {text}\n")
+        sys.stderr.flush()
+
+    print(report.build(args.out, log=None if args.quiet else log))
+    return 0
+
+
 def _list() -> int:
     for name in scenarios.available():
         try:
@@ -139,6 +158,8 @@ def main(argv: list[str] | None = None) -> int:
             return _list()
         if args.command == "compare":
             return _compare(args)
+        if args.command == "report":
+            return _report(args)
         _parser().print_help()
         return 2
     except CosimError as exc:

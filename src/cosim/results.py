@@ -10,6 +10,9 @@ from pathlib import Path
 from .errors import InputError
 from .master import Result
 
+_UMASK = os.umask(0)
+os.umask(_UMASK)
+
 
 def check_writable(path: Path) -> None:
     """Fail early, before a run, if ``path`` cannot become a file."""
@@ -36,6 +39,7 @@ def write_text(path: Path, text: str) -> None:
             handle.write(text)
             handle.flush()
             os.fsync(handle.fileno())
+        os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600; results are ordinary files
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)

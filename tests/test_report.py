@@ -1,0 +1,76 @@
+"""``python -m cosim report``: rendered in a real browser; failures marked, never half-written."""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+
+import numpy as np
+import pytest
+from conftest import run_cli
+from matplotlib.image import imread
+
+from cosim import report
+
+CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
+                  "--no-first-run", "--disable-background-networking",
+                  "--disable-component-update", "--disable-sync"]
+
+
+def chromium(*args: str, profile) -> subprocess.CompletedProcess:
+    exe = shutil.which("chromium")
+    assert exe, "chromium is not installed (.ci/run installs Debian's chromium package)"
+    return subprocess.run([exe, *CHROMIUM_FLAGS, f"--user-data-dir={profile}", *args],
+                          capture_output=True, text=True, timeout=180)
+
+
+@pytest.fixture(scope="module")
+def built(fmu_dir, tmp_path_factory):
+    out = tmp_path_factory.mktemp("report") / "report"
+    done = run_cli("report", "--out", str(out))
+    return done, out
+
+
+def test_report_runs_everything_and_prints_its_path(built):
+    done, out = built
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip().splitlines()[-1] == str(out / "index.html")
+    total = sum(len(c) for _, c in report.SETS)
+    assert f"[{total}/{total}]" in done.stderr  # progress, one line per run
+    assert not [p for p in out.parent.iterdir() if p.name.startswith(".report")]
+
+
+def test_report_renders_in_chromium_with_the_claims_table(built, tmp_path):
+    _, out = built
+    url = (out / "index.html").as_uri()
+    dom = chromium("--dump-dom", url, profile=tmp_path / "p1")
+    assert dom.returncode == 0, dom.stderr
+    assert '<table id="claims">' in dom.stdout
+    for claim in ("C1", "C2", "C3", "C4", "C5a", "C5b"):
+        assert f"<td>{claim}</td>" in dom.stdout
+    assert dom.stdout.count("data:image/png;base64,") >= 4 * len(report.SETS)
+    shot = tmp_path / "shot.png"
+    done = chromium("--window-size=1280,1600", f"--screenshot={shot}", url,
+                    profile=tmp_path / "p2")
+    assert done.returncode == 0 and shot.is_file(), done.stderr
+    pixels = imread(shot)[..., :3]
+    colours = np.unique((pixels * 255).astype(np.uint8).reshape(-1, 3), axis=0)
+    assert len(colours) > 100  # text, tables with marks, plots: not a blank page
+    assert (pixels < 0.5).mean() > 0.005  # some dark ink on the page
+
+
+def test_a_failed_run_is_marked_and_the_report_goes_on(fmu_dir, tmp_path):
+    page = report.build(tmp_path / "r", sets=(("helix", ("nosuch", "switching")),))
+    text = page.read_text()
+    assert "nosuch failed" in text and "claims not evaluated" in text
+    assert text.count("data:image/png;base64,") == 4  # the run that worked is plotted
+
+
+def test_an_interrupted_report_leaves_nothing(fmu_dir, tmp_path, monkeypatch):
+    def boom(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(report.figures, "all_figures", boom)
+    with pytest.raises(KeyboardInterrupt):
+        report.build(tmp_path / "r", sets=(("helix", ("switching",)),))
+    assert list(tmp_path.iterdir()) == []
