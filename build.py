@@ -108,7 +108,7 @@ def build_fmu(script: Path, model_id: str, out: Path) -> Path:
         staged, package_dir = stage(model_id, script, Path(tmp))
         fmu = FmuBuilder.build_FMU(
             staged, dest=out / f"{model_id}.fmu", project_files=[package_dir],
-            needsExecutionTool=False,
+            needsExecutionTool=False, canGetAndSetFMUstate=True, canSerializeFMUstate=True,
         )
     # The builder imported the staged script and its package copy to write the description.
     variables = getattr(sys.modules[staged.stem], model_id).VARIABLES

@@ -120,3 +120,15 @@ class AdaptiveSMC(ModelSlave):
     def advance(self, h: float) -> None:
         self.smc.advance(self._signals(COMMAND), self._signals(COMMAND_RATE),
                          self._signals(AXES), h)
+
+    def save_state(self) -> dict:
+        def listed(v):
+            return None if v is None else np.asarray(v).tolist()
+
+        m = self.smc
+        return {"integral": listed(m.integral), "tau_est": listed(m.tau_est),
+                "previous_q_c": listed(m.previous_q_c), "q_c_rate": listed(m.q_c_rate)}
+
+    def restore_state(self, state: dict) -> None:
+        for name, value in state.items():
+            setattr(self.smc, name, None if value is None else np.array(value))

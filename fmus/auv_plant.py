@@ -74,3 +74,9 @@ class AUVPlant(ModelSlave):
     def advance(self, h: float) -> None:
         self.model.advance(np.array([self.T1, self.T2, self.T3, self.T4]),
                            np.array([self.X_ext, self.Z_ext, self.N_ext]), h)
+
+    def save_state(self) -> dict:
+        return {"state": self.model.state.tolist()}
+
+    def restore_state(self, state: dict) -> None:
+        self.model.state = np.array(state["state"])

@@ -80,3 +80,9 @@ class NeuroVelocityController(ModelSlave):
 
     def advance(self, h: float) -> None:
         self.model.advance(self._signals(ETA), self._signals(ETA_D), h)
+
+    def save_state(self) -> dict:
+        return {"activity": self.model.activity.tolist()}
+
+    def restore_state(self, state: dict) -> None:
+        self.model.activity = np.array(state["activity"])

@@ -22,6 +22,7 @@ from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Real, 
 from pythonfmu.enums import Fmi2Initial
 
 Causality = Literal["input", "output", "parameter", "local"]
+_INTERNAL = "__auv_cosim_internal__"
 
 
 @dataclass(frozen=True)
@@ -114,6 +115,32 @@ class ModelSlave(Fmi2Slave):
 
     def advance(self, h: float) -> None:
         """Advance the state from ``self.time`` by ``h`` with the inputs held."""
+
+    def save_state(self) -> dict:
+        """Everything that evolves and is not a variable, as JSON-ready values."""
+        return {}
+
+    def restore_state(self, state: dict) -> None:
+        """Inverse of :meth:`save_state`."""
+
+    # -- FMU state (canGetAndSetFMUstate, canSerializeFMUstate) -----------------------------
+    def _get_fmu_state(self) -> dict:
+        state = super()._get_fmu_state()  # every variable's value, by name
+        state[_INTERNAL] = {"time": self.time, "initializing": self._initializing,
+                            "model": self.save_state()}
+        return state
+
+    def _set_fmu_state(self, state: dict) -> None:
+        state = dict(state)
+        internal = state.pop(_INTERNAL)
+        super()._set_fmu_state(state)
+        self.configure()  # parameters came back through the setters
+        self._params_dirty = False
+        self.time = internal["time"]
+        self._initializing = internal["initializing"]
+        self.restore_state(internal["model"])
+        self.compute_outputs()
+        self._outputs_dirty = False
 
     # -- FMI --------------------------------------------------------------------------------
     def _refresh(self) -> None:
