@@ -87,7 +87,11 @@ def add_units(fmu: Path, variables, units: dict[str, dict[str, int]]) -> None:
     for scalar in root.iter("ScalarVariable"):
         real = scalar.find("Real")
         if real is not None:
-            real.set("unit", by_name[scalar.get("name")].unit)
+            var = by_name[scalar.get("name")]
+            real.set("unit", var.unit)
+            for bound in ("min", "max"):
+                if getattr(var, bound) is not None:
+                    real.set(bound, repr(float(getattr(var, bound))))
     ET.indent(root)
     entries["modelDescription.xml"] = ET.tostring(root, encoding="UTF-8", xml_declaration=True)
     tmp = fmu.with_suffix(".tmp")

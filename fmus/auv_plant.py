@@ -6,7 +6,7 @@ import numpy as np
 
 from auv import parameters as P
 from auv.components import Plant
-from auv.fmi import ModelSlave, Var, inputs
+from auv.fmi import ModelSlave, Var, inputs, nonnegative
 from auv.parameters import ThrusterParameters, VehicleParameters
 
 POSE = ("x0", "y0", "z0", "psi0")
@@ -36,19 +36,19 @@ class AUVPlant(ModelSlave):
         Var("u0", "parameter", "m/s", "initial surge speed", 0.0, fixed=True),
         Var("w0", "parameter", "m/s", "initial heave speed", 0.0, fixed=True),
         Var("r0", "parameter", "rad/s", "initial yaw rate", 0.0, fixed=True),
-        Var("m11", "parameter", "kg", "surge inertia incl. added mass (Table 1)", P.M11),
-        Var("m22", "parameter", "kg", "heave inertia incl. added mass (Table 1, v row)", P.M22),
-        Var("m33", "parameter", "kg.m2", "yaw inertia incl. added inertia (Table 1)", P.M33),
-        Var("d11", "parameter", "kg/s", "linear surge drag magnitude (Table 1)", P.D11),
-        Var("d22", "parameter", "kg/s", "linear heave drag magnitude (Table 1, v row)", P.D22),
-        Var("d33", "parameter", "N.m.s", "linear yaw drag magnitude (Table 1)", P.D33),
-        Var("d11q", "parameter", "kg/m", "quadratic surge drag magnitude", P.D11Q),
-        Var("d22q", "parameter", "kg/m", "quadratic heave drag magnitude", P.D22Q),
-        Var("d33q", "parameter", "kg.m2", "quadratic yaw drag magnitude", P.D33Q),
-        Var("K", "parameter", "1", "thruster force factor K of eq 7", P.K_THRUST),
-        Var("R", "parameter", "m", "yaw moment arm R of the horizontal thrusters, eq 7",
+        nonnegative("m11", "kg", "surge inertia incl. added mass (Table 1)", P.M11),
+        nonnegative("m22", "kg", "heave inertia incl. added mass (Table 1, v row)", P.M22),
+        nonnegative("m33", "kg.m2", "yaw inertia incl. added inertia (Table 1)", P.M33),
+        nonnegative("d11", "kg/s", "linear surge drag magnitude (Table 1)", P.D11),
+        nonnegative("d22", "kg/s", "linear heave drag magnitude (Table 1, v row)", P.D22),
+        nonnegative("d33", "N.m.s", "linear yaw drag magnitude (Table 1)", P.D33),
+        nonnegative("d11q", "kg/m", "quadratic surge drag magnitude", P.D11Q),
+        nonnegative("d22q", "kg/m", "quadratic heave drag magnitude", P.D22Q),
+        nonnegative("d33q", "kg.m2", "quadratic yaw drag magnitude", P.D33Q),
+        nonnegative("K", "1", "thruster force factor K of eq 7", P.K_THRUST),
+        nonnegative("R", "m", "yaw moment arm R of the horizontal thrusters, eq 7",
             P.R_ARM),
-        Var("Tm", "parameter", "N", "maximum force of one thruster", P.T_MAX),
+        nonnegative("Tm", "N", "maximum force of one thruster", P.T_MAX),
         Var("thrust_saturation", "parameter", "",
             "clip each thruster command to [-1, 1] before applying it", False),
     )

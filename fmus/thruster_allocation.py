@@ -6,7 +6,7 @@ import numpy as np
 
 from auv import parameters as P
 from auv.components import ThrusterAllocation as AllocationModel
-from auv.fmi import ModelSlave, Var
+from auv.fmi import ModelSlave, Var, nonnegative
 from auv.parameters import ThrusterParameters
 
 TAU = ("tau_X", "tau_Z", "tau_N")
@@ -22,10 +22,10 @@ class ThrusterAllocation(ModelSlave):
         Var("tau_N", "input", "N.m", "yaw moment demand"),
         *(Var(n, "output", "1", f"demanded normalized command of thruster {n[1]}, T/Tm, "
               "never clipped") for n in COMMANDS),
-        Var("K", "parameter", "1", "thruster force factor K of eq 7", P.K_THRUST),
-        Var("R", "parameter", "m", "yaw moment arm R of the horizontal thrusters, eq 7",
+        nonnegative("K", "1", "thruster force factor K of eq 7", P.K_THRUST),
+        nonnegative("R", "m", "yaw moment arm R of the horizontal thrusters, eq 7",
             P.R_ARM),
-        Var("Tm", "parameter", "N", "maximum force of one thruster", P.T_MAX),
+        nonnegative("Tm", "N", "maximum force of one thruster", P.T_MAX),
     )
 
     def configure(self) -> None:

@@ -49,6 +49,31 @@ def test_fmu_passes_fmpy_validate(fmu_dir, model_id):
 
 
 @pytest.mark.parametrize("model_id", MODEL_IDS)
+def test_fmu_passes_fmutool_check(fmu_dir, model_id):
+    done = subprocess.run(["fmutool", "-input", str(fmu_dir / f"{model_id}.fmu"), "-check"],
+                          capture_output=True, text=True, timeout=120)
+    log = done.stdout + done.stderr
+    assert done.returncode == 0, log
+    assert "seems to be compliant with FMI-2.0" in log
+    assert "No semantic error" in log
+    assert not [line for line in log.splitlines()
+                if line.split("|")[0].strip() in ("WARNING", "ERROR", "CRITICAL")], log
+
+
+@pytest.mark.parametrize("model_id", MODEL_IDS)
+def test_fmu_declares_state_units_and_a_default_experiment(fmu_dir, model_id):
+    md = read_model_description(str(fmu_dir / f"{model_id}.fmu"))
+    assert md.coSimulation.canGetAndSetFMUstate and md.coSimulation.canSerializeFMUstate
+    assert float(md.defaultExperiment.stopTime) == 60.0
+    assert float(md.defaultExperiment.stepSize) == 0.01
+    units = {u.name for u in md.unitDefinitions}
+    assert {v.unit for v in md.modelVariables if v.type == "Real"} <= units
+    for v in md.modelVariables:  # demanded thrusts may exceed 1: never bounded
+        if v.name in ("T1", "T2", "T3", "T4"):
+            assert v.min is None and v.max is None
+
+
+@pytest.mark.parametrize("model_id", MODEL_IDS)
 def test_fmu_honours_the_contract(fmu_dir, model_id):
     md = read_model_description(str(fmu_dir / f"{model_id}.fmu"))
     assert md.fmiVersion == "2.0"

@@ -18,7 +18,15 @@ from dataclasses import dataclass
 from typing import ClassVar, Literal
 
 import numpy as np
-from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Real, String
+from pythonfmu import (
+    Boolean,
+    DefaultExperiment,
+    Fmi2Causality,
+    Fmi2Slave,
+    Fmi2Variability,
+    Real,
+    String,
+)
 from pythonfmu.enums import Fmi2Initial
 
 Causality = Literal["input", "output", "parameter", "local"]
@@ -39,6 +47,8 @@ class Var:
     description: str
     start: float | bool | str = 0.0
     fixed: bool = False
+    min: float | None = None  # only where the value can never leave the range
+    max: float | None = None
 
     @property
     def type_name(self) -> str:
@@ -72,6 +82,11 @@ class Var:
         return cls(self.name, **kwargs)
 
 
+def nonnegative(name: str, unit: str, description: str, start: float) -> Var:
+    """A Real parameter that is physically >= 0 (mass, drag, gain, size): ``min = 0``."""
+    return Var(name, "parameter", unit, description, start, min=0.0)
+
+
 def inputs(*names: str, unit: str, description: str) -> tuple[Var, ...]:
     """Several Real inputs sharing a unit; ``description`` may contain ``{name}``."""
     return tuple(Var(n, "input", unit, description.format(name=n)) for n in names)
@@ -88,6 +103,8 @@ class ModelSlave(Fmi2Slave):
     VARIABLES: ClassVar[tuple[Var, ...]] = ()
     author = "auv-cosim"
     license = "MIT"
+    #: The paper's longer scenario (helix): 60 s at h = 0.01 s.
+    default_experiment = DefaultExperiment(start_time=0.0, stop_time=60.0, step_size=0.01)
 
     def __init__(self, **kwargs) -> None:
         super().__init__(**kwargs)
