@@ -53,6 +53,7 @@ class Result:
     units: dict[str, str]
     metadata: dict
     complete: bool = True
+    signals: list[tuple[str, str]] = field(default_factory=list)  # (component, output)
 
     def to_dataframe(self):
         """The result as a pandas DataFrame (one column per signal, ``time`` first)."""
@@ -266,7 +267,7 @@ class Master:
             data[:, 0] = sc.start_time + np.arange(n + 1) * sc.step_size
             self._initialize(instances, buffer)
             data[0, 1:] = buffer[record_idx]
-            self._check_finite(data, 0, headers, units, metadata)
+            self._check_finite(data, 0, headers, units, metadata, columns)
 
             h = sc.step_size
             every = max(1, n // 100)
@@ -290,12 +291,12 @@ class Master:
                 except FMICallException as exc:
                     raise _fmi_error(inst, exc, t) from None
                 data[k + 1, 1:] = buffer[record_idx]
-                self._check_finite(data, k + 1, headers, units, metadata)
+                self._check_finite(data, k + 1, headers, units, metadata, columns)
                 if progress is not None and (k + 1) % every == 0:
                     progress(k + 1, n)
             for inst in instances:
                 inst.slave.terminate()
-        return Result(headers, data, units, metadata)
+        return Result(headers, data, units, metadata, signals=columns)
 
     def _instantiate(self, inst: _Instance, callbacks: _Callbacks, stack: ExitStack) -> None:
         cs = inst.md.coSimulation
@@ -363,12 +364,13 @@ class Master:
             raise _fmi_error(inst, exc, t) from None
 
     @staticmethod
-    def _check_finite(data, row: int, headers, units, metadata) -> None:
+    def _check_finite(data, row: int, headers, units, metadata, columns) -> None:
         values = data[row]
         if np.isfinite(values).all():
             return
         col = int(np.flatnonzero(~np.isfinite(values))[0])
-        partial = Result(headers, data[: row + 1].copy(), units, metadata, complete=False)
+        partial = Result(headers, data[: row + 1].copy(), units, metadata, complete=False,
+                         signals=columns)
         raise Divergence(
             f"simulation diverged at t = {float(values[0])!r}: {headers[col]} = "
             f"{float(values[col])!r}", partial)

@@ -1,0 +1,131 @@
+"""The same scenario run by other FMI co-simulation engines: libcosim (OSP) and ecos.
+
+Both load the FMUs built here, unchanged, wire them by the scenario's connections and set its
+parameters; the result is a table with one column per ``component.variable`` output, one row
+per communication point, as :func:`recorded` of our own master's result gives it.
+
+* libcosim (``libcosimpy``): fixed-step Jacobi, time in integer nanoseconds. It initializes
+  (iterating the connections until the outputs settle) inside its first step, so its
+  observer has no values at t0: that row is NaN.
+* ecos (``ecospy``): fixed-step Jacobi; time accumulates as ``t += h`` in floating point. It
+  reads outputs after it has passed the new values along the connections, so FMUs with
+  direct feedthrough (the controllers, the allocation) show outputs recomputed for their new
+  inputs; the plant and the reference, which have none, show the same values as ours.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import glob
+import os
+
+import numpy as np
+import pandas as pd
+from fmpy import read_model_description
+
+from .api import prepare
+from .master import Result
+from .scenario import Scenario
+
+
+def recorded(result: Result) -> pd.DataFrame:
+    """Our master's result with columns renamed ``component.variable`` (``time`` kept)."""
+    df = result.to_dataframe()
+    df.columns = ["time", *(f"{c}.{v}" for c, v in result.signals)]
+    return df
+
+
+def _variables(sc: Scenario) -> dict[str, dict]:
+    return {c.name: {v.name: v for v in read_model_description(str(c.fmu)).modelVariables}
+            for c in sc.components}
+
+
+def _outputs(variables: dict[str, dict]) -> list[tuple[str, str]]:
+    return [(comp, name) for comp, vs in variables.items() for name, v in vs.items()
+            if v.causality == "output" and v.type == "Real"]
+
+
+def run_libcosim(scenario, **options) -> pd.DataFrame:
+    """Run a scenario with libcosimpy; ``options`` as :func:`cosim.api.prepare`."""
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimObserver import CosimObserver
+    from libcosimpy.CosimSlave import CosimLocalSlave
+
+    log_output_level(CosimLogLevel.WARNING)
+    sc = prepare(scenario, **options)
+    variables = _variables(sc)
+    h_ns = int(round(sc.step_size * 1e9))
+    execution = CosimExecution.from_step_size(step_size=h_ns)
+    index = {c.name: execution.add_local_slave(CosimLocalSlave(str(c.fmu), c.name))
+             for c in sc.components}
+    for comp in sc.components:
+        for name, value in comp.parameters.items():
+            vr = variables[comp.name][name].valueReference
+            if isinstance(value, bool):
+                execution.boolean_initial_value(index[comp.name], vr, value)
+            elif isinstance(value, str):
+                execution.string_initial_value(index[comp.name], vr, value)
+            else:
+                execution.real_initial_value(index[comp.name], vr, float(value))
+    for conn in sc.connections:
+        execution.connect_real_variables(
+            index[conn.source], variables[conn.source][conn.source_var].valueReference,
+            index[conn.target], variables[conn.target][conn.target_var].valueReference)
+    observer = CosimObserver.create_last_value()
+    execution.add_observer(observer)
+    outputs = _outputs(variables)
+    groups = {comp: [variables[comp][v].valueReference for c, v in outputs if c == comp]
+              for comp in variables}
+    rows = [[np.nan] * len(outputs)]  # libcosim initializes in its first step: no t0 values
+    for k in range(1, sc.n_steps + 1):
+        if not execution.step():
+            raise RuntimeError(f"libcosim step {k} failed")
+        values = []
+        for comp, vrs in groups.items():
+            values += observer.last_real_values(index[comp], vrs)
+        rows.append(values)
+    data = np.column_stack([sc.start_time + np.arange(sc.n_steps + 1) * sc.step_size,
+                            np.array(rows)])
+    return pd.DataFrame(data, columns=["time", *(f"{c}.{v}" for c, v in outputs)])
+
+
+def load_ecospy():
+    """Import ecospy, preloading the ``tbb`` wheel's libtbb (ecospy's library needs it)."""
+    import sys
+
+    for lib in sorted(glob.glob(os.path.join(sys.prefix, "lib", "libtbb.so*"))):
+        ctypes.CDLL(lib, mode=ctypes.RTLD_GLOBAL)
+        break
+    import ecospy
+
+    return ecospy
+
+
+def run_ecos(scenario, **options) -> pd.DataFrame:
+    """Run a scenario with ecospy; ``options`` as :func:`cosim.api.prepare`."""
+    ecospy = load_ecospy()
+    sc = prepare(scenario, **options)
+    variables = _variables(sc)
+    outputs = _outputs(variables)
+    with ecospy.EcosSimulationStructure() as ss:
+        for comp in sc.components:
+            ss.add_model(comp.name, str(comp.fmu))
+        for conn in sc.connections:
+            ss.make_real_connection(f"{conn.source}::{conn.source_var}",
+                                    f"{conn.target}::{conn.target_var}")
+        params = {f"{c.name}::{k}": (float(v) if isinstance(v, int | float)
+                                     and not isinstance(v, bool) else v)
+                  for c in sc.components for k, v in c.parameters.items()}
+        ss.add_parameter_set("scenario", params)
+        with ecospy.EcosSimulation(structure=ss, step_size=sc.step_size) as sim:
+            sim.init(sc.start_time, "scenario")
+            rows = []
+            for k in range(sc.n_steps + 1):
+                if k > 0:
+                    sim.step()
+                rows.append([sim.get_real(f"{c}::{v}") for c, v in outputs])
+            sim.terminate()
+    data = np.column_stack([sc.start_time + np.arange(sc.n_steps + 1) * sc.step_size,
+                            np.array(rows)])
+    return pd.DataFrame(data, columns=["time", *(f"{c}.{v}" for c, v in outputs)])
