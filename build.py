@@ -35,6 +35,8 @@ FMUS = {
     "AdaptiveSMC": "adaptive_smc.py",
     "ThrusterAllocation": "thruster_allocation.py",
     "AUVPlant": "auv_plant.py",
+    "AUVPlantCurrent": "auv_plant_current.py",
+    "AUVPlantCoupled": "auv_plant_coupled.py",
 }
 IMPORT = re.compile(r"^(\s*)(from|import)\s+auv(?=[\s.])", re.MULTILINE)
 

@@ -13,8 +13,9 @@ ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = ROOT / "scenarios"
 MODEL_IDS = (
     "ReferenceTrajectory", "NeuroVelocityController", "AdaptiveSMC", "ThrusterAllocation",
-    "AUVPlant",
+    "AUVPlant", "AUVPlantCurrent", "AUVPlantCoupled",
 )
+PLANTS = ("AUVPlant", "AUVPlantCurrent", "AUVPlantCoupled")
 
 
 @pytest.fixture(scope="session")

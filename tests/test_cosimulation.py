@@ -111,13 +111,26 @@ def test_halving_the_step_changes_the_metrics_little(fmu_dir, name):
 
 def test_plant_swap_sets_known_parameters_and_warns_about_the_rest(fmu_dir, tmp_path):
     """A plant variant without ``thrust_saturation`` and with doubled surge drag."""
-    source = (ROOT / "fmus" / "auv_plant.py").read_text()
-    line = next(s for s in source.splitlines() if 'Var("thrust_saturation"' in s)
-    start = source.index(line)
-    end = source.index("False),", start) + len("False),")
-    variant = source[:start] + source[end:] + "\nAUVPlant.thrust_saturation = False\n"
-    variant = variant.replace('"linear surge drag magnitude (Table 1)", P.D11)',
-                              '"linear surge drag magnitude (Table 1)", 2 * P.D11)')
+    variant = """
+from dataclasses import replace
+
+from auv.components import Plant
+from auv.plant_fmu import PLANT_VARIABLES, PlantSlave
+
+
+class AUVPlant(PlantSlave):
+    \"\"\"Variant: no thrust_saturation parameter, twice the linear surge drag.\"\"\"
+
+    VARIABLES = tuple(replace(v, start=2 * v.start) if v.name == "d11" else v
+                      for v in PLANT_VARIABLES)
+    thrust_saturation = False
+
+    def make_model(self):
+        return Plant()
+
+    def advance(self, h):
+        self.model.advance(*self.commands(), h)
+"""
     script = tmp_path / "variant_plant.py"
     script.write_text(variant)
     # build in a fresh process: FMUs run here put their bundled pythonfmu on sys.path

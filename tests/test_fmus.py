@@ -7,9 +7,11 @@ import sys
 import zipfile
 
 import pytest
-from conftest import MODEL_IDS
+from conftest import MODEL_IDS, run_cli
 from fmpy import read_model_description
 from fmpy.validation import validate_fmu
+
+from cosim.contracts import ROLES as CONTRACTS
 
 CONTRACT = {
     "AUVPlant": {
@@ -40,7 +42,11 @@ CONTRACT = {
         "parameter": ["path", "waypoints", "table_file"],
     },
 }
+CONTRACT["AUVPlantCurrent"] = CONTRACT["AUVPlantCoupled"] = CONTRACT["AUVPlant"]
 BOOLEANS = {"thrust_saturation", "neurodynamics"}
+ROLE = {"AUVPlant": "plant", "AUVPlantCurrent": "plant", "AUVPlantCoupled": "plant",
+        "NeuroVelocityController": "velocity", "AdaptiveSMC": "smc",
+        "ThrusterAllocation": "allocation", "ReferenceTrajectory": "reference"}
 
 
 @pytest.mark.parametrize("model_id", MODEL_IDS)
@@ -136,3 +142,24 @@ def test_interface_doc_is_generated_from_the_variable_rows():
     spec.loader.exec_module(module)
     assert (ROOT / "docs" / "interface.md").read_text() == module.interface_markdown(), (
         "docs/interface.md is stale: run python build.py --interface docs/interface.md")
+
+
+@pytest.mark.parametrize("model_id", MODEL_IDS)
+def test_check_says_every_fmu_honours_its_role(fmu_dir, model_id):
+    done = run_cli("check", str(fmu_dir / f"{model_id}.fmu"), "--role", ROLE[model_id])
+    assert done.returncode == 0, done.stdout
+    assert done.stdout.strip().endswith(f"honours the {CONTRACTS[ROLE[model_id]].model} "
+                                        f"contract ({ROLE[model_id]})")
+
+
+def test_check_names_every_missing_or_mistyped_variable(fmu_dir):
+    done = run_cli("check", str(fmu_dir / "ThrusterAllocation.fmu"), "--role", "plant")
+    assert done.returncode == 1
+    out = done.stdout
+    assert "T1 is output, expected input" in out
+    for name in ("x0", "m11", "d33q", "thrust_saturation"):
+        assert f"missing parameter {name}" in out
+    assert "missing output psi (Real)" in out
+    assert "K is" not in out  # K, R, Tm are there with the right causality and type
+    bad = run_cli("check", str(fmu_dir / "nothing.fmu"), "--role", "plant")
+    assert bad.returncode == 2 and "not found" in bad.stderr

@@ -366,3 +366,49 @@ def test_surface_without_integral_is_s_equals_e():
     assert_allclose(smc.sliding_variable(e, integral, p), e)
     new_integral, _ = smc.advance(e, np.zeros(3), integral, np.zeros(3), p, 0.01)
     assert_allclose(new_integral, integral)
+
+
+# -- plant variants -------------------------------------------------------------------------
+def test_current_plant_drifts_with_the_current():
+    from auv.variants import Current, CurrentPlant
+
+    p = CurrentPlant(current=Current(0.2, math.pi / 2))
+    p.reset(np.zeros(4))
+    for k in range(1000):
+        p.advance(k * 0.01, np.zeros(4), np.zeros(3), 0.01)
+    assert_allclose(p.outputs()[:2], [0.0, 2.0], atol=1e-9)  # 10 s at 0.2 m/s north-east
+
+
+def test_current_plant_thrusters_lag_and_saturate():
+    from auv.variants import CurrentPlant
+
+    p = CurrentPlant(tau_thruster=0.2)
+    p.reset(np.zeros(4))
+    for k in range(20):  # one time constant
+        p.advance(k * 0.01, np.array([3.0, 0.5, 0.0, 0.0]), np.zeros(3), 0.01)
+    assert_allclose(p.state[7:9], [1 - math.exp(-1), 0.5 * (1 - math.exp(-1))], rtol=1e-6)
+
+
+def test_current_speed_varies_slowly():
+    from auv.variants import Current
+
+    c = Current(0.2, 0.0, amplitude=0.5, period=100.0)
+    assert c.velocity(25.0)[0] == pytest.approx(0.3)
+    assert c.velocity(75.0)[0] == pytest.approx(0.1)
+
+
+def test_coupled_plant_coriolis_does_no_work_and_turning_makes_sway():
+    from auv.variants import CoupledPlant, SwayParameters
+
+    free = CoupledPlant(VehicleParameters(d11=0, d22=0, d33=0, d11q=0, d22q=0, d33q=0),
+                        SwayParameters(d_v=0.0, d_vq=0.0))
+    free.state = np.array([0, 0, 0, 0, 1.0, 0.2, 0.1, 0.3])
+    energy = free.kinetic_energy()
+    for _ in range(1000):
+        free.advance(np.zeros(4), np.zeros(3), 0.01)
+    assert free.kinetic_energy() == pytest.approx(energy, rel=1e-8)  # C(nu) is skew
+    turning = CoupledPlant()
+    turning.reset(np.zeros(4), np.array([0.5, 0.0, 0.5]))
+    for _ in range(500):
+        turning.advance(np.zeros(4), np.zeros(3), 0.01)
+    assert turning.state[5] < -0.01  # outward sway while turning left

@@ -22,7 +22,7 @@ from . import scenario as scenarios
 from .errors import CosimError
 from .paths import results_dir
 
-COMMANDS = ("run", "list", "compare", "report")
+COMMANDS = ("run", "list", "compare", "report", "check", "compare-plants")
 LATER = tuple(c for c in scenarios.RESERVED if c not in COMMANDS)
 
 
@@ -72,6 +72,24 @@ def _parser() -> argparse.ArgumentParser:
     rep.add_argument("--out", type=Path, default=Path("results") / "report",
                      help="folder (default results/report)")
     rep.add_argument("--quiet", action="store_true", help="no progress lines")
+    chk = sub.add_parser("check", help="does an FMU honour a role's interface contract?",
+                         description="Name every missing or mistyped variable of FMU for "
+                         "ROLE; exit 0 if it honours the contract, 1 if not.")
+    chk.add_argument("fmu", type=Path, help="FMU file")
+    chk.add_argument("--role", required=True,
+                     choices=("plant", "velocity", "smc", "allocation", "reference"))
+    cpl = sub.add_parser(
+        "compare-plants", help="run one controller against several plant FMUs",
+        description="Run SCENARIO with each --plant FMU (AUVPlant contract) and write the "
+        "CSVs, metrics.json and overlaid figures into DIR; print final and RMS error, peak "
+        "|T| and time over the thrust limit.")
+    cpl.add_argument("scenario", help="scenario name or path")
+    cpl.add_argument("--plant", type=Path, action="append", required=True,
+                     help="plant FMU (repeat)")
+    cpl.add_argument("--controller", help="controller variant (default: the scenario's)")
+    cpl.add_argument("--out", type=Path, help="folder (default results/<scenario>-plants/)")
+    cpl.add_argument("--stop", type=float, help="stop time [s]")
+    cpl.add_argument("--quiet", action="store_true", help="no progress bar")
     return parser
 
 
@@ -132,6 +150,31 @@ def _report(args: argparse.Namespace) -> int:
     return 0
 
 
+def _compare_plants(args: argparse.Namespace) -> int:
+    from . import compare
+
+    name = scenarios.load(args.scenario).name
+    out = args.out or results_dir() / f"{name}-plants"
+    progress = None if args.quiet else (lambda label: _progress(f"{name} {label}"))
+    table = compare.compare_plants(args.scenario, args.plant, out, progress=progress,
+                                   controller=args.controller, stop=args.stop)
+    print(compare.format_table(table, compare.PLANT_KEYS))
+    print(out)
+    return 0
+
+
+def _check(args: argparse.Namespace) -> int:
+    from .contracts import ROLES, problems
+
+    found = problems(args.fmu, args.role)
+    contract = ROLES[args.role].model
+    for line in found:
+        print(f"{args.fmu.name}: {line}")
+    verdict = "does not honour" if found else "honours"
+    print(f"{args.fmu.name} {verdict} the {contract} contract ({args.role})")
+    return 1 if found else 0
+
+
 def _list() -> int:
     for name in scenarios.available():
         try:
@@ -160,6 +203,10 @@ def main(argv: list[str] | None = None) -> int:
             return _compare(args)
         if args.command == "report":
             return _report(args)
+        if args.command == "check":
+            return _check(args)
+        if args.command == "compare-plants":
+            return _compare_plants(args)
         _parser().print_help()
         return 2
     except CosimError as exc:

@@ -11,47 +11,78 @@ import pandas as pd
 from auv.metrics import metrics
 
 from . import api, figures, results
-from .errors import CosimError
+from .errors import CosimError, InputError
 
 PAPER = ("backstepping", "hybrid")  # the paper's comparison: only the neuron stage differs
 SMC = ("hybrid", "switching")  # adaptive term (26)-(27) against the sign law (25)
 
 
+def run_variants(scenario: str | Path, variants: dict[str, dict], out: Path,
+                 progress=None, **options) -> dict[str, pd.DataFrame]:
+    """Run the scenario once per ``{label: run options}`` into ``out/<scenario>-<label>.csv``.
+
+    A failure names the scenario and the label; the tables are returned in order.
+    """
+    runs = {}
+    name = api.prepare(scenario).name
+    for label, extra in variants.items():
+        try:
+            path, _ = api.run_to_csv(scenario, out / f"{name}-{label}.csv",
+                                     progress=progress(label) if progress else None,
+                                     **options, **extra)
+        except CosimError as exc:
+            raise type(exc)(f"scenario {name}, {label}: {exc}") from None
+        runs[label] = pd.read_csv(path)
+    return runs
+
+
 def run_all(scenario: str | Path, controllers: tuple[str, ...], out: Path,
             progress=None, **options) -> dict[str, pd.DataFrame]:
     """Run each controller into ``out/<scenario>-<controller>.csv``; return the tables."""
-    runs = {}
-    name = api.prepare(scenario).name
-    for ctrl in controllers:
-        try:
-            path, _ = api.run_to_csv(scenario, out / f"{name}-{ctrl}.csv", controller=ctrl,
-                                     progress=progress(ctrl) if progress else None, **options)
-        except CosimError as exc:
-            raise type(exc)(f"scenario {name}, controller {ctrl}: {exc}") from None
-        runs[ctrl] = pd.read_csv(path)
-    return runs
+    return run_variants(scenario, {c: {"controller": c} for c in controllers}, out, progress,
+                        **options)
 
 
 def _clean(value: float):
     return None if isinstance(value, float) and math.isnan(value) else value
 
 
-def compare(scenario: str | Path, out: Path, controllers: tuple[str, ...] = PAPER,
-            progress=None, **options) -> dict[str, dict[str, float]]:
-    """Run, then write ``metrics.json`` and the four PNG figures into ``out``."""
-    out = Path(out)
-    runs = run_all(scenario, controllers, out, progress, **options)
-    table = {ctrl: metrics(df) for ctrl, df in runs.items()}
-    results.write_text(out / "metrics.json", json.dumps(
+def summarize(scenario: str | Path, runs: dict[str, pd.DataFrame],
+              out: Path) -> dict[str, dict[str, float]]:
+    """Metrics of each run into ``out/metrics.json``, and the four figures."""
+    table = {label: metrics(df) for label, df in runs.items()}
+    results.write_text(Path(out) / "metrics.json", json.dumps(
         {c: {k: _clean(v) for k, v in m.items()} for c, m in table.items()}, indent=2) + "\n")
     figures.all_figures(runs, out, title=api.prepare(scenario).name)
     return table
 
 
-def format_table(table: dict[str, dict[str, float]]) -> str:
-    """The metrics as a text table: one row per metric, one column per controller."""
+def compare(scenario: str | Path, out: Path, controllers: tuple[str, ...] = PAPER,
+            progress=None, **options) -> dict[str, dict[str, float]]:
+    """Run, then write ``metrics.json`` and the four PNG figures into ``out``."""
+    return summarize(scenario, run_all(scenario, controllers, Path(out), progress, **options),
+                     out)
+
+
+def compare_plants(scenario: str | Path, plants: list[Path], out: Path, progress=None,
+                   **options) -> dict[str, dict[str, float]]:
+    """One controller against each plant FMU (labels: the FMU file names)."""
+    labels = [Path(p).stem for p in plants]
+    if len(set(labels)) != len(labels):
+        raise InputError("compare-plants: give plant FMUs with different file names")
+    variants = {label: {"plant": Path(p)} for label, p in zip(labels, plants)}
+    return summarize(scenario, run_variants(scenario, variants, Path(out), progress, **options),
+                     out)
+
+
+PLANT_KEYS = ("final_position_error", "rms_position_error_after", "max_position_error_after",
+              "peak_T1", "peak_T2", "peak_T3", "peak_T4", "fraction_over_limit")
+
+
+def format_table(table: dict[str, dict[str, float]], keys=None) -> str:
+    """The metrics as a text table: one row per metric, one column per run."""
     names = list(table)
-    keys = list(next(iter(table.values())))
+    keys = list(keys or next(iter(table.values())))
     width = max(len(k) for k in keys)
     lines = [f"{'metric':{width}s} " + " ".join(f"{n:>14s}" for n in names)]
     for key in keys:

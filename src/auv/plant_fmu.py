@@ -1,0 +1,102 @@
+"""The AUVPlant contract as FMU variables, and the base of every plant FMU wrapper.
+
+Any plant FMU built on :class:`PlantSlave` honours the contract of the README: inputs
+``T1..T4`` and ``X_ext Z_ext N_ext``, outputs ``x y z psi u w r``, the initial pose and the
+Table 1 / thruster parameters under the same names. Subclasses add their own variables and
+build their model in :meth:`PlantSlave.make_model`; the model has ``reset``, ``outputs``
+and a ``state`` array.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from . import parameters as P
+from .fmi import ModelSlave, Var, inputs, nonnegative
+from .parameters import ThrusterParameters, VehicleParameters
+
+POSE = ("x0", "y0", "z0", "psi0")
+VELOCITY = ("u0", "w0", "r0")
+OUTPUTS = ("x", "y", "z", "psi", "u", "w", "r")
+VEHICLE = ("m11", "m22", "m33", "d11", "d22", "d33", "d11q", "d22q", "d33q")
+
+PLANT_VARIABLES = (
+        *inputs("T1", "T2", "T3", "T4", unit="1",
+                description="normalized command of thruster {name}, T/Tm"),
+        Var("X_ext", "input", "N", "external surge force, body frame"),
+        Var("Z_ext", "input", "N", "external heave force, body frame"),
+        Var("N_ext", "input", "N.m", "external yaw moment, body frame"),
+        Var("x", "output", "m", "earth-frame north position"),
+        Var("y", "output", "m", "earth-frame east position"),
+        Var("z", "output", "m", "earth-frame depth"),
+        Var("psi", "output", "rad", "heading, continuous (never wrapped)"),
+        Var("u", "output", "m/s", "body-frame surge speed"),
+        Var("w", "output", "m/s", "body-frame heave speed"),
+        Var("r", "output", "rad/s", "body-frame yaw rate"),
+        Var("x0", "parameter", "m", "initial north position", 0.0, fixed=True),
+        Var("y0", "parameter", "m", "initial east position", 0.0, fixed=True),
+        Var("z0", "parameter", "m", "initial depth", 0.0, fixed=True),
+        Var("psi0", "parameter", "rad", "initial heading", 0.0, fixed=True),
+        Var("u0", "parameter", "m/s", "initial surge speed", 0.0, fixed=True),
+        Var("w0", "parameter", "m/s", "initial heave speed", 0.0, fixed=True),
+        Var("r0", "parameter", "rad/s", "initial yaw rate", 0.0, fixed=True),
+        nonnegative("m11", "kg", "surge inertia incl. added mass (Table 1)", P.M11),
+        nonnegative("m22", "kg", "heave inertia incl. added mass (Table 1, v row)", P.M22),
+        nonnegative("m33", "kg.m2", "yaw inertia incl. added inertia (Table 1)", P.M33),
+        nonnegative("d11", "kg/s", "linear surge drag magnitude (Table 1)", P.D11),
+        nonnegative("d22", "kg/s", "linear heave drag magnitude (Table 1, v row)", P.D22),
+        nonnegative("d33", "N.m.s", "linear yaw drag magnitude (Table 1)", P.D33),
+        nonnegative("d11q", "kg/m", "quadratic surge drag magnitude", P.D11Q),
+        nonnegative("d22q", "kg/m", "quadratic heave drag magnitude", P.D22Q),
+        nonnegative("d33q", "kg.m2", "quadratic yaw drag magnitude", P.D33Q),
+        nonnegative("K", "1", "thruster force factor K of eq 7", P.K_THRUST),
+        nonnegative("R", "m", "yaw moment arm R of the horizontal thrusters, eq 7",
+            P.R_ARM),
+        nonnegative("Tm", "N", "maximum force of one thruster", P.T_MAX),
+)
+
+
+class PlantSlave(ModelSlave):
+    """Common part of the plant FMUs: contract variables, reset, outputs, FMU state."""
+
+    def make_model(self):
+        """A new model object (called once)."""
+        raise NotImplementedError
+
+    def configure_model(self, model) -> None:
+        """Copy the parameters into ``model``."""
+        model.vehicle = self.vehicle()
+        model.thrusters = ThrusterParameters(self.K, self.R, self.Tm)
+
+    def vehicle(self) -> VehicleParameters:
+        """Table 1 parameters from the variables."""
+        return VehicleParameters(*(getattr(self, n) for n in VEHICLE))
+
+    def configure(self) -> None:
+        if not hasattr(self, "model"):
+            self.model = self.make_model()
+        self.configure_model(self.model)
+
+    def reset_state(self) -> None:
+        self.model.reset(np.array([getattr(self, n) for n in POSE]),
+                         np.array([getattr(self, n) for n in VELOCITY]))
+
+    def compute_outputs(self) -> None:
+        for name, value in zip(OUTPUTS, self.model.outputs()):
+            setattr(self, name, float(value))
+
+    def commands(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(T_bar, tau_ext)`` from the inputs."""
+        return (np.array([self.T1, self.T2, self.T3, self.T4]),
+                np.array([self.X_ext, self.Z_ext, self.N_ext]))
+
+    def save_state(self) -> dict:
+        return {"state": self.model.state.tolist()}
+
+    def restore_state(self, state: dict) -> None:
+        self.model.state = np.array(state["state"])
+
+
+SATURATION = Var("thrust_saturation", "parameter", "",
+                 "clip each thruster command to [-1, 1] before applying it", False)
+__all__ = ["PLANT_VARIABLES", "SATURATION", "PlantSlave", "P"]

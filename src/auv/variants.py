@@ -1,0 +1,157 @@
+"""Plant variants that honour the AUVPlant contract but differ from the controller's model.
+
+* :class:`CurrentPlant`: the paper's plant in an ocean current (earth frame, optional slow
+  sinusoidal variation of its speed), with first-order thruster dynamics and hard limits.
+* :class:`CoupledPlant`: surge, sway, heave and yaw with Fossen's rigid structure
+  ``M nu_dot + C(nu) nu + D(nu) nu = tau``: sway is unactuated and driven by the
+  Coriolis/centripetal terms, which the controller does not model.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from . import allocation, plant
+from .parameters import D22, D22Q, M22, ThrusterParameters, VehicleParameters
+
+Vector = NDArray[np.float64]
+
+
+def _rk4(f, state: Vector, h: float) -> Vector:
+    k1 = f(state)
+    k2 = f(state + 0.5 * h * k1)
+    k3 = f(state + 0.5 * h * k2)
+    k4 = f(state + h * k3)
+    return state + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+
+@dataclass(frozen=True)
+class Current:
+    """Earth-frame horizontal current: speed [m/s], direction it flows towards [rad], and a
+    slow variation ``speed * (1 + amplitude * sin(2 pi t / period))``."""
+
+    speed: float = 0.0
+    direction: float = 0.0
+    amplitude: float = 0.0
+    period: float = 100.0
+
+    def velocity(self, t: float) -> tuple[float, float]:
+        """``(V_x, V_y)`` [m/s] at time ``t`` [s]."""
+        speed = self.speed * (1.0 + self.amplitude * math.sin(2.0 * math.pi * t / self.period))
+        return speed * math.cos(self.direction), speed * math.sin(self.direction)
+
+
+@dataclass
+class CurrentPlant:
+    """State ``[x, y, z, psi, u, w, r, F1..F4]``: u, w, r relative to the water; F the
+    thrusters' delivered normalized thrust, lagging the command (clipped to [-1, 1] unless
+    ``thrust_saturation`` is false) by ``tau_thruster``.
+
+    For an irrotational current the relative-velocity dynamics are those of eqs (4)-(6)
+    (Fossen 2011, section 10.3); the current only adds to the earth-frame kinematics.
+    """
+
+    vehicle: VehicleParameters = field(default_factory=VehicleParameters)
+    thrusters: ThrusterParameters = field(default_factory=ThrusterParameters)
+    current: Current = field(default_factory=Current)
+    tau_thruster: float = 0.2
+    thrust_saturation: bool = True
+    state: Vector = field(default_factory=lambda: np.zeros(11))
+
+    def reset(self, eta0: Vector, q0: Vector | None = None) -> None:
+        """Pose, relative velocity (default at rest), thrusters idle."""
+        q0 = np.zeros(3) if q0 is None else np.asarray(q0, dtype=float)
+        self.state = np.concatenate((np.asarray(eta0, dtype=float), q0, np.zeros(4)))
+
+    def outputs(self) -> Vector:
+        """``[x, y, z, psi, u, w, r]``."""
+        return self.state[:7].copy()
+
+    def advance(self, t: float, t_bar: Vector, tau_ext: Vector, h: float) -> None:
+        """Integrate from ``t`` over ``h`` with the command held (RK4, current frozen)."""
+        command = np.asarray(t_bar, dtype=float)
+        if self.thrust_saturation:
+            command = np.clip(command, -1.0, 1.0)
+        vx, vy = self.current.velocity(t + 0.5 * h)
+
+        def f(s: Vector) -> Vector:
+            tau = allocation.generalized_force(s[7:11], self.thrusters) + tau_ext
+            d = plant.derivatives(s[:7], tau, self.vehicle)
+            d[0] += vx
+            d[1] += vy
+            f_dot = (command - s[7:11]) / max(self.tau_thruster, 1e-9)
+            return np.concatenate((d, f_dot))
+
+        if self.tau_thruster < 0.5 * h:  # faster than the step: ideal, still limited
+            self.state[7:11] = command
+            base = self.state[:7]
+            tau = allocation.generalized_force(command, self.thrusters) + tau_ext
+            new = plant.rk4_step(base, tau, self.vehicle, h)
+            new[0] += vx * h
+            new[1] += vy * h
+            self.state[:7] = new
+            return
+        self.state = _rk4(f, self.state, h)
+
+
+@dataclass(frozen=True)
+class SwayParameters:
+    """Sway inertia and drag of the coupled model (Table 1's v row: 133 kg, 12 kg/s)."""
+
+    m_v: float = M22
+    d_v: float = D22
+    d_vq: float = D22Q
+
+
+@dataclass
+class CoupledPlant:
+    """State ``[x, y, z, psi, u, v, w, r]``, Fossen's 4-DOF horizontal-plus-heave model.
+
+    ``M = diag(m11, m_v, m22, m33)``; for a diagonal M, ``C(nu) nu = [-m_v v r, m11 u r, 0,
+    (m_v - m11) u v]`` (skew-symmetric C: it does no work); ``D(nu)`` linear plus quadratic.
+    """
+
+    vehicle: VehicleParameters = field(default_factory=VehicleParameters)
+    sway: SwayParameters = field(default_factory=SwayParameters)
+    thrusters: ThrusterParameters = field(default_factory=ThrusterParameters)
+    thrust_saturation: bool = False
+    state: Vector = field(default_factory=lambda: np.zeros(8))
+
+    def reset(self, eta0: Vector, q0: Vector | None = None) -> None:
+        """Pose and ``[u, w, r]`` (default at rest); no sway."""
+        u, w, r = (0.0, 0.0, 0.0) if q0 is None else q0
+        self.state = np.array([*np.asarray(eta0, dtype=float), u, 0.0, w, r])
+
+    def outputs(self) -> Vector:
+        """``[x, y, z, psi, u, w, r]`` (sway is ``state[5]``)."""
+        s = self.state
+        return np.array([s[0], s[1], s[2], s[3], s[4], s[6], s[7]])
+
+    def derivatives(self, s: Vector, tau: Vector) -> Vector:
+        """Rates of ``[x, y, z, psi, u, v, w, r]`` for ``tau = [X, Z, N]``."""
+        p, sw = self.vehicle, self.sway
+        _, _, _, psi, u, v, w, r = s
+        c, sn = math.cos(psi), math.sin(psi)
+        u_dot = (tau[0] + sw.m_v * v * r - p.d11 * u - p.d11q * u * abs(u)) / p.m11
+        v_dot = (-p.m11 * u * r - sw.d_v * v - sw.d_vq * v * abs(v)) / sw.m_v
+        w_dot = (tau[1] - p.d22 * w - p.d22q * w * abs(w)) / p.m22
+        r_dot = (tau[2] - (sw.m_v - p.m11) * u * v - p.d33 * r - p.d33q * r * abs(r)) / p.m33
+        return np.array([u * c - v * sn, u * sn + v * c, w, r, u_dot, v_dot, w_dot, r_dot])
+
+    def advance(self, t_bar: Vector, tau_ext: Vector, h: float) -> None:
+        """Integrate over ``h`` with RK4, thrust held."""
+        t_bar = np.asarray(t_bar, dtype=float)
+        if self.thrust_saturation:
+            t_bar = np.clip(t_bar, -1.0, 1.0)
+        tau = allocation.generalized_force(t_bar, self.thrusters) + tau_ext
+        self.state = _rk4(lambda s: self.derivatives(s, tau), self.state, h)
+
+    def kinetic_energy(self) -> float:
+        """``0.5 nu^T M nu`` [J]."""
+        p, sw = self.vehicle, self.sway
+        _, _, _, _, u, v, w, r = self.state
+        return 0.5 * (p.m11 * u * u + sw.m_v * v * v + p.m22 * w * w + p.m33 * r * r)
