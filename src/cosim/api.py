@@ -16,7 +16,14 @@ def prepare(
     plant: str | Path | None = None, step: float | None = None, stop: float | None = None,
 ) -> scenarios.Scenario:
     """Load a scenario (name, path or loaded) and apply the run options."""
-    sc = scenario if isinstance(scenario, scenarios.Scenario) else scenarios.load(scenario)
+    if isinstance(scenario, scenarios.Scenario):
+        sc = scenario
+    elif str(scenario).endswith(".ssp"):
+        from .ssp import load_ssp
+
+        sc = load_ssp(Path(scenario))
+    else:
+        sc = scenarios.load(scenario)
     return sc.with_options(controller=controller, plant=None if plant is None else Path(plant),
                            step=step, stop=stop)
 

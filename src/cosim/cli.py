@@ -22,7 +22,8 @@ from . import scenario as scenarios
 from .errors import CosimError
 from .paths import results_dir
 
-COMMANDS = ("run", "list", "compare", "report", "check", "compare-plants")
+COMMANDS = ("run", "list", "compare", "report", "check", "compare-plants", "export-ssp",
+            "export-osp")
 LATER = tuple(c for c in scenarios.RESERVED if c not in COMMANDS)
 
 
@@ -90,6 +91,13 @@ def _parser() -> argparse.ArgumentParser:
     cpl.add_argument("--out", type=Path, help="folder (default results/<scenario>-plants/)")
     cpl.add_argument("--stop", type=float, help="stop time [s]")
     cpl.add_argument("--quiet", action="store_true", help="no progress bar")
+    for name, what in (("export-ssp", "an SSP 1.0 archive (FILE.ssp)"),
+                       ("export-osp", "a folder with the FMUs and OspSystemStructure.xml")):
+        exp = sub.add_parser(name, help=f"write the scenario as {what}",
+                             description=f"Write SCENARIO, with its FMUs, as {what}.")
+        exp.add_argument("scenario", help="scenario name or path")
+        exp.add_argument("--out", type=Path, required=True, help="file or folder to write")
+        exp.add_argument("--controller", help="controller variant (default: the scenario's)")
     return parser
 
 
@@ -163,6 +171,14 @@ def _compare_plants(args: argparse.Namespace) -> int:
     return 0
 
 
+def _export(args: argparse.Namespace) -> int:
+    from . import ssp
+
+    export = ssp.export_ssp if args.command == "export-ssp" else ssp.export_osp
+    print(export(args.scenario, args.out, controller=args.controller))
+    return 0
+
+
 def _check(args: argparse.Namespace) -> int:
     from .contracts import ROLES, problems
 
@@ -207,6 +223,8 @@ def main(argv: list[str] | None = None) -> int:
             return _check(args)
         if args.command == "compare-plants":
             return _compare_plants(args)
+        if args.command in ("export-ssp", "export-osp"):
+            return _export(args)
         _parser().print_help()
         return 2
     except CosimError as exc:

@@ -18,6 +18,7 @@ from __future__ import annotations
 import ctypes
 import glob
 import os
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -48,17 +49,15 @@ def _outputs(variables: dict[str, dict]) -> list[tuple[str, str]]:
 def run_libcosim(scenario, **options) -> pd.DataFrame:
     """Run a scenario with libcosimpy; ``options`` as :func:`cosim.api.prepare`."""
     from libcosimpy.CosimExecution import CosimExecution
-    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
-    from libcosimpy.CosimObserver import CosimObserver
     from libcosimpy.CosimSlave import CosimLocalSlave
 
-    log_output_level(CosimLogLevel.WARNING)
+    _quiet_libcosim()
     sc = prepare(scenario, **options)
     variables = _variables(sc)
-    h_ns = int(round(sc.step_size * 1e9))
-    execution = CosimExecution.from_step_size(step_size=h_ns)
-    index = {c.name: execution.add_local_slave(CosimLocalSlave(str(c.fmu), c.name))
-             for c in sc.components}
+    execution = CosimExecution.from_step_size(step_size=int(round(sc.step_size * 1e9)))
+    for comp in sc.components:
+        execution.add_local_slave(CosimLocalSlave(str(comp.fmu), comp.name))
+    index = _libcosim_index(execution)
     for comp in sc.components:
         for name, value in comp.parameters.items():
             vr = variables[comp.name][name].valueReference
@@ -72,6 +71,37 @@ def run_libcosim(scenario, **options) -> pd.DataFrame:
         execution.connect_real_variables(
             index[conn.source], variables[conn.source][conn.source_var].valueReference,
             index[conn.target], variables[conn.target][conn.target_var].valueReference)
+    return _libcosim_record(execution, sc, variables)
+
+
+def run_libcosim_file(path: Path, sc: Scenario) -> pd.DataFrame:
+    """Run an exported SSP archive's ``SystemStructure.ssd`` (extracted) or an
+    ``OspSystemStructure.xml`` with libcosim's own loader; ``sc`` gives the grid."""
+    from libcosimpy.CosimExecution import CosimExecution
+
+    _quiet_libcosim()
+    path = Path(path)
+    if path.name == "OspSystemStructure.xml":
+        execution = CosimExecution.from_osp_config_file(str(path))
+    else:
+        execution = CosimExecution.from_ssp_file(str(path))
+    return _libcosim_record(execution, sc, _variables(sc))
+
+
+def _quiet_libcosim() -> None:
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+
+    log_output_level(CosimLogLevel.WARNING)
+
+
+def _libcosim_index(execution) -> dict[str, int]:
+    return {info.name.decode(): info.index for info in execution.slave_infos()}
+
+
+def _libcosim_record(execution, sc: Scenario, variables: dict[str, dict]) -> pd.DataFrame:
+    from libcosimpy.CosimObserver import CosimObserver
+
+    index = _libcosim_index(execution)
     observer = CosimObserver.create_last_value()
     execution.add_observer(observer)
     outputs = _outputs(variables)
@@ -106,8 +136,6 @@ def run_ecos(scenario, **options) -> pd.DataFrame:
     """Run a scenario with ecospy; ``options`` as :func:`cosim.api.prepare`."""
     ecospy = load_ecospy()
     sc = prepare(scenario, **options)
-    variables = _variables(sc)
-    outputs = _outputs(variables)
     with ecospy.EcosSimulationStructure() as ss:
         for comp in sc.components:
             ss.add_model(comp.name, str(comp.fmu))
@@ -119,13 +147,27 @@ def run_ecos(scenario, **options) -> pd.DataFrame:
                   for c in sc.components for k, v in c.parameters.items()}
         ss.add_parameter_set("scenario", params)
         with ecospy.EcosSimulation(structure=ss, step_size=sc.step_size) as sim:
-            sim.init(sc.start_time, "scenario")
-            rows = []
-            for k in range(sc.n_steps + 1):
-                if k > 0:
-                    sim.step()
-                rows.append([sim.get_real(f"{c}::{v}") for c, v in outputs])
-            sim.terminate()
+            return _ecos_record(sim, sc, "scenario")
+
+
+def run_ecos_ssp(path: Path, sc: Scenario) -> pd.DataFrame:
+    """Run an exported SSP archive with ecos's own SSP loader; ``sc`` gives the grid."""
+    from .ssp import PARAMETER_SET
+
+    ecospy = load_ecospy()
+    with ecospy.EcosSimulation(ssp_path=str(path), step_size=sc.step_size) as sim:
+        return _ecos_record(sim, sc, PARAMETER_SET)
+
+
+def _ecos_record(sim, sc: Scenario, parameter_set: str) -> pd.DataFrame:
+    outputs = _outputs(_variables(sc))
+    sim.init(sc.start_time, parameter_set)
+    rows = []
+    for k in range(sc.n_steps + 1):
+        if k > 0:
+            sim.step()
+        rows.append([sim.get_real(f"{c}::{v}") for c, v in outputs])
+    sim.terminate()
     data = np.column_stack([sc.start_time + np.arange(sc.n_steps + 1) * sc.step_size,
                             np.array(rows)])
     return pd.DataFrame(data, columns=["time", *(f"{c}.{v}" for c, v in outputs)])

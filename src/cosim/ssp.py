@@ -1,0 +1,252 @@
+"""SSP 1.0 archives and OSP system structures of a scenario: export, and read back.
+
+``export_ssp`` writes a self-contained archive: ``SystemStructure.ssd`` (components,
+connectors, connections, parameter values bound inline, default experiment with the OSP
+fixed-step annotation that libcosim reads for the step size) and the FMUs under
+``resources/``. ``export_osp`` writes a folder with the FMUs and an
+``OspSystemStructure.xml``. ``load_ssp`` turns an archive back into a :class:`Scenario`
+for our master; entries that would land outside the extraction folder are refused first.
+
+The XML is written with ElementTree: pyssp-standard 0.9.1 reads and writes SSDs, but cannot
+read annotations (a TODO in its code), and the step size lives in one.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import shutil
+import tempfile
+import zipfile
+from pathlib import Path, PurePosixPath
+from xml.etree import ElementTree as ET
+
+from fmpy import read_model_description
+
+from . import api
+from .errors import InputError
+from .scenario import Component, Connection, Scenario
+
+NS = {
+    "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
+    "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
+    "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
+    "osp": "http://opensimulationplatform.com/SSP/OSPAnnotations",
+    "cosim": "https://auv-cosim/SSP/annotations",
+}
+#: Name of every component's inline parameter set (ecos applies a set chosen by name).
+PARAMETER_SET = "scenario"
+for _prefix, _uri in NS.items():
+    ET.register_namespace(_prefix, _uri)
+
+
+def _q(prefix: str, tag: str) -> str:
+    return f"{{{NS[prefix]}}}{tag}"
+
+
+def _sub(parent, prefix, tag, **attrib):
+    return ET.SubElement(parent, _q(prefix, tag), {k: str(v) for k, v in attrib.items()})
+
+
+def _value(parent, prefix: str, value) -> None:
+    if isinstance(value, bool):
+        _sub(parent, prefix, "Boolean", value=str(value).lower())
+    elif isinstance(value, str):
+        _sub(parent, prefix, "String", value=value)
+    else:
+        _sub(parent, prefix, "Real", value=repr(float(value)))
+
+
+def system_structure(sc: Scenario) -> ET.Element:
+    """The ``SystemStructure.ssd`` tree of a prepared scenario (FMUs under resources/)."""
+    root = ET.Element(_q("ssd", "SystemStructureDescription"),
+                      {"version": "1.0", "name": sc.name})
+    system = _sub(root, "ssd", "System", name=sc.name, description=sc.description)
+    elements = _sub(system, "ssd", "Elements")
+    for comp in sc.components:
+        md = read_model_description(str(comp.fmu))
+        element = _sub(elements, "ssd", "Component", name=comp.name,
+                       type="application/x-fmu-sharedlibrary",
+                       source=f"resources/{comp.fmu.name}")
+        connectors = _sub(element, "ssd", "Connectors")
+        for v in md.modelVariables:
+            if v.causality in ("input", "output", "parameter") and v.type in (
+                    "Real", "Boolean", "String"):
+                kind = {"input": "input", "output": "output", "parameter": "parameter"}
+                connector = _sub(connectors, "ssd", "Connector", name=v.name,
+                                 kind=kind[v.causality])
+                _sub(connector, "ssc", v.type)
+        if comp.parameters:
+            bindings = _sub(element, "ssd", "ParameterBindings")
+            binding = _sub(bindings, "ssd", "ParameterBinding")
+            values = _sub(binding, "ssd", "ParameterValues")
+            pset = _sub(values, "ssv", "ParameterSet", version="1.0", name=PARAMETER_SET)
+            params = _sub(pset, "ssv", "Parameters")
+            for name, value in comp.parameters.items():
+                _value(_sub(params, "ssv", "Parameter", name=name), "ssv", value)
+    connections = _sub(system, "ssd", "Connections")
+    for c in sc.connections:
+        _sub(connections, "ssd", "Connection", startElement=c.source, startConnector=c.source_var,
+             endElement=c.target, endConnector=c.target_var)
+    experiment = _sub(root, "ssd", "DefaultExperiment", startTime=repr(sc.start_time),
+                      stopTime=repr(sc.stop_time))
+    annotations = _sub(experiment, "ssd", "Annotations")
+    osp = _sub(annotations, "ssc", "Annotation", type="com.opensimulationplatform")
+    _sub(_sub(osp, "osp", "Algorithm"), "osp", "FixedStepAlgorithm",
+         baseStepSize=repr(sc.step_size))
+    ours = _sub(annotations, "ssc", "Annotation", type="com.auv-cosim")
+    _sub(ours, "cosim", "Master", algorithm=sc.algorithm, controller=sc.controller or "")
+    for item in sc.record:
+        _sub(ours, "cosim", "Record", variable=item)
+    ET.indent(root)
+    return root
+
+
+def export_ssp(scenario, out: Path, **options) -> Path:
+    """Write ``out`` (an .ssp archive) for the scenario with the run ``options`` applied."""
+    sc = api.prepare(scenario, **options)
+    missing = [str(c.fmu) for c in sc.components if not c.fmu.is_file()]
+    if missing:
+        raise InputError(f"FMU {missing[0]} not found: run python build.py")
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    xml = ET.tostring(system_structure(sc), encoding="UTF-8", xml_declaration=True)
+    tmp = out.with_name(f".{out.name}.tmp")
+    with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as archive:
+        archive.writestr("SystemStructure.ssd", xml)
+        for fmu in dict.fromkeys(c.fmu for c in sc.components):
+            archive.write(fmu, f"resources/{fmu.name}")
+    tmp.replace(out)
+    return out
+
+
+def export_osp(scenario, out: Path, **options) -> Path:
+    """Write folder ``out`` with the FMUs and an ``OspSystemStructure.xml``."""
+    sc = api.prepare(scenario, **options)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    root = ET.Element("OspSystemStructure", {
+        "xmlns": "http://opensimulationplatform.com/MSMI/OSPSystemStructure",
+        "version": "0.1"})
+    ET.SubElement(root, "StartTime").text = repr(sc.start_time)
+    ET.SubElement(root, "BaseStepSize").text = repr(sc.step_size)
+    ET.SubElement(root, "Algorithm").text = "fixedStep"
+    simulators = ET.SubElement(root, "Simulators")
+    for comp in sc.components:
+        shutil.copy2(comp.fmu, out / comp.fmu.name)
+        sim = ET.SubElement(simulators, "Simulator", name=comp.name, source=comp.fmu.name,
+                            stepSize=repr(sc.step_size))
+        if comp.parameters:
+            values = ET.SubElement(sim, "InitialValues")
+            for name, value in comp.parameters.items():
+                init = ET.SubElement(values, "InitialValue", variable=name)
+                kind = "Boolean" if isinstance(value, bool) else (
+                    "String" if isinstance(value, str) else "Real")
+                text = str(value).lower() if isinstance(value, bool) else (
+                    value if isinstance(value, str) else repr(float(value)))
+                ET.SubElement(init, kind, value=text)
+    connections = ET.SubElement(root, "Connections")
+    for c in sc.connections:
+        conn = ET.SubElement(connections, "VariableConnection")
+        ET.SubElement(conn, "Variable", simulator=c.source, name=c.source_var)
+        ET.SubElement(conn, "Variable", simulator=c.target, name=c.target_var)
+    ET.indent(root)
+    path = out / "OspSystemStructure.xml"
+    path.write_bytes(ET.tostring(root, encoding="UTF-8", xml_declaration=True))
+    return path
+
+
+def safe_extract(archive: Path, target: Path) -> None:
+    """Extract ``archive`` into ``target``; refuse absolute, ``..`` and link entries first."""
+    try:
+        zf = zipfile.ZipFile(archive)
+    except (zipfile.BadZipFile, OSError) as exc:
+        raise InputError(f"{archive} is not a readable archive: {exc}") from None
+    with zf:
+        for info in zf.infolist():
+            name = PurePosixPath(info.filename.replace("\\", "/"))
+            is_link = (info.external_attr >> 16) & 0o170000 == 0o120000
+            if name.is_absolute() or ".." in name.parts or is_link or ":" in info.filename:
+                raise InputError(f"{archive}: entry {info.filename!r} points outside the "
+                                 "archive; refused")
+        zf.extractall(target)
+
+
+def _parse_value(element):
+    for child in element:
+        tag = child.tag.rsplit("}", 1)[-1]
+        value = child.get("value")
+        if tag == "Real":
+            return float(value)
+        if tag == "Boolean":
+            return value == "true"
+        if tag == "String":
+            return value
+    raise InputError(f"parameter {element.get('name')!r}: unsupported value type")
+
+
+def load_ssp(path: Path, workdir: Path | None = None) -> Scenario:
+    """A :class:`Scenario` from an SSP archive (extracted into ``workdir`` or a temp folder)."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"SSP archive {path} not found")
+    if workdir is None:  # one extraction per archive content, reused by later runs
+        digest = hashlib.sha256(path.read_bytes()).hexdigest()[:16]
+        target = Path(tempfile.gettempdir()) / f"cosim-ssp-{digest}"
+        if not (target / "SystemStructure.ssd").is_file():
+            staging = Path(tempfile.mkdtemp(prefix=f"{target.name}-"))
+            safe_extract(path, staging)
+            try:
+                staging.rename(target)
+            except OSError:  # extracted meanwhile by another run
+                shutil.rmtree(staging, ignore_errors=True)
+    else:
+        target = Path(workdir)
+        safe_extract(path, target)
+    ssd = target / "SystemStructure.ssd"
+    if not ssd.is_file():
+        raise InputError(f"{path} has no SystemStructure.ssd")
+    try:
+        root = ET.parse(ssd).getroot()
+    except ET.ParseError as exc:
+        raise InputError(f"{path}: SystemStructure.ssd is not valid XML: {exc}") from None
+    system = root.find("ssd:System", NS)
+    if system is None:
+        raise InputError(f"{path}: SystemStructure.ssd has no System")
+    components = []
+    for element in system.findall("ssd:Elements/ssd:Component", NS):
+        fmu = (target / element.get("source", "")).resolve()
+        if target.resolve() not in fmu.parents:
+            raise InputError(f"{path}: component {element.get('name')!r} source is outside "
+                             "the archive")
+        params = {p.get("name"): _parse_value(p) for p in element.findall(
+            "ssd:ParameterBindings/ssd:ParameterBinding/ssd:ParameterValues/ssv:ParameterSet/"
+            "ssv:Parameters/ssv:Parameter", NS)}
+        components.append(Component(element.get("name"), fmu, params))
+    names = {c.name for c in components}
+    connections = []
+    for c in system.findall("ssd:Connections/ssd:Connection", NS):
+        conn = Connection(c.get("startElement"), c.get("startConnector"), c.get("endElement"),
+                          c.get("endConnector"))
+        if conn.source not in names or conn.target not in names:
+            raise InputError(f"{path}: connection {conn} names an unknown component")
+        connections.append(conn)
+    experiment = root.find("ssd:DefaultExperiment", NS)
+    start = float(experiment.get("startTime", 0.0)) if experiment is not None else 0.0
+    stop = float(experiment.get("stopTime")) if experiment is not None and experiment.get(
+        "stopTime") else None
+    step = root.find(".//osp:FixedStepAlgorithm", NS)
+    if stop is None or step is None:
+        raise InputError(f"{path}: needs a DefaultExperiment stopTime and an OSP "
+                         "FixedStepAlgorithm baseStepSize")
+    master = root.find(".//cosim:Master", NS)
+    record = tuple(r.get("variable") for r in root.findall(".//cosim:Record", NS))
+    sc = Scenario(
+        name=system.get("name") or path.stem, path=path,
+        sha256=hashlib.sha256(path.read_bytes()).hexdigest(),
+        description=system.get("description", ""), start_time=start, stop_time=stop,
+        step_size=float(step.get("baseStepSize")),
+        algorithm=master.get("algorithm") if master is not None else "gauss-seidel",
+        components=tuple(components), connections=tuple(connections), record=record,
+        controllers={}, default_controller=None,
+        controller=(master.get("controller") or None) if master is not None else None)
+    return sc.with_options()  # checks the time grid

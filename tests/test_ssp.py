@@ -1,0 +1,101 @@
+"""SSP and OSP export; the archive run by our master, libcosim and ecos; unsafe archives."""
+
+from __future__ import annotations
+
+import zipfile
+from dataclasses import replace
+
+import numpy as np
+import pandas as pd
+import pytest
+from conftest import run_cli
+
+from cosim import run_scenario, simulate
+from cosim.engines import recorded, run_ecos_ssp, run_libcosim_file
+from cosim.ssp import load_ssp, safe_extract
+
+
+@pytest.fixture(scope="module")
+def exported(fmu_dir, tmp_path_factory):
+    folder = tmp_path_factory.mktemp("ssp")
+    ssp, osp = folder / "helix.ssp", folder / "osp"
+    for command, out in (("export-ssp", ssp), ("export-osp", osp)):
+        done = run_cli(command, "helix", "--out", str(out))
+        assert done.returncode == 0, done.stderr
+    sc = load_ssp(ssp, workdir=folder / "extracted")
+    result, _ = simulate(replace(sc, algorithm="jacobi"))
+    return ssp, osp, folder / "extracted", sc, recorded(result)
+
+
+def test_archive_is_self_contained(exported):
+    ssp, *_ = exported
+    names = zipfile.ZipFile(ssp).namelist()
+    assert "SystemStructure.ssd" in names
+    for model in ("ReferenceTrajectory", "NeuroVelocityController", "AdaptiveSMC",
+                  "ThrusterAllocation", "AUVPlant"):
+        assert f"resources/{model}.fmu" in names
+
+
+def test_our_master_runs_the_archive_like_the_scenario(exported, tmp_path):
+    ssp, *_ = exported
+    done = run_cli(str(ssp), "--out", str(tmp_path / "from-ssp.csv"), cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    from_ssp = pd.read_csv(tmp_path / "from-ssp.csv")
+    direct = run_scenario("helix")
+    assert list(from_ssp.columns[:22]) == list(direct.columns[:22])
+    assert np.array_equal(from_ssp[direct.columns].to_numpy(), direct.to_numpy())
+
+
+@pytest.mark.parametrize("which", ["ssd", "osp"])
+def test_libcosim_runs_the_exported_structure(exported, which):
+    _, osp, extracted, sc, ours = exported
+    path = extracted / "SystemStructure.ssd" if which == "ssd" else osp / "OspSystemStructure.xml"
+    theirs = run_libcosim_file(path, sc)
+    cols = [c for c in ours.columns if c != "time"]
+    assert np.abs(theirs[cols].to_numpy()[1:] - ours[cols].to_numpy()[1:]).max() < 1e-9
+
+
+def test_ecos_runs_the_exported_archive(exported):
+    ssp, _, _, sc, ours = exported
+    theirs = run_ecos_ssp(ssp, sc)
+    unfed = [c for c in ours.columns if c.startswith(("plant.", "reference."))]
+    assert np.abs(theirs[unfed].to_numpy() - ours[unfed].to_numpy()).max() < 1e-9
+
+
+def _rewrite(ssp, out, old: bytes, new: bytes):
+    with zipfile.ZipFile(ssp) as src, zipfile.ZipFile(out, "w") as dst:
+        for name in src.namelist():
+            data = src.read(name)
+            dst.writestr(name, data.replace(old, new) if name.endswith(".ssd") else data)
+
+
+def test_ssp_connection_to_a_missing_variable_is_bad_input(exported, tmp_path):
+    ssp, *_ = exported
+    bad = tmp_path / "bad.ssp"
+    _rewrite(ssp, bad, b'endConnector="x_d"', b'endConnector="x_nope"')
+    done = run_cli(str(bad), "--out", str(tmp_path / "x.csv"), cwd=tmp_path)
+    assert done.returncode == 2 and "x_nope" in done.stderr
+    assert len(done.stderr.strip().splitlines()) == 1 and not (tmp_path / "x.csv").exists()
+
+
+@pytest.mark.parametrize("entry", ["../evil.txt", "/tmp/evil-abs.txt", "a/../../evil.txt"])
+def test_zip_slip_entries_are_refused_before_anything_is_written(tmp_path, entry):
+    archive = tmp_path / "slip.ssp"
+    with zipfile.ZipFile(archive, "w") as zf:
+        zf.writestr("SystemStructure.ssd", "<x/>")
+        zf.writestr(entry, "owned")
+    target = tmp_path / "target"
+    target.mkdir()
+    done = run_cli(str(archive), "--out", str(tmp_path / "x.csv"), cwd=tmp_path)
+    assert done.returncode == 2 and "refused" in done.stderr
+    with pytest.raises(Exception, match="refused"):
+        safe_extract(archive, target)
+    assert list(target.iterdir()) == []
+    assert not (tmp_path / "evil.txt").exists()
+
+
+def test_corrupt_archive_is_bad_input(tmp_path):
+    bad = tmp_path / "corrupt.ssp"
+    bad.write_bytes(b"not a zip")
+    done = run_cli(str(bad), cwd=tmp_path)
+    assert done.returncode == 2 and "not a readable archive" in done.stderr
