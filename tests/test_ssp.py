@@ -11,8 +11,9 @@ import pytest
 from conftest import run_cli
 
 from cosim import run_scenario, simulate
+from cosim.archives import safe_extract
 from cosim.engines import recorded, run_ecos_ssp, run_libcosim_file
-from cosim.ssp import load_ssp, safe_extract
+from cosim.ssp import load_ssp
 
 
 @pytest.fixture(scope="module")
@@ -99,3 +100,29 @@ def test_corrupt_archive_is_bad_input(tmp_path):
     bad.write_bytes(b"not a zip")
     done = run_cli(str(bad), cwd=tmp_path)
     assert done.returncode == 2 and "not a readable archive" in done.stderr
+
+
+def test_fmu_without_a_linux_binary_is_bad_input(fmu_dir, tmp_path):
+    windows_only = tmp_path / "AUVPlant.fmu"
+    with zipfile.ZipFile(fmu_dir / "AUVPlant.fmu") as src, \
+            zipfile.ZipFile(windows_only, "w") as dst:
+        for name in src.namelist():
+            if not name.startswith("binaries/linux64/"):
+                dst.writestr(name, src.read(name))
+    done = run_cli("helix", "--plant", str(windows_only), "--out", str(tmp_path / "x.csv"),
+                   cwd=tmp_path)
+    assert done.returncode == 2
+    assert "no binary for linux64" in done.stderr and "win64" in done.stderr
+    assert len(done.stderr.strip().splitlines()) == 1
+
+
+def test_zip_slip_fmu_is_refused(fmu_dir, tmp_path):
+    evil = tmp_path / "AUVPlant.fmu"
+    with zipfile.ZipFile(fmu_dir / "AUVPlant.fmu") as src, zipfile.ZipFile(evil, "w") as dst:
+        for name in src.namelist():
+            dst.writestr(name, src.read(name))
+        dst.writestr("../../escaped.txt", "owned")
+    done = run_cli("helix", "--plant", str(evil), "--out", str(tmp_path / "x.csv"),
+                   cwd=tmp_path)
+    assert done.returncode == 2 and "refused" in done.stderr
+    assert not (tmp_path.parent / "escaped.txt").exists()

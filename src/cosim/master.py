@@ -20,9 +20,10 @@ import tempfile
 from collections.abc import Callable
 from contextlib import ExitStack
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
-from fmpy import extract, read_model_description
+from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (
     FMU2Slave,
@@ -36,11 +37,13 @@ from fmpy.fmi2 import (
 from fmpy.model_description import ModelDescription, ScalarVariable
 
 from . import paths
+from .archives import safe_extract
 from .errors import InputError, SimulationError
 from .scenario import Component, Scenario
 
 Progress = Callable[[int, int], None]
 MAX_INIT_PASSES = 20
+PLATFORM = "linux64"  # the binaries this master loads (pythonfmu builds linux64, win64)
 MAX_RECORD_BYTES = 4 * 2**30
 
 
@@ -117,7 +120,12 @@ def _open(component: Component, stack: ExitStack) -> _Instance:
         raise InputError(f"FMU {path} is not an FMI 2.0 co-simulation FMU")
     unzipdir = tempfile.mkdtemp(prefix=f"cosim-{component.name}-")
     stack.callback(shutil.rmtree, unzipdir, True)
-    extract(str(path), unzipdir)
+    safe_extract(path, Path(unzipdir))  # refuses entries outside the folder before writing
+    binary = Path(unzipdir) / "binaries" / PLATFORM / f"{md.coSimulation.modelIdentifier}.so"
+    if not binary.is_file():
+        found = sorted(p.name for p in (Path(unzipdir) / "binaries").glob("*")) or ["none"]
+        raise InputError(f"FMU {path} has no binary for {PLATFORM} (it has: "
+                         f"{', '.join(found)})")
     variables = {v.name: v for v in md.modelVariables}
     outputs = [v for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
     return _Instance(component, md, unzipdir, variables, outputs)

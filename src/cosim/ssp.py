@@ -17,12 +17,13 @@ import hashlib
 import shutil
 import tempfile
 import zipfile
-from pathlib import Path, PurePosixPath
+from pathlib import Path
 from xml.etree import ElementTree as ET
 
 from fmpy import read_model_description
 
 from . import api
+from .archives import safe_extract
 from .errors import InputError
 from .scenario import Component, Connection, Scenario
 
@@ -153,22 +154,6 @@ def export_osp(scenario, out: Path, **options) -> Path:
     path = out / "OspSystemStructure.xml"
     path.write_bytes(ET.tostring(root, encoding="UTF-8", xml_declaration=True))
     return path
-
-
-def safe_extract(archive: Path, target: Path) -> None:
-    """Extract ``archive`` into ``target``; refuse absolute, ``..`` and link entries first."""
-    try:
-        zf = zipfile.ZipFile(archive)
-    except (zipfile.BadZipFile, OSError) as exc:
-        raise InputError(f"{archive} is not a readable archive: {exc}") from None
-    with zf:
-        for info in zf.infolist():
-            name = PurePosixPath(info.filename.replace("\\", "/"))
-            is_link = (info.external_attr >> 16) & 0o170000 == 0o120000
-            if name.is_absolute() or ".." in name.parts or is_link or ":" in info.filename:
-                raise InputError(f"{archive}: entry {info.filename!r} points outside the "
-                                 "archive; refused")
-        zf.extractall(target)
 
 
 def _parse_value(element):
