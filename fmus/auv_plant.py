@@ -16,7 +16,3 @@ class AUVPlant(PlantSlave):
 
     def configure_model(self, model: Plant) -> None:
         super().configure_model(model)
-        model.thrust_saturation = bool(self.thrust_saturation)
-
-    def advance(self, h: float) -> None:
-        self.model.advance(*self.commands(), h)

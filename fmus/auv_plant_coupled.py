@@ -26,11 +26,7 @@ class AUVPlantCoupled(PlantSlave):
     def configure_model(self, model: CoupledPlant) -> None:
         super().configure_model(model)
         model.sway = SwayParameters(self.m_v, self.d_v, self.d_vq)
-        model.thrust_saturation = bool(self.thrust_saturation)
 
     def compute_outputs(self) -> None:
         super().compute_outputs()
         self.v = float(self.model.state[5])
-
-    def advance(self, h: float) -> None:
-        self.model.advance(*self.commands(), h)

@@ -33,7 +33,6 @@ class AUVPlantCurrent(PlantSlave):
         model.current = Current(self.current_speed, self.current_direction,
                                 self.current_variation, max(self.current_period, 1e-9))
         model.tau_thruster = float(self.tau_thruster)
-        model.thrust_saturation = bool(self.thrust_saturation)
 
     def advance(self, h: float) -> None:
         self.model.advance(self.time, *self.commands(), h)

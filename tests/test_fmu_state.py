@@ -45,7 +45,6 @@ class Host:
                     slave.setReal(vr, [float(value)])
             self.slaves[comp.name] = slave
             self.vrs[comp.name] = {v.name: v.valueReference for v in md.modelVariables}
-            self.outputs = {}
         for slave in self.slaves.values():
             slave.enterInitializationMode()
             slave.exitInitializationMode()

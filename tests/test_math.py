@@ -376,7 +376,7 @@ def test_current_plant_drifts_with_the_current():
     p.reset(np.zeros(4))
     for k in range(1000):
         p.advance(k * 0.01, np.zeros(4), np.zeros(3), 0.01)
-    assert_allclose(p.outputs()[:2], [0.0, 2.0], atol=1e-9)  # 10 s at 0.2 m/s north-east
+    assert_allclose(p.outputs()[:2], [0.0, 2.0], atol=1e-9)  # 10 s at 0.2 m/s along +y
 
 
 def test_current_plant_thrusters_lag_and_saturate():
@@ -411,4 +411,4 @@ def test_coupled_plant_coriolis_does_no_work_and_turning_makes_sway():
     turning.reset(np.zeros(4), np.array([0.5, 0.0, 0.5]))
     for _ in range(500):
         turning.advance(np.zeros(4), np.zeros(3), 0.01)
-    assert turning.state[5] < -0.01  # outward sway while turning left
+    assert turning.state[5] < -0.01  # r > 0: turning to +psi, the sway drifts outward

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import tempfile
 import zipfile
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -13,6 +15,7 @@ from conftest import run_cli
 from cosim import run_scenario, simulate
 from cosim.archives import safe_extract
 from cosim.engines import recorded, run_ecos_ssp, run_libcosim_file
+from cosim.errors import InputError
 from cosim.ssp import load_ssp
 
 
@@ -89,7 +92,7 @@ def test_zip_slip_entries_are_refused_before_anything_is_written(tmp_path, entry
     target.mkdir()
     done = run_cli(str(archive), "--out", str(tmp_path / "x.csv"), cwd=tmp_path)
     assert done.returncode == 2 and "refused" in done.stderr
-    with pytest.raises(Exception, match="refused"):
+    with pytest.raises(InputError, match="refused"):
         safe_extract(archive, target)
     assert list(target.iterdir()) == []
     assert not (tmp_path / "evil.txt").exists()
@@ -125,4 +128,27 @@ def test_zip_slip_fmu_is_refused(fmu_dir, tmp_path):
     done = run_cli("helix", "--plant", str(evil), "--out", str(tmp_path / "x.csv"),
                    cwd=tmp_path)
     assert done.returncode == 2 and "refused" in done.stderr
-    assert not (tmp_path.parent / "escaped.txt").exists()
+    # the master extracts under the temporary folder: ../../ from there is the root
+    assert not Path("/escaped.txt").exists() and not (tmp_path.parent / "escaped.txt").exists()
+
+
+@pytest.mark.parametrize(("old", "new"), [
+    (b'stopTime="60.0"', b'stopTime="abc"'),
+    (b'baseStepSize="0.01"', b'stepSize="0.01"'),
+])
+def test_malformed_ssd_is_one_line_bad_input(exported, tmp_path, old, new):
+    ssp, *_ = exported
+    bad = tmp_path / "bad.ssp"
+    _rewrite(ssp, bad, old, new)
+    before = set(Path(tempfile.gettempdir()).glob("cosim-ssp-*"))
+    done = run_cli(str(bad), cwd=tmp_path)
+    assert done.returncode == 2 and "Traceback" not in done.stderr
+    assert len(done.stderr.strip().splitlines()) == 1
+    assert set(Path(tempfile.gettempdir()).glob("cosim-ssp-*")) <= before  # nothing left
+
+
+def test_export_without_built_fmus_says_build(tmp_path, monkeypatch):
+    monkeypatch.setenv("COSIM_FMU_DIR", str(tmp_path / "empty"))
+    for command in ("export-ssp", "export-osp"):
+        done = run_cli(command, "helix", "--out", str(tmp_path / f"x-{command}"))
+        assert done.returncode == 2 and "run python build.py" in done.stderr, done.stderr

@@ -67,6 +67,11 @@ class PlantSlave(ModelSlave):
         """Copy the parameters into ``model``."""
         model.vehicle = self.vehicle()
         model.thrusters = ThrusterParameters(self.K, self.R, self.Tm)
+        if hasattr(self, "thrust_saturation"):
+            model.thrust_saturation = bool(self.thrust_saturation)
+
+    def advance(self, h: float) -> None:
+        self.model.advance(*self.commands(), h)
 
     def vehicle(self) -> VehicleParameters:
         """Table 1 parameters from the variables."""
@@ -99,4 +104,3 @@ class PlantSlave(ModelSlave):
 
 SATURATION = Var("thrust_saturation", "parameter", "",
                  "clip each thruster command to [-1, 1] before applying it", False)
-__all__ = ["PLANT_VARIABLES", "SATURATION", "PlantSlave", "P"]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import shutil
 from pathlib import Path
 
 from . import results
@@ -28,12 +29,29 @@ def prepare(
                            step=step, stop=stop)
 
 
+def _cleanup(sc: scenarios.Scenario) -> None:
+    if sc.extracted is not None:
+        shutil.rmtree(sc.extracted, ignore_errors=True)
+
+
 def simulate(
     scenario: str | Path | scenarios.Scenario, progress: Progress | None = None, **options
 ) -> tuple[Result, list[str]]:
     """Run a scenario; return the result and any warnings. Options as :func:`prepare`."""
-    master = Master(prepare(scenario, **options))
-    return master.run(progress), master.warnings
+    sc = prepare(scenario, **options)
+    try:
+        master = Master(sc)
+        return master.run(progress), master.warnings
+    finally:
+        if not isinstance(scenario, scenarios.Scenario):
+            _cleanup(sc)
+
+
+def scenario_name(scenario: str | Path) -> str:
+    """The name of a scenario (file or name), without running or extracting it."""
+    if str(scenario).endswith(".ssp"):
+        return Path(scenario).stem
+    return scenarios.load(scenario).name
 
 
 def run_scenario(scenario: str | Path | scenarios.Scenario, **options):
@@ -58,12 +76,15 @@ def run_to_csv(
 ) -> tuple[Path, list[str]]:
     """Run and write the CSV and sidecar; on divergence write ``<name>.incomplete.csv``."""
     sc = prepare(scenario, **options)
-    out = Path(out) if out is not None else default_output(sc)
-    results.check_writable(out)
-    master = Master(sc)
     try:
-        result = master.run(progress)
-    except Divergence as exc:
-        partial = results.write(exc.result, results.incomplete_path(out))
-        raise SimulationError(f"{exc}; partial result in {partial}", partial) from None
-    return results.write(result, out), master.warnings
+        out = Path(out) if out is not None else default_output(sc)
+        results.check_writable(out)
+        master = Master(sc)
+        try:
+            result = master.run(progress)
+        except Divergence as exc:
+            partial = results.write(exc.result, results.incomplete_path(out))
+            raise SimulationError(f"{exc}; partial result in {partial}", partial) from None
+        return results.write(result, out), master.warnings
+    finally:
+        _cleanup(sc)

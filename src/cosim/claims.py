@@ -126,8 +126,11 @@ def main(argv: list[str] | None = None) -> int:
     print(table)
     if args.write:
         text = args.write.read_text()
-        start = text.index(TABLE_START) + len(TABLE_START)
-        write_text(args.write, text[:start] + "\n" + table + "\n" + text[text.index(TABLE_END):])
+        if TABLE_START not in text or TABLE_END not in text:
+            raise SystemExit(f"{args.write} has no {TABLE_START} ... {TABLE_END} markers")
+        old = table_in(text)
+        write_text(args.write, text.replace(old, table, 1) if old else text.replace(
+            TABLE_START, f"{TABLE_START}\n{table}", 1))
     return 0
 
 

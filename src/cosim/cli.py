@@ -19,11 +19,11 @@ from pathlib import Path
 
 from . import __version__, api
 from . import scenario as scenarios
-from .errors import CosimError
+from .errors import CosimError, InputError
 from .paths import results_dir
 
 COMMANDS = ("run", "list", "compare", "report", "check", "compare-plants", "export-ssp",
-            "export-osp")
+            "export-osp", "sweep")
 LATER = tuple(c for c in scenarios.RESERVED if c not in COMMANDS)
 
 
@@ -98,6 +98,16 @@ def _parser() -> argparse.ArgumentParser:
         exp.add_argument("scenario", help="scenario name or path")
         exp.add_argument("--out", type=Path, required=True, help="file or folder to write")
         exp.add_argument("--controller", help="controller variant (default: the scenario's)")
+    swp = sub.add_parser(
+        "sweep", help="run a validation campaign (resumable)",
+        description="Run every run of CAMPAIGN.toml into DIR (runs.jsonl as they finish; "
+        "table.csv, summary.json, metrics.png at the end). Re-running into the same DIR "
+        "skips the runs already finished.")
+    swp.add_argument("campaign", type=Path, help="campaign file")
+    swp.add_argument("--out", type=Path, required=True, help="result folder")
+    swp.add_argument("--workers", type=int, default=1, help="local processes (default 1)")
+    swp.add_argument("--runs", type=int, help="override the campaign's runs per grid point")
+    swp.add_argument("--quiet", action="store_true", help="no progress")
     return parser
 
 
@@ -136,7 +146,7 @@ def _compare(args: argparse.Namespace) -> int:
         controllers = tuple(c.strip() for c in args.controllers.split(",") if c.strip())
     else:
         controllers = compare.SMC if args.smc else compare.PAPER
-    name = scenarios.load(args.scenario).name
+    name = api.scenario_name(args.scenario)
     out = args.out or results_dir() / f"{name}-compare"
     label = Path(str(args.scenario)).stem
     progress = None if args.quiet else (lambda ctrl: _progress(f"{label} {ctrl}"))
@@ -161,7 +171,7 @@ def _report(args: argparse.Namespace) -> int:
 def _compare_plants(args: argparse.Namespace) -> int:
     from . import compare
 
-    name = scenarios.load(args.scenario).name
+    name = api.scenario_name(args.scenario)
     out = args.out or results_dir() / f"{name}-plants"
     progress = None if args.quiet else (lambda label: _progress(f"{name} {label}"))
     table = compare.compare_plants(args.scenario, args.plant, out, progress=progress,
@@ -176,6 +186,26 @@ def _export(args: argparse.Namespace) -> int:
 
     export = ssp.export_ssp if args.command == "export-ssp" else ssp.export_osp
     print(export(args.scenario, args.out, controller=args.controller))
+    return 0
+
+
+def _sweep(args: argparse.Namespace) -> int:
+    from dataclasses import replace
+
+    from . import campaign, sweep
+
+    plan = campaign.load(args.campaign)
+    if args.runs is not None:
+        if args.runs < 1:
+            raise InputError("--runs must be at least 1")
+        plan = replace(plan, runs=args.runs)
+    if args.workers < 1:
+        raise InputError("--workers must be at least 1")
+    table = sweep.run(plan, args.out, workers=args.workers, quiet=args.quiet)
+    info = sweep.summary(table)
+    print(f"{info['passed']}/{info['runs']} runs passed ({info['pass_rate']:.1%}), "
+          f"{info['failed_with_error']} with an error")
+    print(args.out / "table.csv")
     return 0
 
 
@@ -225,6 +255,8 @@ def main(argv: list[str] | None = None) -> int:
             return _compare_plants(args)
         if args.command in ("export-ssp", "export-osp"):
             return _export(args)
+        if args.command == "sweep":
+            return _sweep(args)
         _parser().print_help()
         return 2
     except CosimError as exc:

@@ -24,7 +24,7 @@ def run_variants(scenario: str | Path, variants: dict[str, dict], out: Path,
     A failure names the scenario and the label; the tables are returned in order.
     """
     runs = {}
-    name = api.prepare(scenario).name
+    name = api.scenario_name(scenario)
     for label, extra in variants.items():
         try:
             path, _ = api.run_to_csv(scenario, out / f"{name}-{label}.csv",
@@ -53,7 +53,7 @@ def summarize(scenario: str | Path, runs: dict[str, pd.DataFrame],
     table = {label: metrics(df) for label, df in runs.items()}
     results.write_text(Path(out) / "metrics.json", json.dumps(
         {c: {k: _clean(v) for k, v in m.items()} for c, m in table.items()}, indent=2) + "\n")
-    figures.all_figures(runs, out, title=api.prepare(scenario).name)
+    figures.all_figures(runs, out, title=api.scenario_name(scenario))
     return table
 
 

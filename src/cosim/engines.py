@@ -25,6 +25,7 @@ import pandas as pd
 from fmpy import read_model_description
 
 from .api import prepare
+from .errors import SimulationError
 from .master import Result
 from .scenario import Scenario
 
@@ -110,7 +111,7 @@ def _libcosim_record(execution, sc: Scenario, variables: dict[str, dict]) -> pd.
     rows = [[np.nan] * len(outputs)]  # libcosim initializes in its first step: no t0 values
     for k in range(1, sc.n_steps + 1):
         if not execution.step():
-            raise RuntimeError(f"libcosim step {k} failed")
+            raise SimulationError(f"libcosim: step {k} failed")
         values = []
         for comp, vrs in groups.items():
             values += observer.last_real_values(index[comp], vrs)
@@ -124,9 +125,9 @@ def load_ecospy():
     """Import ecospy, preloading the ``tbb`` wheel's libtbb (ecospy's library needs it)."""
     import sys
 
-    for lib in sorted(glob.glob(os.path.join(sys.prefix, "lib", "libtbb.so*"))):
-        ctypes.CDLL(lib, mode=ctypes.RTLD_GLOBAL)
-        break
+    libs = sorted(glob.glob(os.path.join(sys.prefix, "lib", "libtbb.so*")))
+    if libs:
+        ctypes.CDLL(libs[0], mode=ctypes.RTLD_GLOBAL)
     import ecospy
 
     return ecospy

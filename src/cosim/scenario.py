@@ -75,6 +75,7 @@ class Scenario:
     controllers: dict[str, dict[str, dict[str, ParameterValue]]]
     default_controller: str | None
     controller: str | None = None
+    extracted: Path | None = None  # temporary folder of an SSP archive, removed after a run
 
     @property
     def n_steps(self) -> int:

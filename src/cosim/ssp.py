@@ -17,6 +17,7 @@ import hashlib
 import shutil
 import tempfile
 import zipfile
+from dataclasses import replace
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
@@ -48,13 +49,18 @@ def _sub(parent, prefix, tag, **attrib):
     return ET.SubElement(parent, _q(prefix, tag), {k: str(v) for k, v in attrib.items()})
 
 
-def _value(parent, prefix: str, value) -> None:
+def _typed(value) -> tuple[str, str]:
+    """SSP/OSP type name and text of a parameter value."""
     if isinstance(value, bool):
-        _sub(parent, prefix, "Boolean", value=str(value).lower())
-    elif isinstance(value, str):
-        _sub(parent, prefix, "String", value=value)
-    else:
-        _sub(parent, prefix, "Real", value=repr(float(value)))
+        return "Boolean", str(value).lower()
+    if isinstance(value, str):
+        return "String", value
+    return "Real", repr(float(value))
+
+
+def _value(parent, prefix: str, value) -> None:
+    kind, text = _typed(value)
+    _sub(parent, prefix, kind, value=text)
 
 
 def system_structure(sc: Scenario) -> ET.Element:
@@ -105,26 +111,38 @@ def system_structure(sc: Scenario) -> ET.Element:
 def export_ssp(scenario, out: Path, **options) -> Path:
     """Write ``out`` (an .ssp archive) for the scenario with the run ``options`` applied."""
     sc = api.prepare(scenario, **options)
+    _require_fmus(sc)
+    out = Path(out)
+    xml = ET.tostring(system_structure(sc), encoding="UTF-8", xml_declaration=True)
+    tmp = out.with_name(f".{out.name}.tmp")
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as archive:
+            archive.writestr("SystemStructure.ssd", xml)
+            for fmu in dict.fromkeys(c.fmu for c in sc.components):
+                archive.write(fmu, f"resources/{fmu.name}")
+        tmp.replace(out)
+    except OSError as exc:
+        tmp.unlink(missing_ok=True)
+        raise InputError(f"cannot write {out}: {exc.strerror or exc}") from None
+    return out
+
+
+def _require_fmus(sc: Scenario) -> None:
     missing = [str(c.fmu) for c in sc.components if not c.fmu.is_file()]
     if missing:
         raise InputError(f"FMU {missing[0]} not found: run python build.py")
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    xml = ET.tostring(system_structure(sc), encoding="UTF-8", xml_declaration=True)
-    tmp = out.with_name(f".{out.name}.tmp")
-    with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as archive:
-        archive.writestr("SystemStructure.ssd", xml)
-        for fmu in dict.fromkeys(c.fmu for c in sc.components):
-            archive.write(fmu, f"resources/{fmu.name}")
-    tmp.replace(out)
-    return out
 
 
 def export_osp(scenario, out: Path, **options) -> Path:
     """Write folder ``out`` with the FMUs and an ``OspSystemStructure.xml``."""
     sc = api.prepare(scenario, **options)
+    _require_fmus(sc)
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"cannot write {out}: {exc.strerror or exc}") from None
     root = ET.Element("OspSystemStructure", {
         "xmlns": "http://opensimulationplatform.com/MSMI/OSPSystemStructure",
         "version": "0.1"})
@@ -139,11 +157,8 @@ def export_osp(scenario, out: Path, **options) -> Path:
         if comp.parameters:
             values = ET.SubElement(sim, "InitialValues")
             for name, value in comp.parameters.items():
+                kind, text = _typed(value)
                 init = ET.SubElement(values, "InitialValue", variable=name)
-                kind = "Boolean" if isinstance(value, bool) else (
-                    "String" if isinstance(value, str) else "Real")
-                text = str(value).lower() if isinstance(value, bool) else (
-                    value if isinstance(value, str) else repr(float(value)))
                 ET.SubElement(init, kind, value=text)
     connections = ET.SubElement(root, "Connections")
     for c in sc.connections:
@@ -174,19 +189,26 @@ def load_ssp(path: Path, workdir: Path | None = None) -> Scenario:
     path = Path(path)
     if not path.is_file():
         raise InputError(f"SSP archive {path} not found")
-    if workdir is None:  # one extraction per archive content, reused by later runs
-        digest = hashlib.sha256(path.read_bytes()).hexdigest()[:16]
-        target = Path(tempfile.gettempdir()) / f"cosim-ssp-{digest}"
-        if not (target / "SystemStructure.ssd").is_file():
-            staging = Path(tempfile.mkdtemp(prefix=f"{target.name}-"))
-            safe_extract(path, staging)
-            try:
-                staging.rename(target)
-            except OSError:  # extracted meanwhile by another run
-                shutil.rmtree(staging, ignore_errors=True)
-    else:
-        target = Path(workdir)
+    owned = workdir is None
+    target = Path(tempfile.mkdtemp(prefix="cosim-ssp-")) if owned else Path(workdir)
+    try:
         safe_extract(path, target)
+        sc = _parse(path, target)
+    except BaseException:
+        if owned:
+            shutil.rmtree(target, ignore_errors=True)
+        raise
+    return replace(sc, extracted=target if owned else None)
+
+
+def _parse(path: Path, target: Path) -> Scenario:
+    try:
+        return _parse_ssd(path, target)
+    except (TypeError, ValueError, AttributeError) as exc:
+        raise InputError(f"{path}: SystemStructure.ssd is malformed: {exc}") from None
+
+
+def _parse_ssd(path: Path, target: Path) -> Scenario:
     ssd = target / "SystemStructure.ssd"
     if not ssd.is_file():
         raise InputError(f"{path} has no SystemStructure.ssd")

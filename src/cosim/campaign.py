@@ -1,0 +1,199 @@
+"""Validation campaigns: many runs of one scenario with varied parameters, pass/fail per run.
+
+A campaign file (TOML, data only) names a scenario and what to vary::
+
+    scenario = "helix"             # name, or path relative to the campaign file
+    controller = "hybrid"          # optional
+    runs = 20                      # samples of the distributions per grid point (default 1)
+    seed = 1
+    stop_time = 60.0               # optional
+
+    [vary]                         # "component.parameter" = one of:
+    "plant.x0" = { uniform = [-1.0, 0.0] }
+    "plant.m11" = { normal = [80.0, 8.0] }          # mean, standard deviation
+    "velocity.k_v" = { values = [0.25, 0.5, 1.0] }  # grid
+    "velocity.A" = { range = [1.0, 4.0, 4] }        # grid: start, stop, count
+    "velocity.B" = { same_as = "velocity.D" }       # tied to another varied parameter
+
+    [criteria]                     # metric = { max = ... } and/or { min = ... }
+    peak_thrust = { max = 1.0 }
+    rms_position_error_after = { max = 0.05 }
+
+Grids are full factorial; run ``i`` draws its distribution samples from
+``numpy.random.default_rng([seed, i])``, so a run's inputs never depend on which worker
+runs it or in what order. A run is known by a hash of its inputs.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+import math
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .errors import InputError
+
+_TOP = {"scenario", "controller", "runs", "seed", "stop_time", "vary", "criteria", "baseline"}
+DISTRIBUTIONS = ("uniform", "normal")
+GRIDS = ("values", "range")
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One run: its inputs (``component.parameter`` -> value) and its identity."""
+
+    index: int
+    run_id: str
+    label: str
+    controller: str | None
+    inputs: dict[str, float]
+
+
+@dataclass(frozen=True)
+class Campaign:
+    """A validated campaign."""
+
+    path: Path
+    scenario: Path | str
+    controller: str | None
+    runs: int
+    seed: int
+    stop_time: float | None
+    vary: dict[str, dict]
+    criteria: dict[str, dict[str, float]]
+    baseline: dict[str, str]
+
+    def specs(self) -> list[RunSpec]:
+        """Every run of the campaign, in a fixed order (baselines last)."""
+        grid_keys = [k for k, v in self.vary.items() if _kind(v) in GRIDS]
+        grid_values = [_grid(self.vary[k]) for k in grid_keys]
+        out: list[RunSpec] = []
+        for point in itertools.product(*grid_values) if grid_keys else [()]:
+            for _ in range(self.runs):
+                i = len(out)
+                rng = np.random.default_rng([self.seed, i])
+                inputs = dict(zip(grid_keys, (float(v) for v in point)))
+                for key, spec in self.vary.items():
+                    kind = _kind(spec)
+                    if kind == "uniform":
+                        inputs[key] = float(rng.uniform(*spec["uniform"]))
+                    elif kind == "normal":
+                        inputs[key] = float(rng.normal(*spec["normal"]))
+                for key, spec in self.vary.items():
+                    if _kind(spec) == "same_as":
+                        inputs[key] = inputs[spec["same_as"]]
+                out.append(self._spec(i, "run", self.controller, inputs))
+        for label, controller in self.baseline.items():
+            out.append(self._spec(len(out), label, controller, {}))
+        return out
+
+    def _spec(self, i: int, label: str, controller: str | None, inputs: dict) -> RunSpec:
+        key = json.dumps([str(self.scenario), controller, self.stop_time,
+                          sorted(inputs.items())], sort_keys=True)
+        return RunSpec(i, hashlib.sha256(key.encode()).hexdigest()[:16], label, controller,
+                       inputs)
+
+    def passed(self, metrics: dict[str, float]) -> bool:
+        """Whether a run's metrics meet every criterion (NaN fails)."""
+        for name, bounds in self.criteria.items():
+            value = metrics.get(name, math.nan)
+            if not math.isfinite(value):
+                return False
+            if "max" in bounds and value > bounds["max"]:
+                return False
+            if "min" in bounds and value < bounds["min"]:
+                return False
+        return True
+
+
+def _kind(spec: dict) -> str:
+    return next(iter(spec))
+
+
+def _grid(spec: dict) -> list[float]:
+    if "values" in spec:
+        return list(spec["values"])
+    start, stop, count = spec["range"]
+    return list(np.linspace(start, stop, int(count)))
+
+
+def _number(value, where: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise InputError(f"{where} must be a finite number, not {value!r}")
+    return float(value)
+
+
+def _check_vary(key: str, spec, where: str, keys: set[str]) -> dict:
+    w = f"{where}: vary.{key}"
+    if "." not in key:
+        raise InputError(f"{w}: name it 'component.parameter'")
+    if not isinstance(spec, dict) or len(spec) != 1:
+        raise InputError(f"{w} must be one of {{ uniform | normal | values | range | "
+                         "same_as = ... }}")
+    kind, args = next(iter(spec.items()))
+    if kind == "same_as":
+        if args not in keys or args == key:
+            raise InputError(f"{w}: same_as must name another varied parameter")
+        return spec
+    if kind not in DISTRIBUTIONS + GRIDS:
+        raise InputError(f"{w}: unknown kind {kind!r}")
+    if not isinstance(args, list) or not args:
+        raise InputError(f"{w}: {kind} needs a non-empty list")
+    nums = [_number(a, w) for a in args]
+    if kind == "uniform" and (len(nums) != 2 or nums[0] > nums[1]):
+        raise InputError(f"{w}: uniform needs [low, high] with low <= high")
+    if kind == "normal" and (len(nums) != 2 or nums[1] < 0):
+        raise InputError(f"{w}: normal needs [mean, standard deviation >= 0]")
+    if kind == "range" and (len(nums) != 3 or not nums[2].is_integer() or nums[2] < 1):
+        raise InputError(f"{w}: range needs [start, stop, count >= 1] (count whole)")
+    return {kind: nums}
+
+
+def load(path: Path) -> Campaign:
+    """Read and check a campaign file (errors name the key)."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"campaign file {path} not found")
+    try:
+        data = tomllib.loads(path.read_text())
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise InputError(f"{path}: not valid TOML: {exc}") from None
+    where = str(path)
+    unknown = sorted(set(data) - _TOP)
+    if unknown:
+        raise InputError(f"{where}: unknown key {unknown[0]!r}")
+    if "scenario" not in data or not isinstance(data["scenario"], str):
+        raise InputError(f"{where}: needs scenario = \"name or path\"")
+    scenario: Path | str = data["scenario"]
+    if scenario.endswith((".toml", ".ssp")) or "/" in scenario:
+        scenario = (path.parent / scenario).resolve()
+    runs = data.get("runs", 1)
+    if isinstance(runs, bool) or not isinstance(runs, int) or runs < 1:
+        raise InputError(f"{where}: runs must be a whole number >= 1")
+    seed = data.get("seed", 0)
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise InputError(f"{where}: seed must be a whole number >= 0")
+    stop = _number(data["stop_time"], f"{where}: stop_time") if "stop_time" in data else None
+    vary_raw = data.get("vary", {})
+    if not isinstance(vary_raw, dict):
+        raise InputError(f"{where}: vary must be a table")
+    vary = {k: _check_vary(k, v, where, set(vary_raw)) for k, v in vary_raw.items()}
+    criteria = {}
+    for name, bounds in data.get("criteria", {}).items():
+        if not isinstance(bounds, dict) or not bounds or set(bounds) - {"max", "min"}:
+            raise InputError(f"{where}: criteria.{name} must be {{ max = x }} and/or "
+                             "{ min = x }")
+        criteria[name] = {k: _number(v, f"{where}: criteria.{name}.{k}")
+                          for k, v in bounds.items()}
+    baseline = data.get("baseline", {})
+    if not isinstance(baseline, dict) or not all(isinstance(v, str) for v in baseline.values()):
+        raise InputError(f"{where}: baseline must map labels to controller names")
+    controller = data.get("controller")
+    if controller is not None and not isinstance(controller, str):
+        raise InputError(f"{where}: controller must be a name")
+    return Campaign(path, scenario, controller, runs, seed, stop, vary, criteria, baseline)

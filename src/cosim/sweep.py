@@ -1,0 +1,224 @@
+"""Running a campaign: serially or on a local process pool, resumable, one row per run.
+
+Each finished run is appended at once to ``DIR/runs.jsonl`` (flushed), so a crash or Ctrl-C
+loses no finished run; re-running the campaign into the same folder skips every run whose
+input hash is already there. At the end ``DIR/table.csv`` (one row per run, in campaign
+order), ``DIR/summary.json`` and ``DIR/metrics.png`` are written atomically.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import multiprocessing
+import os
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import pandas as pd
+from fmpy import read_model_description
+
+from . import api, results
+from .campaign import Campaign, RunSpec
+from .errors import CosimError, InputError
+from .master import Master
+
+WALL_CLOCK = ("wall_time",)
+
+
+def check(campaign: Campaign) -> None:
+    """Every varied parameter exists in its component's FMU; fail before any run."""
+    sc = api.prepare(campaign.scenario, controller=campaign.controller, stop=campaign.stop_time)
+    for controller in campaign.baseline.values():
+        api.prepare(campaign.scenario, controller=controller, stop=campaign.stop_time)
+    names = {c.name: c for c in sc.components}
+    for key in campaign.vary:
+        comp, _, param = key.partition(".")
+        if comp not in names:
+            raise InputError(f"campaign {campaign.path}: vary.{key}: no component {comp!r} in "
+                             f"scenario {sc.name}")
+        if not names[comp].fmu.is_file():
+            raise InputError(f"FMU {names[comp].fmu} not found: run python build.py")
+        variables = {v.name: v for v in read_model_description(
+            str(names[comp].fmu), validate=False).modelVariables}
+        var = variables.get(param)
+        if var is None or var.causality not in ("parameter", "input") or var.type != "Real":
+            raise InputError(f"campaign {campaign.path}: vary.{key}: "
+                             f"{names[comp].fmu.name} has no Real parameter {param!r}")
+
+
+def run_one(campaign: Campaign, spec: RunSpec) -> dict:
+    """Run one spec; a failure becomes a row with its message, never an exception."""
+    from auv.metrics import metrics
+
+    row: dict = {"run_id": spec.run_id, "index": spec.index, "label": spec.label,
+                 "controller": spec.controller or campaign.controller or "", **spec.inputs}
+    start = time.perf_counter()
+    try:
+        sc = api.prepare(campaign.scenario, controller=spec.controller or campaign.controller,
+                         stop=campaign.stop_time)
+        overrides: dict[str, dict] = {}
+        for key, value in spec.inputs.items():
+            comp, _, param = key.partition(".")
+            overrides.setdefault(comp, {})[param] = value
+        sc = replace(sc, components=tuple(
+            replace(c, parameters={**c.parameters, **overrides.get(c.name, {})})
+            for c in sc.components))
+        found = metrics(Master(sc).run().to_dataframe())
+        found["peak_thrust"] = max(found[f"peak_T{i}"] for i in range(1, 5))
+        row.update(found)
+        row["passed"] = campaign.passed(found)
+        row["error"] = ""
+    except CosimError as exc:
+        row.update(passed=False, error=str(exc))
+    except Exception as exc:  # an FMU or numeric failure must not stop the campaign
+        row.update(passed=False, error=f"{type(exc).__name__}: {exc}")
+    row["wall_time"] = time.perf_counter() - start
+    return {k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in row.items()}
+
+
+def _worker(args):
+    campaign, spec = args
+    return run_one(campaign, spec)
+
+
+def _finished(log: Path) -> dict[str, dict]:
+    done = {}
+    if log.is_file():
+        for line in log.read_text().splitlines():
+            try:
+                row = json.loads(line)
+            except json.JSONDecodeError:  # a line cut by a crash: that run reruns
+                continue
+            done[row["run_id"]] = row
+    return done
+
+
+def _progress(total: int):
+    start = time.perf_counter()
+    tty = sys.stderr.isatty()
+
+    def show(done: int, failed: int, skipped: int) -> None:
+        ran = done - skipped
+        elapsed = time.perf_counter() - start
+        eta = elapsed / ran * (total - done) if ran else math.nan
+        text = (f"sweep [{done}/{total}] failures {failed}, "
+                f"ETA {eta:.0f} s" if math.isfinite(eta) else f"sweep [{done}/{total}] "
+                f"failures {failed}")
+        sys.stderr.write(("\r" if tty else "") + text + ("" if tty else "\n"))
+        if tty and done == total:
+            sys.stderr.write("\n")
+        sys.stderr.flush()
+
+    return show
+
+
+def run(campaign: Campaign, out: Path, workers: int = 1, quiet: bool = False) -> pd.DataFrame:
+    """Run (or resume) the campaign into ``out``; return the table, one row per run."""
+    check(campaign)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    log = out / "runs.jsonl"
+    specs = campaign.specs()
+    done = _finished(log)
+    todo = [s for s in specs if s.run_id not in done]
+    show = (lambda *a: None) if quiet else _progress(len(specs))
+    failed = sum(1 for r in done.values() if not r["passed"])
+    count = len(specs) - len(todo)
+    with open(log, "a", encoding="utf-8") as handle:
+        def record(row: dict) -> None:
+            nonlocal failed, count
+            handle.write(json.dumps(row) + "\n")
+            handle.flush()
+            os.fsync(handle.fileno())
+            done[row["run_id"]] = row
+            failed += 0 if row["passed"] else 1
+            count += 1
+            show(count, failed, len(specs) - len(todo))
+
+        if workers <= 1:
+            for spec in todo:
+                record(run_one(campaign, spec))
+        elif todo:
+            pool = multiprocessing.get_context("spawn").Pool(workers)
+            try:
+                for row in pool.imap_unordered(_worker, [(campaign, s) for s in todo]):
+                    record(row)
+            finally:
+                # terminate, not close: pythonfmu's interpreter teardown can crash at exit
+                pool.terminate()
+                pool.join()
+    table = pd.DataFrame([done[s.run_id] for s in specs])
+    results.write_text(out / "table.csv", table.to_csv(index=False, float_format="%.17g"))
+    results.write_text(out / "summary.json", json.dumps(summary(table), indent=2) + "\n")
+    plot(table, out / "metrics.png")
+    return table
+
+
+def summary(table: pd.DataFrame) -> dict:
+    """Pass rate and the worst runs (largest RMS error after the settling window)."""
+    runs = table[table.label == "run"]
+    worst = runs.sort_values("rms_position_error_after", ascending=False,
+                             na_position="first").head(5) if len(runs) else runs
+    return {
+        "runs": int(len(runs)),
+        "passed": int(runs.passed.sum()),
+        "pass_rate": float(runs.passed.mean()) if len(runs) else math.nan,
+        "failed_with_error": int((runs.error.fillna("") != "").sum()),
+        "worst": [{"run_id": r.run_id, "index": int(r["index"]),
+                   "rms_position_error_after": _plain(r.get("rms_position_error_after")),
+                   "error": r.error} for _, r in worst.iterrows()],
+    }
+
+
+def _plain(value):
+    return None if value is None or (isinstance(value, float) and math.isnan(value)) else float(
+        value)
+
+
+def plot(table: pd.DataFrame, path: Path) -> Path:
+    """Histograms of the main metrics, and RMS error against peak thrust (Pareto view)."""
+    from .figures import _save, plt
+
+    runs = table[table.label == "run"]
+    keys = [k for k in ("rms_position_error_after", "peak_thrust", "final_position_error",
+                        "fraction_over_limit") if k in table]
+    fig, axes = plt.subplots(1, len(keys) + 1, figsize=(4 * (len(keys) + 1), 3.6))
+    units = {"rms_position_error_after": "m", "final_position_error": "m",
+             "peak_thrust": "1", "fraction_over_limit": "1"}
+    for ax, key in zip(axes, keys):
+        values = pd.to_numeric(runs[key], errors="coerce").dropna()
+        ax.hist(values, bins=20, color="tab:red", alpha=0.8)
+        ax.set_xlabel(f"{key} [{units[key]}]")
+        ax.set_ylabel("runs")
+    ax = axes[-1]
+    if "peak_thrust" in table:
+        ok = runs.passed.astype(bool)
+        ax.scatter(runs.rms_position_error_after[ok], runs.peak_thrust[ok], s=12,
+                   color="tab:red", label="passed")
+        ax.scatter(runs.rms_position_error_after[~ok], runs.peak_thrust[~ok], s=12,
+                   color="gray", label="failed")
+        front = pareto(runs)
+        ax.plot(front.rms_position_error_after, front.peak_thrust, color="black",
+                linewidth=1, label="Pareto front")
+        for _, base in table[table.label != "run"].iterrows():
+            ax.scatter([base.rms_position_error_after], [base.peak_thrust], marker="*", s=120,
+                       color="tab:blue", label=base.label)
+        ax.set_xlabel("RMS position error after 20 s [m]")
+        ax.set_ylabel("peak demanded |T| [1]")
+        ax.legend(fontsize="small")
+    return _save(fig, path)
+
+
+def pareto(runs: pd.DataFrame) -> pd.DataFrame:
+    """Runs not dominated in (RMS error, peak thrust), both minimized, sorted by error."""
+    data = runs.dropna(subset=["rms_position_error_after", "peak_thrust"]).sort_values(
+        ["rms_position_error_after", "peak_thrust"])
+    keep, best = [], math.inf
+    for i, row in data.iterrows():
+        if row.peak_thrust < best:
+            keep.append(i)
+            best = row.peak_thrust
+    return data.loc[keep]
