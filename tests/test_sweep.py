@@ -1,0 +1,103 @@
+"""Campaigns: identical tables serially and on a pool, resume by input hash, failures kept."""
+
+from __future__ import annotations
+
+import json
+
+import pandas as pd
+import pytest
+from conftest import SCENARIOS, run_cli
+
+from cosim import campaign
+
+MC = SCENARIOS / "campaigns" / "helix-monte-carlo.toml"
+
+
+def _table(folder):
+    return pd.read_csv(folder / "table.csv").drop(columns=["wall_time"])
+
+
+@pytest.fixture(scope="module")
+def monte_carlo(fmu_dir, tmp_path_factory):
+    """The shipped Monte Carlo, 20 runs, on 2 workers and serially."""
+    root = tmp_path_factory.mktemp("mc")
+    for workers in ("2", "1"):
+        done = run_cli("sweep", str(MC), "--out", str(root / workers), "--workers", workers,
+                       "--runs", "20")
+        assert done.returncode == 0, done.stderr
+    return root
+
+
+def test_pool_and_serial_give_identical_tables(monte_carlo):
+    pool, serial = _table(monte_carlo / "2"), _table(monte_carlo / "1")
+    assert len(pool) == 20
+    assert pool.equals(serial)
+    assert pool.run_id.is_unique
+
+
+def test_table_summary_and_plot(monte_carlo):
+    table = _table(monte_carlo / "2")
+    for column in ("plant.x0", "plant.m11", "rms_position_error_after", "peak_thrust",
+                   "passed", "error"):
+        assert column in table
+    summary = json.loads((monte_carlo / "2" / "summary.json").read_text())
+    assert summary["runs"] == 20 and summary["passed"] == int(table.passed.sum())
+    assert (monte_carlo / "2" / "metrics.png").stat().st_size > 10_000
+    # the varied inputs are really in the runs: x0 spans its range
+    assert table["plant.x0"].between(-1.5, 0.5).all() and table["plant.x0"].std() > 0.2
+
+
+def test_resume_runs_only_what_is_missing(fmu_dir, tmp_path):
+    text = MC.read_text().replace('scenario = "../helix.toml"',
+                                  f'scenario = "{SCENARIOS / "helix.toml"}"')
+    path = tmp_path / "mc.toml"
+    path.write_text("stop_time = 5.0\n" + text)
+    out = tmp_path / "out"
+    assert run_cli("sweep", str(path), "--out", str(out), "--runs", "2").returncode == 0
+    first = (out / "runs.jsonl").read_text().splitlines()
+    done = run_cli("sweep", str(path), "--out", str(out), "--runs", "4")
+    assert done.returncode == 0, done.stderr
+    lines = (out / "runs.jsonl").read_text().splitlines()
+    assert lines[:2] == first and len(lines) == 4  # two kept, two new
+    again = run_cli("sweep", str(path), "--out", str(out), "--runs", "4")
+    assert again.returncode == 0 and len((out / "runs.jsonl").read_text().splitlines()) == 4
+
+
+def test_a_diverging_run_is_recorded_and_the_others_go_on(fmu_dir, tmp_path):
+    path = tmp_path / "c.toml"
+    path.write_text(f'scenario = "{SCENARIOS / "helix.toml"}"\nstop_time = 2.0\n'
+                    '[vary]\n"smc.k_s_u" = {{ values = [320.0, 1e12, 330.0] }}\n'.replace(
+                        "{{", "{").replace("}}", "}"))
+    done = run_cli("sweep", str(path), "--out", str(tmp_path / "o"))
+    assert done.returncode == 0, done.stderr
+    table = pd.read_csv(tmp_path / "o" / "table.csv")
+    assert len(table) == 3
+    assert table.error.fillna("").str.contains("diverged").tolist() == [False, True, False]
+    assert table.passed.tolist() == [True, False, True]
+
+
+@pytest.mark.parametrize(("vary", "needle"), [
+    ('"plant.nope" = { values = [1.0] }', "nope"),
+    ('"nocomp.x0" = { values = [1.0] }', "nocomp"),
+    ('"plant.x0" = { range = [1.0, 2.0, 0] }', "count"),
+    ('"plant.x0" = { uniform = [2.0, 1.0] }', "low <= high"),
+    ('"plant.x0" = { normal = [0.0, -1.0] }', "deviation"),
+    ('"plant.x0" = { gamma = [1.0] }', "gamma"),
+    ('"plant.x0" = { same_as = "plant.y0" }', "same_as"),
+])
+def test_bad_campaigns_fail_before_any_run(fmu_dir, tmp_path, vary, needle):
+    path = tmp_path / "bad.toml"
+    path.write_text(f'scenario = "{SCENARIOS / "helix.toml"}"\n[vary]\n{vary}\n')
+    out = tmp_path / "o"
+    done = run_cli("sweep", str(path), "--out", str(out))
+    assert done.returncode == 2 and needle in done.stderr, done.stderr
+    assert len(done.stderr.strip().splitlines()) == 1
+    assert not (out / "runs.jsonl").exists()
+
+
+def test_tradeoff_campaign_is_a_grid_with_a_baseline():
+    plan = campaign.load(SCENARIOS / "campaigns" / "neuron-tradeoff.toml")
+    specs = plan.specs()
+    assert len(specs) == 4 * 4 * 3 + 1 and specs[-1].controller == "backstepping"
+    assert all(s.inputs["velocity.B"] == s.inputs["velocity.D"] for s in specs[:-1])
+    assert [s.run_id for s in specs] == [s.run_id for s in plan.specs()]  # stable identity
