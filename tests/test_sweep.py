@@ -21,18 +21,26 @@ def _table(folder):
 def monte_carlo(fmu_dir, tmp_path_factory):
     """The shipped Monte Carlo, 20 runs, on 2 workers and serially."""
     root = tmp_path_factory.mktemp("mc")
-    for workers in ("2", "1"):
-        done = run_cli("sweep", str(MC), "--out", str(root / workers), "--workers", workers,
-                       "--runs", "20")
+    for name, extra in (("2", ["--workers", "2"]), ("1", []),
+                        ("dask", ["--workers", "2", "--dask", "local"])):
+        done = run_cli("sweep", str(MC), "--out", str(root / name), "--runs", "20", *extra)
         assert done.returncode == 0, done.stderr
     return root
 
 
-def test_pool_and_serial_give_identical_tables(monte_carlo):
+def test_pool_serial_and_dask_give_identical_tables(monte_carlo):
     pool, serial = _table(monte_carlo / "2"), _table(monte_carlo / "1")
     assert len(pool) == 20
     assert pool.equals(serial)
+    assert _table(monte_carlo / "dask").equals(serial)
     assert pool.run_id.is_unique
+
+
+def test_unreachable_scheduler_fails_before_any_run(fmu_dir, tmp_path):
+    out = tmp_path / "o"
+    done = run_cli("sweep", str(MC), "--out", str(out), "--scheduler", "tcp://127.0.0.1:9")
+    assert done.returncode == 2 and "unreachable" in done.stderr
+    assert not (out / "runs.jsonl").exists()
 
 
 def test_table_summary_and_plot(monte_carlo):

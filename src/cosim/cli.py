@@ -107,6 +107,11 @@ def _parser() -> argparse.ArgumentParser:
     swp.add_argument("--out", type=Path, required=True, help="result folder")
     swp.add_argument("--workers", type=int, default=1, help="local processes (default 1)")
     swp.add_argument("--runs", type=int, help="override the campaign's runs per grid point")
+    engine = swp.add_mutually_exclusive_group()
+    engine.add_argument("--dask", choices=("local",),
+                        help="run on a Dask LocalCluster of --workers processes")
+    engine.add_argument("--scheduler", metavar="ADDRESS",
+                        help="run on the Dask cluster at ADDRESS (tcp://host:port)")
     swp.add_argument("--quiet", action="store_true", help="no progress")
     return parser
 
@@ -201,7 +206,8 @@ def _sweep(args: argparse.Namespace) -> int:
         plan = replace(plan, runs=args.runs)
     if args.workers < 1:
         raise InputError("--workers must be at least 1")
-    table = sweep.run(plan, args.out, workers=args.workers, quiet=args.quiet)
+    table = sweep.run(plan, args.out, workers=args.workers, quiet=args.quiet, dask=args.dask,
+                      scheduler=args.scheduler)
     info = sweep.summary(table)
     print(f"{info['passed']}/{info['runs']} runs passed ({info['pass_rate']:.1%}), "
           f"{info['failed_with_error']} with an error")

@@ -115,9 +115,34 @@ def _progress(total: int):
     return show
 
 
-def run(campaign: Campaign, out: Path, workers: int = 1, quiet: bool = False) -> pd.DataFrame:
-    """Run (or resume) the campaign into ``out``; return the table, one row per run."""
+def _dask_client(dask: str | None, scheduler: str | None, workers: int):
+    """A Dask client: a LocalCluster (``dask == "local"``) or the scheduler at an address."""
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError:
+        raise InputError("Dask is not installed: python -m pip install 'dask[distributed]'") \
+            from None
+    if scheduler:
+        try:
+            return Client(scheduler, timeout="5s"), None
+        except (OSError, TimeoutError) as exc:
+            raise InputError(f"Dask scheduler {scheduler} unreachable: {exc}") from None
+    cluster = LocalCluster(n_workers=max(workers, 1), threads_per_worker=1, processes=True,
+                           dashboard_address=None)
+    return Client(cluster), cluster
+
+
+def run(campaign: Campaign, out: Path, workers: int = 1, quiet: bool = False,
+        dask: str | None = None, scheduler: str | None = None) -> pd.DataFrame:
+    """Run (or resume) the campaign into ``out``; return the table, one row per run.
+
+    Engines: serial (``workers == 1``), a local process pool (``workers > 1``), or Dask
+    (``dask="local"`` for a LocalCluster of ``workers`` processes, or ``scheduler``).
+    """
     check(campaign)
+    client = cluster = None
+    if dask or scheduler:
+        client, cluster = _dask_client(dask, scheduler, workers)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     log = out / "runs.jsonl"
@@ -138,7 +163,18 @@ def run(campaign: Campaign, out: Path, workers: int = 1, quiet: bool = False) ->
             count += 1
             show(count, failed, len(specs) - len(todo))
 
-        if workers <= 1:
+        if client is not None:
+            from distributed import as_completed
+
+            try:
+                futures = client.map(run_one, [campaign] * len(todo), todo, pure=False)
+                for future in as_completed(futures):
+                    record(future.result())
+            finally:
+                client.close()
+                if cluster is not None:
+                    cluster.close()
+        elif workers <= 1:
             for spec in todo:
                 record(run_one(campaign, spec))
         elif todo:
