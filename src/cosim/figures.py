@@ -29,7 +29,8 @@ def style(label: str, index: int) -> dict:
                                   linewidth=1.1))
 
 
-def _save(fig, path: Path) -> Path:
+def save_figure(fig, path: Path) -> Path:
+    """Write ``fig`` to ``path`` as PNG atomically, then close it."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".png")
@@ -58,7 +59,7 @@ def trajectory(runs: dict[str, pd.DataFrame], path: Path, title: str = "") -> Pa
     ax.set_zlabel("z [m]")
     ax.set_title(title or "trajectory")
     ax.legend()
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def errors(runs: dict[str, pd.DataFrame], path: Path, title: str = "") -> Path:
@@ -78,7 +79,7 @@ def errors(runs: dict[str, pd.DataFrame], path: Path, title: str = "") -> Path:
     axes[-1].set_xlabel("time [s]")
     for ax in axes:
         ax.grid(alpha=0.3)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def velocities(runs: dict[str, pd.DataFrame], path: Path, title: str = "") -> Path:
@@ -97,7 +98,7 @@ def velocities(runs: dict[str, pd.DataFrame], path: Path, title: str = "") -> Pa
     axes[-1].set_xlabel("time [s]")
     for ax in axes:
         ax.grid(alpha=0.3)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def thrusters(runs: dict[str, pd.DataFrame], path: Path, title: str = "") -> Path:
@@ -114,7 +115,7 @@ def thrusters(runs: dict[str, pd.DataFrame], path: Path, title: str = "") -> Pat
     axes[0].set_title(title or "normalized thruster commands (demanded)")
     axes[0].legend()
     axes[-1].set_xlabel("time [s]")
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 FIGURES = {"trajectory.png": trajectory, "errors.png": errors, "velocities.png": velocities,

@@ -216,7 +216,7 @@ def _plain(value):
 
 def plot(table: pd.DataFrame, path: Path) -> Path:
     """Histograms of the main metrics, and RMS error against peak thrust (Pareto view)."""
-    from .figures import _save, plt
+    from .figures import plt, save_figure
 
     runs = table[table.label == "run"]
     keys = [k for k in ("rms_position_error_after", "peak_thrust", "final_position_error",
@@ -245,7 +245,7 @@ def plot(table: pd.DataFrame, path: Path) -> Path:
         ax.set_xlabel("RMS position error after 20 s [m]")
         ax.set_ylabel("peak demanded |T| [1]")
         ax.legend(fontsize="small")
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def pareto(runs: pd.DataFrame) -> pd.DataFrame:
