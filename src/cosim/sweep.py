@@ -227,6 +227,9 @@ def plot(table: pd.DataFrame, path: Path) -> Path:
     for ax, key in zip(axes, keys):
         values = pd.to_numeric(runs[key], errors="coerce").dropna()
         ax.hist(values, bins=20, color="tab:red", alpha=0.8)
+        ax.ticklabel_format(axis="x", useOffset=False)
+        ax.locator_params(axis="x", nbins=4)
+        ax.tick_params(axis="x", labelrotation=20)
         ax.set_xlabel(f"{key} [{units[key]}]")
         ax.set_ylabel("runs")
     ax = axes[-1]
@@ -245,6 +248,7 @@ def plot(table: pd.DataFrame, path: Path) -> Path:
         ax.set_xlabel("RMS position error after 20 s [m]")
         ax.set_ylabel("peak demanded |T| [1]")
         ax.legend(fontsize="small")
+    fig.tight_layout()
     return save_figure(fig, path)
 
 
