@@ -92,6 +92,10 @@ def test_a_diverging_run_is_recorded_and_the_others_go_on(fmu_dir, tmp_path):
     ('"plant.x0" = { normal = [0.0, -1.0] }', "deviation"),
     ('"plant.x0" = { gamma = [1.0] }', "gamma"),
     ('"plant.x0" = { same_as = "plant.y0" }', "same_as"),
+    ('"plant.x0" = { same_as = ["plant.y0"] }\n"plant.y0" = { values = [1.0] }', "same_as"),
+    ('"plant.x0" = { same_as = "plant.y0" }\n"plant.y0" = { same_as = "plant.x0" }',
+     "same_as"),
+    ('"plant.x0" = { values = [1.0] }\n[criteria.x]\n', "criteria.x"),
 ])
 def test_bad_campaigns_fail_before_any_run(fmu_dir, tmp_path, vary, needle):
     path = tmp_path / "bad.toml"
@@ -101,6 +105,23 @@ def test_bad_campaigns_fail_before_any_run(fmu_dir, tmp_path, vary, needle):
     assert done.returncode == 2 and needle in done.stderr, done.stderr
     assert len(done.stderr.strip().splitlines()) == 1
     assert not (out / "runs.jsonl").exists()
+
+
+def test_repeated_grid_points_are_distinct_runs(tmp_path):
+    path = tmp_path / "grid.toml"
+    path.write_text('scenario = "helix"\nruns = 3\n[vary]\n"plant.x0" = { values = [0.0, 1.0] }\n')
+    ids = [s.run_id for s in campaign.load(path).specs()]
+    assert len(ids) == 6 and len(set(ids)) == 6
+
+
+def test_a_campaign_whose_runs_all_fail_still_gives_its_table(fmu_dir, tmp_path):
+    path = tmp_path / "c.toml"
+    path.write_text(f'scenario = "{SCENARIOS / "helix.toml"}"\nstop_time = 1.0\n[vary]\n'
+                    '"smc.k_s_u" = { values = [1e12] }\n')
+    done = run_cli("sweep", str(path), "--out", str(tmp_path / "o"))
+    assert done.returncode == 0, done.stderr
+    assert "0/1 runs passed" in done.stdout
+    assert (tmp_path / "o" / "metrics.png").is_file()
 
 
 def test_tradeoff_campaign_is_a_grid_with_a_baseline():

@@ -29,7 +29,8 @@ def prepare(
                            step=step, stop=stop)
 
 
-def _cleanup(sc: scenarios.Scenario) -> None:
+def cleanup(sc: scenarios.Scenario) -> None:
+    """Remove the temporary folder of an extracted SSP archive, if any."""
     if sc.extracted is not None:
         shutil.rmtree(sc.extracted, ignore_errors=True)
 
@@ -44,7 +45,7 @@ def simulate(
         return master.run(progress), master.warnings
     finally:
         if not isinstance(scenario, scenarios.Scenario):
-            _cleanup(sc)
+            cleanup(sc)
 
 
 def scenario_name(scenario: str | Path) -> str:
@@ -87,4 +88,4 @@ def run_to_csv(
             raise SimulationError(f"{exc}; partial result in {partial}", partial) from None
         return results.write(result, out), master.warnings
     finally:
-        _cleanup(sc)
+        cleanup(sc)

@@ -74,7 +74,7 @@ class Campaign:
         grid_values = [_grid(self.vary[k]) for k in grid_keys]
         out: list[RunSpec] = []
         for point in itertools.product(*grid_values) if grid_keys else [()]:
-            for _ in range(self.runs):
+            for repeat in range(self.runs):
                 i = len(out)
                 rng = np.random.default_rng([self.seed, i])
                 inputs = dict(zip(grid_keys, (float(v) for v in point)))
@@ -87,13 +87,15 @@ class Campaign:
                 for key, spec in self.vary.items():
                     if _kind(spec) == "same_as":
                         inputs[key] = inputs[spec["same_as"]]
-                out.append(self._spec(i, "run", self.controller, inputs))
+                out.append(self._spec(i, "run", self.controller, inputs, repeat))
         for label, controller in self.baseline.items():
-            out.append(self._spec(len(out), label, controller, {}))
+            out.append(self._spec(len(out), label, controller, {}, 0))
         return out
 
-    def _spec(self, i: int, label: str, controller: str | None, inputs: dict) -> RunSpec:
-        key = json.dumps([str(self.scenario), controller, self.stop_time,
+    def _spec(self, i: int, label: str, controller: str | None, inputs: dict,
+              repeat: int) -> RunSpec:
+        # the repeat number keeps repeated grid points (no distribution) distinct runs
+        key = json.dumps([str(self.scenario), controller, self.stop_time, repeat,
                           sorted(inputs.items())], sort_keys=True)
         return RunSpec(i, hashlib.sha256(key.encode()).hexdigest()[:16], label, controller,
                        inputs)
@@ -137,7 +139,7 @@ def _check_vary(key: str, spec, where: str, keys: set[str]) -> dict:
                          "same_as = ... }}")
     kind, args = next(iter(spec.items()))
     if kind == "same_as":
-        if args not in keys or args == key:
+        if not isinstance(args, str) or args not in keys or args == key:
             raise InputError(f"{w}: same_as must name another varied parameter")
         return spec
     if kind not in DISTRIBUTIONS + GRIDS:
@@ -183,6 +185,12 @@ def load(path: Path) -> Campaign:
     if not isinstance(vary_raw, dict):
         raise InputError(f"{where}: vary must be a table")
     vary = {k: _check_vary(k, v, where, set(vary_raw)) for k, v in vary_raw.items()}
+    for key, spec in vary.items():
+        if _kind(spec) == "same_as" and _kind(vary[spec["same_as"]]) == "same_as":
+            raise InputError(f"{where}: vary.{key}: same_as must name a parameter that is "
+                             "itself varied, not tied")
+    if not isinstance(data.get("criteria", {}), dict):
+        raise InputError(f"{where}: criteria must be a table")
     criteria = {}
     for name, bounds in data.get("criteria", {}).items():
         if not isinstance(bounds, dict) or not bounds or set(bounds) - {"max", "min"}:

@@ -22,6 +22,7 @@ from fmpy import read_model_description
 
 from . import api, results
 from .campaign import Campaign, RunSpec
+from .claims import peak_thrust
 from .errors import CosimError, InputError
 from .master import Master
 
@@ -41,8 +42,11 @@ def check(campaign: Campaign) -> None:
                              f"scenario {sc.name}")
         if not names[comp].fmu.is_file():
             raise InputError(f"FMU {names[comp].fmu} not found: run python build.py")
-        variables = {v.name: v for v in read_model_description(
-            str(names[comp].fmu), validate=False).modelVariables}
+        try:
+            variables = {v.name: v for v in read_model_description(
+                str(names[comp].fmu), validate=False).modelVariables}
+        except Exception as exc:  # fmpy raises plain Exceptions for broken archives
+            raise InputError(f"FMU {names[comp].fmu} is not a readable FMU: {exc}") from None
         var = variables.get(param)
         if var is None or var.causality not in ("parameter", "input") or var.type != "Real":
             raise InputError(f"campaign {campaign.path}: vary.{key}: "
@@ -56,6 +60,7 @@ def run_one(campaign: Campaign, spec: RunSpec) -> dict:
     row: dict = {"run_id": spec.run_id, "index": spec.index, "label": spec.label,
                  "controller": spec.controller or campaign.controller or "", **spec.inputs}
     start = time.perf_counter()
+    sc = None
     try:
         sc = api.prepare(campaign.scenario, controller=spec.controller or campaign.controller,
                          stop=campaign.stop_time)
@@ -63,11 +68,11 @@ def run_one(campaign: Campaign, spec: RunSpec) -> dict:
         for key, value in spec.inputs.items():
             comp, _, param = key.partition(".")
             overrides.setdefault(comp, {})[param] = value
-        sc = replace(sc, components=tuple(
+        varied = replace(sc, components=tuple(
             replace(c, parameters={**c.parameters, **overrides.get(c.name, {})})
             for c in sc.components))
-        found = metrics(Master(sc).run().to_dataframe())
-        found["peak_thrust"] = max(found[f"peak_T{i}"] for i in range(1, 5))
+        found = metrics(Master(varied).run().to_dataframe())
+        found["peak_thrust"] = peak_thrust(found)
         row.update(found)
         row["passed"] = campaign.passed(found)
         row["error"] = ""
@@ -75,6 +80,9 @@ def run_one(campaign: Campaign, spec: RunSpec) -> dict:
         row.update(passed=False, error=str(exc))
     except Exception as exc:  # an FMU or numeric failure must not stop the campaign
         row.update(passed=False, error=f"{type(exc).__name__}: {exc}")
+    finally:
+        if sc is not None:
+            api.cleanup(sc)
     row["wall_time"] = time.perf_counter() - start
     return {k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in row.items()}
 
@@ -140,14 +148,22 @@ def run(campaign: Campaign, out: Path, workers: int = 1, quiet: bool = False,
     (``dask="local"`` for a LocalCluster of ``workers`` processes, or ``scheduler``).
     """
     check(campaign)
-    client = cluster = None
-    if dask or scheduler:
-        client, cluster = _dask_client(dask, scheduler, workers)
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"output {out} is a file, not a folder")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"cannot write {out}: {exc.strerror or exc}") from None
     log = out / "runs.jsonl"
     specs = campaign.specs()
     done = _finished(log)
+    if log.is_file() and log.stat().st_size and not log.read_bytes().endswith(b"\n"):
+        with open(log, "a", encoding="utf-8") as handle:  # end a line cut by a crash
+            handle.write("\n")
+    client = cluster = None
+    if dask or scheduler:
+        client, cluster = _dask_client(dask, scheduler, workers)
     todo = [s for s in specs if s.run_id not in done]
     show = (lambda *a: None) if quiet else _progress(len(specs))
     failed = sum(1 for r in done.values() if not r["passed"])
@@ -186,7 +202,12 @@ def run(campaign: Campaign, out: Path, workers: int = 1, quiet: bool = False,
                 # terminate, not close: pythonfmu's interpreter teardown can crash at exit
                 pool.terminate()
                 pool.join()
-    table = pd.DataFrame([done[s.run_id] for s in specs])
+    rows = [dict(done[s.run_id]) for s in specs]
+    for row in rows:  # criteria may have changed since a resumed run was recorded
+        row["passed"] = not row.get("error") and campaign.passed(
+            {k: math.nan if v is None else v for k, v in row.items()
+             if isinstance(v, int | float | type(None))})
+    table = pd.DataFrame(rows)
     results.write_text(out / "table.csv", table.to_csv(index=False, float_format="%.17g"))
     results.write_text(out / "summary.json", json.dumps(summary(table), indent=2) + "\n")
     plot(table, out / "metrics.png")
@@ -196,15 +217,16 @@ def run(campaign: Campaign, out: Path, workers: int = 1, quiet: bool = False,
 def summary(table: pd.DataFrame) -> dict:
     """Pass rate and the worst runs (largest RMS error after the settling window)."""
     runs = table[table.label == "run"]
-    worst = runs.sort_values("rms_position_error_after", ascending=False,
-                             na_position="first").head(5) if len(runs) else runs
+    key = "rms_position_error_after"
+    worst = runs.sort_values(key, ascending=False, na_position="first").head(5) \
+        if len(runs) and key in runs else runs.head(5)
     return {
         "runs": int(len(runs)),
         "passed": int(runs.passed.sum()),
         "pass_rate": float(runs.passed.mean()) if len(runs) else math.nan,
         "failed_with_error": int((runs.error.fillna("") != "").sum()),
         "worst": [{"run_id": r.run_id, "index": int(r["index"]),
-                   "rms_position_error_after": _plain(r.get("rms_position_error_after")),
+                   key: _plain(r.get(key)),
                    "error": r.error} for _, r in worst.iterrows()],
     }
 
@@ -221,7 +243,9 @@ def plot(table: pd.DataFrame, path: Path) -> Path:
     runs = table[table.label == "run"]
     keys = [k for k in ("rms_position_error_after", "peak_thrust", "final_position_error",
                         "fraction_over_limit") if k in table]
-    fig, axes = plt.subplots(1, len(keys) + 1, figsize=(4 * (len(keys) + 1), 3.6))
+    fig, axes = plt.subplots(1, len(keys) + 1, figsize=(4 * (len(keys) + 1), 3.6),
+                             squeeze=False)
+    axes = list(axes[0])
     units = {"rms_position_error_after": "m", "final_position_error": "m",
              "peak_thrust": "1", "fraction_over_limit": "1"}
     for ax, key in zip(axes, keys):
@@ -233,7 +257,7 @@ def plot(table: pd.DataFrame, path: Path) -> Path:
         ax.set_xlabel(f"{key} [{units[key]}]")
         ax.set_ylabel("runs")
     ax = axes[-1]
-    if "peak_thrust" in table:
+    if "peak_thrust" in table and "rms_position_error_after" in table:
         ok = runs.passed.astype(bool)
         ax.scatter(runs.rms_position_error_after[ok], runs.peak_thrust[ok], s=12,
                    color="tab:red", label="passed")
