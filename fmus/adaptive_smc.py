@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-import numpy as np
+from operator import attrgetter
 
 from auv import parameters as P
 from auv.components import AdaptiveSMC as SMCModel
@@ -19,6 +19,9 @@ FORCE_UNIT = {"u": "N", "w": "N", "r": "N.m"}
 GAIN_UNIT = {"u": "kg/s", "w": "kg/s", "r": "N.m.s"}  # force per speed
 RATE_UNIT = {"u": "N/m", "w": "N/m", "r": "N.m"}  # force rate per speed
 M_HAT = {"u": P.M11, "w": P.M22, "r": P.M33}
+command, command_rate, speed = (attrgetter(*names) for names in (COMMAND, COMMAND_RATE, AXES))
+S = tuple(f"s_{a}" for a in AXES)
+TAU_EST = tuple(f"tau_est_{a}" for a in AXES)
 
 
 def _gain_vars(axis: str) -> tuple[Var, ...]:
@@ -87,11 +90,11 @@ class AdaptiveSMC(ModelSlave):
         model = VehicleParameters(*(getattr(self, f"{n}_hat") for n in (
             "m11", "m22", "m33", "d11", "d22", "d33", "d11q", "d22q", "d33q")))
         params = SMCParameters(
-            lam=np.array([getattr(self, f"lambda_{a}") for a in AXES]),
-            k_s=np.array([getattr(self, f"k_s_{a}") for a in AXES]),
-            gamma=np.array([getattr(self, f"gamma_{a}") for a in AXES]),
+            lam=tuple(getattr(self, f"lambda_{a}") for a in AXES),
+            k_s=tuple(getattr(self, f"k_s_{a}") for a in AXES),
+            gamma=tuple(getattr(self, f"gamma_{a}") for a in AXES),
             model=model,
-            k_sw=np.array([getattr(self, f"k_sw_{a}") for a in AXES]),
+            k_sw=tuple(getattr(self, f"k_sw_{a}") for a in AXES),
             switching_law=bool(self.switching_law),
             surface_integral=bool(self.surface_integral),
             anti_windup=bool(self.anti_windup),
@@ -105,25 +108,18 @@ class AdaptiveSMC(ModelSlave):
     def reset_state(self) -> None:
         self.smc.reset()
 
-    def _signals(self, names: tuple[str, ...]) -> np.ndarray:
-        return np.array([getattr(self, n) for n in names], dtype=float)
-
     def compute_outputs(self) -> None:
-        tau, s = self.smc.outputs(self._signals(COMMAND), self._signals(COMMAND_RATE),
-                                  self._signals(AXES))
-        for name, value in zip(TAU, tau):
-            setattr(self, name, float(value))
-        for a, s_i, est in zip(AXES, s, self.smc.tau_est):
-            setattr(self, f"s_{a}", float(s_i))
-            setattr(self, f"tau_est_{a}", float(est))
+        tau, s = self.smc.outputs(command(self), command_rate(self), speed(self))
+        self.put(TAU, tau)
+        self.put(S, s)
+        self.put(TAU_EST, self.smc.tau_est)
 
     def advance(self, h: float) -> None:
-        self.smc.advance(self._signals(COMMAND), self._signals(COMMAND_RATE),
-                         self._signals(AXES), h)
+        self.smc.advance(command(self), command_rate(self), speed(self), h)
 
     def save_state(self) -> dict:
         def listed(v):
-            return None if v is None else np.asarray(v).tolist()
+            return None if v is None else list(v)
 
         m = self.smc
         return {"integral": listed(m.integral), "tau_est": listed(m.tau_est),
@@ -131,4 +127,4 @@ class AdaptiveSMC(ModelSlave):
 
     def restore_state(self, state: dict) -> None:
         for name, value in state.items():
-            setattr(self.smc, name, None if value is None else np.array(value))
+            setattr(self.smc, name, None if value is None else tuple(value))

@@ -3,8 +3,7 @@
 from __future__ import annotations
 
 import math
-
-import numpy as np
+from operator import attrgetter
 
 from auv import parameters as P
 from auv.components import VelocityController
@@ -19,6 +18,7 @@ COMMAND = ("u_c", "w_c", "r_c")
 COMMAND_RATE = ("u_c_dot", "w_c_dot", "r_c_dot")
 ERRORS = ("e_x", "e_y", "e_z", "e_psi")
 ACTIVITIES = ("V1", "V2", "V3", "V4")
+eta, q, eta_d, q_d = (attrgetter(*names) for names in (ETA, Q, ETA_D, Q_D))
 
 
 class NeuroVelocityController(ModelSlave):
@@ -70,22 +70,18 @@ class NeuroVelocityController(ModelSlave):
     def reset_state(self) -> None:
         self.model.reset()
 
-    def _signals(self, names: tuple[str, ...]) -> np.ndarray:
-        return np.array([getattr(self, n) for n in names], dtype=float)
-
     def compute_outputs(self) -> None:
-        q_c, q_c_dot, e = self.model.outputs(self._signals(ETA), self._signals(Q),
-                                             self._signals(ETA_D), self._signals(Q_D))
-        for names, values in ((COMMAND, q_c), (COMMAND_RATE, q_c_dot), (ERRORS, e),
-                              (ACTIVITIES, self.model.activity)):
-            for name, value in zip(names, values):
-                setattr(self, name, float(value))
+        q_c, q_c_dot, e = self.model.outputs(eta(self), q(self), eta_d(self), q_d(self))
+        self.put(COMMAND, q_c)
+        self.put(COMMAND_RATE, q_c_dot)
+        self.put(ERRORS, e)
+        self.put(ACTIVITIES, self.model.activity)
 
     def advance(self, h: float) -> None:
-        self.model.advance(self._signals(ETA), self._signals(ETA_D), h)
+        self.model.advance(eta(self), eta_d(self), h)
 
     def save_state(self) -> dict:
-        return {"activity": self.model.activity.tolist()}
+        return {"activity": list(self.model.activity)}
 
     def restore_state(self, state: dict) -> None:
-        self.model.activity = np.array(state["activity"])
+        self.model.activity = tuple(state["activity"])

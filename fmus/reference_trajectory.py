@@ -46,5 +46,4 @@ class ReferenceTrajectory(ModelSlave):
             raise ValueError(f"path must be one of {', '.join(PATHS)}, not {path!r}")
 
     def compute_outputs(self) -> None:
-        for name, value in zip(REFERENCE_COLUMNS, self.trajectory(self.time)):
-            setattr(self, name, float(value))
+        self.put(REFERENCE_COLUMNS, self.trajectory(self.time))

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-import numpy as np
+from operator import attrgetter
 
 from auv import parameters as P
 from auv.components import ThrusterAllocation as AllocationModel
@@ -11,6 +11,7 @@ from auv.parameters import ThrusterParameters
 
 TAU = ("tau_X", "tau_Z", "tau_N")
 COMMANDS = ("T1", "T2", "T3", "T4")
+tau = attrgetter(*TAU)
 
 
 class ThrusterAllocation(ModelSlave):
@@ -32,6 +33,4 @@ class ThrusterAllocation(ModelSlave):
         self.model = AllocationModel(ThrusterParameters(self.K, self.R, self.Tm))
 
     def compute_outputs(self) -> None:
-        commands = self.model.outputs(np.array([self.tau_X, self.tau_Z, self.tau_N]))
-        for name, value in zip(COMMANDS, commands):
-            setattr(self, name, float(value))
+        self.put(COMMANDS, self.model.outputs(tau(self)))

@@ -1,9 +1,9 @@
 """The co-simulation against an independent in-process composition of the same math.
 
-The loop below is written here, not taken from the master: it restates the coupling the
-master documents. Gauss-Seidel in the order reference, velocity, smc, allocation, plant:
-at step k each block sees the outputs at t_{k+1} of the blocks before it and those at t_k
-of the plant. Jacobi: every block sees outputs at t_k.
+The composition (:mod:`auv.composition`) shares no code with the master: it restates the
+coupling the master documents. Gauss-Seidel in the order reference, velocity, smc,
+allocation, plant: at step k each block sees the outputs at t_{k+1} of the blocks before it
+and those at t_k of the plant. Jacobi: every block sees outputs at t_k.
 """
 
 from __future__ import annotations
@@ -16,6 +16,7 @@ import pytest
 from conftest import ROOT, SCENARIOS
 from numpy.testing import assert_allclose
 
+from auv import composition
 from auv.components import AdaptiveSMC, Plant, ThrusterAllocation, VelocityController
 from auv.metrics import position_error
 from auv.parameters import KinematicGains
@@ -23,8 +24,7 @@ from auv.reference import Helix, broken_line
 from cosim import run_scenario, simulate
 from cosim.api import prepare
 
-SIGNALS = ["x", "y", "z", "psi", "u", "w", "r", "x_d", "y_d", "z_d", "psi_d", "u_c", "w_c",
-           "r_c", "tau_X", "tau_Z", "tau_N", "T1", "T2", "T3", "T4"]
+SIGNALS = list(composition.SIGNALS)
 
 
 def compose(name: str, controller: str, jacobi: bool = False, stop: float | None = None):
@@ -34,34 +34,11 @@ def compose(name: str, controller: str, jacobi: bool = False, stop: float | None
     ref_p = sc.component("reference").parameters
     reference = broken_line() if ref_p["path"] == "broken_line" else Helix()
     plant = Plant()
-    plant.reset(np.array([plant_p[k] for k in ("x0", "y0", "z0", "psi0")]))
+    plant.reset([plant_p[k] for k in ("x0", "y0", "z0", "psi0")])
     velocity = VelocityController(KinematicGains(),
                                   sc.component("velocity").parameters["neurodynamics"])
-    smc, allocation = AdaptiveSMC(), ThrusterAllocation()
-    h, n = sc.step_size, sc.n_steps
-
-    y = plant.outputs()
-    ref = reference(sc.start_time)
-    q_c, q_c_dot, _ = velocity.outputs(y[:4], y[4:], ref[:4], ref[4:])
-    tau, _ = smc.outputs(q_c, q_c_dot, y[4:])
-    t_bar = allocation.outputs(tau)
-    rows = [np.concatenate((y, ref[:4], q_c, tau, t_bar))]
-    for k in range(n):
-        t = sc.start_time + k * h
-        ref_new = reference(t + h)
-        # velocity controller: sees the new reference (GS) or the old one (Jacobi)
-        ref_in = ref if jacobi else ref_new
-        velocity.advance(y[:4], ref_in[:4], h)
-        q_c_new, q_c_dot_new, _ = velocity.outputs(y[:4], y[4:], ref_in[:4], ref_in[4:])
-        qc_in, qcd_in = (q_c, q_c_dot) if jacobi else (q_c_new, q_c_dot_new)
-        smc.advance(qc_in, qcd_in, y[4:], h)
-        tau_new, _ = smc.outputs(qc_in, qcd_in, y[4:])
-        t_bar_new = allocation.outputs(tau if jacobi else tau_new)
-        plant.advance(t_bar if jacobi else t_bar_new, np.zeros(3), h)
-        y = plant.outputs()
-        ref, q_c, q_c_dot, tau, t_bar = ref_new, q_c_new, q_c_dot_new, tau_new, t_bar_new
-        rows.append(np.concatenate((y, ref[:4], q_c, tau, t_bar)))
-    return np.array(rows)
+    return composition.compose(reference, plant, velocity, AdaptiveSMC(), ThrusterAllocation(),
+                               sc.start_time, sc.step_size, sc.n_steps, jacobi)
 
 
 @pytest.mark.parametrize("controller", ["hybrid", "backstepping"])
@@ -114,6 +91,7 @@ def test_plant_swap_sets_known_parameters_and_warns_about_the_rest(fmu_dir, tmp_
     variant = """
 from dataclasses import replace
 
+from auv import composition
 from auv.components import Plant
 from auv.plant_fmu import PLANT_VARIABLES, PlantSlave
 

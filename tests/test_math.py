@@ -39,9 +39,9 @@ def test_neuron_step_matches_fine_integration_of_eq16():
     fine, dt = v.copy(), h / 1000
 
     def f(x):
-        return neuron.shunting_rate(x, e, a, b, d)
+        return np.array(neuron.shunting_rate(x, e, a, b, d))
 
-    for _ in range(1000):  # RK4
+    for _ in range(1000):  # RK4, written out (independent of plant.rk4)
         k1 = f(fine)
         k2 = f(fine + 0.5 * dt * k1)
         k3 = f(fine + 0.5 * dt * k2)
@@ -66,6 +66,8 @@ def test_allocation_reproduces_tau(tau, k, r, tm):
     tau_bar = np.array(tau) / allocation.max_generalized_force(p)
     scale = max(1.0, float(np.max(np.abs(tau_bar))))
     assert_allclose(allocation.B_BAR @ t_bar, tau_bar, rtol=0, atol=1e-14 * scale)
+    # the written-out product is the minimum-norm (pseudo-inverse) solution
+    assert_allclose(t_bar, allocation.B_BAR_PINV @ tau_bar, rtol=0, atol=1e-14 * scale)
     assert_allclose(allocation.generalized_force(t_bar, p), tau, rtol=0,
                     atol=1e-14 * max(1.0, float(np.max(np.abs(tau)))))
 
@@ -129,7 +131,7 @@ def _unicycle_run(eta0, trajectory, controller: VelocityController, t_end=60.0, 
         lyap.append(kinematic.lyapunov(e))
         controller.advance(eta, ref[:4], h)
         q = q_c
-        eta = eta + h * plant.kinematics(eta[3], *q)
+        eta = eta + h * np.array(plant.kinematics(eta[3], *q))
     ref = trajectory(t_end)
     return kinematic.tracking_error(eta, ref[:4]), np.array(lyap)
 
@@ -150,7 +152,7 @@ def test_kinematic_law_with_the_printed_sign_diverges():
 
     class Literal(VelocityController):
         def outputs(self, eta, q, eta_d, q_d):
-            e = -kinematic.tracking_error(eta, eta_d)
+            e = -np.array(kinematic.tracking_error(eta, eta_d))
             return kinematic.velocity_command(e, eta[3], eta_d[3], q_d, gains), None, e
 
     e, _ = _unicycle_run([-0.5, 0.5, 0, 0], Helix(), Literal(gains, False), t_end=20.0)
@@ -172,12 +174,12 @@ def test_command_rate_is_the_derivative_of_the_command():
     for eta, q, eta_d, q_d, e, e_dot in _random_states(rng):
         rate = kinematic.velocity_command_rate(e, e_dot, eta[3], eta_d[3], q, q_d, gains)
         dt = 1e-6
-        eta2 = eta + dt * plant.kinematics(eta[3], *q)
+        eta2 = eta + dt * np.array(plant.kinematics(eta[3], *q))
         ref_rate = np.array([q_d[0] * math.cos(eta_d[3]), q_d[0] * math.sin(eta_d[3]),
                              q_d[1], q_d[2]])
         eta_d2 = eta_d + dt * ref_rate
         e2 = kinematic.tracking_error(eta2, eta_d2)
-        numeric = (kinematic.velocity_command(e2, eta2[3], eta_d2[3], q_d, gains)
+        numeric = (np.array(kinematic.velocity_command(e2, eta2[3], eta_d2[3], q_d, gains))
                    - kinematic.velocity_command(e, eta[3], eta_d[3], q_d, gains)) / dt
         assert_allclose(rate, numeric, rtol=1e-4, atol=1e-4)
 
@@ -219,7 +221,7 @@ def _smc_velocity_run(model: VehicleParameters, disturbance, gamma_on=True, t_en
         q = state[4:]
         tau, _ = ctrl.outputs(q_c, np.zeros(3), q)
         ctrl.advance(q_c, np.zeros(3), q, h)
-        state = plant.rk4_step(state, tau + disturbance, model, h)
+        state = np.array(plant.rk4_step(state, tau + disturbance, model, h))
     return q_c - state[4:], ctrl
 
 
@@ -236,7 +238,7 @@ def test_adaptive_term_rejects_model_error_and_constant_disturbance():
     assert np.max(np.abs(e)) < 1e-4
     # tau_est converges to what the model misses: the extra drag minus the disturbance
     q = np.array([0.5, 0.2, 0.3])
-    missing = plant.damping(q, truth) - plant.damping(q, VehicleParameters()) - dist
+    missing = np.subtract(plant.damping(q, truth), plant.damping(q, VehicleParameters())) - dist
     assert_allclose(ctrl.tau_est, missing, atol=1e-3)
 
 
@@ -245,7 +247,7 @@ def test_without_adaptation_the_integral_still_removes_the_error():
     truth = VehicleParameters(d11=20.0)
     e, ctrl = _smc_velocity_run(truth, np.array([-10.0, 0.0, 0.0]), gamma_on=False, t_end=40)
     assert np.max(np.abs(e)) < 1e-3
-    assert np.all(ctrl.tau_est == 0.0)
+    assert np.all(np.array(ctrl.tau_est) == 0.0)
 
 
 def test_pole_placement_gives_a_triple_pole():
@@ -275,7 +277,7 @@ def test_helix_matches_section_5_2_and_is_consistent():
     assert_allclose(ref(t), [math.sin(0.5 * t), -math.cos(0.5 * t), 0.2 * t, 0.5 * t,
                              0.5, 0.2, 0.5])
     dt = 1e-6
-    vel = (ref(t + dt)[:3] - ref(t)[:3]) / dt
+    vel = (np.array(ref(t + dt)[:3]) - ref(t)[:3]) / dt
     u_d, w_d, psi_d = ref(t)[4], ref(t)[5], ref(t)[3]
     assert_allclose(vel, [u_d * math.cos(psi_d), u_d * math.sin(psi_d), w_d], atol=1e-5)
 
@@ -315,7 +317,7 @@ def _velocity_loop_taus(p: smc.SMCParameters, steps: int = 2000):
     for _ in range(steps):
         tau, _ = ctrl.outputs(q_c, np.zeros(3), state[4:])
         ctrl.advance(q_c, np.zeros(3), state[4:], h)
-        state = plant.rk4_step(state, tau + dist, model, h)
+        state = np.array(plant.rk4_step(state, tau + dist, model, h))
         taus.append(tau)
     return q_c - state[4:], np.array(taus), ctrl
 
@@ -327,7 +329,7 @@ def test_switching_law_rejects_the_disturbance_it_was_sized_for_and_chatters():
     e_sw, tau_sw, ctrl = _velocity_loop_taus(switching)
     e_ad, tau_ad, _ = _velocity_loop_taus(base)
     assert np.max(np.abs(e_sw)) < 0.01 and np.max(np.abs(e_ad)) < 1e-4
-    assert np.all(ctrl.tau_est == 0.0)
+    assert np.all(np.array(ctrl.tau_est) == 0.0)
     # total variation of the force over the last 10 s: the sign term chatters
     tv_sw = np.abs(np.diff(tau_sw[1000:], axis=0)).sum()
     tv_ad = np.abs(np.diff(tau_ad[1000:], axis=0)).sum()
@@ -412,3 +414,13 @@ def test_coupled_plant_coriolis_does_no_work_and_turning_makes_sway():
     for _ in range(500):
         turning.advance(np.zeros(4), np.zeros(3), 0.01)
     assert turning.state[5] < -0.01  # r > 0: turning to +psi, the sway drifts outward
+
+
+def test_plant_step_is_rk4_on_the_derivatives():
+    """The specialised stages of rk4_step give the generic RK4's numbers exactly."""
+    p = VehicleParameters()
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        state, tau = tuple(rng.normal(size=7)), tuple(50 * rng.normal(size=3))
+        generic = plant.rk4(lambda s, tau=tau: plant.derivatives(s, tau, p), state, 0.01)
+        assert plant.rk4_step(state, tau, p, 0.01) == generic

@@ -3,20 +3,26 @@
 Each block has ``outputs(...)`` (a function of its inputs and its state) and, if it has
 state, ``advance(..., h)``, which moves the state from t_k to t_k + h with the inputs held
 over the step. The FMU wrappers in ``fmus/`` and the tests both drive these objects, so the
-math exists once.
+math exists once. Vectors are sequences of plain floats (numpy arrays work too); outputs
+and states are tuples of floats.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-
-import numpy as np
-from numpy.typing import NDArray
 
 from . import allocation, kinematic, neuron, plant, smc
 from .parameters import KinematicGains, ThrusterParameters, VehicleParameters
 
-Vector = NDArray[np.float64]
+Floats = Sequence[float]
+Vector = tuple[float, ...]
+
+
+def clip_unit(values: Floats) -> Vector:
+    """Each value clipped to [-1, 1] (NaN stays NaN)."""
+    return tuple([v if -1.0 <= v <= 1.0 else 1.0 if v > 1.0 else -1.0 if v < -1.0 else v
+                  for v in values])
 
 
 @dataclass
@@ -26,25 +32,25 @@ class Plant:
     vehicle: VehicleParameters = field(default_factory=VehicleParameters)
     thrusters: ThrusterParameters = field(default_factory=ThrusterParameters)
     thrust_saturation: bool = False
-    state: Vector = field(default_factory=lambda: np.zeros(7))
+    state: Vector = (0.0,) * 7
 
-    def reset(self, eta0: Vector, q0: Vector | None = None) -> None:
+    def reset(self, eta0: Floats, q0: Floats | None = None) -> None:
         """Set the pose ``[x, y, z, psi]`` and velocity ``[u, w, r]`` (default at rest)."""
-        q0 = np.zeros(3) if q0 is None else np.asarray(q0, dtype=float)
-        self.state = np.concatenate((np.asarray(eta0, dtype=float), q0))
+        q0 = (0.0, 0.0, 0.0) if q0 is None else q0
+        self.state = tuple(float(v) for v in (*eta0, *q0))
 
-    def generalized_force(self, t_bar: Vector, tau_ext: Vector) -> Vector:
+    def generalized_force(self, t_bar: Floats, tau_ext: Floats) -> Vector:
         """Thruster force (clipped to [-1, 1] when saturating) plus the disturbance [N, N, N m]."""
-        t_bar = np.asarray(t_bar, dtype=float)
         if self.thrust_saturation:
-            t_bar = np.clip(t_bar, -1.0, 1.0)
-        return allocation.generalized_force(t_bar, self.thrusters) + tau_ext
+            t_bar = clip_unit(t_bar)
+        tau = allocation.generalized_force(t_bar, self.thrusters)
+        return (tau[0] + tau_ext[0], tau[1] + tau_ext[1], tau[2] + tau_ext[2])
 
     def outputs(self) -> Vector:
         """``[x, y, z, psi, u, w, r]``: the plant has no direct feedthrough."""
-        return self.state.copy()
+        return self.state
 
-    def advance(self, t_bar: Vector, tau_ext: Vector, h: float) -> None:
+    def advance(self, t_bar: Floats, tau_ext: Floats, h: float) -> None:
         """Integrate over ``h`` [s] with RK4, thrust held (zero-order hold)."""
         tau = self.generalized_force(t_bar, tau_ext)
         self.state = plant.rk4_step(self.state, tau, self.vehicle, h)
@@ -56,15 +62,14 @@ class VelocityController:
 
     gains: KinematicGains = field(default_factory=KinematicGains)
     neurodynamics: bool = True
-    activity: Vector = field(default_factory=lambda: np.zeros(4))
+    activity: Vector = (0.0,) * 4
 
     def reset(self) -> None:
         """Neurons at rest (V = 0)."""
-        self.activity = np.zeros(4)
+        self.activity = (0.0,) * 4
 
-    def outputs(
-        self, eta: Vector, q: Vector, eta_d: Vector, q_d: Vector
-    ) -> tuple[Vector, Vector, Vector]:
+    def outputs(self, eta: Floats, q: Floats, eta_d: Floats, q_d: Floats
+                ) -> tuple[Vector, Vector, Vector]:
         """``(q_c, q_c_dot, e)``: command [m/s, m/s, rad/s], its rate, and the error."""
         e = kinematic.tracking_error(eta, eta_d)
         if self.neurodynamics:
@@ -78,7 +83,7 @@ class VelocityController:
         q_c_dot = kinematic.velocity_command_rate(s, s_dot, eta[3], eta_d[3], q, q_d, self.gains)
         return q_c, q_c_dot, e
 
-    def advance(self, eta: Vector, eta_d: Vector, h: float) -> None:
+    def advance(self, eta: Floats, eta_d: Floats, h: float) -> None:
         """Move the neurons over ``h`` [s] (exact solution of eq 16 with the error held)."""
         if self.neurodynamics:
             g = self.gains
@@ -96,34 +101,34 @@ class AdaptiveSMC:
 
     params: smc.SMCParameters = field(default_factory=smc.SMCParameters.default)
     differentiate_command: bool = False
-    integral: Vector = field(default_factory=lambda: np.zeros(3))
-    tau_est: Vector = field(default_factory=lambda: np.zeros(3))
+    integral: Vector = (0.0,) * 3
+    tau_est: Vector = (0.0,) * 3
     previous_q_c: Vector | None = None
     q_c_rate: Vector | None = None
 
     def reset(self) -> None:
         """Zero integral and adaptive estimate, no command history."""
-        self.integral = np.zeros(3)
-        self.tau_est = np.zeros(3)
+        self.integral = (0.0,) * 3
+        self.tau_est = (0.0,) * 3
         self.previous_q_c = None
         self.q_c_rate = None
 
-    def _rate(self, q_c_dot: Vector) -> Vector:
+    def _rate(self, q_c_dot: Floats) -> Floats:
         if self.differentiate_command and self.q_c_rate is not None:
             return self.q_c_rate
         return q_c_dot
 
-    def outputs(self, q_c: Vector, q_c_dot: Vector, q: Vector) -> tuple[Vector, Vector]:
+    def outputs(self, q_c: Floats, q_c_dot: Floats, q: Floats) -> tuple[Vector, Vector]:
         """``(tau, s)``: force/torque [N, N, N m] and the sliding variable."""
         return smc.control_law(q_c, self._rate(q_c_dot), q, self.integral, self.tau_est,
                                self.params)
 
-    def saturating(self, q_c: Vector, q_c_dot: Vector, q: Vector) -> bool:
+    def saturating(self, q_c: Floats, q_c_dot: Floats, q: Floats) -> bool:
         """Whether the present demand allocates to a thruster command beyond [-1, 1]."""
         tau, _ = self.outputs(q_c, q_c_dot, q)
-        return bool(np.max(np.abs(allocation.allocate(tau, self.params.thrusters))) > 1.0)
+        return max(abs(t) for t in allocation.allocate(tau, self.params.thrusters)) > 1.0
 
-    def advance(self, q_c: Vector, q_c_dot: Vector, q: Vector, h: float) -> None:
+    def advance(self, q_c: Floats, q_c_dot: Floats, q: Floats, h: float) -> None:
         """Integrate the error and the adaptive estimate over ``h`` [s]."""
         frozen = self.params.anti_windup and self.saturating(q_c, q_c_dot, q)
         self.integral, self.tau_est = smc.advance(
@@ -131,8 +136,8 @@ class AdaptiveSMC:
         )
         if self.differentiate_command:
             if self.previous_q_c is not None:
-                self.q_c_rate = (q_c - self.previous_q_c) / h
-            self.previous_q_c = np.array(q_c, dtype=float)
+                self.q_c_rate = tuple([(a - b) / h for a, b in zip(q_c, self.previous_q_c)])
+            self.previous_q_c = tuple(float(v) for v in q_c)
 
 
 @dataclass
@@ -141,6 +146,6 @@ class ThrusterAllocation:
 
     thrusters: ThrusterParameters = field(default_factory=ThrusterParameters)
 
-    def outputs(self, tau: Vector) -> Vector:
+    def outputs(self, tau: Floats) -> Vector:
         """``[T1, T2, T3, T4]`` [1], never clipped."""
         return allocation.allocate(tau, self.thrusters)

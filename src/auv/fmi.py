@@ -9,15 +9,23 @@ values, and implements the stepping convention of :mod:`auv.components`:
 * ``do_step(t, h)`` advances the state from t to t + h with the inputs held, then computes
   the outputs at t + h.
 
+``get_real``/``set_real`` are faster than pythonfmu's (one Python getter or setter call per
+variable): the variables are plain instance attributes, read and written through the
+instance dictionary in one pass, with the same FMI semantics (a reference that is not a
+Real still raises pythonfmu's error). The math runs on plain
+floats, so it raises instead of giving inf or NaN: an arithmetic failure while stepping or
+computing outputs (a zero mass, an overflow) sets every output to NaN and logs the reason,
+so the master reports the divergence as it would for any non-finite output.
+
 ``build.py`` reads the same rows to add units to the model description.
 """
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import ClassVar, Literal
 
-import numpy as np
 from pythonfmu import (
     Boolean,
     DefaultExperiment,
@@ -27,7 +35,7 @@ from pythonfmu import (
     Real,
     String,
 )
-from pythonfmu.enums import Fmi2Initial
+from pythonfmu.enums import Fmi2Initial, Fmi2Status
 
 Causality = Literal["input", "output", "parameter", "local"]
 _INTERNAL = "__auv_cosim_internal__"
@@ -112,9 +120,11 @@ class ModelSlave(Fmi2Slave):
         for var in self.VARIABLES:
             setattr(self, var.name, var.start)
             self.register_variable(var.to_pythonfmu())
-        self._parameter_refs = {
+        self._parameter_refs = frozenset(
             vr for vr, v in self.vars.items() if v.causality == Fmi2Causality.parameter
-        }
+        )
+        self._real_names = {vr: v.name for vr, v in self.vars.items() if isinstance(v, Real)}
+        self._outputs = tuple(v.name for v in self.VARIABLES if v.causality == "output")
         self.time = 0.0
         self._initializing = True
         self._params_dirty = True
@@ -159,23 +169,35 @@ class ModelSlave(Fmi2Slave):
         self.compute_outputs()
         self._outputs_dirty = False
 
+    def put(self, names: Iterable[str], values: Iterable[float]) -> None:
+        """Set the variables ``names`` to ``values`` (outputs from a math result)."""
+        self.__dict__.update(zip(names, values))  # the variables are plain attributes
+
+    def _failed(self, where: str, exc: Exception) -> None:
+        """Every output NaN, and the reason in the log (see the module docstring)."""
+        nan = float("nan")
+        for name in self._outputs:
+            if isinstance(getattr(self, name), float):
+                setattr(self, name, nan)
+        self.log(f"{where} at t = {self.time!r}: {type(exc).__name__}: {exc}; outputs set "
+                 "to NaN", Fmi2Status.warning)
+
     # -- FMI --------------------------------------------------------------------------------
     def _refresh(self) -> None:
-        with np.errstate(all="ignore"):  # non-finite values are the master's to report
-            self._refresh_outputs()
-
-    def _refresh_outputs(self) -> None:
         if self._params_dirty:
             self.configure()
             if self._initializing:
                 self.reset_state()
             self._params_dirty = False
-        self.compute_outputs()
+        try:
+            self.compute_outputs()
+        except (ArithmeticError, ValueError) as exc:
+            self._failed("computing the outputs", exc)
         self._outputs_dirty = False
 
     def _mark(self, vrs) -> None:
         self._outputs_dirty = True
-        if not self._params_dirty and any(vr in self._parameter_refs for vr in vrs):
+        if not self._params_dirty and not self._parameter_refs.isdisjoint(vrs):
             self._params_dirty = True
 
     def setup_experiment(self, start_time, stop_time, tolerance) -> None:
@@ -189,16 +211,22 @@ class ModelSlave(Fmi2Slave):
         if self._params_dirty:
             self.configure()
             self._params_dirty = False
-        self.time = float(current_time)
-        with np.errstate(all="ignore"):  # non-finite values are the master's to report
-            self.advance(float(step_size))
-            self.time = float(current_time) + float(step_size)
+        self.time = current_time
+        try:
+            self.advance(step_size)
+            self.time = current_time + step_size
             self.compute_outputs()
+        except (ArithmeticError, ValueError) as exc:
+            self.time = current_time + step_size
+            self._failed("stepping", exc)
         self._outputs_dirty = False
         return True
 
     def set_real(self, vrs, values) -> None:
-        super().set_real(vrs, values)
+        try:
+            self.__dict__.update(zip(map(self._real_names.__getitem__, vrs), values))
+        except KeyError:
+            super().set_real(vrs, values)  # pythonfmu's error for a reference not a Real
         self._mark(vrs)
 
     def set_boolean(self, vrs, values) -> None:
@@ -212,7 +240,10 @@ class ModelSlave(Fmi2Slave):
     def get_real(self, vrs):
         if self._outputs_dirty or self._params_dirty:
             self._refresh()
-        return super().get_real(vrs)
+        try:
+            return list(map(self.__dict__.__getitem__, map(self._real_names.__getitem__, vrs)))
+        except KeyError:
+            return super().get_real(vrs)  # pythonfmu's error for a reference not a Real
 
 
 #: SI base-unit exponents of every unit symbol the FMUs use (FMI 2.0 ``BaseUnit``).

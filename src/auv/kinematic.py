@@ -10,11 +10,13 @@ loop. Eq (17) feeds the same law with neuron activities ``S`` in place of ``e``.
 from __future__ import annotations
 
 import math
-
-import numpy as np
-from numpy.typing import NDArray
+from collections.abc import Sequence
 
 from .parameters import KinematicGains
+
+Floats = Sequence[float]
+Vector3 = tuple[float, float, float]
+Vector4 = tuple[float, float, float, float]
 
 
 def wrap_angle(angle: float) -> float:
@@ -32,17 +34,13 @@ def mean_heading(psi: float, psi_d: float) -> float:
     return psi + 0.5 * wrap_angle(psi_d - psi)
 
 
-def tracking_error(eta: NDArray[np.float64], eta_d: NDArray[np.float64]) -> NDArray[np.float64]:
+def tracking_error(eta: Floats, eta_d: Floats) -> Vector4:
     """Earth-frame tracking error ``e = eta_d - eta`` [m, m, m, rad], heading wrapped."""
-    e = np.asarray(eta_d, dtype=float) - np.asarray(eta, dtype=float)
-    e[3] = wrap_angle(e[3])
-    return e
+    return (eta_d[0] - eta[0], eta_d[1] - eta[1], eta_d[2] - eta[2],
+            wrap_angle(eta_d[3] - eta[3]))
 
 
-def tracking_error_rate(
-    eta: NDArray[np.float64], q: NDArray[np.float64], eta_d: NDArray[np.float64],
-    q_d: NDArray[np.float64],
-) -> NDArray[np.float64]:
+def tracking_error_rate(eta: Floats, q: Floats, eta_d: Floats, q_d: Floats) -> Vector4:
     """Time derivative of :func:`tracking_error` [m/s, m/s, m/s, rad/s].
 
     The reference moves like the vehicle (eq 1 with ``q_d``): ``x_d_dot = u_d cos(psi_d)``.
@@ -50,20 +48,17 @@ def tracking_error_rate(
     psi, psi_d = eta[3], eta_d[3]
     u, w, r = q
     u_d, w_d, r_d = q_d
-    return np.array(
-        [
-            u_d * math.cos(psi_d) - u * math.cos(psi),
-            u_d * math.sin(psi_d) - u * math.sin(psi),
-            w_d - w,
-            r_d - r,
-        ]
+    return (
+        u_d * math.cos(psi_d) - u * math.cos(psi),
+        u_d * math.sin(psi_d) - u * math.sin(psi),
+        w_d - w,
+        r_d - r,
     )
 
 
 def velocity_command(
-    s: NDArray[np.float64], psi: float, psi_d: float, q_d: NDArray[np.float64],
-    gains: KinematicGains,
-) -> NDArray[np.float64]:
+    s: Floats, psi: float, psi_d: float, q_d: Floats, gains: KinematicGains
+) -> Vector3:
     """Commanded velocity ``q_c = [u_c, w_c, r_c]`` [m/s, m/s, rad/s], eq (13) / (17).
 
     ``s`` is the error vector ``e`` (plain backstepping, eq 13) or the neuron activities
@@ -79,13 +74,13 @@ def velocity_command(
         + 2.0 * u_d * (s2 * math.cos(mean) - s1 * math.sin(mean))
     )
     w_c = w_d + gains.k_z * s3
-    return np.array([u_c, w_c, r_c])
+    return (u_c, w_c, r_c)
 
 
 def velocity_command_rate(
-    s: NDArray[np.float64], s_dot: NDArray[np.float64], psi: float, psi_d: float,
-    q: NDArray[np.float64], q_d: NDArray[np.float64], gains: KinematicGains,
-) -> NDArray[np.float64]:
+    s: Floats, s_dot: Floats, psi: float, psi_d: float, q: Floats, q_d: Floats,
+    gains: KinematicGains,
+) -> Vector3:
     """Analytic time derivative of :func:`velocity_command` [m/s^2, m/s^2, rad/s^2].
 
     ``s_dot`` is the error rate (eq 13) or the neuron rate of eq (16) (eq 17). The reference
@@ -105,9 +100,9 @@ def velocity_command_rate(
         + 2.0 * u_d * (d2 * cm - d1 * sm - (s2 * sm + s1 * cm) * mean_dot)
     )
     w_c_dot = gains.k_z * d3
-    return np.array([u_c_dot, w_c_dot, r_c_dot])
+    return (u_c_dot, w_c_dot, r_c_dot)
 
 
-def lyapunov(e: NDArray[np.float64]) -> float:
+def lyapunov(e: Floats) -> float:
     """Lyapunov function of the kinematic loop, ``|e_p|^2/2 + 2 (1 - cos(e_psi/2))``."""
     return 0.5 * float(e[0] ** 2 + e[1] ** 2 + e[2] ** 2) + 2.0 * (1.0 - math.cos(0.5 * e[3]))

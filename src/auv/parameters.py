@@ -10,8 +10,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
-
 # Table 1 of the paper (magnitudes; the table prints the drag as negative derivatives).
 M11 = 80.0  # kg, surge inertia incl. added mass
 M22 = 133.0  # kg, the table's "v" row, used for heave (Section 3 decouples surge/heave/yaw)
@@ -88,7 +86,7 @@ MODEL_ERROR = 0.25
 # Gain of the conventional switching law (25), fixed by the bound of what it must reject:
 # the disturbance plus 25 % of the steady drag at the helix speeds (11.25 N, 2.88 N, 36 N m),
 # rounded up: 12 + 2.8 -> 15 N, 12 + 0.7 -> 13 N, 3.6 + 9 -> 13 N m.
-SWITCHING_GAIN = np.array([15.0, 13.0, 13.0])
+SWITCHING_GAIN = (15.0, 13.0, 13.0)
 
 
 @dataclass(frozen=True)

@@ -9,6 +9,8 @@ and a ``state`` array.
 
 from __future__ import annotations
 
+from operator import attrgetter
+
 import numpy as np
 
 from . import parameters as P
@@ -19,6 +21,8 @@ POSE = ("x0", "y0", "z0", "psi0")
 VELOCITY = ("u0", "w0", "r0")
 OUTPUTS = ("x", "y", "z", "psi", "u", "w", "r")
 VEHICLE = ("m11", "m22", "m33", "d11", "d22", "d33", "d11q", "d22q", "d33q")
+thruster_commands = attrgetter("T1", "T2", "T3", "T4")
+disturbance = attrgetter("X_ext", "Z_ext", "N_ext")
 
 PLANT_VARIABLES = (
         *inputs("T1", "T2", "T3", "T4", unit="1",
@@ -83,23 +87,22 @@ class PlantSlave(ModelSlave):
         self.configure_model(self.model)
 
     def reset_state(self) -> None:
-        self.model.reset(np.array([getattr(self, n) for n in POSE]),
-                         np.array([getattr(self, n) for n in VELOCITY]))
+        self.model.reset([getattr(self, n) for n in POSE], [getattr(self, n) for n in VELOCITY])
 
     def compute_outputs(self) -> None:
-        for name, value in zip(OUTPUTS, self.model.outputs()):
-            setattr(self, name, float(value))
+        self.put(OUTPUTS, self.model.outputs())
 
-    def commands(self) -> tuple[np.ndarray, np.ndarray]:
+    def commands(self) -> tuple[tuple[float, ...], tuple[float, ...]]:
         """``(T_bar, tau_ext)`` from the inputs."""
-        return (np.array([self.T1, self.T2, self.T3, self.T4]),
-                np.array([self.X_ext, self.Z_ext, self.N_ext]))
+        return thruster_commands(self), disturbance(self)
 
     def save_state(self) -> dict:
-        return {"state": self.model.state.tolist()}
+        return {"state": [float(v) for v in self.model.state]}
 
     def restore_state(self, state: dict) -> None:
-        self.model.state = np.array(state["state"])
+        saved = state["state"]  # the paper's plant keeps a tuple, the variants an array
+        numeric = isinstance(self.model.state, np.ndarray)
+        self.model.state = np.array(saved) if numeric else tuple(saved)
 
 
 SATURATION = Var("thrust_saturation", "parameter", "",

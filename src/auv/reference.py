@@ -7,6 +7,7 @@ the body-frame velocities that move a sway-free vehicle along it.
 
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -21,7 +22,7 @@ REFERENCE_COLUMNS = ("x_d", "y_d", "z_d", "psi_d", "u_d", "w_d", "r_d")
 class Trajectory(Protocol):
     """Anything that gives the reference pose and velocity at a time."""
 
-    def __call__(self, t: float) -> NDArray[np.float64]:
+    def __call__(self, t: float) -> tuple[float, ...]:
         """``[x_d, y_d, z_d, psi_d, u_d, w_d, r_d]`` at time ``t`` [s]."""
         ...
 
@@ -34,19 +35,17 @@ class Helix:
     omega: float = 0.5
     climb_rate: float = 0.2
 
-    def __call__(self, t: float) -> NDArray[np.float64]:
+    def __call__(self, t: float) -> tuple[float, ...]:
         """Reference at ``t`` [s]."""
         a = self.omega * t
-        return np.array(
-            [
-                self.radius * math.sin(a),
-                -self.radius * math.cos(a),
-                self.climb_rate * t,
-                a,
-                self.radius * self.omega,
-                self.climb_rate,
-                self.omega,
-            ]
+        return (
+            self.radius * math.sin(a),
+            -self.radius * math.cos(a),
+            self.climb_rate * t,
+            a,
+            self.radius * self.omega,
+            self.climb_rate,
+            self.omega,
         )
 
 
@@ -77,17 +76,21 @@ class Waypoints:
                 previous = previous + math.remainder(raw - previous, 2.0 * math.pi)
             headings.append(previous)
         self.heading = np.array(headings)
+        # per segment, as plain floats: start time, start point, velocity, heading, speed
+        self._times = pts[:, 0].tolist()
+        self._segments = [
+            (t0, x0, y0, z0, vx, vy, vz, psi, math.hypot(vx, vy))
+            for (t0, x0, y0, z0), (vx, vy, vz), psi
+            in zip(pts[:-1].tolist(), self.velocity.tolist(), headings)
+        ]
 
-    def __call__(self, t: float) -> NDArray[np.float64]:
+    def __call__(self, t: float) -> tuple[float, ...]:
         """Reference at ``t`` [s]."""
-        times = self.points[:, 0]
-        i = int(np.searchsorted(times, t, side="right")) - 1
-        i = min(max(i, 0), len(self.velocity) - 1)
-        vel = self.velocity[i]
-        pos = self.points[i, 1:] + vel * (t - times[i])
-        return np.array(
-            [pos[0], pos[1], pos[2], self.heading[i], math.hypot(vel[0], vel[1]), vel[2], 0.0]
-        )
+        i = bisect.bisect_right(self._times, t) - 1
+        i = min(max(i, 0), len(self._segments) - 1)
+        t0, x0, y0, z0, vx, vy, vz, psi, speed = self._segments[i]
+        dt = t - t0
+        return (x0 + vx * dt, y0 + vy * dt, z0 + vz * dt, psi, speed, vz, 0.0)
 
 
 #: Section 5.1: the broken line, as timed waypoints (0.3 m/s per axis, corners at 10 s, 20 s).
@@ -138,6 +141,6 @@ class Table:
         if not np.all(np.isfinite(self.values)):
             raise ValueError(f"reference table {path} has non-finite values")
 
-    def __call__(self, t: float) -> NDArray[np.float64]:
+    def __call__(self, t: float) -> tuple[float, ...]:
         """Reference at ``t`` [s]."""
-        return np.array([np.interp(t, self.time, col) for col in self.values.T])
+        return tuple([float(np.interp(t, self.time, col)) for col in self.values.T])

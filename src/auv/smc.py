@@ -14,13 +14,14 @@ With ``K_s = 2 M_hat Lambda`` and ``Gamma = M_hat Lambda^2`` the nominal error d
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-
-import numpy as np
-from numpy.typing import NDArray
 
 from .parameters import LAMBDA, SWITCHING_GAIN, SMCGains, ThrusterParameters, VehicleParameters
 from .plant import damping, inertia
+
+Floats = Sequence[float]
+Vector3 = tuple[float, float, float]
 
 
 def pole_placement(m_hat: float, lam: float = LAMBDA) -> SMCGains:
@@ -28,9 +29,13 @@ def pole_placement(m_hat: float, lam: float = LAMBDA) -> SMCGains:
     return SMCGains(lam=lam, k_s=2.0 * m_hat * lam, gamma=m_hat * lam**2)
 
 
+def _sign(x: float) -> float:
+    return 1.0 if x > 0.0 else -1.0 if x < 0.0 else 0.0 * x  # sign(0) = 0, sign(nan) = nan
+
+
 @dataclass(frozen=True)
 class SMCParameters:
-    """Per-axis gains (arrays of 3, order u, w, r), the model estimates, and the variants.
+    """Per-axis gains (3 floats each, order u, w, r), the model estimates, and the variants.
 
     ``switching_law`` selects the conventional law (25), ``tau_eq + k_sw sgn(s)``, instead of
     the adaptive term (26)-(27); ``surface_integral = False`` drops the integral from the
@@ -38,11 +43,11 @@ class SMCParameters:
     the demanded thrust (allocated with ``thrusters``) exceeds 1.
     """
 
-    lam: NDArray[np.float64]
-    k_s: NDArray[np.float64]
-    gamma: NDArray[np.float64]
+    lam: Floats
+    k_s: Floats
+    gamma: Floats
     model: VehicleParameters
-    k_sw: NDArray[np.float64] = field(default_factory=lambda: SWITCHING_GAIN.copy())
+    k_sw: Floats = field(default_factory=lambda: SWITCHING_GAIN)
     switching_law: bool = False
     surface_integral: bool = True
     anti_windup: bool = False
@@ -54,53 +59,63 @@ class SMCParameters:
         model = model or VehicleParameters()
         gains = [pole_placement(m) for m in inertia(model)]
         return cls(
-            lam=np.array([g.lam for g in gains]),
-            k_s=np.array([g.k_s for g in gains]),
-            gamma=np.array([g.gamma for g in gains]),
+            lam=tuple(g.lam for g in gains),
+            k_s=tuple(g.k_s for g in gains),
+            gamma=tuple(g.gamma for g in gains),
             model=model,
         )
 
 
-def sliding_variable(
-    e: NDArray[np.float64], integral: NDArray[np.float64], p: SMCParameters
-) -> NDArray[np.float64]:
+def sliding_variable(e: Floats, integral: Floats, p: SMCParameters) -> Vector3:
     """``s = e + Lambda * integral(e)`` [m/s, m/s, rad/s] (``s = e`` without the integral)."""
-    return e + p.lam * integral if p.surface_integral else e
+    if not p.surface_integral:
+        return (e[0], e[1], e[2])
+    lam = p.lam
+    return (e[0] + lam[0] * integral[0], e[1] + lam[1] * integral[1],
+            e[2] + lam[2] * integral[2])
 
 
 def control_law(
-    q_c: NDArray[np.float64], q_c_dot: NDArray[np.float64], q: NDArray[np.float64],
-    integral: NDArray[np.float64], tau_est: NDArray[np.float64], p: SMCParameters,
-) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    q_c: Floats, q_c_dot: Floats, q: Floats, integral: Floats, tau_est: Floats,
+    p: SMCParameters,
+) -> tuple[Vector3, Vector3]:
     """Force/torque ``tau = [tau_X, tau_Z, tau_N]`` [N, N, N m] of eq (28) or (25), and ``s``.
 
     ``tau_eq = M_hat (q_c_dot + Lambda e) + D_hat(q) q`` is the equivalent control (eq 23 for the
     reduced surface; ``M_hat q_c_dot + D_hat(q) q`` for s = e; Coriolis and restoring terms
     vanish in the decoupled model).
     """
-    e = q_c - q
+    e = (q_c[0] - q[0], q_c[1] - q[1], q_c[2] - q[2])
     s = sliding_variable(e, integral, p)
-    accel = q_c_dot + p.lam * e if p.surface_integral else q_c_dot
-    tau_eq = inertia(p.model) * accel + damping(q, p.model)
-    if p.switching_law:
-        return tau_eq + p.k_sw * np.sign(s), s
-    return tau_eq + tau_est + p.k_s * s, s
+    m, d, lam = inertia(p.model), damping(q, p.model), p.lam
+    tau = []
+    for i in range(3):
+        accel = q_c_dot[i] + lam[i] * e[i] if p.surface_integral else q_c_dot[i]
+        tau_eq = m[i] * accel + d[i]
+        if p.switching_law:
+            tau.append(tau_eq + p.k_sw[i] * _sign(s[i]))
+        else:
+            tau.append(tau_eq + tau_est[i] + p.k_s[i] * s[i])
+    return (tau[0], tau[1], tau[2]), s
 
 
 def advance(
-    q_c: NDArray[np.float64], q: NDArray[np.float64], integral: NDArray[np.float64],
-    tau_est: NDArray[np.float64], p: SMCParameters, h: float, frozen: bool = False,
-) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    q_c: Floats, q: Floats, integral: Floats, tau_est: Floats, p: SMCParameters, h: float,
+    frozen: bool = False,
+) -> tuple[Vector3, Vector3]:
     """Integrate ``integral(e)`` and the adaptive estimate (eq 27) over ``h`` [s].
 
     Explicit Euler with the inputs held over the step (the controller is sampled at the
     communication points). ``frozen`` (anti-windup) keeps both. The switching law has no
     adaptive estimate. Returns the new ``(integral, tau_est)``.
     """
+    integral, tau_est = tuple(integral), tuple(tau_est)
     if frozen:
         return integral, tau_est
-    e = q_c - q
+    e = (q_c[0] - q[0], q_c[1] - q[1], q_c[2] - q[2])
     s = sliding_variable(e, integral, p)
-    new_integral = integral + h * e if p.surface_integral else integral
-    new_est = tau_est if p.switching_law else tau_est + h * p.gamma * s
-    return new_integral, new_est
+    if p.surface_integral:
+        integral = tuple([i + h * ei for i, ei in zip(integral, e)])
+    if not p.switching_law:
+        tau_est = tuple([t + h * g * si for t, g, si in zip(tau_est, p.gamma, s)])
+    return integral, tau_est

@@ -22,11 +22,7 @@ Vector = NDArray[np.float64]
 
 
 def _rk4(f, state: Vector, h: float) -> Vector:
-    k1 = f(state)
-    k2 = f(state + 0.5 * h * k1)
-    k3 = f(state + 0.5 * h * k2)
-    k4 = f(state + h * k3)
-    return state + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    return np.array(plant.rk4(f, state, h))
 
 
 @dataclass(frozen=True)
@@ -78,9 +74,12 @@ class CurrentPlant:
             command = np.clip(command, -1.0, 1.0)
         vx, vy = self.current.velocity(t + 0.5 * h)
 
-        def f(s: Vector) -> Vector:
-            tau = allocation.generalized_force(s[7:11], self.thrusters) + tau_ext
-            d = plant.derivatives(s[:7], tau, self.vehicle)
+        tau_ext = np.asarray(tau_ext, dtype=float)
+
+        def f(s) -> Vector:
+            s = np.asarray(s)
+            tau = np.asarray(allocation.generalized_force(s[7:11], self.thrusters)) + tau_ext
+            d = np.array(plant.derivatives(s[:7], tau, self.vehicle))
             d[0] += vx
             d[1] += vy
             f_dot = (command - s[7:11]) / max(self.tau_thruster, 1e-9)
@@ -89,8 +88,8 @@ class CurrentPlant:
         if self.tau_thruster < 0.5 * h:  # faster than the step: ideal, still limited
             self.state[7:11] = command
             base = self.state[:7]
-            tau = allocation.generalized_force(command, self.thrusters) + tau_ext
-            new = plant.rk4_step(base, tau, self.vehicle, h)
+            tau = np.asarray(allocation.generalized_force(command, self.thrusters)) + tau_ext
+            new = np.array(plant.rk4_step(base, tau, self.vehicle, h))
             new[0] += vx * h
             new[1] += vy * h
             self.state[:7] = new
@@ -147,7 +146,7 @@ class CoupledPlant:
         t_bar = np.asarray(t_bar, dtype=float)
         if self.thrust_saturation:
             t_bar = np.clip(t_bar, -1.0, 1.0)
-        tau = allocation.generalized_force(t_bar, self.thrusters) + tau_ext
+        tau = np.asarray(allocation.generalized_force(t_bar, self.thrusters)) + tau_ext
         self.state = _rk4(lambda s: self.derivatives(s, tau), self.state, h)
 
     def kinetic_energy(self) -> float:

@@ -8,13 +8,16 @@ Gauss-Seidel (default) the components step in the scenario's order; at macro ste
 component's inputs are set from the newest outputs: those at ``t_{k+1}`` of components
 earlier in the order, those at ``t_k`` of the others (feedback). In Jacobi every input at
 step k sees outputs at ``t_k``. Each FMU gets one ``fmi2SetReal`` (all its inputs), one
-``fmi2DoStep`` and one ``fmi2GetReal`` (all its outputs) per macro step, through
-preallocated ctypes arrays.
+``fmi2DoStep`` and one ``fmi2GetReal`` (all its outputs) per macro step, called through the
+typed ctypes function pointers (each status checked) with preallocated arrays: an FMU's
+``fmi2GetReal`` writes straight into its slice of the one output buffer, its inputs are
+gathered from that buffer with one ``numpy.take``. The step loop allocates nothing.
 """
 
 from __future__ import annotations
 
 import ctypes
+import math
 import shutil
 import tempfile
 from collections.abc import Callable
@@ -101,12 +104,43 @@ class _Instance:
         self.in_src = np.array(sources, dtype=np.intp)
         self.in_vr, self.in_values, self.in_view = _real_buffers(len(inputs), inputs)
         vrs = [v.valueReference for v in self.outputs]
-        self.out_vr, self.out_values, self.out_view = _real_buffers(len(vrs), vrs)
+        self.out_vr = (fmi2ValueReference * len(vrs))(*vrs)
         self.out_start = out_start
         self.out_stop = out_start + len(vrs)
 
+    def attach(self, buffer: ctypes.Array) -> None:
+        """Point the outputs at their slice of ``buffer``; take the typed FMI functions."""
+        self.out_ptr = ctypes.cast(ctypes.byref(buffer, 8 * self.out_start),
+                                   ctypes.POINTER(fmi2Real))
+        dll = self.slave.dll
+        self.c_set, self.c_step, self.c_get = (
+            dll.fmi2SetReal, dll.fmi2DoStep, dll.fmi2GetReal)
 
-def _open(component: Component, stack: ExitStack) -> _Instance:
+    def set_inputs(self, view: np.ndarray) -> None:
+        """Gather the inputs from the output buffer ``view`` and set them (one call)."""
+        n = len(self.in_src)
+        if n:
+            np.take(view, self.in_src, out=self.in_view)
+            status = self.c_set(self.slave.component, self.in_vr, n, self.in_values)
+            if status > 1:
+                raise FMICallException("fmi2SetReal", status)
+
+    def get_outputs(self) -> None:
+        """Read every output into its slice of the buffer (one call)."""
+        n = self.out_stop - self.out_start
+        if n:
+            status = self.c_get(self.slave.component, self.out_vr, n, self.out_ptr)
+            if status > 1:
+                raise FMICallException("fmi2GetReal", status)
+
+    def step(self, t: float, h: float) -> None:
+        """``fmi2DoStep`` from ``t`` over ``h``."""
+        status = self.c_step(self.slave.component, t, h, 1)
+        if status > 1:
+            raise FMICallException("fmi2DoStep", status)
+
+
+def _model_description(component: Component) -> ModelDescription:
     path = component.fmu
     if not path.is_file():
         built_here = path.parent.resolve() == paths.fmu_dir().resolve()
@@ -118,9 +152,18 @@ def _open(component: Component, stack: ExitStack) -> _Instance:
         raise InputError(f"FMU {path} is not a readable FMU: {exc}") from None
     if md.fmiVersion != "2.0" or md.coSimulation is None:
         raise InputError(f"FMU {path} is not an FMI 2.0 co-simulation FMU")
-    unzipdir = tempfile.mkdtemp(prefix=f"cosim-{component.name}-")
-    stack.callback(shutil.rmtree, unzipdir, True)
-    safe_extract(path, Path(unzipdir))  # refuses entries outside the folder before writing
+    return md
+
+
+def _open(component: Component, stack: ExitStack, pool: InstancePool | None) -> _Instance:
+    path = component.fmu
+    if pool is not None:
+        md, unzipdir = pool.archive(component)
+    else:
+        md = _model_description(component)
+        unzipdir = tempfile.mkdtemp(prefix=f"cosim-{component.name}-")
+        stack.callback(shutil.rmtree, unzipdir, True)
+        safe_extract(path, Path(unzipdir))  # refuses entries outside the folder first
     binary = Path(unzipdir) / "binaries" / PLATFORM / f"{md.coSimulation.modelIdentifier}.so"
     if not binary.is_file():
         found = sorted(p.name for p in (Path(unzipdir) / "binaries").glob("*")) or ["none"]
@@ -153,14 +196,20 @@ def _coerce(var: ScalarVariable, value, where: str):
 
 
 class _Callbacks:
-    """fmi2CallbackFunctions whose logger keeps each instance's messages."""
+    """fmi2CallbackFunctions whose logger keeps each instance's messages.
+
+    ``instances`` (instance name to :class:`_Instance`) may be replaced between runs: an
+    FMU keeps the callback pointer it was instantiated with, so pooled instances share one.
+    """
 
     def __init__(self, instances: dict[str, _Instance]) -> None:
         from fmpy import calloc, free
         from fmpy.logging import addLoggerProxy
 
+        self.instances = instances
+
         def logger(env, name, status, category, message):
-            inst = instances.get(name.decode(errors="replace") if name else "")
+            inst = self.instances.get(name.decode(errors="replace") if name else "")
             if inst is not None:
                 inst.log.append(message.decode(errors="replace") if message else "")
 
@@ -171,11 +220,84 @@ class _Callbacks:
         addLoggerProxy(ctypes.byref(self.functions))
 
 
-class Master:
-    """Loads a scenario's FMUs, wires them and runs the fixed-step loop."""
+class InstancePool:
+    """FMU archives extracted once and instances kept across the runs of one process.
 
-    def __init__(self, scenario: Scenario) -> None:
+    A run takes an idle instance of the same FMU file and instance name if there is one and
+    calls ``fmi2Reset`` on it (pythonfmu builds a new Python slave object on reset, so no
+    state survives: a test checks runs are identical to fresh ones); otherwise it
+    instantiates. A run that fails frees its instances instead of returning them.
+    :meth:`close` frees every idle instance and removes the extracted archives.
+    """
+
+    def __init__(self, root: Path | None = None) -> None:
+        self.root = Path(tempfile.mkdtemp(prefix="cosim-pool-", dir=root))
+        self.callbacks = _Callbacks({})
+        self._archives: dict[tuple, tuple[ModelDescription, str]] = {}
+        self._idle: dict[tuple, list[FMU2Slave]] = {}
+        self.instantiated = 0
+        self.reused = 0
+
+    @staticmethod
+    def _file_key(path: Path) -> tuple:
+        stat = path.stat()
+        return (str(path.resolve()), stat.st_mtime_ns, stat.st_size)
+
+    def archive(self, component: Component) -> tuple[ModelDescription, str]:
+        """The FMU's model description and its extraction folder (extracted once)."""
+        key = self._file_key(component.fmu)
+        if key not in self._archives:
+            md = _model_description(component)
+            unzipdir = tempfile.mkdtemp(prefix=f"{component.name}-", dir=self.root)
+            try:
+                safe_extract(component.fmu, Path(unzipdir))
+            except BaseException:
+                shutil.rmtree(unzipdir, ignore_errors=True)
+                raise
+            self._archives[key] = (md, unzipdir)
+        return self._archives[key]
+
+    def take(self, inst: _Instance) -> FMU2Slave | None:
+        """An idle instance for ``inst``, already reset, or None."""
+        idle = self._idle.get(self._key(inst))
+        if not idle:
+            return None
+        slave = idle.pop()
+        try:
+            slave.reset()
+        except Exception:
+            slave.fmi2FreeInstance(slave.component)
+            return None
+        self.reused += 1
+        return slave
+
+    def give_back(self, inst: _Instance, slave: FMU2Slave) -> None:
+        """Keep ``slave`` (terminated) for the next run."""
+        self._idle.setdefault(self._key(inst), []).append(slave)
+
+    def _key(self, inst: _Instance) -> tuple:
+        return (inst.unzipdir, inst.name)
+
+    def close(self) -> None:
+        """Free every idle instance; remove the extracted archives."""
+        for idle in self._idle.values():
+            for slave in idle:
+                slave.fmi2FreeInstance(slave.component)
+        self._idle.clear()
+        self._archives.clear()
+        shutil.rmtree(self.root, ignore_errors=True)
+
+
+class Master:
+    """Loads a scenario's FMUs, wires them and runs the fixed-step loop.
+
+    With a :class:`InstancePool` the FMUs are extracted and instantiated once per process
+    and reset between runs (campaign workers); without one every run extracts and frees.
+    """
+
+    def __init__(self, scenario: Scenario, pool: InstancePool | None = None) -> None:
         self.scenario = scenario
+        self.pool = pool
         self.warnings: list[str] = []
 
     # ---------------------------------------------------------------------------- setup --
@@ -246,8 +368,9 @@ class Master:
     def run(self, progress: Progress | None = None) -> Result:
         """Run the scenario; raise :class:`Divergence` or :class:`SimulationError` on failure."""
         sc = self.scenario
+        self._ok = False
         with ExitStack() as stack:
-            instances = [_open(c, stack) for c in sc.components]
+            instances = [_open(c, stack, self.pool) for c in sc.components]
             columns, record_idx, index = self._resolve(instances)
             params = {i.name: self._parameters(i) for i in instances}
             names = [c[1] for c in columns]
@@ -259,13 +382,21 @@ class Master:
                 units[header] = by_name[comp].variables[var].unit or ""
             metadata = self._metadata(instances)
 
-            callbacks = _Callbacks({i.name: i for i in instances})  # alive until freed
+            by_instance = {i.name: i for i in instances}
+            if self.pool is None:
+                callbacks = _Callbacks(by_instance)  # alive until freed
+            else:
+                callbacks = self.pool.callbacks
+                callbacks.instances = by_instance
             for inst in instances:
                 self._instantiate(inst, callbacks, stack)
                 for var, value in params[inst.name]:
                     self._set(inst, var, value)
 
-            buffer = np.zeros(len(index))
+            buffer = (fmi2Real * max(len(index), 1))()
+            view = np.ctypeslib.as_array(buffer)[: len(index)]
+            for inst in instances:
+                inst.attach(buffer)
             n = sc.n_steps
             size = (n + 1) * len(headers) * 8
             if size > MAX_RECORD_BYTES:
@@ -273,52 +404,67 @@ class Master:
                                  f"{size / 2**30:.1f} GiB: use a larger step or an earlier stop")
             data = np.empty((n + 1, len(headers)))
             data[:, 0] = sc.start_time + np.arange(n + 1) * sc.step_size
-            self._initialize(instances, buffer)
-            data[0, 1:] = buffer[record_idx]
+            self._initialize(instances, view)
+            np.take(view, record_idx, out=data[0, 1:])
             self._check_finite(data, 0, headers, units, metadata, columns)
 
             h = sc.step_size
             every = max(1, n // 100)
             jacobi = sc.algorithm == "jacobi"
+            times = data[:, 0].tolist()
             inst = instances[0]
+            isfinite, take = math.isfinite, np.take
             for k in range(n):
-                t = data[k, 0]
+                t = times[k]
                 try:
                     if jacobi:
                         for inst in instances:
-                            self._set_inputs(inst, buffer)
+                            inst.set_inputs(view)
                         for inst in instances:
-                            inst.slave.fmi2DoStep(inst.slave.component, t, h, 1)
+                            inst.step(t, h)
                         for inst in instances:
-                            self._get_outputs(inst, buffer)
+                            inst.get_outputs()
                     else:
                         for inst in instances:
-                            self._set_inputs(inst, buffer)
-                            inst.slave.fmi2DoStep(inst.slave.component, t, h, 1)
-                            self._get_outputs(inst, buffer)
+                            inst.set_inputs(view)
+                            inst.step(t, h)
+                            inst.get_outputs()
                 except FMICallException as exc:
                     raise _fmi_error(inst, exc, t) from None
-                data[k + 1, 1:] = buffer[record_idx]
-                self._check_finite(data, k + 1, headers, units, metadata, columns)
+                row = data[k + 1, 1:]
+                take(view, record_idx, out=row)
+                if not isfinite(row.sum()):  # inf or NaN somewhere (inf - inf is NaN too)
+                    self._check_finite(data, k + 1, headers, units, metadata, columns)
                 if progress is not None and (k + 1) % every == 0:
                     progress(k + 1, n)
             for inst in instances:
                 inst.slave.terminate()
+            self._ok = True
         return Result(headers, data, units, metadata, signals=columns)
 
     def _instantiate(self, inst: _Instance, callbacks: _Callbacks, stack: ExitStack) -> None:
-        cs = inst.md.coSimulation
-        slave = FMU2Slave(guid=inst.md.guid, unzipDirectory=inst.unzipdir,
-                          modelIdentifier=cs.modelIdentifier, instanceName=inst.name)
-        try:
-            slave.instantiate(callbacks=callbacks.functions, loggingOn=True)
-        except Exception as exc:
-            raise SimulationError(f"{inst.name}: fmi2Instantiate failed: {exc}") from None
+        slave = self.pool.take(inst) if self.pool is not None else None
+        if slave is None:
+            cs = inst.md.coSimulation
+            slave = FMU2Slave(guid=inst.md.guid, unzipDirectory=inst.unzipdir,
+                              modelIdentifier=cs.modelIdentifier, instanceName=inst.name)
+            try:
+                slave.instantiate(callbacks=callbacks.functions, loggingOn=True)
+            except Exception as exc:
+                raise SimulationError(f"{inst.name}: fmi2Instantiate failed: {exc}") from None
+            if self.pool is not None:
+                self.pool.instantiated += 1
         inst.slave = slave
+        stack.callback(self._release, inst, slave)
+        slave.setupExperiment(startTime=self.scenario.start_time, stopTime=self.scenario.stop_time)
+
+    def _release(self, inst: _Instance, slave: FMU2Slave) -> None:
         # fmi2FreeInstance only: unloading a pythonfmu library while the shared interpreter
         # still holds objects it made corrupted the heap at exit (about 1 run in 100).
-        stack.callback(slave.fmi2FreeInstance, slave.component)
-        slave.setupExperiment(startTime=self.scenario.start_time, stopTime=self.scenario.stop_time)
+        if self.pool is not None and self._ok:
+            self.pool.give_back(inst, slave)
+        else:
+            slave.fmi2FreeInstance(slave.component)
 
     @staticmethod
     def _set(inst: _Instance, var: ScalarVariable, value) -> None:
@@ -330,21 +476,7 @@ class Master:
             raise SimulationError(f"{inst.name}: setting {var.name} = {value!r} failed: "
                                   f"{str(exc).rstrip('.')}{_last_log(inst)}") from None
 
-    @staticmethod
-    def _set_inputs(inst: _Instance, buffer: np.ndarray) -> None:
-        if len(inst.in_src):
-            inst.in_view[:] = buffer[inst.in_src]
-            inst.slave.fmi2SetReal(inst.slave.component, inst.in_vr, len(inst.in_src),
-                                   inst.in_values)
-
-    @staticmethod
-    def _get_outputs(inst: _Instance, buffer: np.ndarray) -> None:
-        n = inst.out_stop - inst.out_start
-        if n:
-            inst.slave.fmi2GetReal(inst.slave.component, inst.out_vr, n, inst.out_values)
-            buffer[inst.out_start:inst.out_stop] = inst.out_view
-
-    def _initialize(self, instances: list[_Instance], buffer: np.ndarray) -> None:
+    def _initialize(self, instances: list[_Instance], view: np.ndarray) -> None:
         """Enter initialization, propagate outputs to a fixed point in stepping order, exit."""
         t = self.scenario.start_time
         inst = instances[0]
@@ -352,13 +484,13 @@ class Master:
             for inst in instances:
                 inst.slave.enterInitializationMode()
             for inst in instances:
-                self._get_outputs(inst, buffer)
+                inst.get_outputs()
             for _ in range(MAX_INIT_PASSES):
-                before = buffer.copy()
+                before = view.copy()
                 for inst in instances:
-                    self._set_inputs(inst, buffer)
-                    self._get_outputs(inst, buffer)
-                if np.array_equal(before, buffer):
+                    inst.set_inputs(view)
+                    inst.get_outputs()
+                if np.array_equal(before, view, equal_nan=True):
                     break
             else:
                 raise SimulationError(
@@ -367,7 +499,7 @@ class Master:
             for inst in instances:
                 inst.slave.exitInitializationMode()
             for inst in instances:
-                self._get_outputs(inst, buffer)
+                inst.get_outputs()
         except FMICallException as exc:
             raise _fmi_error(inst, exc, t) from None
 

@@ -4,15 +4,23 @@ Each finished run is appended at once to ``DIR/runs.jsonl`` (flushed), so a cras
 loses no finished run; re-running the campaign into the same folder skips every run whose
 input hash is already there. At the end ``DIR/table.csv`` (one row per run, in campaign
 order), ``DIR/summary.json`` and ``DIR/metrics.png`` are written atomically.
+
+Every process that runs campaign runs (this one, each pool worker, each Dask worker) keeps
+one :class:`~cosim.master.InstancePool`: the FMUs are extracted and instantiated once and
+reset (``fmi2Reset``) between runs. The extraction folders live below one temporary folder
+of this process, removed at the end, also when the pool's workers are terminated.
 """
 
 from __future__ import annotations
 
+import atexit
 import json
 import math
 import multiprocessing
 import os
+import shutil
 import sys
+import tempfile
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -24,9 +32,28 @@ from . import api, results
 from .campaign import Campaign, RunSpec
 from .claims import peak_thrust
 from .errors import CosimError, InputError
-from .master import Master
+from .master import InstancePool, Master
 
 WALL_CLOCK = ("wall_time",)
+_POOL: list[InstancePool] = []  # this process's pool, made by the first run
+
+
+def _pool(root: str | None) -> InstancePool:
+    """This process's instance pool, extracting below ``root`` if that folder is here."""
+    if _POOL and not _POOL[0].root.is_dir():  # its campaign ended and removed the folder
+        _close_pool()
+    if not _POOL:
+        local = root is not None and Path(root).is_dir()
+        pool = InstancePool(Path(root) if local else None)
+        if not local:  # a Dask worker on another machine: nobody else removes its folder
+            atexit.register(shutil.rmtree, pool.root, True)
+        _POOL.append(pool)
+    return _POOL[0]
+
+
+def _close_pool() -> None:
+    while _POOL:
+        _POOL.pop().close()
 
 
 def check(campaign: Campaign) -> None:
@@ -53,8 +80,12 @@ def check(campaign: Campaign) -> None:
                              f"{names[comp].fmu.name} has no Real parameter {param!r}")
 
 
-def run_one(campaign: Campaign, spec: RunSpec) -> dict:
-    """Run one spec; a failure becomes a row with its message, never an exception."""
+def run_one(campaign: Campaign, spec: RunSpec, root: str | None = None) -> dict:
+    """Run one spec; a failure becomes a row with its message, never an exception.
+
+    The FMU instances come from this process's pool, extracted below ``root`` if that
+    folder exists here (else below the system's temporary folder).
+    """
     from auv.metrics import metrics
 
     row: dict = {"run_id": spec.run_id, "index": spec.index, "label": spec.label,
@@ -71,7 +102,7 @@ def run_one(campaign: Campaign, spec: RunSpec) -> dict:
         varied = replace(sc, components=tuple(
             replace(c, parameters={**c.parameters, **overrides.get(c.name, {})})
             for c in sc.components))
-        found = metrics(Master(varied).run().to_dataframe())
+        found = metrics(Master(varied, _pool(root)).run().to_dataframe())
         found["peak_thrust"] = peak_thrust(found)
         row.update(found)
         row["passed"] = campaign.passed(found)
@@ -88,8 +119,7 @@ def run_one(campaign: Campaign, spec: RunSpec) -> dict:
 
 
 def _worker(args):
-    campaign, spec = args
-    return run_one(campaign, spec)
+    return run_one(*args)
 
 
 def _finished(log: Path) -> dict[str, dict]:
@@ -168,6 +198,7 @@ def run(campaign: Campaign, out: Path, workers: int = 1, quiet: bool = False,
     show = (lambda *a: None) if quiet else _progress(len(specs))
     failed = sum(1 for r in done.values() if not r["passed"])
     count = len(specs) - len(todo)
+    root = tempfile.mkdtemp(prefix="cosim-sweep-")
     with open(log, "a", encoding="utf-8") as handle:
         def record(row: dict) -> None:
             nonlocal failed, count
@@ -179,29 +210,10 @@ def run(campaign: Campaign, out: Path, workers: int = 1, quiet: bool = False,
             count += 1
             show(count, failed, len(specs) - len(todo))
 
-        if client is not None:
-            from distributed import as_completed
-
-            try:
-                futures = client.map(run_one, [campaign] * len(todo), todo, pure=False)
-                for future in as_completed(futures):
-                    record(future.result())
-            finally:
-                client.close()
-                if cluster is not None:
-                    cluster.close()
-        elif workers <= 1:
-            for spec in todo:
-                record(run_one(campaign, spec))
-        elif todo:
-            pool = multiprocessing.get_context("spawn").Pool(workers)
-            try:
-                for row in pool.imap_unordered(_worker, [(campaign, s) for s in todo]):
-                    record(row)
-            finally:
-                # terminate, not close: pythonfmu's interpreter teardown can crash at exit
-                pool.terminate()
-                pool.join()
+        try:
+            _dispatch(record, campaign, todo, root, workers, client, cluster)
+        finally:
+            shutil.rmtree(root, ignore_errors=True)
     rows = [dict(done[s.run_id]) for s in specs]
     for row in rows:  # criteria may have changed since a resumed run was recorded
         row["passed"] = not row.get("error") and campaign.passed(
@@ -212,6 +224,38 @@ def run(campaign: Campaign, out: Path, workers: int = 1, quiet: bool = False,
     results.write_text(out / "summary.json", json.dumps(summary(table), indent=2) + "\n")
     plot(table, out / "metrics.png")
     return table
+
+
+def _dispatch(record, campaign: Campaign, todo: list[RunSpec], root: str, workers: int,
+              client, cluster) -> None:
+    """Run ``todo`` serially, on a local process pool, or on Dask; ``record`` each row."""
+    if client is not None:
+        from distributed import as_completed
+
+        try:
+            futures = client.map(run_one, [campaign] * len(todo), todo, [root] * len(todo),
+                                 pure=False)
+            for future in as_completed(futures):
+                record(future.result())
+        finally:
+            client.close()
+            if cluster is not None:
+                cluster.close()
+    elif workers <= 1:
+        try:
+            for spec in todo:
+                record(run_one(campaign, spec, root))
+        finally:
+            _close_pool()
+    elif todo:
+        pool = multiprocessing.get_context("spawn").Pool(workers)
+        try:
+            for row in pool.imap_unordered(_worker, [(campaign, s, root) for s in todo]):
+                record(row)
+        finally:
+            # terminate, not close: pythonfmu's interpreter teardown can crash at exit
+            pool.terminate()
+            pool.join()
 
 
 def summary(table: pd.DataFrame) -> dict:

@@ -1,0 +1,238 @@
+"""Benchmarks of the co-simulation, each a ratio measured side by side in this one run.
+
+    python bench/run.py [--quick]
+
+Prints ``name: value`` lines. Every timing is the best of several interleaved repeats
+(the machines are shared and noisy); targets are in the README, never asserted in tests.
+
+* ``master_vs_raw_ctypes``: our master against the raw ctypes loop of ``bench/raw_loop.py``
+  over the same five FMUs and wiring (target <= 1.1).
+* ``master_vs_libcosim``: against libcosim (libcosimpy) stepping the same FMUs and wiring
+  (target <= 0.4).
+* ``fmi_overhead``: the co-simulation against the in-process composition of the same math
+  (:mod:`auv.composition`).
+* ``helix_realtime_factor``: simulated over wall-clock time for the helix (target >= 150).
+* ``sweep_parallel_efficiency``: a campaign on 2 workers against 1: ``T1 / (2 T2)``
+  (target >= 0.9).
+* ``instantiate_ms`` / ``reset_ms``: extracting and instantiating one FMU, against
+  ``fmi2Reset`` of an instance (the campaign workers reset).
+
+Where the time of one helix step goes: ``step_us`` (the master's step), ``math_us`` (the
+composition's step), ``fmu_python_us`` (the five FMU classes' ``set_real``, ``do_step`` and
+``get_real`` called from Python, without FMI: the math plus our wrappers),
+``fmi_call_floor_us`` (one pythonfmu call that does nothing, times the 14 calls of a step).
+"""
+
+from __future__ import annotations
+
+import argparse
+import ctypes
+import dataclasses
+import shutil
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import raw_loop  # noqa: E402  (the benchmark's own loop, next to this file)
+
+from auv import composition  # noqa: E402
+from auv.components import (  # noqa: E402
+    AdaptiveSMC,
+    Plant,
+    ThrusterAllocation,
+    VelocityController,
+)
+from auv.reference import Helix  # noqa: E402
+from cosim import campaign as campaigns  # noqa: E402
+from cosim import sweep  # noqa: E402
+from cosim.api import prepare, simulate  # noqa: E402
+
+HELIX = ROOT / "scenarios" / "helix.toml"
+CALLS_PER_STEP = 14  # five FMUs: set, step, get each; the reference has no inputs
+
+
+def best(fn, repeats: int) -> float:
+    """Best wall time of ``fn()`` over ``repeats`` calls [s]."""
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - start)
+    return min(times)
+
+
+def interleaved(fns: dict, repeats: int) -> dict[str, float]:
+    """Best wall time of each function, the functions called in turn ``repeats`` times."""
+    times: dict[str, list[float]] = {name: [] for name in fns}
+    for _ in range(repeats):
+        for name, fn in fns.items():
+            start = time.perf_counter()
+            fn()
+            times[name].append(time.perf_counter() - start)
+    return {name: min(t) for name, t in times.items()}
+
+
+def compose_helix() -> None:
+    """The helix scenario's loop in-process (hybrid controller, the scenario's start pose)."""
+    sc = prepare(HELIX)
+    p = sc.component("plant").parameters
+    plant = Plant()
+    plant.reset([p["x0"], p["y0"], p["z0"], p["psi0"]])
+    composition.compose(Helix(), plant, VelocityController(), AdaptiveSMC(),
+                        ThrusterAllocation(), sc.start_time, sc.step_size, sc.n_steps)
+
+
+def libcosim_helix() -> None:
+    from cosim.engines import run_libcosim
+
+    run_libcosim(HELIX)
+
+
+def fmu_python_us(repeats: int) -> float:
+    """One helix-like step of the five FMU classes called in-process, no FMI [us]."""
+    sys.path.insert(0, str(ROOT / "fmus"))
+    from adaptive_smc import AdaptiveSMC as SMCSlave
+    from auv_plant import AUVPlant
+    from neuro_velocity_controller import NeuroVelocityController
+    from reference_trajectory import ReferenceTrajectory
+    from thruster_allocation import ThrusterAllocation as AllocationSlave
+
+    plan = []
+    for cls in (ReferenceTrajectory, NeuroVelocityController, SMCSlave, AllocationSlave,
+                AUVPlant):
+        slave = cls(instance_name=cls.__name__, resources=tempfile.gettempdir())
+        slave.setup_experiment(0.0, None, None)
+        slave.enter_initialization_mode()
+        slave.exit_initialization_mode()
+        ins = [vr for vr, v in slave.vars.items() if v.causality.name == "input"]
+        outs = [vr for vr, v in slave.vars.items() if v.causality.name == "output"]
+        plan.append((slave, ins, [0.1] * len(ins), outs))
+    n = 2000
+
+    def steps():
+        t = 0.0
+        for _ in range(n):
+            for slave, ins, values, outs in plan:
+                if ins:
+                    slave.set_real(list(ins), list(values))
+                slave.do_step(t, 0.01)
+                slave.get_real(list(outs))
+            t += 0.01
+
+    return best(steps, repeats) / n * 1e6
+
+
+def call_floor_us(repeats: int) -> float:
+    """One fmi2GetReal of one variable on the allocation FMU (outputs up to date) [us]."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    path = ROOT / "build" / "fmus" / "ThrusterAllocation.fmu"
+    md = read_model_description(str(path), validate=False)
+    unzipdir = extract(str(path), tempfile.mkdtemp(prefix="bench-floor-"))
+    slave = FMU2Slave(guid=md.guid, unzipDirectory=unzipdir,
+                      modelIdentifier=md.coSimulation.modelIdentifier, instanceName="floor")
+    slave.instantiate()
+    slave.setupExperiment(startTime=0.0)
+    slave.enterInitializationMode()
+    slave.exitInitializationMode()
+    vr = (ctypes.c_uint * 1)(md.modelVariables[0].valueReference)
+    value = (ctypes.c_double * 1)()
+    get, component, n = slave.dll.fmi2GetReal, slave.component, 20000
+
+    def calls():
+        for _ in range(n):
+            get(component, vr, 1, value)
+
+    try:
+        return best(calls, repeats) / n * 1e6
+    finally:
+        slave.terminate()
+        slave.fmi2FreeInstance(slave.component)
+        shutil.rmtree(unzipdir, ignore_errors=True)
+
+
+def instantiate_and_reset_ms(repeats: int) -> tuple[float, float]:
+    """Mean over the five FMUs of (extract + instantiate, fmi2Reset) [ms], best of repeats."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    sc = prepare(HELIX)
+    new_ms, reset_ms = [], []
+    for comp in sc.components:
+        md = read_model_description(str(comp.fmu), validate=False)
+        made, resets = [], []
+        for i in range(repeats):
+            start = time.perf_counter()
+            unzipdir = extract(str(comp.fmu), tempfile.mkdtemp(prefix="bench-inst-"))
+            slave = FMU2Slave(guid=md.guid, unzipDirectory=unzipdir,
+                              modelIdentifier=md.coSimulation.modelIdentifier,
+                              instanceName=f"{comp.name}{i}")
+            slave.instantiate()
+            made.append(time.perf_counter() - start)
+            start = time.perf_counter()
+            slave.reset()
+            resets.append(time.perf_counter() - start)
+            slave.fmi2FreeInstance(slave.component)
+            shutil.rmtree(unzipdir, ignore_errors=True)
+        new_ms.append(min(made) * 1e3)
+        reset_ms.append(min(resets) * 1e3)
+    return sum(new_ms) / len(new_ms), sum(reset_ms) / len(reset_ms)
+
+
+def sweep_seconds(workers: int, runs: int) -> float:
+    """Wall time of the helix Monte Carlo campaign cut to ``runs`` runs [s]."""
+    base = campaigns.load(ROOT / "scenarios" / "campaigns" / "helix-monte-carlo.toml")
+    campaign = dataclasses.replace(base, runs=runs)
+    out = Path(tempfile.mkdtemp(prefix="bench-sweep-"))
+    try:
+        start = time.perf_counter()
+        sweep.run(campaign, out, workers=workers, quiet=True)
+        return time.perf_counter() - start
+    finally:
+        shutil.rmtree(out, ignore_errors=True)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="fewer repeats and runs")
+    args = parser.parse_args()
+    repeats, runs = (2, 6) if args.quick else (5, 24)
+
+    def line(name: str, value: float, digits: int = 3) -> None:
+        print(f"{name}: {value:.{digits}g}", flush=True)
+
+    def master() -> None:
+        simulate(HELIX)
+
+    def raw() -> None:
+        raw_loop.run(HELIX)
+
+    t = interleaved({"master": master, "raw": raw, "compose": compose_helix}, repeats)
+    t["libcosim"] = best(libcosim_helix, max(2, repeats // 2))
+    t["master_again"] = best(master, max(2, repeats // 2))  # drift check, next to libcosim
+    master_s = min(t["master"], t["master_again"])
+    sc = prepare(HELIX)
+    line("master_vs_raw_ctypes", t["master"] / t["raw"])
+    line("master_vs_libcosim", master_s / t["libcosim"])
+    line("fmi_overhead", master_s / t["compose"])
+    line("helix_realtime_factor", (sc.stop_time - sc.start_time) / master_s)
+    floor = call_floor_us(repeats)
+    line("step_us", master_s / sc.n_steps * 1e6)
+    line("math_us", t["compose"] / sc.n_steps * 1e6)
+    line("fmu_python_us", fmu_python_us(repeats))
+    line("fmi_call_floor_us", floor * CALLS_PER_STEP)
+    new_ms, reset_ms = instantiate_and_reset_ms(repeats)
+    line("instantiate_ms", new_ms)
+    line("reset_ms", reset_ms)
+    one = sweep_seconds(1, runs)
+    two = sweep_seconds(2, runs)
+    line("sweep_parallel_efficiency", one / (2 * two))
+
+
+if __name__ == "__main__":
+    main()
