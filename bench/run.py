@@ -2,8 +2,9 @@
 
     python bench/run.py [--quick]
 
-Prints ``name: value`` lines. Every timing is the best of several interleaved repeats
-(the machines are shared and noisy); targets are in the README, never asserted in tests.
+Prints ``name: value`` lines. The machines are shared and noisy: a ratio is the median of
+the ratios of several adjacent pairs of runs (the order alternating), a time the best of
+its repeats. Targets are in the README, never asserted in tests.
 
 * ``master_vs_raw_ctypes``: our master against the raw ctypes loop of ``bench/raw_loop.py``
   over the same five FMUs and wiring (target <= 1.1).
@@ -28,7 +29,9 @@ from __future__ import annotations
 import argparse
 import ctypes
 import dataclasses
+import os
 import shutil
+import statistics
 import sys
 import tempfile
 import time
@@ -65,15 +68,19 @@ def best(fn, repeats: int) -> float:
     return min(times)
 
 
-def interleaved(fns: dict, repeats: int) -> dict[str, float]:
-    """Best wall time of each function, the functions called in turn ``repeats`` times."""
-    times: dict[str, list[float]] = {name: [] for name in fns}
-    for _ in range(repeats):
-        for name, fn in fns.items():
+def paired(a, b, repeats: int) -> tuple[float, float, float]:
+    """Median over ``repeats`` adjacent pairs of ``time(a) / time(b)``; best times of each."""
+    ratios, times_a, times_b = [], [], []
+    for i in range(repeats):
+        pair = {}
+        for name, fn in ((("a", a), ("b", b)) if i % 2 == 0 else (("b", b), ("a", a))):
             start = time.perf_counter()
             fn()
-            times[name].append(time.perf_counter() - start)
-    return {name: min(t) for name, t in times.items()}
+            pair[name] = time.perf_counter() - start
+        ratios.append(pair["a"] / pair["b"])
+        times_a.append(pair["a"])
+        times_b.append(pair["b"])
+    return statistics.median(ratios), min(times_a), min(times_b)
 
 
 def compose_helix() -> None:
@@ -201,7 +208,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="fewer repeats and runs")
     args = parser.parse_args()
-    repeats, runs = (2, 6) if args.quick else (5, 24)
+    repeats, runs = (3, 6) if args.quick else (9, 24)
 
     def line(name: str, value: float, digits: int = 3) -> None:
         print(f"{name}: {value:.{digits}g}", flush=True)
@@ -212,18 +219,18 @@ def main() -> None:
     def raw() -> None:
         raw_loop.run(HELIX)
 
-    t = interleaved({"master": master, "raw": raw, "compose": compose_helix}, repeats)
-    t["libcosim"] = best(libcosim_helix, max(2, repeats // 2))
-    t["master_again"] = best(master, max(2, repeats // 2))  # drift check, next to libcosim
-    master_s = min(t["master"], t["master_again"])
+    vs_raw, master_s, _ = paired(master, raw, repeats)
+    vs_compose, master_2, compose_s = paired(master, compose_helix, repeats)
+    vs_libcosim, master_3, _ = paired(master, libcosim_helix, max(3, repeats // 2))
+    master_s = min(master_s, master_2, master_3)
     sc = prepare(HELIX)
-    line("master_vs_raw_ctypes", t["master"] / t["raw"])
-    line("master_vs_libcosim", master_s / t["libcosim"])
-    line("fmi_overhead", master_s / t["compose"])
+    line("master_vs_raw_ctypes", vs_raw)
+    line("master_vs_libcosim", vs_libcosim)
+    line("fmi_overhead", vs_compose)
     line("helix_realtime_factor", (sc.stop_time - sc.start_time) / master_s)
     floor = call_floor_us(repeats)
     line("step_us", master_s / sc.n_steps * 1e6)
-    line("math_us", t["compose"] / sc.n_steps * 1e6)
+    line("math_us", compose_s / sc.n_steps * 1e6)
     line("fmu_python_us", fmu_python_us(repeats))
     line("fmi_call_floor_us", floor * CALLS_PER_STEP)
     new_ms, reset_ms = instantiate_and_reset_ms(repeats)
@@ -236,3 +243,5 @@ def main() -> None:
 
 if __name__ == "__main__":
     main()
+    sys.stdout.flush()
+    os._exit(0)  # skip interpreter teardown: see cosim.cli.exit_with (pythonfmu at exit)

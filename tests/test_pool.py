@@ -41,7 +41,8 @@ def test_a_failed_run_frees_its_instances_and_the_next_run_makes_new_ones(fmu_di
     bad = _with(good, "plant", m11=0.0)  # division by zero in the plant: NaN outputs
     pool = InstancePool()
     try:
-        with pytest.raises(SimulationError, match=r"diverged at t = .*= nan"):
+        with pytest.raises(SimulationError, match=r"diverged at t = .*= nan \(plant logged: "
+                           r"stepping from t = 0.0: ZeroDivisionError"):
             Master(bad, pool).run()
         assert pool.instantiated == 5 and pool.reused == 0
         Master(good, pool).run()

@@ -179,8 +179,8 @@ class ModelSlave(Fmi2Slave):
         for name in self._outputs:
             if isinstance(getattr(self, name), float):
                 setattr(self, name, nan)
-        self.log(f"{where} at t = {self.time!r}: {type(exc).__name__}: {exc}; outputs set "
-                 "to NaN", Fmi2Status.warning)
+        self.log(f"{where}: {type(exc).__name__}: {exc}; outputs set to NaN",
+                 Fmi2Status.warning)
 
     # -- FMI --------------------------------------------------------------------------------
     def _refresh(self) -> None:
@@ -192,7 +192,7 @@ class ModelSlave(Fmi2Slave):
         try:
             self.compute_outputs()
         except (ArithmeticError, ValueError) as exc:
-            self._failed("computing the outputs", exc)
+            self._failed(f"computing the outputs at t = {self.time!r}", exc)
         self._outputs_dirty = False
 
     def _mark(self, vrs) -> None:
@@ -218,7 +218,7 @@ class ModelSlave(Fmi2Slave):
             self.compute_outputs()
         except (ArithmeticError, ValueError) as exc:
             self.time = current_time + step_size
-            self._failed("stepping", exc)
+            self._failed(f"stepping from t = {current_time!r}", exc)
         self._outputs_dirty = False
         return True
 

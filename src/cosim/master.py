@@ -406,7 +406,7 @@ class Master:
             data[:, 0] = sc.start_time + np.arange(n + 1) * sc.step_size
             self._initialize(instances, view)
             np.take(view, record_idx, out=data[0, 1:])
-            self._check_finite(data, 0, headers, units, metadata, columns)
+            self._check_finite(data, 0, headers, units, metadata, columns, instances)
 
             h = sc.step_size
             every = max(1, n // 100)
@@ -434,7 +434,8 @@ class Master:
                 row = data[k + 1, 1:]
                 take(view, record_idx, out=row)
                 if not isfinite(row.sum()):  # inf or NaN somewhere (inf - inf is NaN too)
-                    self._check_finite(data, k + 1, headers, units, metadata, columns)
+                    self._check_finite(data, k + 1, headers, units, metadata, columns,
+                                      instances)
                 if progress is not None and (k + 1) % every == 0:
                     progress(k + 1, n)
             for inst in instances:
@@ -504,16 +505,18 @@ class Master:
             raise _fmi_error(inst, exc, t) from None
 
     @staticmethod
-    def _check_finite(data, row: int, headers, units, metadata, columns) -> None:
+    def _check_finite(data, row: int, headers, units, metadata, columns,
+                      instances: list[_Instance]) -> None:
         values = data[row]
         if np.isfinite(values).all():
             return
         col = int(np.flatnonzero(~np.isfinite(values))[0])
         partial = Result(headers, data[: row + 1].copy(), units, metadata, complete=False,
                          signals=columns)
+        said = [f"{i.name} logged{_last_log(i)}" for i in instances if i.log]
         raise Divergence(
             f"simulation diverged at t = {float(values[0])!r}: {headers[col]} = "
-            f"{float(values[col])!r}", partial)
+            f"{float(values[col])!r}" + (f" ({'; '.join(said)})" if said else ""), partial)
 
     def _metadata(self, instances: list[_Instance]) -> dict:
         sc = self.scenario
