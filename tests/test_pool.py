@@ -38,11 +38,12 @@ def test_reset_instances_give_the_results_of_fresh_ones(fmu_dir):
 
 def test_a_failed_run_frees_its_instances_and_the_next_run_makes_new_ones(fmu_dir):
     good = prepare(SCENARIOS / "helix.toml", stop=1.0)
-    bad = _with(good, "plant", m11=0.0)  # division by zero in the plant: NaN outputs
+    bad = _with(good, "plant", m11=0.0)  # division by zero in the plant: step refused
     pool = InstancePool()
     try:
-        with pytest.raises(SimulationError, match=r"diverged at t = .*= nan \(plant logged: "
-                           r"stepping from t = 0.0: ZeroDivisionError"):
+        with pytest.raises(SimulationError, match=r"plant: fmi2DoStep failed with status 2 "
+                           r"\(discard\) at t = 0.0: step from t = 0.0 over 0.01 failed: "
+                           "ZeroDivisionError"):
             Master(bad, pool).run()
         assert pool.instantiated == 5 and pool.reused == 0
         Master(good, pool).run()

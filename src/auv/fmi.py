@@ -12,10 +12,16 @@ values, and implements the stepping convention of :mod:`auv.components`:
 ``get_real``/``set_real`` are faster than pythonfmu's (one Python getter or setter call per
 variable): the variables are plain instance attributes, read and written through the
 instance dictionary in one pass, with the same FMI semantics (a reference that is not a
-Real still raises pythonfmu's error). The math runs on plain
-floats, so it raises instead of giving inf or NaN: an arithmetic failure while stepping or
-computing outputs (a zero mass, an overflow) sets every output to NaN and logs the reason,
-so the master reports the divergence as it would for any non-finite output.
+Real still raises pythonfmu's error).
+
+Bad data never raises: pythonfmu 0.7 turns any exception escaping an FMU call into
+``fmi2Fatal`` and a ``do_step`` returning False into ``fmi2Discard``. So a non-finite Real
+set as input or parameter, a failure while computing outputs (the math runs on plain
+floats, which raise on a zero mass or an overflow; the outputs become NaN) or while
+configuring (an unknown trajectory name), is logged as an error naming the variable and
+value, and the next ``do_step`` is refused. ``do_step`` also refuses a step size that is not
+positive, a communication point that is not the FMU's time (within
+:data:`TIME_TOLERANCE`), and any failure of the step itself, each with its reason logged.
 
 ``build.py`` reads the same rows to add units to the model description.
 """
@@ -24,6 +30,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 from dataclasses import dataclass
+from math import isfinite
 from typing import ClassVar, Literal
 
 from pythonfmu import (
@@ -38,6 +45,9 @@ from pythonfmu import (
 from pythonfmu.enums import Fmi2Initial, Fmi2Status
 
 Causality = Literal["input", "output", "parameter", "local"]
+#: A communication point matches the FMU's clock within this much, relative to max(1, |t|)
+#: (ecos accumulates its time as t += h).
+TIME_TOLERANCE = 1e-9
 _INTERNAL = "__auv_cosim_internal__"
 
 
@@ -126,6 +136,7 @@ class ModelSlave(Fmi2Slave):
         self._real_names = {vr: v.name for vr, v in self.vars.items() if isinstance(v, Real)}
         self._outputs = tuple(v.name for v in self.VARIABLES if v.causality == "output")
         self.time = 0.0
+        self._refused: str | None = None  # why the next do_step is refused
         self._initializing = True
         self._params_dirty = True
         self._outputs_dirty = False
@@ -173,26 +184,45 @@ class ModelSlave(Fmi2Slave):
         """Set the variables ``names`` to ``values`` (outputs from a math result)."""
         self.__dict__.update(zip(names, values))  # the variables are plain attributes
 
-    def _failed(self, where: str, exc: Exception) -> None:
-        """Every output NaN, and the reason in the log (see the module docstring)."""
+    def _nan_outputs(self) -> None:
         nan = float("nan")
         for name in self._outputs:
             if isinstance(getattr(self, name), float):
                 setattr(self, name, nan)
-        self.log(f"{where}: {type(exc).__name__}: {exc}; outputs set to NaN",
-                 Fmi2Status.warning)
+
+    def _refuse(self, reason: str) -> bool:
+        """Log ``reason`` as an error and refuse the step (pythonfmu: fmi2Discard)."""
+        self.log(reason, Fmi2Status.error)
+        return False
+
+    def _defer(self, reason: str) -> None:
+        """Log ``reason`` as an error now; the next ``do_step`` is refused with it."""
+        if self._refused is None:
+            self._refused = reason
+            self.log(reason, Fmi2Status.error)
+
+    def _check_finite(self, vrs, values) -> None:
+        if isfinite(sum(values)):  # one pass; inf - inf and NaN both give NaN
+            return
+        for vr, value in zip(vrs, values):
+            if not isfinite(value):
+                var = self.vars[vr]
+                self._defer(f"{var.causality.name} {var.name} = {value!r} is not finite")
+                return
 
     # -- FMI --------------------------------------------------------------------------------
     def _refresh(self) -> None:
-        if self._params_dirty:
-            self.configure()
-            if self._initializing:
-                self.reset_state()
-            self._params_dirty = False
         try:
+            if self._params_dirty:
+                self.configure()
+                if self._initializing:
+                    self.reset_state()
+                self._params_dirty = False
             self.compute_outputs()
-        except (ArithmeticError, ValueError) as exc:
-            self._failed(f"computing the outputs at t = {self.time!r}", exc)
+        except Exception as exc:  # bad data must not become fmi2Fatal (module docstring)
+            self._nan_outputs()
+            self._defer(f"computing the outputs at t = {self.time!r}: {_reason(exc)}; "
+                        "outputs set to NaN")
         self._outputs_dirty = False
 
     def _mark(self, vrs) -> None:
@@ -208,17 +238,28 @@ class ModelSlave(Fmi2Slave):
         self._initializing = False
 
     def do_step(self, current_time: float, step_size: float) -> bool:
-        if self._params_dirty:
-            self.configure()
-            self._params_dirty = False
-        self.time = current_time
+        if self._refused is not None:
+            reason, self._refused = self._refused, None
+            return self._refuse(f"step from t = {current_time!r} refused: {reason}")
+        if not (step_size > 0.0 and isfinite(step_size)):
+            return self._refuse(f"step size {step_size!r} at t = {current_time!r}: it must be "
+                                "a positive number")
+        if not abs(current_time - self.time) <= TIME_TOLERANCE * max(1.0, abs(self.time)):
+            return self._refuse(f"communication point t = {current_time!r} does not match "
+                                f"this FMU's time {self.time!r}")
         try:
+            if self._params_dirty:
+                self.configure()
+                self._params_dirty = False
             self.advance(step_size)
             self.time = current_time + step_size
             self.compute_outputs()
-        except (ArithmeticError, ValueError) as exc:
-            self.time = current_time + step_size
-            self._failed(f"stepping from t = {current_time!r}", exc)
+        except Exception as exc:  # bad data must not become fmi2Fatal (module docstring)
+            self.time = current_time
+            self._outputs_dirty = True
+            return self._refuse(f"step from t = {current_time!r} over {step_size!r} failed: "
+                                f"{_reason(exc)}")
+        self.time = current_time + step_size
         self._outputs_dirty = False
         return True
 
@@ -227,6 +268,7 @@ class ModelSlave(Fmi2Slave):
             self.__dict__.update(zip(map(self._real_names.__getitem__, vrs), values))
         except KeyError:
             super().set_real(vrs, values)  # pythonfmu's error for a reference not a Real
+        self._check_finite(vrs, values)
         self._mark(vrs)
 
     def set_boolean(self, vrs, values) -> None:
@@ -244,6 +286,11 @@ class ModelSlave(Fmi2Slave):
             return list(map(self.__dict__.__getitem__, map(self._real_names.__getitem__, vrs)))
         except KeyError:
             return super().get_real(vrs)  # pythonfmu's error for a reference not a Real
+
+
+def _reason(exc: Exception) -> str:
+    text = str(exc)
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
 
 
 #: SI base-unit exponents of every unit symbol the FMUs use (FMI 2.0 ``BaseUnit``).

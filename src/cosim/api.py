@@ -7,8 +7,7 @@ from pathlib import Path
 
 from . import results
 from . import scenario as scenarios
-from .errors import SimulationError
-from .master import Divergence, Master, Progress, Result
+from .master import Master, Progress, Result, RunFailed
 from .paths import results_dir
 
 
@@ -75,17 +74,29 @@ def run_to_csv(
     scenario: str | Path, out: Path | None = None, *, progress: Progress | None = None,
     **options,
 ) -> tuple[Path, list[str]]:
-    """Run and write the CSV and sidecar; on divergence write ``<name>.incomplete.csv``."""
+    """Run and write the CSV and sidecar; if the run fails write ``<name>.incomplete.csv``.
+
+    The rows go to disk while the run goes (memory stays flat for any length), into a
+    temporary file renamed into place at the end. A successful run removes the
+    ``.incomplete.csv`` an earlier failed run left.
+    """
     sc = prepare(scenario, **options)
     try:
         out = Path(out) if out is not None else default_output(sc)
-        results.check_writable(out)
+        stream = results.CsvStream(out)
         master = Master(sc)
         try:
-            result = master.run(progress)
-        except Divergence as exc:
-            partial = results.write(exc.result, results.incomplete_path(out))
-            raise SimulationError(f"{exc}; partial result in {partial}", partial) from None
-        return results.write(result, out), master.warnings
+            result = master.run(progress, sink=lambda rows: stream.write(master.headers, rows))
+        except RunFailed as exc:  # diverged, an FMU failed, or interrupted: the rows done
+            partial = stream.finish(exc.result, results.incomplete_path(out))
+            exc.partial = partial
+            exc.args = (f"{exc}; partial result in {partial}",)
+            raise
+        except BaseException:
+            stream.discard()
+            raise
+        written = stream.finish(result)
+        results.remove(results.incomplete_path(out))  # a partial result of an earlier run
+        return written, master.warnings
     finally:
         cleanup(sc)

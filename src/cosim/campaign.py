@@ -36,6 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
+from . import paths
 from .errors import InputError
 
 _TOP = {"scenario", "controller", "runs", "seed", "stop_time", "vary", "criteria", "baseline"}
@@ -174,6 +175,10 @@ def load(path: Path) -> Campaign:
     scenario: Path | str = data["scenario"]
     if scenario.endswith((".toml", ".ssp")) or "/" in scenario:
         scenario = (path.parent / scenario).resolve()
+        roots = (path.parent.resolve(), paths.scenario_dir().resolve())
+        if not any(scenario.is_relative_to(root) for root in roots):
+            raise InputError(f"{where}: scenario {data['scenario']!r} is outside the "
+                             "campaign's folder and the scenarios folder")
     runs = data.get("runs", 1)
     if isinstance(runs, bool) or not isinstance(runs, int) or runs < 1:
         raise InputError(f"{where}: runs must be a whole number >= 1")

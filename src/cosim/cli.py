@@ -7,14 +7,18 @@ Examples::
     python -m cosim run helix --plant my/AUVPlant.fmu --step 0.005
     python -m cosim list
 
-Exit status: 0 success, 1 the simulation failed, 2 bad input.
+Exit status: 0 success, 1 the simulation failed, 2 bad input, 130 (143) interrupted by
+SIGINT (SIGTERM): the run stops at the next step boundary, its rows so far go to the
+``.incomplete.csv``; a campaign keeps every finished row. A second signal ends at once.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import signal
 import sys
+from contextlib import contextmanager
 from pathlib import Path
 
 from . import __version__, api
@@ -237,8 +241,35 @@ def _list() -> int:
     return 0
 
 
+@contextmanager
+def _interruptible():
+    """SIGINT/SIGTERM only record their number (:data:`cosim.master.INTERRUPT`): the FMUs
+    share this interpreter, and an exception raised inside their code would become
+    fmi2Fatal. The step loop and the campaign engines stop at the next boundary."""
+    from .master import INTERRUPT
+
+    def handler(signum, frame):
+        if INTERRUPT:  # the second one: the user insists
+            sys.stderr.write("cosim: interrupted again: stopping now\n")
+            sys.stderr.flush()
+            os._exit(128 + signum)
+        INTERRUPT.append(signum)
+
+    old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point; returns the exit status."""
+    with _interruptible():
+        return _main(argv)
+
+
+def _main(argv: list[str] | None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv and argv[0] in LATER:
         sys.stderr.write(f"cosim: error: '{argv[0]}' is not available in this version\n")
@@ -266,6 +297,11 @@ def main(argv: list[str] | None = None) -> int:
         _parser().print_help()
         return 2
     except CosimError as exc:
+        from .master import INTERRUPT
+
+        if INTERRUPT:
+            sys.stderr.write(f"cosim: {exc}\n")
+            return 128 + INTERRUPT[0]
         sys.stderr.write(f"cosim: error: {exc}\n")
         return exc.exit_code
     except KeyboardInterrupt:

@@ -17,8 +17,11 @@ gathered from that buffer with one ``numpy.take``. The step loop allocates nothi
 from __future__ import annotations
 
 import ctypes
+import hashlib
 import math
+import os
 import shutil
+import sys
 import tempfile
 from collections.abc import Callable
 from contextlib import ExitStack
@@ -48,6 +51,8 @@ Progress = Callable[[int, int], None]
 MAX_INIT_PASSES = 20
 PLATFORM = "linux64"  # the binaries this master loads (pythonfmu builds linux64, win64)
 MAX_RECORD_BYTES = 4 * 2**30
+#: Callbacks of FMUs abandoned after fmi2Fatal: never freed, they may still call the logger.
+_ABANDONED: list = []
 
 
 @dataclass
@@ -68,12 +73,28 @@ class Result:
         return pd.DataFrame(self.data, columns=self.columns)
 
 
-class Divergence(SimulationError):
-    """A recorded signal became non-finite; ``result`` holds the rows up to that point."""
+class RunFailed(SimulationError):
+    """The run stopped early (an FMU failed); ``result`` holds the rows completed."""
 
     def __init__(self, message: str, result: Result) -> None:
         super().__init__(message)
         self.result = result
+
+
+class Divergence(RunFailed):
+    """A recorded signal became non-finite; ``result`` holds the rows up to that point."""
+
+
+class Interrupted(RunFailed):
+    """A signal asked the run to stop (:data:`INTERRUPT`); it stopped at a step boundary."""
+
+    exit_code = 130
+
+
+#: Signal numbers received; a handler appends to it, the step loop stops when it is not
+#: empty (the FMUs share this interpreter: an exception raised inside their code would
+#: become fmi2Fatal, so the handler only records).
+INTERRUPT: list[int] = []
 
 
 def _real_buffers(n: int, vrs: list[int]):
@@ -94,6 +115,8 @@ class _Instance:
     outputs: list[ScalarVariable]
     slave: FMU2Slave | None = None
     log: list[str] = field(default_factory=list)
+    errors: list[str] = field(default_factory=list)  # messages logged with status >= error
+    fatal: bool = False  # the FMU returned fmi2Fatal: no further call on its instances
 
     @property
     def name(self) -> str:
@@ -163,6 +186,7 @@ def _open(component: Component, stack: ExitStack, pool: InstancePool | None) -> 
         md = _model_description(component)
         unzipdir = tempfile.mkdtemp(prefix=f"cosim-{component.name}-")
         stack.callback(shutil.rmtree, unzipdir, True)
+        stack.callback(_forget_resources, unzipdir)
         safe_extract(path, Path(unzipdir))  # refuses entries outside the folder first
     binary = Path(unzipdir) / "binaries" / PLATFORM / f"{md.coSimulation.modelIdentifier}.so"
     if not binary.is_file():
@@ -211,7 +235,10 @@ class _Callbacks:
         def logger(env, name, status, category, message):
             inst = self.instances.get(name.decode(errors="replace") if name else "")
             if inst is not None:
-                inst.log.append(message.decode(errors="replace") if message else "")
+                text = message.decode(errors="replace") if message else ""
+                inst.log.append(text)
+                if status >= 3:  # fmi2Error, fmi2Fatal
+                    inst.errors.append(text)
 
         self.functions = fmi2CallbackFunctions()
         self.functions.logger = fmi2CallbackLoggerTYPE(logger)
@@ -230,8 +257,9 @@ class InstancePool:
     :meth:`close` frees every idle instance and removes the extracted archives.
     """
 
-    def __init__(self, root: Path | None = None) -> None:
+    def __init__(self, root: Path | None = None, reuse: bool = True) -> None:
         self.root = Path(tempfile.mkdtemp(prefix="cosim-pool-", dir=root))
+        self.reuse = reuse  # False: archives extracted once, instances made and freed per run
         self.callbacks = _Callbacks({})
         self._archives: dict[tuple, tuple[ModelDescription, str]] = {}
         self._idle: dict[tuple, list[FMU2Slave]] = {}
@@ -272,8 +300,11 @@ class InstancePool:
         return slave
 
     def give_back(self, inst: _Instance, slave: FMU2Slave) -> None:
-        """Keep ``slave`` (terminated) for the next run."""
-        self._idle.setdefault(self._key(inst), []).append(slave)
+        """Keep ``slave`` (terminated) for the next run (free it if not reusing)."""
+        if self.reuse:
+            self._idle.setdefault(self._key(inst), []).append(slave)
+        else:
+            slave.fmi2FreeInstance(slave.component)
 
     def _key(self, inst: _Instance) -> tuple:
         return (inst.unzipdir, inst.name)
@@ -284,6 +315,8 @@ class InstancePool:
             for slave in idle:
                 slave.fmi2FreeInstance(slave.component)
         self._idle.clear()
+        for _, unzipdir in self._archives.values():
+            _forget_resources(unzipdir)
         self._archives.clear()
         shutil.rmtree(self.root, ignore_errors=True)
 
@@ -365,8 +398,15 @@ class Master:
         return values
 
     # ------------------------------------------------------------------------------ run --
-    def run(self, progress: Progress | None = None) -> Result:
-        """Run the scenario; raise :class:`Divergence` or :class:`SimulationError` on failure."""
+    def run(self, progress: Progress | None = None,
+            sink: Callable[[np.ndarray], None] | None = None, block: int = 4096) -> Result:
+        """Run the scenario; raise :class:`RunFailed` (:class:`Divergence`,
+        :class:`Interrupted`) or :class:`SimulationError` on failure.
+
+        With ``sink`` the recorded rows are handed over in blocks of ``block`` rows as the run
+        goes (and on failure, those done) and the result holds none: memory stays flat for
+        any length. Without it the result holds every row.
+        """
         sc = self.scenario
         self._ok = False
         with ExitStack() as stack:
@@ -374,7 +414,7 @@ class Master:
             columns, record_idx, index = self._resolve(instances)
             params = {i.name: self._parameters(i) for i in instances}
             names = [c[1] for c in columns]
-            headers = ["time"] + [
+            headers = self.headers = ["time"] + [
                 v if names.count(v) == 1 else f"{c}.{v}" for c, v in columns]
             units = {"time": "s"}
             by_name = {i.name: i for i in instances}
@@ -384,7 +424,7 @@ class Master:
 
             by_instance = {i.name: i for i in instances}
             if self.pool is None:
-                callbacks = _Callbacks(by_instance)  # alive until freed
+                callbacks = self._callbacks = _Callbacks(by_instance)  # alive until freed
             else:
                 callbacks = self.pool.callbacks
                 callbacks.instances = by_instance
@@ -399,23 +439,36 @@ class Master:
                 inst.attach(buffer)
             n = sc.n_steps
             size = (n + 1) * len(headers) * 8
-            if size > MAX_RECORD_BYTES:
+            if sink is None and size > MAX_RECORD_BYTES:
                 raise InputError(f"recording {n} steps of {len(headers)} columns needs "
                                  f"{size / 2**30:.1f} GiB: use a larger step or an earlier stop")
-            data = np.empty((n + 1, len(headers)))
-            data[:, 0] = sc.start_time + np.arange(n + 1) * sc.step_size
-            self._initialize(instances, view)
-            np.take(view, record_idx, out=data[0, 1:])
-            self._check_finite(data, 0, headers, units, metadata, columns, instances)
+            # streaming: a block of rows handed to the sink when full; else every row in memory
+            data = np.empty((min(n + 1, block) if sink is not None else n + 1, len(headers)))
+            t0, h = sc.start_time, sc.step_size
+            filled = 0
 
-            h = sc.step_size
+            def stopped(message: str, kind: type[RunFailed] = RunFailed) -> RunFailed:
+                """The run ends early: hand over the rows done, as an incomplete result."""
+                done = data[:filled]
+                if sink is not None:
+                    sink(done)
+                    done = data[:0]
+                return kind(message, Result(headers, done.copy(), units, metadata,
+                                            complete=False, signals=columns))
+
+            self._initialize(instances, view)
+            data[0, 0] = t0
+            np.take(view, record_idx, out=data[0, 1:])
+            filled = 1
+            if not np.isfinite(data[0]).all():
+                raise stopped(self._divergence(data[0], headers, instances), Divergence)
+
             every = max(1, n // 100)
             jacobi = sc.algorithm == "jacobi"
-            times = data[:, 0].tolist()
             inst = instances[0]
-            isfinite, take = math.isfinite, np.take
+            isfinite, take, cap = math.isfinite, np.take, len(data)
             for k in range(n):
-                t = times[k]
+                t = t0 + k * h  # t_k = t0 + k h, as numpy's t0 + arange(n + 1) * h
                 try:
                     if jacobi:
                         for inst in instances:
@@ -430,22 +483,38 @@ class Master:
                             inst.step(t, h)
                             inst.get_outputs()
                 except FMICallException as exc:
-                    raise _fmi_error(inst, exc, t) from None
-                row = data[k + 1, 1:]
-                take(view, record_idx, out=row)
+                    self._failed(instances, inst, exc)
+                    raise stopped(str(_fmi_error(inst, exc, t))) from None
+                if filled == cap:  # only when streaming
+                    sink(data)
+                    filled = 0
+                row = data[filled]
+                row[0] = t0 + (k + 1) * h
+                take(view, record_idx, out=row[1:])
+                filled += 1
                 if not isfinite(row.sum()):  # inf or NaN somewhere (inf - inf is NaN too)
-                    self._check_finite(data, k + 1, headers, units, metadata, columns,
-                                      instances)
+                    raise stopped(self._divergence(row, headers, instances), Divergence)
+                if INTERRUPT:  # set by a signal handler: stop at this step boundary
+                    raise stopped(f"interrupted at t = {row[0]!r}", Interrupted)
                 if progress is not None and (k + 1) % every == 0:
                     progress(k + 1, n)
             for inst in instances:
                 inst.slave.terminate()
             self._ok = True
+        if sink is not None:
+            sink(data[:filled])
+            data = data[:0].copy()
         return Result(headers, data, units, metadata, signals=columns)
 
     def _instantiate(self, inst: _Instance, callbacks: _Callbacks, stack: ExitStack) -> None:
         slave = self.pool.take(inst) if self.pool is not None else None
         if slave is None:
+            conflict = _python_conflict(inst.unzipdir, self.warnings)
+            if conflict:
+                raise InputError(
+                    f"FMU {inst.component.fmu} ({inst.name}): {conflict}; pythonfmu FMUs share "
+                    "one interpreter, so it would run that code: rebuild one of them with unique "
+                    "module names (build.py does) or run them in separate processes")
             cs = inst.md.coSimulation
             slave = FMU2Slave(guid=inst.md.guid, unzipDirectory=inst.unzipdir,
                               modelIdentifier=cs.modelIdentifier, instanceName=inst.name)
@@ -455,13 +524,25 @@ class Master:
                 raise SimulationError(f"{inst.name}: fmi2Instantiate failed: {exc}") from None
             if self.pool is not None:
                 self.pool.instantiated += 1
+            _dedupe_resources(inst.unzipdir)
         inst.slave = slave
         stack.callback(self._release, inst, slave)
         slave.setupExperiment(startTime=self.scenario.start_time, stopTime=self.scenario.stop_time)
 
+    def _failed(self, instances: list[_Instance], inst: _Instance,
+                exc: FMICallException) -> None:
+        """After fmi2Fatal no function of that FMU may be called (FMI 2.0, 2.1.3)."""
+        if exc.status >= 4:
+            for other in instances:
+                if other.md.guid == inst.md.guid:
+                    other.fatal = True
+            _ABANDONED.append(self.pool.callbacks if self.pool else self._callbacks)
+
     def _release(self, inst: _Instance, slave: FMU2Slave) -> None:
         # fmi2FreeInstance only: unloading a pythonfmu library while the shared interpreter
         # still holds objects it made corrupted the heap at exit (about 1 run in 100).
+        if inst.fatal:
+            return  # abandoned: the standard allows no call, not even fmi2FreeInstance
         if self.pool is not None and self._ok:
             self.pool.give_back(inst, slave)
         else:
@@ -478,45 +559,47 @@ class Master:
                                   f"{str(exc).rstrip('.')}{_last_log(inst)}") from None
 
     def _initialize(self, instances: list[_Instance], view: np.ndarray) -> None:
-        """Enter initialization, propagate outputs to a fixed point in stepping order, exit."""
+        """Enter initialization, propagate outputs to a fixed point in stepping order, exit.
+
+        An error an FMU logs here (our FMUs log bad parameters instead of failing the call)
+        stops the run, naming the call.
+        """
         t = self.scenario.start_time
         inst = instances[0]
+
+        def each(call: str, action) -> None:
+            nonlocal inst
+            for inst in instances:
+                action(inst)
+                if inst.errors:
+                    raise SimulationError(f"{inst.name}: {call} at t = {t!r} logged an error: "
+                                          f"{' '.join(inst.errors[0].split())}")
+
         try:
-            for inst in instances:
-                inst.slave.enterInitializationMode()
-            for inst in instances:
-                inst.get_outputs()
+            each("fmi2EnterInitializationMode", lambda i: i.slave.enterInitializationMode())
+            each("fmi2GetReal", _Instance.get_outputs)
             for _ in range(MAX_INIT_PASSES):
                 before = view.copy()
-                for inst in instances:
-                    inst.set_inputs(view)
-                    inst.get_outputs()
+                each("fmi2SetReal/fmi2GetReal",
+                     lambda i: (i.set_inputs(view), i.get_outputs()))
                 if np.array_equal(before, view, equal_nan=True):
                     break
             else:
                 raise SimulationError(
                     f"initial outputs did not settle in {MAX_INIT_PASSES} passes "
                     "(algebraic loop?)")
-            for inst in instances:
-                inst.slave.exitInitializationMode()
-            for inst in instances:
-                inst.get_outputs()
+            each("fmi2ExitInitializationMode", lambda i: i.slave.exitInitializationMode())
+            each("fmi2GetReal", _Instance.get_outputs)
         except FMICallException as exc:
+            self._failed(instances, inst, exc)
             raise _fmi_error(inst, exc, t) from None
 
     @staticmethod
-    def _check_finite(data, row: int, headers, units, metadata, columns,
-                      instances: list[_Instance]) -> None:
-        values = data[row]
-        if np.isfinite(values).all():
-            return
-        col = int(np.flatnonzero(~np.isfinite(values))[0])
-        partial = Result(headers, data[: row + 1].copy(), units, metadata, complete=False,
-                         signals=columns)
+    def _divergence(row: np.ndarray, headers: list[str], instances: list[_Instance]) -> str:
+        col = int(np.flatnonzero(~np.isfinite(row))[0])
         said = [f"{i.name} logged{_last_log(i)}" for i in instances if i.log]
-        raise Divergence(
-            f"simulation diverged at t = {float(values[0])!r}: {headers[col]} = "
-            f"{float(values[col])!r}" + (f" ({'; '.join(said)})" if said else ""), partial)
+        return (f"simulation diverged at t = {float(row[0])!r}: {headers[col]} = "
+                f"{float(row[col])!r}" + (f" ({'; '.join(said)})" if said else ""))
 
     def _metadata(self, instances: list[_Instance]) -> dict:
         sc = self.scenario
@@ -541,6 +624,78 @@ class Master:
                 for i in instances
             },
         }
+
+
+def _python_conflict(unzipdir: str, warnings: list[str]) -> str | None:
+    """Why a pythonfmu FMU would run code another FMU loaded, or None.
+
+    pythonfmu FMUs share this interpreter and ``sys.modules``: pythonfmu 0.7 runs each
+    instance's slave script afresh, but the modules and packages bundled beside it are
+    imported once, by name. If a name is already loaded from somewhere else with other
+    content, this FMU would silently run that code. (``pythonfmu`` itself is not checked.)
+    """
+    resources = Path(unzipdir) / "resources"
+    script_file = resources / "slavemodule.txt"
+    if not script_file.is_file():
+        return None  # not a pythonfmu FMU
+    script = script_file.read_text(errors="replace").strip()
+    for entry in sorted(resources.iterdir()):
+        if entry.suffix == ".py":
+            name = entry.stem
+        elif (entry / "__init__.py").is_file():
+            name = entry.name
+        else:
+            continue
+        if name in (script, "pythonfmu"):
+            continue
+        mine = _py_digest(entry)
+        loaded = sys.modules.get(name)
+        origin = getattr(loaded, "__file__", None)
+        if origin is None:
+            _LOADED.setdefault(name, mine)  # what this FMU's instance is about to import
+            continue
+        origin = Path(origin)
+        theirs = origin.parent if origin.name == "__init__.py" else origin
+        known = _LOADED.get(name) or (_py_digest(theirs) if theirs.exists() else None)
+        if known is None:  # loaded by someone else from a folder since removed
+            _LOADED[name] = mine
+            warnings.append(f"warning: FMU module {name!r} was loaded from {theirs}, which is "
+                            "gone: not checked against this FMU's")
+            continue
+        if known != mine:
+            return f"its Python module {name!r} differs from the one already loaded from {theirs}"
+    return None
+
+
+#: Digest of each bundled module name as first loaded through this master.
+_LOADED: dict[str, str] = {}
+
+
+def _py_digest(path: Path) -> str:
+    files = [path] if path.is_file() else sorted(path.rglob("*.py"))
+    digest = hashlib.sha256()
+    for file in files:
+        digest.update(str(file.relative_to(path.parent if path.is_file() else path)).encode())
+        digest.update(file.read_bytes())
+    return digest.hexdigest()
+
+
+def _resources(unzipdir: str) -> str:
+    return os.path.normpath(os.path.join(unzipdir, "resources"))
+
+
+def _dedupe_resources(unzipdir: str) -> None:
+    """Keep one ``sys.path`` entry for the FMU's resources (pythonfmu adds one per instance)."""
+    mine = _resources(unzipdir)
+    hits = [i for i, p in enumerate(sys.path) if os.path.normpath(p) == mine]
+    for i in reversed(hits[1:]):
+        del sys.path[i]
+
+
+def _forget_resources(unzipdir: str) -> None:
+    """Remove the FMU's resources folder from ``sys.path`` (its extraction goes away)."""
+    mine = _resources(unzipdir)
+    sys.path[:] = [p for p in sys.path if os.path.normpath(p) != mine]
 
 
 def _last_log(inst: _Instance) -> str:

@@ -7,6 +7,8 @@ import os
 import tempfile
 from pathlib import Path
 
+import numpy as np
+
 from .errors import InputError
 from .master import Result
 
@@ -46,11 +48,64 @@ def write_text(path: Path, text: str) -> None:
         raise
 
 
+def csv_rows(rows: np.ndarray) -> str:
+    """CSV lines of ``rows``, numbers in shortest round-trip form."""
+    return "".join([",".join(map(repr, row)) + "\n" for row in rows.tolist()])
+
+
 def csv_text(result: Result) -> str:
     """CSV with a header of exact variable names; numbers in shortest round-trip form."""
-    lines = [",".join(result.columns)]
-    lines += [",".join(map(repr, row)) for row in result.data.tolist()]
-    return "\n".join(lines) + "\n"
+    return ",".join(result.columns) + "\n" + csv_rows(result.data)
+
+
+class CsvStream:
+    """A CSV result written while it is produced, into a temporary file beside ``path``.
+
+    :meth:`finish` renames it into place with its sidecar (also to the ``.incomplete.csv``
+    of a failed run); :meth:`discard` removes it. The text equals :func:`csv_text`'s.
+    """
+
+    def __init__(self, path: Path) -> None:
+        self.path = Path(path)
+        check_writable(self.path)  # now; the file itself comes with the first rows
+        self.handle = None
+        self.rows = 0
+
+    def _open(self, columns: list[str]) -> None:
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            fd, self.tmp = tempfile.mkstemp(dir=self.path.parent, prefix=f".{self.path.name}.",
+                                            suffix=".tmp")
+        except OSError as exc:
+            raise InputError(f"cannot write {self.path}: {exc.strerror or exc}") from None
+        self.handle = os.fdopen(fd, "w", encoding="utf-8", newline="\n")
+        self.handle.write(",".join(columns) + "\n")
+
+    def write(self, columns: list[str], rows: np.ndarray) -> None:
+        """Append ``rows`` (the file and its header come with the first call)."""
+        if self.handle is None:
+            self._open(columns)
+        self.handle.write(csv_rows(rows))
+        self.rows += len(rows)
+
+    def finish(self, result: Result, target: Path | None = None) -> Path:
+        """Close, rename to ``target`` (default: the path given) and write the sidecar."""
+        target = Path(target) if target is not None else self.path
+        if self.handle is None:
+            self._open(result.columns)
+        self.handle.flush()
+        os.fsync(self.handle.fileno())
+        self.handle.close()
+        os.chmod(self.tmp, 0o666 & ~_UMASK)
+        os.replace(self.tmp, target)
+        write_text(sidecar_path(target), json.dumps(_sidecar(result, self.rows), indent=2) + "\n")
+        return target
+
+    def discard(self) -> None:
+        """Remove the temporary file (nothing written stays)."""
+        if self.handle is not None:
+            self.handle.close()
+            Path(self.tmp).unlink(missing_ok=True)
 
 
 def sidecar_path(csv_path: Path) -> Path:
@@ -61,11 +116,21 @@ def sidecar_path(csv_path: Path) -> Path:
 def write(result: Result, csv_path: Path) -> Path:
     """Write ``csv_path`` and its JSON sidecar (units, provenance); return the CSV path."""
     csv_path = Path(csv_path)
-    meta = {**result.metadata, "complete": result.complete, "rows": len(result.data),
-            "units": result.units}
     write_text(csv_path, csv_text(result))
-    write_text(sidecar_path(csv_path), json.dumps(meta, indent=2) + "\n")
+    write_text(sidecar_path(csv_path), json.dumps(_sidecar(result, len(result.data)),
+                                                  indent=2) + "\n")
     return csv_path
+
+
+def _sidecar(result: Result, rows: int) -> dict:
+    return {**result.metadata, "complete": result.complete, "rows": rows,
+            "units": result.units}
+
+
+def remove(csv_path: Path) -> None:
+    """Delete ``csv_path`` and its sidecar if they exist."""
+    Path(csv_path).unlink(missing_ok=True)
+    sidecar_path(Path(csv_path)).unlink(missing_ok=True)
 
 
 def incomplete_path(csv_path: Path) -> Path:

@@ -223,11 +223,19 @@ def available() -> list[str]:
 
 
 def _fmu_path(value: Any, where: str, base: Path) -> Path:
+    """An FMU by name (in the build folder) or by path, below the scenario's own folder or
+    the build folder: a scenario file never points elsewhere (FMUs from elsewhere are given
+    on the command line, ``--plant``)."""
     text = _string(value, where)
-    if text.endswith(".fmu") or "/" in text:
-        path = Path(text)
-        return path if path.is_absolute() else base / path
-    return paths.fmu_dir() / f"{text}.fmu"
+    if not (text.endswith(".fmu") or "/" in text):
+        return paths.fmu_dir() / f"{text}.fmu"
+    path = Path(text)
+    path = path if path.is_absolute() else base / path
+    resolved = path.resolve()
+    if not any(resolved.is_relative_to(root.resolve()) for root in (base, paths.fmu_dir())):
+        raise InputError(f"{where}: {text!r} is outside the scenario's folder and the build "
+                         "folder; give such an FMU on the command line (--plant)")
+    return path
 
 
 def _merge(base: dict, over: dict) -> dict:

@@ -32,7 +32,7 @@ from . import api, results
 from .campaign import Campaign, RunSpec
 from .claims import peak_thrust
 from .errors import CosimError, InputError
-from .master import InstancePool, Master
+from .master import INTERRUPT, InstancePool, Interrupted, Master
 
 WALL_CLOCK = ("wall_time",)
 _POOL: list[InstancePool] = []  # this process's pool, made by the first run
@@ -107,6 +107,8 @@ def run_one(campaign: Campaign, spec: RunSpec, root: str | None = None) -> dict:
         row.update(found)
         row["passed"] = campaign.passed(found)
         row["error"] = ""
+    except Interrupted:
+        raise  # not a result: the run reruns when the campaign resumes
     except CosimError as exc:
         row.update(passed=False, error=str(exc))
     except Exception as exc:  # an FMU or numeric failure must not stop the campaign
@@ -120,6 +122,14 @@ def run_one(campaign: Campaign, spec: RunSpec, root: str | None = None) -> dict:
 
 def _worker(args):
     return run_one(*args)
+
+
+def _ignore_sigint() -> None:
+    """Pool workers leave Ctrl-C (sent to the whole process group) to the parent, which
+    stops the campaign; a KeyboardInterrupt inside an FMU would become fmi2Fatal."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def _finished(log: Path) -> dict[str, dict]:
@@ -212,8 +222,13 @@ def run(campaign: Campaign, out: Path, workers: int = 1, quiet: bool = False,
 
         try:
             _dispatch(record, campaign, todo, root, workers, client, cluster)
+        except Interrupted:
+            pass  # the run under way in this process: it reruns on resume
         finally:
             shutil.rmtree(root, ignore_errors=True)
+    if INTERRUPT:
+        raise CosimError(f"campaign interrupted: {count} of {len(specs)} runs are in {log}; "
+                         "run it again into the same folder to resume")
     rows = [dict(done[s.run_id]) for s in specs]
     for row in rows:  # criteria may have changed since a resumed run was recorded
         row["passed"] = not row.get("error") and campaign.passed(
@@ -237,6 +252,9 @@ def _dispatch(record, campaign: Campaign, todo: list[RunSpec], root: str, worker
                                  pure=False)
             for future in as_completed(futures):
                 record(future.result())
+                if INTERRUPT:
+                    client.cancel(futures)
+                    break
         finally:
             client.close()
             if cluster is not None:
@@ -245,13 +263,17 @@ def _dispatch(record, campaign: Campaign, todo: list[RunSpec], root: str, worker
         try:
             for spec in todo:
                 record(run_one(campaign, spec, root))
+                if INTERRUPT:
+                    break
         finally:
             _close_pool()
     elif todo:
-        pool = multiprocessing.get_context("spawn").Pool(workers)
+        pool = multiprocessing.get_context("spawn").Pool(workers, initializer=_ignore_sigint)
         try:
             for row in pool.imap_unordered(_worker, [(campaign, s, root) for s in todo]):
                 record(row)
+                if INTERRUPT:
+                    break
         finally:
             # terminate, not close: pythonfmu's interpreter teardown can crash at exit
             pool.terminate()

@@ -1,0 +1,88 @@
+"""SIGINT and SIGTERM during a run or a campaign: clean stop, exit 130 / 143, rows kept."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from faults.helpers import ROOT, SCENARIOS
+
+
+def _start(*args: str, cwd: Path) -> subprocess.Popen:
+    """``python -m cosim ARGS`` with a temporary folder of its own (``cwd/tmp``)."""
+    (cwd / "tmp").mkdir()
+    # a session of its own: killpg reaches it and its workers, like Ctrl-C in a terminal
+    return subprocess.Popen([sys.executable, "-m", "cosim", *args], cwd=cwd,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env={**os.environ, "TMPDIR": str(cwd / "tmp")},
+                            start_new_session=True)
+
+
+def _wait_for(condition, timeout: float = 120.0) -> None:
+    end = time.monotonic() + timeout
+    while not condition():
+        assert time.monotonic() < end, "timed out"
+        time.sleep(0.05)
+
+
+@pytest.mark.parametrize("signum, status", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_a_signal_stops_a_run_at_a_step_boundary(fmu_dir, tmp_path, signum, status):
+    proc = _start("run", "helix", "--stop", "3600", "--out", "out.csv", "--quiet",
+                  cwd=tmp_path)
+    _wait_for(lambda: any(tmp_path.glob(".out.csv.*.tmp")))
+    time.sleep(1.0)  # some thousands of steps
+    os.killpg(proc.pid, signum)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == status, err
+    assert err.count("\n") == 1 and "interrupted at t = " in err and "Traceback" not in err
+    assert not (tmp_path / "out.csv").exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out.incomplete.csv",
+                                                          "out.incomplete.json", "tmp"]
+    df = pd.read_csv(tmp_path / "out.incomplete.csv")
+    assert len(df) > 100 and np.isfinite(df.to_numpy()).all()
+    assert np.array_equal(df["time"].to_numpy(), np.arange(len(df)) * 0.01)
+    meta = json.loads((tmp_path / "out.incomplete.json").read_text())
+    assert meta["complete"] is False and meta["rows"] == len(df)
+    assert not any((tmp_path / "tmp").iterdir())  # no extraction left behind
+
+
+def _campaign(tmp_path: Path, runs: int) -> Path:
+    text = (SCENARIOS / "campaigns" / "helix-monte-carlo.toml").read_text()
+    text = text.replace('scenario = "../helix.toml"', f'scenario = "{SCENARIOS / "helix.toml"}"')
+    text = text.replace("runs = 20", f"runs = {runs}")
+    path = tmp_path / "mc.toml"
+    path.write_text(text)
+    return path
+
+
+@pytest.mark.parametrize("workers", ["1", "2"])
+def test_ctrl_c_in_a_campaign_keeps_the_finished_rows_and_resumes(fmu_dir, tmp_path, workers):
+    campaign = _campaign(tmp_path, runs=12)
+    log = tmp_path / "out" / "runs.jsonl"
+    proc = _start("sweep", str(campaign), "--out", "out", "--workers", workers, "--quiet",
+                  cwd=tmp_path)
+    _wait_for(lambda: log.is_file() and len(log.read_text().splitlines()) >= 2)
+    os.killpg(proc.pid, signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert "campaign interrupted" in err and "Traceback" not in err
+    rows = [json.loads(line) for line in log.read_text().splitlines()]  # whole lines only
+    assert 2 <= len(rows) < 12 and all(r["error"] == "" for r in rows)
+    assert not (tmp_path / "out" / "table.csv").exists()
+    assert not any((tmp_path / "tmp").iterdir())  # no extraction left, workers killed too
+    resumed = subprocess.run([sys.executable, "-m", "cosim", "sweep", str(campaign), "--out",
+                              "out", "--quiet"], cwd=tmp_path, capture_output=True, text=True,
+                             timeout=600, env=os.environ.copy())
+    assert resumed.returncode == 0, resumed.stderr
+    table = pd.read_csv(tmp_path / "out" / "table.csv")
+    assert len(table) == 12 and table["run_id"].is_unique
+    assert ROOT.is_dir()
