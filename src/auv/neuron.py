@@ -17,8 +17,9 @@ def shunting_rate(
     v: Sequence[float], e: Sequence[float], a: float, b: float, d: float
 ) -> tuple[float, ...]:
     """Right-hand side of eq (16) for activities ``v`` driven by errors ``e``."""
-    return tuple([-a * vi + (b - vi) * (ei if ei > 0.0 else 0.0)
-                  - (d + vi) * (-ei if ei < 0.0 else 0.0) for vi, ei in zip(v, e)])
+    # f = max(e, 0), g = max(-e, 0), NaN passing through as numpy.maximum would pass it
+    return tuple([-a * vi + (b - vi) * (0.0 if ei < 0.0 else ei)
+                  - (d + vi) * (0.0 if ei > 0.0 else -ei) for vi, ei in zip(v, e)])
 
 
 def shunting_step(
@@ -32,8 +33,8 @@ def shunting_step(
     """
     out = []
     for vi, ei in zip(v, e):
-        f = ei if ei > 0.0 else 0.0  # f(e) = max(e, 0)
-        g = -ei if ei < 0.0 else 0.0  # g(e) = max(-e, 0)
+        f = 0.0 if ei < 0.0 else ei  # f(e) = max(e, 0), NaN passing through
+        g = 0.0 if ei > 0.0 else -ei  # g(e) = max(-e, 0)
         rate = a + f + g
         v_inf = (b * f - d * g) / rate
         out.append(v_inf + (vi - v_inf) * math.exp(-rate * h))

@@ -255,18 +255,25 @@ def _interruptible():
             os._exit(128 + signum)
         INTERRUPT.append(signum)
 
+    INTERRUPT.clear()
     old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
         yield
     finally:
         for s, h in old.items():
             signal.signal(s, h)
+        INTERRUPT.clear()
 
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point; returns the exit status."""
+    from .master import INTERRUPT
+
     with _interruptible():
-        return _main(argv)
+        code = _main(argv)
+        if INTERRUPT and code != 2:  # a command without a step loop finished anyway
+            return 128 + INTERRUPT[0]
+        return code
 
 
 def _main(argv: list[str] | None) -> int:

@@ -11,7 +11,8 @@ import pandas as pd
 from auv.metrics import metrics
 
 from . import api, figures, results
-from .errors import CosimError, InputError
+from .errors import CosimError, InputError, SimulationError
+from .master import Interrupted
 
 PAPER = ("backstepping", "hybrid")  # the paper's comparison: only the neuron stage differs
 SMC = ("hybrid", "switching")  # adaptive term (26)-(27) against the sign law (25)
@@ -30,8 +31,11 @@ def run_variants(scenario: str | Path, variants: dict[str, dict], out: Path,
             path, _ = api.run_to_csv(scenario, out / f"{name}-{label}.csv",
                                      progress=progress(label) if progress else None,
                                      **options, **extra)
+        except Interrupted:
+            raise
         except CosimError as exc:
-            raise type(exc)(f"scenario {name}, {label}: {exc}") from None
+            kind = InputError if isinstance(exc, InputError) else SimulationError
+            raise kind(f"scenario {name}, {label}: {exc}") from None
         runs[label] = pd.read_csv(path)
     return runs
 

@@ -293,8 +293,9 @@ class InstancePool:
         slave = idle.pop()
         try:
             slave.reset()
-        except Exception:
-            slave.fmi2FreeInstance(slave.component)
+        except FMICallException as exc:
+            if exc.status < 4:  # after fmi2Fatal: no call at all, not even a free
+                slave.fmi2FreeInstance(slave.component)
             return None
         self.reused += 1
         return slave
@@ -308,6 +309,11 @@ class InstancePool:
 
     def _key(self, inst: _Instance) -> tuple:
         return (inst.unzipdir, inst.name)
+
+    def abandon(self, unzipdir: str) -> None:
+        """Forget (never call again) the idle instances of an FMU that returned fmi2Fatal."""
+        for key in [k for k in self._idle if k[0] == unzipdir]:
+            _ABANDONED.extend(self._idle.pop(key))
 
     def close(self) -> None:
         """Free every idle instance; remove the extracted archives."""
@@ -431,7 +437,7 @@ class Master:
             for inst in instances:
                 self._instantiate(inst, callbacks, stack)
                 for var, value in params[inst.name]:
-                    self._set(inst, var, value)
+                    self._set(instances, inst, var, value)
 
             buffer = (fmi2Real * max(len(index), 1))()
             view = np.ctypeslib.as_array(buffer)[: len(index)]
@@ -467,6 +473,8 @@ class Master:
             jacobi = sc.algorithm == "jacobi"
             inst = instances[0]
             isfinite, take, cap = math.isfinite, np.take, len(data)
+            # the check below sums each row: quiet when that overflows or meets inf - inf
+            stack.enter_context(np.errstate(over="ignore", invalid="ignore"))
             for k in range(n):
                 t = t0 + k * h  # t_k = t0 + k h, as numpy's t0 + arange(n + 1) * h
                 try:
@@ -492,14 +500,18 @@ class Master:
                 row[0] = t0 + (k + 1) * h
                 take(view, record_idx, out=row[1:])
                 filled += 1
-                if not isfinite(row.sum()):  # inf or NaN somewhere (inf - inf is NaN too)
+                if not isfinite(row.sum()) and not np.isfinite(row).all():  # the sum can
                     raise stopped(self._divergence(row, headers, instances), Divergence)
                 if INTERRUPT:  # set by a signal handler: stop at this step boundary
                     raise stopped(f"interrupted at t = {row[0]!r}", Interrupted)
                 if progress is not None and (k + 1) % every == 0:
                     progress(k + 1, n)
-            for inst in instances:
-                inst.slave.terminate()
+            try:
+                for inst in instances:
+                    inst.slave.terminate()
+            except FMICallException as exc:
+                self._failed(instances, inst, exc)
+                raise stopped(str(_fmi_error(inst, exc, t0 + n * h))) from None
             self._ok = True
         if sink is not None:
             sink(data[:filled])
@@ -527,15 +539,23 @@ class Master:
             _dedupe_resources(inst.unzipdir)
         inst.slave = slave
         stack.callback(self._release, inst, slave)
-        slave.setupExperiment(startTime=self.scenario.start_time, stopTime=self.scenario.stop_time)
+        try:
+            slave.setupExperiment(startTime=self.scenario.start_time,
+                                  stopTime=self.scenario.stop_time)
+        except FMICallException as exc:
+            self._failed([inst], inst, exc)
+            raise _fmi_error(inst, exc, self.scenario.start_time) from None
 
     def _failed(self, instances: list[_Instance], inst: _Instance,
                 exc: FMICallException) -> None:
         """After fmi2Fatal no function of that FMU may be called (FMI 2.0, 2.1.3)."""
         if exc.status >= 4:
+            inst.fatal = True
             for other in instances:
                 if other.md.guid == inst.md.guid:
                     other.fatal = True
+            if self.pool is not None:
+                self.pool.abandon(inst.unzipdir)
             _ABANDONED.append(self.pool.callbacks if self.pool else self._callbacks)
 
     def _release(self, inst: _Instance, slave: FMU2Slave) -> None:
@@ -548,13 +568,14 @@ class Master:
         else:
             slave.fmi2FreeInstance(slave.component)
 
-    @staticmethod
-    def _set(inst: _Instance, var: ScalarVariable, value) -> None:
+    def _set(self, instances: list[_Instance], inst: _Instance, var: ScalarVariable,
+             value) -> None:
         setter = {"Real": inst.slave.setReal, "Boolean": inst.slave.setBoolean,
                   "String": inst.slave.setString}.get(var.type, inst.slave.setInteger)
         try:
             setter([var.valueReference], [value])
         except FMICallException as exc:
+            self._failed(instances, inst, exc)
             raise SimulationError(f"{inst.name}: setting {var.name} = {value!r} failed: "
                                   f"{str(exc).rstrip('.')}{_last_log(inst)}") from None
 

@@ -24,6 +24,7 @@ from auv.metrics import metrics
 from . import __version__, api, claims, figures
 from .compare import PAPER
 from .errors import CosimError
+from .master import Interrupted
 from .results import sidecar_path, write_text
 
 ROBUST = ("backstepping", "hybrid", "hybrid-gamma0", "hybrid-no-integral",
@@ -52,6 +53,8 @@ def _run_set(scenario: str, controllers: tuple[str, ...], folder: Path, log) -> 
         try:
             path, _ = api.run_to_csv(scenario, folder / f"{scenario}-{ctrl}.csv",
                                      controller=ctrl)
+        except Interrupted:
+            raise  # stop the report, not one cell of it
         except CosimError as exc:
             failures[ctrl] = str(exc)
             continue

@@ -85,7 +85,11 @@ class CsvStream:
         """Append ``rows`` (the file and its header come with the first call)."""
         if self.handle is None:
             self._open(columns)
-        self.handle.write(csv_rows(rows))
+        try:
+            self.handle.write(csv_rows(rows))
+        except OSError as exc:
+            self.discard()
+            raise InputError(f"cannot write {self.path}: {exc.strerror or exc}") from None
         self.rows += len(rows)
 
     def finish(self, result: Result, target: Path | None = None) -> Path:
@@ -93,11 +97,15 @@ class CsvStream:
         target = Path(target) if target is not None else self.path
         if self.handle is None:
             self._open(result.columns)
-        self.handle.flush()
-        os.fsync(self.handle.fileno())
-        self.handle.close()
-        os.chmod(self.tmp, 0o666 & ~_UMASK)
-        os.replace(self.tmp, target)
+        try:
+            self.handle.flush()
+            os.fsync(self.handle.fileno())
+            self.handle.close()
+            os.chmod(self.tmp, 0o666 & ~_UMASK)
+            os.replace(self.tmp, target)
+        except OSError as exc:  # a full disk, say: nothing half-written stays
+            self.discard()
+            raise InputError(f"cannot write {target}: {exc.strerror or exc}") from None
         write_text(sidecar_path(target), json.dumps(_sidecar(result, self.rows), indent=2) + "\n")
         return target
 

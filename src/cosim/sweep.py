@@ -21,6 +21,7 @@ import os
 import shutil
 import sys
 import tempfile
+import threading
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -35,25 +36,28 @@ from .errors import CosimError, InputError
 from .master import INTERRUPT, InstancePool, Interrupted, Master
 
 WALL_CLOCK = ("wall_time",)
-_POOL: list[InstancePool] = []  # this process's pool, made by the first run
+_LOCAL = threading.local()  # one pool per thread: a Dask worker may run several threads
 
 
 def _pool(root: str | None) -> InstancePool:
-    """This process's instance pool, extracting below ``root`` if that folder is here."""
-    if _POOL and not _POOL[0].root.is_dir():  # its campaign ended and removed the folder
+    """This thread's instance pool, extracting below ``root`` if that folder is here."""
+    pool = getattr(_LOCAL, "pool", None)
+    if pool is not None and not pool.root.is_dir():  # its campaign ended, removed the folder
         _close_pool()
-    if not _POOL:
+        pool = None
+    if pool is None:
         local = root is not None and Path(root).is_dir()
-        pool = InstancePool(Path(root) if local else None)
+        pool = _LOCAL.pool = InstancePool(Path(root) if local else None)
         if not local:  # a Dask worker on another machine: nobody else removes its folder
             atexit.register(shutil.rmtree, pool.root, True)
-        _POOL.append(pool)
-    return _POOL[0]
+    return pool
 
 
 def _close_pool() -> None:
-    while _POOL:
-        _POOL.pop().close()
+    pool = getattr(_LOCAL, "pool", None)
+    _LOCAL.pool = None
+    if pool is not None:
+        pool.close()
 
 
 def check(campaign: Campaign) -> None:
@@ -208,8 +212,8 @@ def run(campaign: Campaign, out: Path, workers: int = 1, quiet: bool = False,
     show = (lambda *a: None) if quiet else _progress(len(specs))
     failed = sum(1 for r in done.values() if not r["passed"])
     count = len(specs) - len(todo)
-    root = tempfile.mkdtemp(prefix="cosim-sweep-")
     with open(log, "a", encoding="utf-8") as handle:
+        root = tempfile.mkdtemp(prefix="cosim-sweep-")
         def record(row: dict) -> None:
             nonlocal failed, count
             handle.write(json.dumps(row) + "\n")

@@ -165,3 +165,25 @@ def test_an_error_logged_with_an_ok_step_does_not_stop_the_run(tmp_path, faulty_
     proc, out = _run_faulty(tmp_path, faulty_plant, "log_error")
     assert proc.returncode == 0, proc.stderr
     assert len(out.read_text().splitlines()) == 1 + 201
+
+
+def test_a_failed_run_in_compare_is_one_line_too(tmp_path, faulty_plant):
+    shutil.copy(faulty_plant, tmp_path / "FaultyPlant.fmu")
+    sc = scenario_with(tmp_path, {
+        'fmu = "AUVPlant"': 'fmu = "FaultyPlant.fmu"',
+        "thrust_saturation = false }": 'thrust_saturation = false, fault = "discard" }'})
+    proc = cosim("compare", str(sc), "--out", str(tmp_path / "cmp"), "--controllers",
+                 "hybrid")
+    assert proc.returncode == 1, proc.stderr
+    assert proc.stderr.count("\n") == 1 and "Traceback" not in proc.stderr
+    assert "scenario helix, hybrid: plant: fmi2DoStep failed with status 2" in proc.stderr
+
+
+def test_a_stale_interrupt_flag_does_not_stop_the_next_command(fmu_dir, tmp_path):
+    from cosim import cli
+    from cosim.master import INTERRUPT
+
+    INTERRUPT.append(15)  # as a signal handled in an earlier command of this process
+    assert cli.main(["run", "helix", "--stop", "0.05", "--out", str(tmp_path / "a.csv"),
+                     "--quiet"]) == 0
+    assert not INTERRUPT and (tmp_path / "a.csv").exists()
