@@ -500,7 +500,8 @@ class Master:
                 row[0] = t0 + (k + 1) * h
                 take(view, record_idx, out=row[1:])
                 filled += 1
-                if not isfinite(row.sum()) and not np.isfinite(row).all():  # the sum can
+                # one sum finds inf or NaN (inf - inf is NaN); finite values can overflow it
+                if not isfinite(row.sum()) and not np.isfinite(row).all():
                     raise stopped(self._divergence(row, headers, instances), Divergence)
                 if INTERRUPT:  # set by a signal handler: stop at this step boundary
                     raise stopped(f"interrupted at t = {row[0]!r}", Interrupted)
