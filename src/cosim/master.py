@@ -128,8 +128,8 @@ class _Instance:
         self.in_vr, self.in_values, self.in_view = _real_buffers(len(inputs), inputs)
         vrs = [v.valueReference for v in self.outputs]
         self.out_vr = (fmi2ValueReference * len(vrs))(*vrs)
+        self.n_in, self.n_out = len(inputs), len(vrs)
         self.out_start = out_start
-        self.out_stop = out_start + len(vrs)
 
     def attach(self, buffer: ctypes.Array) -> None:
         """Point the outputs at their slice of ``buffer``; take the typed FMI functions."""
@@ -141,18 +141,16 @@ class _Instance:
 
     def set_inputs(self, view: np.ndarray) -> None:
         """Gather the inputs from the output buffer ``view`` and set them (one call)."""
-        n = len(self.in_src)
-        if n:
+        if self.n_in:
             np.take(view, self.in_src, out=self.in_view)
-            status = self.c_set(self.slave.component, self.in_vr, n, self.in_values)
+            status = self.c_set(self.slave.component, self.in_vr, self.n_in, self.in_values)
             if status > 1:
                 raise FMICallException("fmi2SetReal", status)
 
     def get_outputs(self) -> None:
         """Read every output into its slice of the buffer (one call)."""
-        n = self.out_stop - self.out_start
-        if n:
-            status = self.c_get(self.slave.component, self.out_vr, n, self.out_ptr)
+        if self.n_out:
+            status = self.c_get(self.slave.component, self.out_vr, self.n_out, self.out_ptr)
             if status > 1:
                 raise FMICallException("fmi2GetReal", status)
 
@@ -178,16 +176,26 @@ def _model_description(component: Component) -> ModelDescription:
     return md
 
 
+def _extract(component: Component, root: Path | None) -> tuple[ModelDescription, str]:
+    """The FMU's model description and a new folder below ``root`` it is extracted into."""
+    md = _model_description(component)
+    unzipdir = tempfile.mkdtemp(prefix=f"cosim-{component.name}-", dir=root)
+    try:
+        safe_extract(component.fmu, Path(unzipdir))  # refuses entries outside it first
+    except BaseException:
+        shutil.rmtree(unzipdir, ignore_errors=True)
+        raise
+    return md, unzipdir
+
+
 def _open(component: Component, stack: ExitStack, pool: InstancePool | None) -> _Instance:
     path = component.fmu
     if pool is not None:
         md, unzipdir = pool.archive(component)
     else:
-        md = _model_description(component)
-        unzipdir = tempfile.mkdtemp(prefix=f"cosim-{component.name}-")
+        md, unzipdir = _extract(component, None)
         stack.callback(shutil.rmtree, unzipdir, True)
         stack.callback(_forget_resources, unzipdir)
-        safe_extract(path, Path(unzipdir))  # refuses entries outside the folder first
     binary = Path(unzipdir) / "binaries" / PLATFORM / f"{md.coSimulation.modelIdentifier}.so"
     if not binary.is_file():
         found = sorted(p.name for p in (Path(unzipdir) / "binaries").glob("*")) or ["none"]
@@ -275,14 +283,7 @@ class InstancePool:
         """The FMU's model description and its extraction folder (extracted once)."""
         key = self._file_key(component.fmu)
         if key not in self._archives:
-            md = _model_description(component)
-            unzipdir = tempfile.mkdtemp(prefix=f"{component.name}-", dir=self.root)
-            try:
-                safe_extract(component.fmu, Path(unzipdir))
-            except BaseException:
-                shutil.rmtree(unzipdir, ignore_errors=True)
-                raise
-            self._archives[key] = (md, unzipdir)
+            self._archives[key] = _extract(component, self.root)
         return self._archives[key]
 
     def take(self, inst: _Instance) -> FMU2Slave | None:
@@ -551,8 +552,7 @@ class Master:
                 exc: FMICallException) -> None:
         """After fmi2Fatal no function of that FMU may be called (FMI 2.0, 2.1.3)."""
         if exc.status >= 4:
-            inst.fatal = True
-            for other in instances:
+            for other in instances:  # inst among them
                 if other.md.guid == inst.md.guid:
                     other.fatal = True
             if self.pool is not None:

@@ -2,10 +2,26 @@
 
 from __future__ import annotations
 
+import ctypes
 import os
+import shutil
 import subprocess
 import sys
+import tempfile
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
+
+from fmpy import calloc, extract, free, read_model_description
+from fmpy.fmi2 import (
+    FMU2Slave,
+    fmi2CallbackAllocateMemoryTYPE,
+    fmi2CallbackFreeMemoryTYPE,
+    fmi2CallbackFunctions,
+    fmi2CallbackLoggerTYPE,
+)
+from fmpy.logging import addLoggerProxy
+from fmpy.model_description import ModelDescription
 
 ROOT = Path(__file__).resolve().parents[2]
 SCENARIOS = ROOT / "scenarios"
@@ -27,3 +43,26 @@ def scenario_with(tmp_path: Path, replace: dict[str, str], name: str = "faulty.t
     path = tmp_path / name
     path.write_text(text)
     return path
+
+
+@contextmanager
+def logged_instance(path: Path, name: str, on_log: Callable[[int, str], None],
+                    folder: Path | None = None) -> Iterator[tuple[FMU2Slave, ModelDescription]]:
+    """An instantiated FMU (plain fmpy calls) whose log messages go to ``on_log(status,
+    message)``; extracted below ``folder``, freed and removed at the end."""
+    md = read_model_description(str(path))
+    unzipdir = extract(str(path), tempfile.mkdtemp(prefix="faults-", dir=folder))
+    callbacks = fmi2CallbackFunctions()
+    callbacks.logger = fmi2CallbackLoggerTYPE(
+        lambda env, instance, status, category, message: on_log(status, message.decode()))
+    callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+    callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+    addLoggerProxy(ctypes.byref(callbacks))
+    slave = FMU2Slave(guid=md.guid, unzipDirectory=unzipdir,
+                      modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
+    slave.instantiate(callbacks=callbacks, loggingOn=True)
+    try:
+        yield slave, md
+    finally:
+        slave.fmi2FreeInstance(slave.component)
+        shutil.rmtree(unzipdir, ignore_errors=True)

@@ -8,23 +8,12 @@ frees what the standard allows and writes only the ``.incomplete.csv``.
 
 from __future__ import annotations
 
-import ctypes
 import shutil
-import tempfile
 
 import pytest
-from fmpy import calloc, extract, free, read_model_description
 from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import (
-    FMU2Slave,
-    fmi2CallbackAllocateMemoryTYPE,
-    fmi2CallbackFreeMemoryTYPE,
-    fmi2CallbackFunctions,
-    fmi2CallbackLoggerTYPE,
-)
-from fmpy.logging import addLoggerProxy
 
-from faults.helpers import cosim, scenario_with
+from faults.helpers import cosim, logged_instance, scenario_with
 
 NAN, INF = float("nan"), float("inf")
 
@@ -32,25 +21,13 @@ NAN, INF = float("nan"), float("inf")
 @pytest.fixture
 def allocation(fmu_dir):
     """An initialized ThrusterAllocation instance and its log (through real FMI calls)."""
-    path = fmu_dir / "ThrusterAllocation.fmu"
-    md = read_model_description(str(path))
-    unzipdir = extract(str(path), tempfile.mkdtemp(prefix="faults-"))
     log: list[str] = []
-    callbacks = fmi2CallbackFunctions()
-    callbacks.logger = fmi2CallbackLoggerTYPE(lambda *args: log.append(args[-1].decode()))
-    callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-    callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-    addLoggerProxy(ctypes.byref(callbacks))
-    slave = FMU2Slave(guid=md.guid, unzipDirectory=unzipdir,
-                      modelIdentifier=md.coSimulation.modelIdentifier, instanceName="alloc")
-    slave.instantiate(callbacks=callbacks, loggingOn=True)
-    slave.setupExperiment(startTime=0.0)
-    slave.enterInitializationMode()
-    slave.exitInitializationMode()
-    vrs = {v.name: v.valueReference for v in md.modelVariables}
-    yield slave, vrs, log
-    slave.fmi2FreeInstance(slave.component)
-    shutil.rmtree(unzipdir, ignore_errors=True)
+    with logged_instance(fmu_dir / "ThrusterAllocation.fmu", "alloc",
+                         lambda status, message: log.append(message)) as (slave, md):
+        slave.setupExperiment(startTime=0.0)
+        slave.enterInitializationMode()
+        slave.exitInitializationMode()
+        yield slave, {v.name: v.valueReference for v in md.modelVariables}, log
 
 
 def _discarded(slave, t: float, h: float) -> None:

@@ -7,32 +7,21 @@ from the loader, ``fmi2Discard`` with a logged reason from an FMU, never another
 
 from __future__ import annotations
 
-import ctypes
 import json
 import math
-import shutil
 import tempfile
 import tomllib
 from pathlib import Path
 
 import pytest
-from fmpy import calloc, extract, free, read_model_description
 from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import (
-    FMU2Slave,
-    fmi2CallbackAllocateMemoryTYPE,
-    fmi2CallbackFreeMemoryTYPE,
-    fmi2CallbackFunctions,
-    fmi2CallbackLoggerTYPE,
-)
-from fmpy.logging import addLoggerProxy
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from cosim import scenario as scenarios
 from cosim.api import simulate
 from cosim.errors import CosimError, InputError
-from faults.helpers import SCENARIOS
+from faults.helpers import SCENARIOS, logged_instance
 
 KEYS = sorted({"name", "description", "start_time", "stop_time", "step_size", "algorithm",
                "order", "record", "components", "connections", "controllers",
@@ -145,25 +134,14 @@ def test_any_finite_plant_parameter_gives_a_result_or_a_clear_failure(fmu_dir, n
                                         "AdaptiveSMC", "ThrusterAllocation", "AUVPlant"])
 def instance(request, fmu_dir):
     """One instance of each FMU, with its inputs and outputs and its log."""
-    path = fmu_dir / f"{request.param}.fmu"
-    md = read_model_description(str(path))
-    unzipdir = extract(str(path), tempfile.mkdtemp(prefix="fuzz-", dir=fmu_dir))
     log: list[tuple[int, str]] = []
-    callbacks = fmi2CallbackFunctions()
-    callbacks.logger = fmi2CallbackLoggerTYPE(
-        lambda env, name, status, category, message: log.append((status, message.decode())))
-    callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-    callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-    addLoggerProxy(ctypes.byref(callbacks))
-    slave = FMU2Slave(guid=md.guid, unzipDirectory=unzipdir,
-                      modelIdentifier=md.coSimulation.modelIdentifier, instanceName="fuzz")
-    slave.instantiate(callbacks=callbacks, loggingOn=True)
-    inputs = [v.valueReference for v in md.modelVariables
-              if v.causality in ("input", "parameter") and v.type == "Real"]
-    outputs = [v.valueReference for v in md.modelVariables if v.causality == "output"]
-    yield slave, inputs, outputs, log
-    slave.fmi2FreeInstance(slave.component)
-    shutil.rmtree(unzipdir, ignore_errors=True)
+    with logged_instance(fmu_dir / f"{request.param}.fmu", "fuzz",
+                         lambda status, message: log.append((status, message)),
+                         folder=fmu_dir) as (slave, md):
+        inputs = [v.valueReference for v in md.modelVariables
+                  if v.causality in ("input", "parameter") and v.type == "Real"]
+        outputs = [v.valueReference for v in md.modelVariables if v.causality == "output"]
+        yield slave, inputs, outputs, log
 
 
 @settings(max_examples=300, deadline=None,
