@@ -31,10 +31,23 @@ def fmu_dir(tmp_path_factory) -> Path:
     return out
 
 
-def run_cli(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
-    """Run ``python -m cosim ARGS`` and capture its output."""
-    return subprocess.run([sys.executable, "-m", "cosim", *args], capture_output=True,
-                          text=True, cwd=cwd, env=os.environ.copy(), timeout=600)
+def run_cli(*args: str, cwd: Path | None = None,
+            tmpdir: Path | None = None) -> subprocess.CompletedProcess:
+    """Run ``python -m cosim ARGS`` and capture its output.
+
+    With ``tmpdir`` the command gets that folder (created) as its own ``TMPDIR``, and the
+    folder must be empty again when it ends: nothing temporary is left behind.
+    """
+    env = os.environ.copy()
+    if tmpdir is not None:
+        tmpdir.mkdir(parents=True, exist_ok=True)
+        env["TMPDIR"] = str(tmpdir)
+    done = subprocess.run([sys.executable, "-m", "cosim", *args], capture_output=True,
+                          text=True, cwd=cwd, env=env, timeout=600)
+    if tmpdir is not None:
+        left = sorted(p.name for p in tmpdir.iterdir())
+        assert not left, f"temporary files left behind: {left}"
+    return done
 
 
 _EXIT_STATUS = [0]

@@ -8,7 +8,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from auv.metrics import metrics, settling_time, tracking_summary
+from auv.metrics import KEYS, metrics, settling_time, tracking_summary
 
 
 def table(n: int = 2001, h: float = 0.01) -> pd.DataFrame:
@@ -66,3 +66,7 @@ def test_chattering_index_and_effort():
     # 2000 jumps of 1 over 20 s
     assert m["chattering_index"] == pytest.approx(100.0)
     assert m["control_effort"] == pytest.approx(0.5 * 20.0)
+
+
+def test_keys_name_every_metric_in_order():
+    assert list(metrics(table())) == list(KEYS)

@@ -36,6 +36,15 @@ def tracking_summary(df: pd.DataFrame, last: float = 10.0) -> dict[str, float]:
 
 THRUSTERS = ("T1", "T2", "T3", "T4")
 COMMANDS = ("u_c", "w_c", "r_c")
+#: Every key :func:`metrics` returns (docs/metrics.md explains each).
+KEYS = (
+    *(f"{kind}{name}{end}" for name in COMMANDS
+      for kind, end in (("peak_", ""), ("t_peak_", ""), ("peak_", "_start"))),
+    *(f"peak_{name}{end}" for name in THRUSTERS for end in ("", "_start", "_window")),
+    "fraction_over_limit", "rms_position_error_after", "max_position_error_after",
+    "final_position_error", "final_heading_error", "settling_time", "chattering_index",
+    "control_effort",
+)
 
 
 def settling_time(time: np.ndarray, err: np.ndarray, tol: float = 0.1) -> float:

@@ -3,19 +3,26 @@
 from __future__ import annotations
 
 import shutil
+from collections.abc import Sequence
 from pathlib import Path
 
 from . import results
 from . import scenario as scenarios
 from .master import Master, Progress, Result, RunFailed
+from .parameters import ParameterSet
 from .paths import results_dir
 
 
 def prepare(
     scenario: str | Path | scenarios.Scenario, *, controller: str | None = None,
     plant: str | Path | None = None, step: float | None = None, stop: float | None = None,
+    parameter_sets: Sequence[ParameterSet] = (),
 ) -> scenarios.Scenario:
-    """Load a scenario (name, path or loaded) and apply the run options."""
+    """Load a scenario (name, path or loaded) and apply the run options.
+
+    ``parameter_sets`` (``--parameters`` files, then ``--set``) go on top of the scenario's
+    and the controller's values, in order.
+    """
     if isinstance(scenario, scenarios.Scenario):
         sc = scenario
     elif str(scenario).endswith(".ssp"):
@@ -24,8 +31,16 @@ def prepare(
         sc = load_ssp(Path(scenario))
     else:
         sc = scenarios.load(scenario)
-    return sc.with_options(controller=controller, plant=None if plant is None else Path(plant),
-                           step=step, stop=stop)
+    try:
+        sc = sc.with_options(controller=controller,
+                             plant=None if plant is None else Path(plant), step=step, stop=stop)
+        for pset in parameter_sets:
+            sc = sc.with_parameters(pset)
+    except BaseException:
+        if not isinstance(scenario, scenarios.Scenario):
+            cleanup(sc)
+        raise
+    return sc
 
 
 def cleanup(sc: scenarios.Scenario) -> None:
@@ -58,7 +73,8 @@ def run_scenario(scenario: str | Path | scenarios.Scenario, **options):
     """Run a scenario and return its result as a pandas DataFrame (``time`` first).
 
     Options: ``controller`` ('hybrid' or 'backstepping' in the paper's scenarios),
-    ``plant`` (path of a replacement plant FMU), ``step`` and ``stop`` [s].
+    ``plant`` (path of a replacement plant FMU), ``step`` and ``stop`` [s],
+    ``parameter_sets`` (:class:`~cosim.parameters.ParameterSet`, e.g. ``read_ssv(path)``).
     """
     result, _ = simulate(scenario, **options)
     return result.to_dataframe()

@@ -38,6 +38,7 @@ import numpy as np
 
 from . import paths
 from .errors import InputError
+from .parameters import ParameterSet
 
 _TOP = {"scenario", "controller", "runs", "seed", "stop_time", "vary", "criteria", "baseline"}
 DISTRIBUTIONS = ("uniform", "normal")
@@ -68,6 +69,7 @@ class Campaign:
     vary: dict[str, dict]
     criteria: dict[str, dict[str, float]]
     baseline: dict[str, str]
+    parameter_sets: tuple[ParameterSet, ...] = ()  # --parameters, --set: under the samples
 
     def specs(self) -> list[RunSpec]:
         """Every run of the campaign, in a fixed order (baselines last)."""
@@ -98,6 +100,9 @@ class Campaign:
         # the repeat number keeps repeated grid points (no distribution) distinct runs
         key = json.dumps([str(self.scenario), controller, self.stop_time, repeat,
                           sorted(inputs.items())], sort_keys=True)
+        if self.parameter_sets:  # (kept out of the key when empty: older run ids stay valid)
+            key += json.dumps([[p.layer, sorted(p.values.items())]
+                               for p in self.parameter_sets])
         return RunSpec(i, hashlib.sha256(key.encode()).hexdigest()[:16], label, controller,
                        inputs)
 
@@ -125,7 +130,8 @@ def _grid(spec: dict) -> list[float]:
     return list(np.linspace(start, stop, int(count)))
 
 
-def _number(value, where: str) -> float:
+def number(value, where: str) -> float:
+    """A finite number (not a boolean), as float."""
     if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
         raise InputError(f"{where} must be a finite number, not {value!r}")
     return float(value)
@@ -147,7 +153,7 @@ def _check_vary(key: str, spec, where: str, keys: set[str]) -> dict:
         raise InputError(f"{w}: unknown kind {kind!r}")
     if not isinstance(args, list) or not args:
         raise InputError(f"{w}: {kind} needs a non-empty list")
-    nums = [_number(a, w) for a in args]
+    nums = [number(a, w) for a in args]
     if kind == "uniform" and (len(nums) != 2 or nums[0] > nums[1]):
         raise InputError(f"{w}: uniform needs [low, high] with low <= high")
     if kind == "normal" and (len(nums) != 2 or nums[1] < 0):
@@ -155,6 +161,19 @@ def _check_vary(key: str, spec, where: str, keys: set[str]) -> dict:
     if kind == "range" and (len(nums) != 3 or not nums[2].is_integer() or nums[2] < 1):
         raise InputError(f"{w}: range needs [start, stop, count >= 1] (count whole)")
     return {kind: nums}
+
+
+def scenario_reference(text: str, spec: Path, where: str, kind: str = "campaign") -> Path | str:
+    """A scenario named in a campaign or tune file ``spec``: a name, or a path relative to
+    ``spec`` that must stay below its folder or the scenarios folder."""
+    if not (text.endswith((".toml", ".ssp")) or "/" in text):
+        return text
+    scenario = (spec.parent / text).resolve()
+    roots = (spec.parent.resolve(), paths.scenario_dir().resolve())
+    if not any(scenario.is_relative_to(root) for root in roots):
+        raise InputError(f"{where}: scenario {text!r} is outside the {kind}'s folder and the "
+                         "scenarios folder")
+    return scenario
 
 
 def load(path: Path) -> Campaign:
@@ -172,20 +191,14 @@ def load(path: Path) -> Campaign:
         raise InputError(f"{where}: unknown key {unknown[0]!r}")
     if "scenario" not in data or not isinstance(data["scenario"], str):
         raise InputError(f"{where}: needs scenario = \"name or path\"")
-    scenario: Path | str = data["scenario"]
-    if scenario.endswith((".toml", ".ssp")) or "/" in scenario:
-        scenario = (path.parent / scenario).resolve()
-        roots = (path.parent.resolve(), paths.scenario_dir().resolve())
-        if not any(scenario.is_relative_to(root) for root in roots):
-            raise InputError(f"{where}: scenario {data['scenario']!r} is outside the "
-                             "campaign's folder and the scenarios folder")
+    scenario = scenario_reference(data["scenario"], path, where)
     runs = data.get("runs", 1)
     if isinstance(runs, bool) or not isinstance(runs, int) or runs < 1:
         raise InputError(f"{where}: runs must be a whole number >= 1")
     seed = data.get("seed", 0)
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise InputError(f"{where}: seed must be a whole number >= 0")
-    stop = _number(data["stop_time"], f"{where}: stop_time") if "stop_time" in data else None
+    stop = number(data["stop_time"], f"{where}: stop_time") if "stop_time" in data else None
     vary_raw = data.get("vary", {})
     if not isinstance(vary_raw, dict):
         raise InputError(f"{where}: vary must be a table")
@@ -201,7 +214,7 @@ def load(path: Path) -> Campaign:
         if not isinstance(bounds, dict) or not bounds or set(bounds) - {"max", "min"}:
             raise InputError(f"{where}: criteria.{name} must be {{ max = x }} and/or "
                              "{ min = x }")
-        criteria[name] = {k: _number(v, f"{where}: criteria.{name}.{k}")
+        criteria[name] = {k: number(v, f"{where}: criteria.{name}.{k}")
                           for k, v in bounds.items()}
     baseline = data.get("baseline", {})
     if not isinstance(baseline, dict) or not all(isinstance(v, str) for v in baseline.values()):

@@ -27,7 +27,7 @@ from .errors import CosimError, InputError
 from .paths import results_dir
 
 COMMANDS = ("run", "list", "compare", "report", "check", "compare-plants", "export-ssp",
-            "export-osp", "sweep")
+            "export-osp", "sweep", "tune")
 LATER = tuple(c for c in scenarios.RESERVED if c not in COMMANDS)
 
 
@@ -37,6 +37,26 @@ class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> None:  # type: ignore[override]
         sys.stderr.write(f"cosim: error: {message}\n")
         raise SystemExit(2)
+
+
+def _parameter_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--parameters", type=Path, action="append", default=[],
+                        metavar="FILE.ssv", help="SSP parameter set (component.parameter "
+                        "names) on top of the scenario's values; repeatable, later wins")
+    parser.add_argument("--set", action="append", default=[], dest="assignments",
+                        metavar="COMPONENT.PARAMETER=VALUE",
+                        help="set one parameter (TOML value: 0.5, true, \"text\"); "
+                        "repeatable, wins over --parameters")
+
+
+def _parameter_sets(args: argparse.Namespace) -> list:
+    """The ``--parameters`` files, then the ``--set`` assignments, as parameter sets."""
+    from .parameters import from_assignments, read_ssv
+
+    sets = [read_ssv(path) for path in args.parameters]
+    if args.assignments:
+        sets.append(from_assignments(args.assignments))
+    return sets
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -54,6 +74,7 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--step", type=float, help="communication step size [s]")
     run.add_argument("--stop", type=float, help="stop time [s]")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
+    _parameter_options(run)
     sub.add_parser("list", help="list the scenarios in scenarios/")
     cmp = sub.add_parser(
         "compare", help="run a scenario with several controllers; metrics and figures",
@@ -69,6 +90,7 @@ def _parser() -> argparse.ArgumentParser:
     cmp.add_argument("--step", type=float, help="communication step size [s]")
     cmp.add_argument("--stop", type=float, help="stop time [s]")
     cmp.add_argument("--quiet", action="store_true", help="no progress bar")
+    _parameter_options(cmp)
     rep = sub.add_parser(
         "report", help="run the paper's and the robustness scenarios; write index.html",
         description="Run the paper's scenarios and the robustness set and write a "
@@ -95,6 +117,7 @@ def _parser() -> argparse.ArgumentParser:
     cpl.add_argument("--out", type=Path, help="folder (default results/<scenario>-plants/)")
     cpl.add_argument("--stop", type=float, help="stop time [s]")
     cpl.add_argument("--quiet", action="store_true", help="no progress bar")
+    _parameter_options(cpl)
     for name, what in (("export-ssp", "an SSP 1.0 archive (FILE.ssp)"),
                        ("export-osp", "a folder with the FMUs and OspSystemStructure.xml")):
         exp = sub.add_parser(name, help=f"write the scenario as {what}",
@@ -102,6 +125,7 @@ def _parser() -> argparse.ArgumentParser:
         exp.add_argument("scenario", help="scenario name or path")
         exp.add_argument("--out", type=Path, required=True, help="file or folder to write")
         exp.add_argument("--controller", help="controller variant (default: the scenario's)")
+        _parameter_options(exp)
     swp = sub.add_parser(
         "sweep", help="run a validation campaign (resumable)",
         description="Run every run of CAMPAIGN.toml into DIR (runs.jsonl as they finish; "
@@ -117,6 +141,25 @@ def _parser() -> argparse.ArgumentParser:
     engine.add_argument("--scheduler", metavar="ADDRESS",
                         help="run on the Dask cluster at ADDRESS (tcp://host:port)")
     swp.add_argument("--quiet", action="store_true", help="no progress")
+    _parameter_options(swp)
+    tun = sub.add_parser(
+        "tune", help="constrained optimization of FMU parameters (resumable)",
+        description="Search the parameters of SPEC.toml on the co-simulation (Optuna TPE, "
+        "constrained) into DIR: tune.db as trials finish; trials.csv, best.ssv, "
+        "summary.json and tune.png at the end. Re-running into the same DIR resumes. Exit 1 "
+        "if no trial meets every constraint.")
+    tun.add_argument("spec", type=Path, help="tune spec (TOML)")
+    tun.add_argument("--out", type=Path, required=True, help="result folder")
+    tun.add_argument("--trials", type=int, help="trials in all (default: the spec's)")
+    tun.add_argument("--seed", type=int, help="sampler seed (default: the spec's)")
+    tun.add_argument("--workers", type=int, default=1, help="local processes (default 1)")
+    engine = tun.add_mutually_exclusive_group()
+    engine.add_argument("--dask", choices=("local",),
+                        help="run on a Dask LocalCluster of --workers processes")
+    engine.add_argument("--scheduler", metavar="ADDRESS",
+                        help="run on the Dask cluster at ADDRESS (tcp://host:port)")
+    tun.add_argument("--quiet", action="store_true", help="no progress")
+    _parameter_options(tun)
     return parser
 
 
@@ -141,6 +184,7 @@ def _run(args: argparse.Namespace) -> int:
     path, warnings = api.run_to_csv(
         args.scenario, args.out, controller=args.controller, plant=args.plant,
         step=args.step, stop=args.stop, progress=None if args.quiet else _progress(label),
+        parameter_sets=_parameter_sets(args),
     )
     for line in warnings:
         sys.stderr.write(line + "\n")
@@ -160,7 +204,8 @@ def _compare(args: argparse.Namespace) -> int:
     label = Path(str(args.scenario)).stem
     progress = None if args.quiet else (lambda ctrl: _progress(f"{label} {ctrl}"))
     table = compare.compare(args.scenario, out, controllers, progress=progress,
-                            step=args.step, stop=args.stop)
+                            step=args.step, stop=args.stop,
+                            parameter_sets=_parameter_sets(args))
     print(compare.format_table(table))
     print(out)
     return 0
@@ -184,7 +229,8 @@ def _compare_plants(args: argparse.Namespace) -> int:
     out = args.out or results_dir() / f"{name}-plants"
     progress = None if args.quiet else (lambda label: _progress(f"{name} {label}"))
     table = compare.compare_plants(args.scenario, args.plant, out, progress=progress,
-                                   controller=args.controller, stop=args.stop)
+                                   controller=args.controller, stop=args.stop,
+                                   parameter_sets=_parameter_sets(args))
     print(compare.format_table(table, compare.PLANT_KEYS))
     print(out)
     return 0
@@ -194,7 +240,8 @@ def _export(args: argparse.Namespace) -> int:
     from . import ssp
 
     export = ssp.export_ssp if args.command == "export-ssp" else ssp.export_osp
-    print(export(args.scenario, args.out, controller=args.controller))
+    print(export(args.scenario, args.out, controller=args.controller,
+                 parameter_sets=_parameter_sets(args)))
     return 0
 
 
@@ -211,11 +258,32 @@ def _sweep(args: argparse.Namespace) -> int:
     if args.workers < 1:
         raise InputError("--workers must be at least 1")
     table = sweep.run(plan, args.out, workers=args.workers, quiet=args.quiet, dask=args.dask,
-                      scheduler=args.scheduler)
+                      scheduler=args.scheduler, parameter_sets=_parameter_sets(args))
     info = sweep.summary(table)
     print(f"{info['passed']}/{info['runs']} runs passed ({info['pass_rate']:.1%}), "
           f"{info['failed_with_error']} with an error")
     print(args.out / "table.csv")
+    return 0
+
+
+def _tune(args: argparse.Namespace) -> int:
+    from . import tune, tune_spec
+
+    if args.workers < 1:
+        raise InputError("--workers must be at least 1")
+    if args.trials is not None and args.trials < 1:
+        raise InputError("--trials must be at least 1")
+    if args.seed is not None and args.seed < 0:
+        raise InputError("--seed must be a whole number >= 0")
+    spec = tune_spec.load(args.spec, trials=args.trials, seed=args.seed,
+                     parameter_sets=_parameter_sets(args))
+    outcome = tune.run(spec, args.out, workers=args.workers, quiet=args.quiet, dask=args.dask,
+                       scheduler=args.scheduler)
+    if not outcome.feasible:  # results written; best.ssv holds the least-violating trial
+        sys.stderr.write(f"cosim: error: {outcome.line}\n")
+        return 1
+    print(outcome.line)
+    print(args.out / "best.ssv")
     return 0
 
 
@@ -301,6 +369,8 @@ def _main(argv: list[str] | None) -> int:
             return _export(args)
         if args.command == "sweep":
             return _sweep(args)
+        if args.command == "tune":
+            return _tune(args)
         _parser().print_help()
         return 2
     except CosimError as exc:

@@ -227,6 +227,46 @@ def _coerce(var: ScalarVariable, value, where: str):
     raise InputError(f"{where} has unsupported type {var.type}")
 
 
+def typed_parameters(component: Component, variables: dict[str, ScalarVariable],
+                     warnings: list[str]) -> list[tuple[ScalarVariable, object]]:
+    """The component's parameter values as (variable, value of the variable's type).
+
+    A name the FMU lacks, or a value of the wrong type, is an :class:`InputError` naming
+    the layer that set it; only the scenario's own values for an FMU swapped in from the
+    command line (``--plant``) may name parameters it lacks: those get one warning line.
+    """
+    values, unknown = [], []
+    for pname, value in component.parameters.items():
+        var = variables.get(pname)
+        layer = component.set_by(pname)
+        where = f"parameter {component.name}.{pname} (set by {layer})"
+        if var is None or var.causality not in ("parameter", "input"):
+            if component.replaced and layer.startswith(("scenario", "controller")):
+                unknown.append(pname)
+                continue
+            raise InputError(f"{where}: {component.fmu.name} has no such parameter")
+        values.append((var, _coerce(var, value, where)))
+    if unknown:
+        warnings.append(
+            f"warning: {component.fmu.name} ({component.name}) has no parameter "
+            f"{', '.join(unknown)}: not set")
+    return values
+
+
+def model_variables(component: Component) -> dict[str, ScalarVariable]:
+    """The variables of the component's FMU by name (an unreadable FMU is bad input)."""
+    return {v.name: v for v in _model_description(component).modelVariables}
+
+
+def check_parameters(sc: Scenario) -> list[str]:
+    """Check every parameter value of ``sc`` against its FMU's model description before any
+    run; return the warnings. Errors are :class:`InputError`."""
+    warnings: list[str] = []
+    for comp in sc.components:
+        typed_parameters(comp, model_variables(comp), warnings)
+    return warnings
+
+
 class _Callbacks:
     """fmi2CallbackFunctions whose logger keeps each instance's messages.
 
@@ -387,22 +427,7 @@ class Master:
         return unique + [key for key in index if key not in seen]
 
     def _parameters(self, inst: _Instance) -> list[tuple[ScalarVariable, object]]:
-        values, unknown = [], []
-        for pname, value in inst.component.parameters.items():
-            var = inst.variables.get(pname)
-            where = f"parameter {inst.name}.{pname}"
-            if var is None or var.causality not in ("parameter", "input"):
-                unknown.append(pname)
-                continue
-            values.append((var, _coerce(var, value, where)))
-        if unknown and inst.component.replaced:
-            self.warnings.append(
-                f"warning: {inst.component.fmu.name} ({inst.name}) has no parameter "
-                f"{', '.join(unknown)}: not set")
-        elif unknown:
-            raise InputError(f"parameter {inst.name}.{unknown[0]}: "
-                             f"{inst.component.fmu.name} has no such parameter")
-        return values
+        return typed_parameters(inst.component, inst.variables, self.warnings)
 
     # ------------------------------------------------------------------------------ run --
     def run(self, progress: Progress | None = None,
@@ -642,6 +667,7 @@ class Master:
                     "version": i.md.version,
                     "generationTool": i.md.generationTool,
                     "parameters": dict(i.component.parameters),
+                    "set_by": {p: i.component.set_by(p) for p in i.component.parameters},
                 }
                 for i in instances
             },

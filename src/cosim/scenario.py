@@ -16,15 +16,17 @@ from typing import Any
 
 from . import paths
 from .errors import InputError
+from .parameters import ParameterSet, ParameterValue, read_ssv
 
 #: Subcommands of the CLI: never scenario names.
 RESERVED = (
     "run", "list", "compare", "report", "export-ssp", "export-osp", "check",
-    "compare-plants", "sweep",
+    "compare-plants", "sweep", "tune",
 )
 ALGORITHMS = ("gauss-seidel", "jacobi")
 MAX_STEPS = 1e9
-ParameterValue = bool | int | float | str
+#: Key of a controller table naming SSP parameter sets (it cannot be a component's name).
+PARAMETER_SET_KEY = "parameter_set"
 
 _TOP_KEYS = {
     "name", "description", "start_time", "stop_time", "step_size", "algorithm", "order",
@@ -42,6 +44,18 @@ class Component:
     fmu: Path
     parameters: dict[str, ParameterValue] = field(default_factory=dict)
     replaced: bool = False  # FMU swapped in from the command line (lenient parameters)
+    origin: dict[str, str] = field(default_factory=dict)  # parameter -> layer that set it
+
+    def updated(self, values: dict[str, ParameterValue], layer: str) -> Component:
+        """This component with ``values`` set on top, each recorded as set by ``layer``."""
+        if not values:
+            return self
+        return replace(self, parameters={**self.parameters, **values},
+                       origin={**self.origin, **dict.fromkeys(values, layer)})
+
+    def set_by(self, name: str) -> str:
+        """The layer that set parameter ``name`` (``scenario`` unless recorded)."""
+        return self.origin.get(name, "scenario")
 
 
 @dataclass(frozen=True)
@@ -76,6 +90,7 @@ class Scenario:
     default_controller: str | None
     controller: str | None = None
     extracted: Path | None = None  # temporary folder of an SSP archive, removed after a run
+    controller_sets: dict[str, tuple[ParameterSet, ...]] = field(default_factory=dict)
 
     @property
     def n_steps(self) -> int:
@@ -107,11 +122,11 @@ class Scenario:
                 raise InputError(
                     f"scenario {out.name}: unknown controller {chosen!r} (known: {known})")
             overrides = out.controllers[chosen]
-            comps = tuple(
-                replace(c, parameters={**c.parameters, **overrides.get(c.name, {})})
-                for c in out.components
-            )
+            comps = tuple(c.updated(overrides.get(c.name, {}), f"controller {chosen}")
+                          for c in out.components)
             out = replace(out, components=comps, controller=chosen)
+            for pset in out.controller_sets.get(chosen, ()):
+                out = out.with_parameters(pset)
         if plant is not None:
             plant = Path(plant)
             names = [c.name for c in out.components]
@@ -123,6 +138,21 @@ class Scenario:
             )
             out = replace(out, components=comps)
         return out
+
+    def with_parameters(self, pset: ParameterSet) -> Scenario:
+        """Set a parameter set's values (``component.parameter``) on the components.
+
+        A name of no component is an :class:`InputError`; whether each parameter exists in
+        its FMU, with that type, is checked when the FMUs are read.
+        """
+        names = {c.name for c in self.components}
+        for comp, params in pset.by_component.items():
+            if comp not in names:
+                raise InputError(f"{pset.layer}: {comp}.{next(iter(params))}: no component "
+                                 f"{comp!r} in scenario {self.name} (it has: "
+                                 f"{', '.join(sorted(names))})")
+        return replace(self, components=tuple(
+            c.updated(pset.by_component.get(c.name, {}), pset.layer) for c in self.components))
 
 
 def steps_between(start: float, stop: float, step: float) -> int:
@@ -300,10 +330,12 @@ def load(reference: str | Path) -> Scenario:
         spec = _table(spec, cwhere, _COMPONENT_KEYS)
         if "fmu" not in spec:
             raise InputError(f"{cwhere}: missing key 'fmu'")
+        if cname == PARAMETER_SET_KEY:
+            raise InputError(f"{cwhere}: {cname!r} is a reserved name")
+        params = _parameters(spec.get("parameters", {}), f"{cwhere}.parameters")
         components[cname] = Component(
-            cname, _fmu_path(spec["fmu"], f"{cwhere}.fmu", path.parent),
-            _parameters(spec.get("parameters", {}), f"{cwhere}.parameters"),
-        )
+            cname, _fmu_path(spec["fmu"], f"{cwhere}.fmu", path.parent), params,
+            origin=dict.fromkeys(params, "scenario"))
     if not components:
         raise InputError(f"{where}: no components")
     order = _strings(data["order"], f"{where}: order") if "order" in data else tuple(components)
@@ -340,10 +372,16 @@ def load(reference: str | Path) -> Scenario:
             raise InputError(f"{where}: record entry {item!r} must be 'component.variable'")
 
     controllers: dict[str, dict[str, dict[str, ParameterValue]]] = {}
+    controller_sets: dict[str, tuple[ParameterSet, ...]] = {}
     for ctrl, overrides in _table(data.get("controllers", {}), f"{where}: controllers").items():
         cw = f"{where}: controllers.{ctrl}"
         controllers[ctrl] = {}
-        for comp, params in _table(overrides, cw).items():
+        overrides = dict(_table(overrides, cw))
+        if PARAMETER_SET_KEY in overrides:
+            controller_sets[ctrl] = _controller_sets(
+                overrides.pop(PARAMETER_SET_KEY), f"{cw}.{PARAMETER_SET_KEY}", path.parent,
+                ctrl, digest)
+        for comp, params in overrides.items():
             if comp not in components:
                 raise InputError(f"{cw}: unknown component {comp!r}")
             controllers[ctrl][comp] = _parameters(params, f"{cw}.{comp}")
@@ -358,4 +396,24 @@ def load(reference: str | Path) -> Scenario:
         step_size=step, algorithm=algorithm,
         components=tuple(components[n] for n in order), connections=tuple(connections),
         record=record, controllers=controllers, default_controller=default,
+        controller_sets=controller_sets,
     )
+
+
+def _controller_sets(value: Any, where: str, base: Path, controller: str,
+                     digest) -> tuple[ParameterSet, ...]:
+    """The SSP parameter sets a controller table names (files below the scenario's folder);
+    their content is part of the scenario's digest."""
+    names = [value] if isinstance(value, str) else value
+    if not isinstance(names, list) or not names or not all(
+            isinstance(n, str) and n.endswith(".ssv") for n in names):
+        raise InputError(f"{where} must be an .ssv file name or a list of them")
+    sets = []
+    for name in names:
+        path = (base / name).resolve()
+        if not path.is_relative_to(base.resolve()):
+            raise InputError(f"{where}: {name!r} is outside the scenario's folder")
+        pset = read_ssv(path, layer=f"controller {controller}: {name}")
+        digest.update(path.read_bytes())
+        sets.append(pset)
+    return tuple(sets)

@@ -1,11 +1,17 @@
 """SSP 1.0 archives and OSP system structures of a scenario: export, and read back.
 
 ``export_ssp`` writes a self-contained archive: ``SystemStructure.ssd`` (components,
-connectors, connections, parameter values bound inline, default experiment with the OSP
-fixed-step annotation that libcosim reads for the step size) and the FMUs under
-``resources/``. ``export_osp`` writes a folder with the FMUs and an
+connectors, connections, default experiment with the OSP fixed-step annotation that
+libcosim reads for the step size), the FMUs under ``resources/`` and the applied parameter
+values (every layer: scenario, controller, ``--parameters``, ``--set``) as one SSP parameter
+set per component, ``resources/parameters/<component>.ssv``, bound by that component's
+``ParameterBinding source``. Per component, because libcosim and ecos read component
+bindings only (a system-level binding is ignored by both); each set is named ``scenario``,
+the name ecos applies sets by. ``export_osp`` writes a folder with the FMUs and an
 ``OspSystemStructure.xml``. ``load_ssp`` turns an archive back into a :class:`Scenario`
-for our master; entries that would land outside the extraction folder are refused first.
+for our master, reading parameter bindings inline or from ``.ssv`` files in the archive, on
+components and on the system (names ``component.parameter``); entries that would land
+outside the extraction folder are refused first.
 
 The XML is written with ElementTree: pyssp-standard 0.9.1 reads and writes SSDs, but cannot
 read annotations (a TODO in its code), and the step size lives in one.
@@ -26,6 +32,8 @@ from fmpy import read_model_description
 from . import api
 from .archives import safe_extract
 from .errors import InputError
+from .master import check_parameters, typed_parameters
+from .parameters import ParameterValue, parameters_of, split_name, ssv_bytes, typed_text
 from .scenario import Component, Connection, Scenario
 
 NS = {
@@ -49,20 +57,6 @@ def _sub(parent, prefix, tag, **attrib):
     return ET.SubElement(parent, _q(prefix, tag), {k: str(v) for k, v in attrib.items()})
 
 
-def _typed(value) -> tuple[str, str]:
-    """SSP/OSP type name and text of a parameter value."""
-    if isinstance(value, bool):
-        return "Boolean", str(value).lower()
-    if isinstance(value, str):
-        return "String", value
-    return "Real", repr(float(value))
-
-
-def _value(parent, prefix: str, value) -> None:
-    kind, text = _typed(value)
-    _sub(parent, prefix, kind, value=text)
-
-
 def system_structure(sc: Scenario) -> ET.Element:
     """The ``SystemStructure.ssd`` tree of a prepared scenario (FMUs under resources/)."""
     root = ET.Element(_q("ssd", "SystemStructureDescription"),
@@ -84,12 +78,7 @@ def system_structure(sc: Scenario) -> ET.Element:
                 _sub(connector, "ssc", v.type)
         if comp.parameters:
             bindings = _sub(element, "ssd", "ParameterBindings")
-            binding = _sub(bindings, "ssd", "ParameterBinding")
-            values = _sub(binding, "ssd", "ParameterValues")
-            pset = _sub(values, "ssv", "ParameterSet", version="1.0", name=PARAMETER_SET)
-            params = _sub(pset, "ssv", "Parameters")
-            for name, value in comp.parameters.items():
-                _value(_sub(params, "ssv", "Parameter", name=name), "ssv", value)
+            _sub(bindings, "ssd", "ParameterBinding", source=parameter_file(comp.name))
     connections = _sub(system, "ssd", "Connections")
     for c in sc.connections:
         _sub(connections, "ssd", "Connection", startElement=c.source, startConnector=c.source_var,
@@ -108,10 +97,26 @@ def system_structure(sc: Scenario) -> ET.Element:
     return root
 
 
+def parameter_file(component: str) -> str:
+    """Where the archive keeps a component's parameter set (relative to its root)."""
+    return f"resources/parameters/{component}.ssv"
+
+
+def applied_parameters(sc: Scenario) -> dict[str, dict[str, ParameterValue]]:
+    """Each component's parameter values, typed as its FMU declares them (checked)."""
+    out = {}
+    for comp in sc.components:
+        variables = {v.name: v for v in read_model_description(str(comp.fmu)).modelVariables}
+        out[comp.name] = {var.name: value
+                          for var, value in typed_parameters(comp, variables, [])}
+    return out
+
+
 def export_ssp(scenario, out: Path, **options) -> Path:
     """Write ``out`` (an .ssp archive) for the scenario with the run ``options`` applied."""
     sc = api.prepare(scenario, **options)
     _require_fmus(sc)
+    check_parameters(sc)
     out = Path(out)
     xml = ET.tostring(system_structure(sc), encoding="UTF-8", xml_declaration=True)
     tmp = out.with_name(f".{out.name}.tmp")
@@ -121,6 +126,10 @@ def export_ssp(scenario, out: Path, **options) -> Path:
             archive.writestr("SystemStructure.ssd", xml)
             for fmu in dict.fromkeys(c.fmu for c in sc.components):
                 archive.write(fmu, f"resources/{fmu.name}")
+            for name, values in applied_parameters(sc).items():
+                if values:
+                    archive.writestr(parameter_file(name), ssv_bytes(
+                        values, PARAMETER_SET, f"parameters of {name} as applied"))
         tmp.replace(out)
     except OSError as exc:
         tmp.unlink(missing_ok=True)
@@ -138,6 +147,7 @@ def export_osp(scenario, out: Path, **options) -> Path:
     """Write folder ``out`` with the FMUs and an ``OspSystemStructure.xml``."""
     sc = api.prepare(scenario, **options)
     _require_fmus(sc)
+    applied = applied_parameters(sc)
     out = Path(out)
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -156,8 +166,8 @@ def export_osp(scenario, out: Path, **options) -> Path:
                             stepSize=repr(sc.step_size))
         if comp.parameters:
             values = ET.SubElement(sim, "InitialValues")
-            for name, value in comp.parameters.items():
-                kind, text = _typed(value)
+            for name, value in applied[comp.name].items():
+                kind, text = typed_text(value)
                 init = ET.SubElement(values, "InitialValue", variable=name)
                 ET.SubElement(init, kind, value=text)
     connections = ET.SubElement(root, "Connections")
@@ -169,19 +179,6 @@ def export_osp(scenario, out: Path, **options) -> Path:
     path = out / "OspSystemStructure.xml"
     path.write_bytes(ET.tostring(root, encoding="UTF-8", xml_declaration=True))
     return path
-
-
-def _parse_value(element):
-    for child in element:
-        tag = child.tag.rsplit("}", 1)[-1]
-        value = child.get("value")
-        if tag == "Real":
-            return float(value)
-        if tag == "Boolean":
-            return value == "true"
-        if tag == "String":
-            return value
-    raise InputError(f"parameter {element.get('name')!r}: unsupported value type")
 
 
 def load_ssp(path: Path, workdir: Path | None = None) -> Scenario:
@@ -199,6 +196,35 @@ def load_ssp(path: Path, workdir: Path | None = None) -> Scenario:
             shutil.rmtree(target, ignore_errors=True)
         raise
     return replace(sc, extracted=target if owned else None)
+
+
+def _bound(element, path: Path, target: Path, where: str) -> dict[str, ParameterValue]:
+    """The values an element's ``ssd:ParameterBindings`` bind, in order (a later one wins):
+    inline ``ssd:ParameterValues`` or an ``.ssv`` file of the archive (``source``); a
+    ``prefix`` selects the names that start with it, and is removed from them."""
+    values: dict[str, ParameterValue] = {}
+    for binding in element.findall("ssd:ParameterBindings/ssd:ParameterBinding", NS):
+        source = binding.get("source")
+        if source:
+            file = (target / source).resolve()
+            if target.resolve() not in file.parents or not file.is_file():
+                raise InputError(f"{where}: parameter binding source {source!r} is not a "
+                                 "file in the archive")
+            try:
+                pset = ET.parse(file).getroot()
+            except ET.ParseError as exc:
+                raise InputError(f"{where}: {source} is not valid XML: {exc}") from None
+            sets = [pset] if pset.tag == _q("ssv", "ParameterSet") else []
+        else:
+            sets = binding.findall("ssd:ParameterValues/ssv:ParameterSet", NS)
+        if not sets:
+            raise InputError(f"{where}: a parameter binding has no ssv:ParameterSet")
+        prefix = binding.get("prefix", "")
+        for pset in sets:
+            for name, value in parameters_of(pset, where).items():
+                if name.startswith(prefix):
+                    values[name[len(prefix):]] = value
+    return values
 
 
 def _parse(path: Path, target: Path) -> Scenario:
@@ -225,11 +251,16 @@ def _parse_ssd(path: Path, target: Path) -> Scenario:
         if target.resolve() not in fmu.parents:
             raise InputError(f"{path}: component {element.get('name')!r} source is outside "
                              "the archive")
-        params = {p.get("name"): _parse_value(p) for p in element.findall(
-            "ssd:ParameterBindings/ssd:ParameterBinding/ssd:ParameterValues/ssv:ParameterSet/"
-            "ssv:Parameters/ssv:Parameter", NS)}
-        components.append(Component(element.get("name"), fmu, params))
+        name = element.get("name")
+        params = _bound(element, path, target, f"{path}: component {name!r}")
+        components.append(Component(name, fmu, params, origin=dict.fromkeys(params, "scenario")))
     names = {c.name for c in components}
+    for key, value in _bound(system, path, target, f"{path}: system").items():
+        comp, param = split_name(key, f"{path}: system parameter binding")
+        if comp not in names:
+            raise InputError(f"{path}: system parameter {key!r} names no component")
+        components = [c.updated({param: value}, "scenario") if c.name == comp else c
+                      for c in components]
     connections = []
     for c in system.findall("ssd:Connections/ssd:Connection", NS):
         conn = Connection(c.get("startElement"), c.get("startConnector"), c.get("endElement"),

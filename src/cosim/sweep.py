@@ -1,28 +1,21 @@
-"""Running a campaign: serially or on a local process pool, resumable, one row per run.
+"""Running a campaign: serially, on a local process pool or on Dask; resumable, one row
+per run.
 
 Each finished run is appended at once to ``DIR/runs.jsonl`` (flushed), so a crash or Ctrl-C
 loses no finished run; re-running the campaign into the same folder skips every run whose
 input hash is already there. At the end ``DIR/table.csv`` (one row per run, in campaign
-order), ``DIR/summary.json`` and ``DIR/metrics.png`` are written atomically.
-
-Every process that runs campaign runs (this one, each pool worker, each Dask worker) keeps
-one :class:`~cosim.master.InstancePool`: the FMUs are extracted and instantiated once and
-reset (``fmi2Reset``) between runs. The extraction folders live below one temporary folder
-of this process, removed at the end, also when the pool's workers are terminated.
+order), ``DIR/summary.json`` and ``DIR/metrics.png`` are written atomically. The runs
+themselves go through :mod:`cosim.executor`.
 """
 
 from __future__ import annotations
 
-import atexit
 import json
 import math
-import multiprocessing
 import os
-import shutil
 import sys
-import tempfile
-import threading
 import time
+from collections.abc import Sequence
 from dataclasses import replace
 from pathlib import Path
 
@@ -31,40 +24,24 @@ from fmpy import read_model_description
 
 from . import api, results
 from .campaign import Campaign, RunSpec
-from .claims import peak_thrust
 from .errors import CosimError, InputError
-from .master import INTERRUPT, InstancePool, Interrupted, Master
+from .executor import Executor, Job
+from .master import INTERRUPT, check_parameters
+from .parameters import ParameterSet
 
 WALL_CLOCK = ("wall_time",)
-_LOCAL = threading.local()  # one pool per thread: a Dask worker may run several threads
-
-
-def _pool(root: str | None) -> InstancePool:
-    """This thread's instance pool, extracting below ``root`` if that folder is here."""
-    pool = getattr(_LOCAL, "pool", None)
-    if pool is not None and not pool.root.is_dir():  # its campaign ended, removed the folder
-        _close_pool()
-        pool = None
-    if pool is None:
-        local = root is not None and Path(root).is_dir()
-        pool = _LOCAL.pool = InstancePool(Path(root) if local else None)
-        if not local:  # a Dask worker on another machine: nobody else removes its folder
-            atexit.register(shutil.rmtree, pool.root, True)
-    return pool
-
-
-def _close_pool() -> None:
-    pool = getattr(_LOCAL, "pool", None)
-    _LOCAL.pool = None
-    if pool is not None:
-        pool.close()
 
 
 def check(campaign: Campaign) -> None:
-    """Every varied parameter exists in its component's FMU; fail before any run."""
-    sc = api.prepare(campaign.scenario, controller=campaign.controller, stop=campaign.stop_time)
+    """Every varied parameter exists in its component's FMU, and every value the scenario
+    and the parameter sets give is of the right type; fail before any run."""
+    sc = api.prepare(campaign.scenario, controller=campaign.controller, stop=campaign.stop_time,
+                     parameter_sets=campaign.parameter_sets)
+    check_parameters(sc)
     for controller in campaign.baseline.values():
-        api.prepare(campaign.scenario, controller=controller, stop=campaign.stop_time)
+        check_parameters(api.prepare(campaign.scenario, controller=controller,
+                                     stop=campaign.stop_time,
+                                     parameter_sets=campaign.parameter_sets))
     names = {c.name: c for c in sc.components}
     for key in campaign.vary:
         comp, _, param = key.partition(".")
@@ -84,56 +61,20 @@ def check(campaign: Campaign) -> None:
                              f"{names[comp].fmu.name} has no Real parameter {param!r}")
 
 
-def run_one(campaign: Campaign, spec: RunSpec, root: str | None = None) -> dict:
-    """Run one spec; a failure becomes a row with its message, never an exception.
-
-    The FMU instances come from this process's pool, extracted below ``root`` if that
-    folder exists here (else below the system's temporary folder).
-    """
-    from auv.metrics import metrics
-
-    row: dict = {"run_id": spec.run_id, "index": spec.index, "label": spec.label,
-                 "controller": spec.controller or campaign.controller or "", **spec.inputs}
-    start = time.perf_counter()
-    sc = None
-    try:
-        sc = api.prepare(campaign.scenario, controller=spec.controller or campaign.controller,
-                         stop=campaign.stop_time)
-        overrides: dict[str, dict] = {}
-        for key, value in spec.inputs.items():
-            comp, _, param = key.partition(".")
-            overrides.setdefault(comp, {})[param] = value
-        varied = replace(sc, components=tuple(
-            replace(c, parameters={**c.parameters, **overrides.get(c.name, {})})
-            for c in sc.components))
-        found = metrics(Master(varied, _pool(root)).run().to_dataframe())
-        found["peak_thrust"] = peak_thrust(found)
-        row.update(found)
-        row["passed"] = campaign.passed(found)
-        row["error"] = ""
-    except Interrupted:
-        raise  # not a result: the run reruns when the campaign resumes
-    except CosimError as exc:
-        row.update(passed=False, error=str(exc))
-    except Exception as exc:  # an FMU or numeric failure must not stop the campaign
-        row.update(passed=False, error=f"{type(exc).__name__}: {exc}")
-    finally:
-        if sc is not None:
-            api.cleanup(sc)
-    row["wall_time"] = time.perf_counter() - start
-    return {k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in row.items()}
+def job(campaign: Campaign, spec: RunSpec) -> Job:
+    """The run of ``spec``: the campaign's scenario, its samples as the top layer."""
+    return Job(spec.run_id, campaign.scenario, spec.controller or campaign.controller,
+               campaign.stop_time, campaign.parameter_sets, spec.inputs, "campaign")
 
 
-def _worker(args):
-    return run_one(*args)
-
-
-def _ignore_sigint() -> None:
-    """Pool workers leave Ctrl-C (sent to the whole process group) to the parent, which
-    stops the campaign; a KeyboardInterrupt inside an FMU would become fmi2Fatal."""
-    import signal
-
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+def row_of(campaign: Campaign, spec: RunSpec, ran: dict) -> dict:
+    """The table row of a finished run: its identity, inputs, metrics, verdict."""
+    found = {k: v for k, v in ran.items() if k not in ("run_id", "error", "wall_time")}
+    passed = not ran["error"] and campaign.passed(
+        {k: math.nan if v is None else v for k, v in found.items()})
+    return {"run_id": spec.run_id, "index": spec.index, "label": spec.label,
+            "controller": spec.controller or campaign.controller or "", **spec.inputs,
+            **found, "passed": passed, "error": ran["error"], "wall_time": ran["wall_time"]}
 
 
 def _finished(log: Path) -> dict[str, dict]:
@@ -167,30 +108,17 @@ def _progress(total: int):
     return show
 
 
-def _dask_client(dask: str | None, scheduler: str | None, workers: int):
-    """A Dask client: a LocalCluster (``dask == "local"``) or the scheduler at an address."""
-    try:
-        from distributed import Client, LocalCluster
-    except ImportError:
-        raise InputError("Dask is not installed: python -m pip install 'dask[distributed]'") \
-            from None
-    if scheduler:
-        try:
-            return Client(scheduler, timeout="5s"), None
-        except (OSError, TimeoutError) as exc:
-            raise InputError(f"Dask scheduler {scheduler} unreachable: {exc}") from None
-    cluster = LocalCluster(n_workers=max(workers, 1), threads_per_worker=1, processes=True,
-                           dashboard_address=None)
-    return Client(cluster), cluster
-
-
 def run(campaign: Campaign, out: Path, workers: int = 1, quiet: bool = False,
-        dask: str | None = None, scheduler: str | None = None) -> pd.DataFrame:
+        dask: str | None = None, scheduler: str | None = None,
+        parameter_sets: Sequence[ParameterSet] = ()) -> pd.DataFrame:
     """Run (or resume) the campaign into ``out``; return the table, one row per run.
 
     Engines: serial (``workers == 1``), a local process pool (``workers > 1``), or Dask
     (``dask="local"`` for a LocalCluster of ``workers`` processes, or ``scheduler``).
+    ``parameter_sets`` (``--parameters``, ``--set``) apply to every run, under the samples.
     """
+    if parameter_sets:
+        campaign = replace(campaign, parameter_sets=(*campaign.parameter_sets, *parameter_sets))
     check(campaign)
     out = Path(out)
     if out.exists() and not out.is_dir():
@@ -205,17 +133,14 @@ def run(campaign: Campaign, out: Path, workers: int = 1, quiet: bool = False,
     if log.is_file() and log.stat().st_size and not log.read_bytes().endswith(b"\n"):
         with open(log, "a", encoding="utf-8") as handle:  # end a line cut by a crash
             handle.write("\n")
-    client = cluster = None
-    if dask or scheduler:
-        client, cluster = _dask_client(dask, scheduler, workers)
-    todo = [s for s in specs if s.run_id not in done]
+    todo = {s.run_id: s for s in specs if s.run_id not in done}
     show = (lambda *a: None) if quiet else _progress(len(specs))
     failed = sum(1 for r in done.values() if not r["passed"])
     count = len(specs) - len(todo)
-    with open(log, "a", encoding="utf-8") as handle:
-        root = tempfile.mkdtemp(prefix="cosim-sweep-")
-        def record(row: dict) -> None:
-            nonlocal failed, count
+    with Executor(workers, dask, scheduler) as executor, \
+            open(log, "a", encoding="utf-8") as handle:
+        for ran in executor.map([job(campaign, s) for s in todo.values()]):
+            row = row_of(campaign, todo[ran["run_id"]], ran)
             handle.write(json.dumps(row) + "\n")
             handle.flush()
             os.fsync(handle.fileno())
@@ -223,13 +148,6 @@ def run(campaign: Campaign, out: Path, workers: int = 1, quiet: bool = False,
             failed += 0 if row["passed"] else 1
             count += 1
             show(count, failed, len(specs) - len(todo))
-
-        try:
-            _dispatch(record, campaign, todo, root, workers, client, cluster)
-        except Interrupted:
-            pass  # the run under way in this process: it reruns on resume
-        finally:
-            shutil.rmtree(root, ignore_errors=True)
     if INTERRUPT:
         raise CosimError(f"campaign interrupted: {count} of {len(specs)} runs are in {log}; "
                          "run it again into the same folder to resume")
@@ -243,45 +161,6 @@ def run(campaign: Campaign, out: Path, workers: int = 1, quiet: bool = False,
     results.write_text(out / "summary.json", json.dumps(summary(table), indent=2) + "\n")
     plot(table, out / "metrics.png")
     return table
-
-
-def _dispatch(record, campaign: Campaign, todo: list[RunSpec], root: str, workers: int,
-              client, cluster) -> None:
-    """Run ``todo`` serially, on a local process pool, or on Dask; ``record`` each row."""
-    if client is not None:
-        from distributed import as_completed
-
-        try:
-            futures = client.map(run_one, [campaign] * len(todo), todo, [root] * len(todo),
-                                 pure=False)
-            for future in as_completed(futures):
-                record(future.result())
-                if INTERRUPT:
-                    client.cancel(futures)
-                    break
-        finally:
-            client.close()
-            if cluster is not None:
-                cluster.close()
-    elif workers <= 1:
-        try:
-            for spec in todo:
-                record(run_one(campaign, spec, root))
-                if INTERRUPT:
-                    break
-        finally:
-            _close_pool()
-    elif todo:
-        pool = multiprocessing.get_context("spawn").Pool(workers, initializer=_ignore_sigint)
-        try:
-            for row in pool.imap_unordered(_worker, [(campaign, s, root) for s in todo]):
-                record(row)
-                if INTERRUPT:
-                    break
-        finally:
-            # terminate, not close: pythonfmu's interpreter teardown can crash at exit
-            pool.terminate()
-            pool.join()
 
 
 def summary(table: pd.DataFrame) -> dict:

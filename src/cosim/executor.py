@@ -1,0 +1,208 @@
+"""Where the runs of a campaign or a tune run: here, on a local process pool, or on Dask.
+
+The interface is narrow: a :class:`Job` (scenario, controller, parameter sets, sampled
+inputs) in, a row of metrics out (:func:`evaluate`). A failing or diverging run is a row
+with its message, never an exception.
+
+Every process that runs jobs (this one, each pool worker, each Dask worker) keeps one
+:class:`~cosim.master.InstancePool` per thread: the FMUs are extracted and instantiated
+once and reset (``fmi2Reset``) between runs. The extraction folders live below one
+temporary folder of this process, removed when the executor closes, also when the pool's
+workers are terminated.
+"""
+
+from __future__ import annotations
+
+import atexit
+import math
+import multiprocessing
+import shutil
+import tempfile
+import threading
+import time
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from . import api
+from .errors import CosimError, InputError
+from .master import INTERRUPT, InstancePool, Interrupted, Master
+from .parameters import ParameterSet, ParameterValue
+
+_LOCAL = threading.local()  # one pool per thread: a Dask worker may run several threads
+
+
+@dataclass(frozen=True)
+class Job:
+    """One run: the scenario with ``parameter_sets`` applied, then ``inputs``
+    (``component.parameter`` -> value) as the top layer, recorded as ``layer``."""
+
+    run_id: str
+    scenario: Path | str
+    controller: str | None = None
+    stop_time: float | None = None
+    parameter_sets: tuple[ParameterSet, ...] = ()
+    inputs: dict[str, ParameterValue] = field(default_factory=dict)
+    layer: str = "sample"
+
+    def prepare(self):
+        """The scenario of this run, every layer applied (check it before running)."""
+        return api.prepare(self.scenario, controller=self.controller, stop=self.stop_time,
+                           parameter_sets=(*self.parameter_sets,
+                                           ParameterSet(dict(self.inputs), self.layer)))
+
+
+def _pool(root: str | None) -> InstancePool:
+    """This thread's instance pool, extracting below ``root`` if that folder is here."""
+    pool = getattr(_LOCAL, "pool", None)
+    if pool is not None and not pool.root.is_dir():  # its campaign ended, removed the folder
+        _close_pool()
+        pool = None
+    if pool is None:
+        local = root is not None and Path(root).is_dir()
+        pool = _LOCAL.pool = InstancePool(Path(root) if local else None)
+        if not local:  # a Dask worker on another machine: nobody else removes its folder
+            atexit.register(shutil.rmtree, pool.root, True)
+    return pool
+
+
+def _close_pool() -> None:
+    pool = getattr(_LOCAL, "pool", None)
+    _LOCAL.pool = None
+    if pool is not None:
+        pool.close()
+
+
+def evaluate(job: Job, root: str | None = None) -> dict:
+    """Run ``job``; return ``run_id``, its metrics, ``peak_thrust``, ``error`` (empty when it
+    ran) and ``wall_time`` [s]. NaN metrics are None.
+
+    The FMU instances come from this process's pool, extracted below ``root`` if that
+    folder exists here (else below the system's temporary folder).
+    """
+    from auv.metrics import metrics
+
+    from .claims import peak_thrust
+
+    row: dict = {"run_id": job.run_id}
+    start = time.perf_counter()
+    sc = None
+    try:
+        sc = job.prepare()
+        found = metrics(Master(sc, _pool(root)).run().to_dataframe())
+        found["peak_thrust"] = peak_thrust(found)
+        row.update(found)
+        row["error"] = ""
+    except Interrupted:
+        raise  # not a result: the run reruns when the campaign resumes
+    except CosimError as exc:
+        row["error"] = str(exc)
+    except Exception as exc:  # an FMU or numeric failure must not stop the campaign
+        row["error"] = f"{type(exc).__name__}: {exc}"
+    finally:
+        if sc is not None:
+            api.cleanup(sc)
+    row["wall_time"] = time.perf_counter() - start
+    return {k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in row.items()}
+
+
+def _worker(args: tuple[Job, str]) -> dict:
+    return evaluate(*args)
+
+
+def _ignore_sigint() -> None:
+    """Pool workers leave Ctrl-C (sent to the whole process group) to the parent, which
+    stops the campaign; a KeyboardInterrupt inside an FMU would become fmi2Fatal."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _dask_client(dask: str | None, scheduler: str | None, workers: int):
+    """A Dask client: a LocalCluster (``dask == "local"``) or the scheduler at an address."""
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError:
+        raise InputError("Dask is not installed: python -m pip install 'dask[distributed]'") \
+            from None
+    if scheduler:
+        try:
+            return Client(scheduler, timeout="5s"), None
+        except (OSError, TimeoutError) as exc:
+            raise InputError(f"Dask scheduler {scheduler} unreachable: {exc}") from None
+    cluster = LocalCluster(n_workers=max(workers, 1), threads_per_worker=1, processes=True,
+                           dashboard_address=None)
+    return Client(cluster), cluster
+
+
+class Executor:
+    """Runs jobs serially (``workers == 1``), on a local spawn pool of ``workers`` processes,
+    or on Dask (``dask="local"``: a LocalCluster of ``workers`` processes; ``scheduler``: an
+    existing cluster). Use it as a context manager; :meth:`map` may be called many times
+    and the workers (and their FMU instances) stay up in between.
+    """
+
+    def __init__(self, workers: int = 1, dask: str | None = None,
+                 scheduler: str | None = None) -> None:
+        self.workers, self.dask, self.scheduler = workers, dask, scheduler
+        self.client = self.cluster = self.pool = None
+        self.root = ""
+
+    def __enter__(self) -> Executor:
+        if self.dask or self.scheduler:
+            self.client, self.cluster = _dask_client(self.dask, self.scheduler, self.workers)
+        self.root = tempfile.mkdtemp(prefix="cosim-runs-")
+        return self
+
+    def __exit__(self, *exc) -> None:
+        try:
+            if self.client is not None:
+                self.client.close()
+                if self.cluster is not None:
+                    self.cluster.close()
+            if self.pool is not None:
+                # terminate, not close: pythonfmu's interpreter teardown can crash at exit
+                self.pool.terminate()
+                self.pool.join()
+            _close_pool()
+        finally:
+            shutil.rmtree(self.root, ignore_errors=True)
+
+    def map(self, jobs: Sequence[Job]) -> Iterator[dict]:
+        """Rows of ``jobs`` as they finish (any order); stops early on an interrupt (the
+        rows not yielded are not results: those runs rerun on resume)."""
+        if not jobs:
+            return
+        try:
+            yield from self._map(jobs)
+        except Interrupted:
+            return  # the run under way in this process
+
+    def _map(self, jobs: Sequence[Job]) -> Iterator[dict]:
+        if self.client is not None:
+            from distributed import as_completed
+
+            futures = self.client.map(evaluate, list(jobs), [self.root] * len(jobs),
+                                      pure=False)
+            for future in as_completed(futures):
+                yield future.result()
+                if INTERRUPT:
+                    self.client.cancel(futures)
+                    return
+        elif self.workers <= 1:
+            for job in jobs:
+                yield evaluate(job, self.root)
+                if INTERRUPT:
+                    return
+        else:
+            if self.pool is None:
+                self.pool = multiprocessing.get_context("spawn").Pool(
+                    self.workers, initializer=_ignore_sigint)
+            for row in self.pool.imap_unordered(_worker, [(j, self.root) for j in jobs]):
+                yield row
+                if INTERRUPT:
+                    # the pool's other runs go on: terminate it so nothing more is recorded
+                    self.pool.terminate()
+                    self.pool.join()
+                    self.pool = None
+                    return

@@ -1,0 +1,186 @@
+"""Parameter sets: SSP 1.0 parameter values files (``.ssv``) and ``--set`` assignments.
+
+A :class:`ParameterSet` maps ``component.parameter`` to a value and says where it came
+from (its layer). Layers, lowest to highest (a higher one wins)::
+
+    fmu default < scenario < controller < controller's parameter set
+                < --parameters (in order) < --set < campaign or tune sample
+
+Every value a run sets is recorded with the layer that set it (``Component.origin``, and
+``set_by`` in the JSON sidecar). An SSV is data: its values are typed by their element
+(``ssv:Real``, ``ssv:Integer``, ``ssv:Boolean``, ``ssv:String``); a ``--set`` value is read
+as a TOML value (``1.5``, ``true``, ``"text"``), and a bare word is a string.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from xml.etree import ElementTree as ET
+
+from .errors import InputError
+
+ParameterValue = bool | int | float | str
+SSV = "http://ssp-standard.org/SSP1/SystemStructureParameterValues"
+ET.register_namespace("ssv", SSV)
+MAX_SSV_BYTES = 16 * 2**20
+
+#: Layer names, lowest precedence first (``fmu default`` is whatever the FMU declares).
+LAYERS = ("fmu default", "scenario", "controller", "controller parameter set",
+          "--parameters", "--set", "sample")
+
+
+@dataclass(frozen=True)
+class ParameterSet:
+    """Values by ``component.parameter``; ``layer`` is where they come from, for the record
+    (e.g. ``"--parameters best.ssv"``)."""
+
+    values: dict[str, ParameterValue]
+    layer: str
+    name: str = "parameters"
+    description: str = ""
+    by_component: dict[str, dict[str, ParameterValue]] = field(init=False, repr=False,
+                                                               compare=False)
+
+    def __post_init__(self) -> None:
+        grouped: dict[str, dict[str, ParameterValue]] = {}
+        for key, value in self.values.items():
+            comp, param = split_name(key, self.layer)
+            grouped.setdefault(comp, {})[param] = value
+        object.__setattr__(self, "by_component", grouped)
+
+
+def split_name(key: str, where: str) -> tuple[str, str]:
+    """``("component", "parameter")`` of ``"component.parameter"``."""
+    comp, dot, param = key.partition(".")
+    if not (comp and dot and param):
+        raise InputError(f"{where}: {key!r} must be named 'component.parameter'")
+    return comp, param
+
+
+def _checked(value: ParameterValue, where: str) -> ParameterValue:
+    if isinstance(value, float) and not math.isfinite(value):
+        raise InputError(f"{where} must be finite, not {value!r}")
+    return value
+
+
+# ------------------------------------------------------------------------- --set ----------
+def parse_assignment(text: str) -> tuple[str, ParameterValue]:
+    """``"component.parameter=value"`` as a name and a typed value (TOML syntax)."""
+    name, eq, raw = text.partition("=")
+    name = name.strip()
+    if not eq or not raw.strip():
+        raise InputError(f"--set {text!r}: write component.parameter=value")
+    split_name(name, f"--set {text!r}")
+    try:
+        value = tomllib.loads(f"v = {raw.strip()}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw.strip()  # a bare word: a string (helix, broken_line)
+    if isinstance(value, int) and not isinstance(value, bool):
+        value = float(value)  # numbers are Real, as in scenario files (whole for Integers)
+    if isinstance(value, bool | str | float):
+        return name, _checked(value, f"--set {name}")
+    raise InputError(f"--set {text!r}: the value must be a number, true/false or text")
+
+
+def from_assignments(texts: Iterable[str]) -> ParameterSet:
+    """The ``--set`` layer from its assignments (a later one wins)."""
+    return ParameterSet(dict(parse_assignment(t) for t in texts), "--set")
+
+
+# ------------------------------------------------------------------------- .ssv -----------
+def _tag(element: ET.Element) -> str:
+    return element.tag.rsplit("}", 1)[-1]
+
+
+def parse_value(element: ET.Element, where: str) -> ParameterValue:
+    """The typed value of an ``ssv:Parameter`` (or ``ssd`` inline) element."""
+    for child in element:
+        kind, text = _tag(child), child.get("value")
+        if text is None:
+            continue
+        try:
+            if kind == "Real":
+                return _checked(float(text), where)
+            if kind == "Integer":
+                return int(text)
+            if kind == "Boolean":
+                if text not in ("true", "false", "1", "0"):
+                    raise ValueError(text)
+                return text in ("true", "1")
+            if kind == "String":
+                return text
+        except ValueError:
+            raise InputError(f"{where}: {text!r} is not a valid {kind}") from None
+        raise InputError(f"{where}: unsupported value type {kind}")
+    raise InputError(f"{where}: no value")
+
+
+def parameters_of(pset: ET.Element, where: str) -> dict[str, ParameterValue]:
+    """The values of an ``ssv:ParameterSet`` element, by name."""
+    values: dict[str, ParameterValue] = {}
+    for param in pset.iterfind(f"{{{SSV}}}Parameters/{{{SSV}}}Parameter"):
+        name = param.get("name")
+        if not name:
+            raise InputError(f"{where}: a Parameter has no name")
+        if name in values:
+            raise InputError(f"{where}: parameter {name!r} is given twice")
+        values[name] = parse_value(param, f"{where}: parameter {name!r}")
+    return values
+
+
+def read_ssv(path: Path, layer: str | None = None) -> ParameterSet:
+    """Read an SSP 1.0 parameter values file; names are ``component.parameter``."""
+    path = Path(path)
+    where = str(path)
+    if not path.is_file():
+        raise InputError(f"parameter set {path} not found")
+    if path.stat().st_size > MAX_SSV_BYTES:
+        raise InputError(f"{where}: larger than {MAX_SSV_BYTES // 2**20} MiB")
+    try:
+        root = ET.fromstring(path.read_bytes())
+    except ET.ParseError as exc:
+        raise InputError(f"{where}: not valid XML: {exc}") from None
+    if root.tag != f"{{{SSV}}}ParameterSet":
+        raise InputError(f"{where}: not an SSP parameter set (root must be ssv:ParameterSet)")
+    values = parameters_of(root, where)
+    for name in values:
+        split_name(name, where)
+    return ParameterSet(values, layer or f"--parameters {path.name}",
+                        root.get("name") or path.stem, root.get("description") or "")
+
+
+def ssv_element(values: Mapping[str, ParameterValue], name: str,
+                description: str = "") -> ET.Element:
+    """An ``ssv:ParameterSet`` element holding ``values``."""
+    attrib = {"version": "1.0", "name": name}
+    if description:
+        attrib["description"] = description
+    root = ET.Element(f"{{{SSV}}}ParameterSet", attrib)
+    params = ET.SubElement(root, f"{{{SSV}}}Parameters")
+    for key, value in values.items():
+        kind, text = typed_text(value)
+        param = ET.SubElement(params, f"{{{SSV}}}Parameter", {"name": key})
+        ET.SubElement(param, f"{{{SSV}}}{kind}", {"value": text})
+    ET.indent(root)
+    return root
+
+
+def ssv_bytes(values: Mapping[str, ParameterValue], name: str, description: str = "") -> bytes:
+    """The text of an ``.ssv`` file holding ``values``."""
+    return ET.tostring(ssv_element(values, name, description), encoding="UTF-8",
+                       xml_declaration=True) + b"\n"
+
+
+def typed_text(value: ParameterValue) -> tuple[str, str]:
+    """SSP type name and text of a value (Reals in shortest round-trip form)."""
+    if isinstance(value, bool):
+        return "Boolean", str(value).lower()
+    if isinstance(value, str):
+        return "String", value
+    if isinstance(value, int):
+        return "Integer", str(value)
+    return "Real", repr(float(value))

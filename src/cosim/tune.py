@@ -1,0 +1,446 @@
+"""``python -m cosim tune``: constrained optimization of FMU parameters on the co-simulation.
+
+Optuna's TPE sampler proposes the parameters; each trial runs every scenario with every
+controller of the spec through :mod:`cosim.executor` (here, a local pool or Dask) and gets
+back metrics: parameters in, metrics out. The objective and each constraint's relative
+violation go back to Optuna (``Trial.set_constraint``), whose constrained TPE ranks
+infeasible trials by their total violation, so it is steered by how far a trial misses,
+not only by whether it does.
+
+Everything is in ``DIR/tune.db`` (Optuna's SQLite storage), committed as each trial ends.
+Run again into DIR, a tune resumes: no finished trial is repeated; a trial left RUNNING
+by a kill is marked failed and its parameters are asked again first. The sampler is
+seeded afresh for each trial from the seed and the number of finished trials, so a serial
+tune gives the same trials for the same seed, resumed or not. At the end (or with no trial
+left to run) ``trials.csv``, ``best.ssv``, ``summary.json`` and ``tune.png`` are written
+atomically.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import json
+import math
+import sys
+import time
+import warnings
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from . import api, results
+from .errors import CosimError, InputError
+from .executor import Executor, Job
+from .master import INTERRUPT, check_parameters, model_variables
+from .parameters import ParameterValue, ssv_bytes
+from .tune_spec import TuneSpec
+
+STUDY = "tune"
+ERROR_ATTR, WORST_ATTR, WHERE_ATTR = "error", "worst", "where"
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """How a tune ended: ``feasible`` (a trial met every constraint), a one-line ``line``."""
+
+    feasible: bool
+    line: str
+    best: dict
+
+
+# -------------------------------------------------------------------------- checks -------
+def check(spec: TuneSpec) -> list[str]:
+    """Every run of a trial can be prepared and every value it sets exists in its FMU with
+    the right type (a searched one as Real unless categorical); fail before any run.
+    Returns the scenarios' digests."""
+    digests = []
+    probe = {key: _probe_value(s) for key, s in spec.search.items() if "same_as" not in s}
+    for scenario in spec.scenarios:
+        for controller in spec.controllers:
+            job = Job("check", scenario, controller, spec.stop_time, spec.parameter_sets,
+                      spec.inputs(probe), "tune")
+            sc = job.prepare()
+            try:
+                check_parameters(sc)
+                _check_continuous(spec, sc)
+            finally:
+                api.cleanup(sc)
+            digests.append(sc.sha256)
+    return sorted(set(digests))
+
+
+def _check_continuous(spec: TuneSpec, sc) -> None:
+    """A parameter searched over an interval must be Real in its FMU."""
+    for key, search in spec.search.items():
+        if "uniform" in search or "log_uniform" in search:
+            comp, _, name = key.partition(".")
+            var = model_variables(sc.component(comp))[name]
+            if var.type != "Real":
+                raise InputError(f"{spec.path}: search.{key}: {name} is {var.type}, not "
+                                 "Real: search it with values = [...]")
+
+
+def _probe_value(search: dict) -> ParameterValue:
+    kind, args = next(iter(search.items()))
+    return args[0] if kind == "values" else float(args[0])
+
+
+def _distributions(spec: TuneSpec) -> dict:
+    from optuna.distributions import CategoricalDistribution, FloatDistribution
+
+    out = {}
+    for key, search in spec.search.items():
+        kind, args = next(iter(search.items()))
+        if kind == "uniform":
+            out[key] = FloatDistribution(args[0], args[1])
+        elif kind == "log_uniform":
+            out[key] = FloatDistribution(args[0], args[1], log=True)
+        elif kind == "values":
+            out[key] = CategoricalDistribution(args)
+    return out
+
+
+def _sampler(spec: TuneSpec, finished: int):
+    """The sampler for the next trial, seeded from the seed and ``finished`` trials."""
+    import optuna
+
+    seed = int(np.random.SeedSequence([spec.seed, finished]).generate_state(1)[0])
+    if spec.sampler == "random":
+        return optuna.samplers.RandomSampler(seed=seed)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+        return optuna.samplers.TPESampler(seed=seed, multivariate=True,
+                                          n_startup_trials=spec.startup_trials)
+
+
+# ------------------------------------------------------------------------ the study ------
+@contextlib.contextmanager
+def _locked(out: Path) -> Iterator[None]:
+    """Hold ``out/.lock``: one tune at a time writes a folder."""
+    handle = open(out / ".lock", "w")  # noqa: SIM115 (held for the block)
+    try:
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            raise InputError(f"{out} is in use by another tune") from None
+        yield
+    finally:
+        handle.close()
+
+
+def _study(spec: TuneSpec, out: Path, identity: str):
+    """The study in ``out/tune.db``: created, or resumed if it is this spec's."""
+    import optuna
+
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    storage = optuna.storages.RDBStorage(f"sqlite:///{(out / 'tune.db').resolve()}",
+                                         engine_kwargs={"connect_args": {"timeout": 30}})
+    direction = spec.objective.direction
+    study = optuna.create_study(storage=storage, study_name=STUDY, direction=direction,
+                                load_if_exists=True)
+    known = study.user_attrs.get("spec_sha256")
+    if known is None and study.trials:
+        raise InputError(f"{out}/tune.db holds a study without a spec: use another --out")
+    if known is not None and known != identity:
+        raise InputError(f"{out} holds a tune of another spec, seed, parameter set or "
+                         "scenario content (spec_sha256 differs): use another --out")
+    study.set_user_attr("spec_sha256", identity)
+    _requeue_running(study)
+    return study
+
+
+def _requeue_running(study) -> int:
+    """Trials left RUNNING (the process was killed): mark them failed, ask them again."""
+    from optuna.trial import TrialState
+
+    stale = study.get_trials(deepcopy=False, states=(TrialState.RUNNING,))
+    waiting = [t.params for t in study.get_trials(deepcopy=False, states=(TrialState.WAITING,))]
+    for trial in stale:
+        study._storage.set_trial_state_values(trial._trial_id, TrialState.FAIL)
+        if trial.params not in waiting:
+            study.enqueue_trial(trial.params, user_attrs={"requeued_from": trial.number})
+    return len(stale)
+
+
+def _finished(study) -> list:
+    from optuna.trial import TrialState
+
+    return study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
+
+
+# ------------------------------------------------------------------------- trials --------
+def _jobs(spec: TuneSpec, number: int, params: dict) -> list[Job]:
+    inputs = spec.inputs(params)
+    return [Job(f"{number}:{i}:{j}", scenario, controller, spec.stop_time,
+                spec.parameter_sets, inputs, "tune")
+            for i, scenario in enumerate(spec.scenarios)
+            for j, controller in enumerate(spec.controllers)]
+
+
+def _label(spec: TuneSpec, job_id: str) -> tuple[str, str | None]:
+    _, i, j = job_id.split(":")
+    scenario = spec.scenarios[int(i)]
+    return Path(str(scenario)).stem, spec.controllers[int(j)]
+
+
+def _value(row: dict, metric: str) -> float:
+    value = row.get(metric)
+    return math.nan if value is None or row.get("error") else float(value)
+
+
+def _score(spec: TuneSpec, rows: list[dict]) -> tuple[float, dict, dict, dict, str]:
+    """Objective, constraint values (relative violation), worst metric values and where,
+    and the first error, of one trial's runs."""
+    labelled = [(_label(spec, r["run_id"]), r) for r in rows]
+    chosen = spec.objective.controllers
+    objective = spec.objective.value(
+        [_value(r, spec.objective.metric) for (_, ctrl), r in labelled
+         if chosen is None or ctrl in chosen])
+    violations, worst, where = {}, {}, {}
+    for con in spec.constraints:
+        runs = [(f"{s}/{c}" if c else s, _value(r, con.metric)) for (s, c), r in labelled
+                if con.applies(c)]
+        value = con.worst([v for _, v in runs])
+        worst[con.id] = value
+        violations[con.id] = con.violation(value)
+        if runs and math.isfinite(value):
+            where[con.id] = next(w for w, v in runs if v == value)
+    errors = [f"{s}/{c}: {r['error']}" if c else f"{s}: {r['error']}"
+              for (s, c), r in labelled if r.get("error")]
+    return objective, violations, worst, where, errors[0] if errors else ""
+
+
+def _tell(study, trial, spec: TuneSpec, rows: list[dict]):
+    """Give the trial's objective and constraints to the study; return the finished trial."""
+    objective, violations, worst, where, error = _score(spec, rows)
+    for key, value in violations.items():
+        trial.set_constraint(key, value)
+    trial.set_user_attr(WORST_ATTR, {k: None if math.isnan(v) else v for k, v in worst.items()})
+    trial.set_user_attr(WHERE_ATTR, where)
+    trial.set_user_attr(ERROR_ATTR, error)
+    trial.set_user_attr("wall_time", sum(r["wall_time"] for r in rows))
+    return study.tell(trial, objective)
+
+
+def _progress(spec: TuneSpec, quiet: bool):
+    start = time.perf_counter()
+    tty = sys.stderr.isatty()
+
+    def show(finished: list, ran: int) -> None:
+        if quiet:
+            return
+        best = _best(spec, finished)
+        feasible = sum(1 for t in finished if _feasible(t))
+        elapsed = time.perf_counter() - start
+        left = spec.trials - len(finished)
+        eta = f", ETA {elapsed / ran * left:.0f} s" if ran and left > 0 else ""
+        found = (f"best feasible {best.value:.6g} (trial {best.number})"
+                 if best is not None and _feasible(best) else "no feasible trial yet")
+        text = f"tune [{len(finished)}/{spec.trials}] {found}, {feasible} feasible{eta}"
+        sys.stderr.write(("\r" if tty else "") + text + ("" if tty else "\n"))
+        if tty and left <= 0:
+            sys.stderr.write("\n")
+        sys.stderr.flush()
+
+    return show
+
+
+def _feasible(trial) -> bool:
+    return all(v <= 0.0 for v in trial.constraints.values())
+
+
+def _total_violation(trial) -> float:
+    return math.fsum(max(v, 0.0) for v in trial.constraints.values())
+
+
+def _best(spec: TuneSpec, trials: list):
+    """The best feasible trial, else the least violating one (None: no trial)."""
+    if not trials:
+        return None
+    sign = 1.0 if spec.objective.direction == "minimize" else -1.0
+    feasible = [t for t in trials if _feasible(t)]
+    if feasible:
+        return min(feasible, key=lambda t: (sign * t.value, t.number))
+    return min(trials, key=lambda t: (_total_violation(t), sign * t.value, t.number))
+
+
+def run(spec: TuneSpec, out: Path, workers: int = 1, quiet: bool = False,
+        dask: str | None = None, scheduler: str | None = None) -> Outcome:
+    """Run (or resume) the tune into ``out``; write its results; say how it ended."""
+    identity = spec.sha256(check(spec))
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"output {out} is a file, not a folder")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"cannot write {out}: {exc.strerror or exc}") from None
+    with _locked(out):
+        study = _study(spec, out, identity)
+        show = _progress(spec, quiet)
+        distributions = _distributions(spec)
+        finished = _finished(study)
+        ran = 0
+        with Executor(workers, dask, scheduler) as executor:
+            while not INTERRUPT and len(finished) < spec.trials:
+                trials = {}
+                for _ in range(min(spec.parallel_trials, spec.trials - len(finished))):
+                    study.sampler = _sampler(spec, len(finished) + len(trials))
+                    trial = study.ask(distributions)
+                    trials[trial.number] = trial
+                jobs = {n: _jobs(spec, n, t.params) for n, t in trials.items()}
+                rows: dict[int, list[dict]] = {n: [] for n in jobs}
+                for row in executor.map([j for js in jobs.values() for j in js]):
+                    number = int(row["run_id"].split(":")[0])
+                    rows[number].append(row)
+                    if len(rows[number]) == len(jobs[number]):
+                        finished.append(_tell(study, trials[number], spec, rows[number]))
+                        ran += 1
+                        show(finished, ran)
+        if INTERRUPT:
+            raise CosimError(f"tune interrupted: {len(finished)} of {spec.trials} trials are "
+                             f"in {out / 'tune.db'}; run it again into the same folder to "
+                             "resume")
+        return write(spec, study, out, identity)
+
+
+# ------------------------------------------------------------------------ results --------
+def table(spec: TuneSpec, trials: list) -> pd.DataFrame:
+    """One row per finished trial: parameters, objective, each constraint's worst value,
+    the worst relative violation, feasible, error."""
+    rows = []
+    for t in trials:
+        worst = t.user_attrs.get(WORST_ATTR, {})
+        row = {"trial": t.number, **spec.inputs(t.params),
+               f"objective:{spec.objective.metric}": t.value}
+        for con in spec.constraints:
+            row[con.id] = worst.get(con.id)
+        row["worst_violation"] = max(t.constraints.values(), default=-math.inf)
+        row["feasible"] = _feasible(t)
+        row["error"] = t.user_attrs.get(ERROR_ATTR, "")
+        row["wall_time"] = t.user_attrs.get("wall_time")
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def _misses(spec: TuneSpec, trial) -> str:
+    """How the trial misses its constraints, in the metrics' own units."""
+    worst = trial.user_attrs.get(WORST_ATTR, {})
+    where = trial.user_attrs.get(WHERE_ATTR, {})
+    parts = []
+    for con in spec.constraints:
+        violation = trial.constraints.get(con.id, math.inf)
+        if violation <= 0:
+            continue
+        value = worst.get(con.id)
+        sign = ">" if con.kind == "max" else "<"
+        if value is None:
+            parts.append(f"{con.metric} has no value ({trial.user_attrs.get(ERROR_ATTR)})")
+        else:
+            parts.append(f"{con.metric} = {value:.4g} {sign} {con.bound:g} on "
+                         f"{where.get(con.id, '?')} (by {abs(value - con.bound):.3g})")
+    return "; ".join(parts)
+
+
+def _ssv(spec: TuneSpec, trial, feasible: bool) -> bytes:
+    values: dict[str, ParameterValue] = {}
+    for pset in spec.parameter_sets:  # what the tune ran on, under its own values
+        values.update(pset.values)
+    values.update(spec.inputs(trial.params))
+    metric = spec.objective.metric
+    state = "feasible" if feasible else ("INFEASIBLE, the least-violating trial: "
+                                         + _misses(spec, trial))
+    return ssv_bytes(values, "tune-best",
+                     f"trial {trial.number} of {spec.path.name}: {spec.objective.aggregate} "
+                     f"{metric} = {trial.value:.6g}; {state}")
+
+
+def write(spec: TuneSpec, study, out: Path, identity: str) -> Outcome:
+    """``trials.csv``, ``best.ssv``, ``summary.json`` and ``tune.png``; the outcome."""
+    from optuna.trial import TrialState
+
+    trials = _finished(study)
+    best = _best(spec, trials)
+    frame = table(spec, trials)
+    results.write_text(out / "trials.csv", frame.to_csv(index=False, float_format="%.17g"))
+    feasible = best is not None and _feasible(best)
+    summary = {
+        "spec": str(spec.path), "spec_sha256": identity, "seed": spec.seed,
+        "sampler": spec.sampler, "trials": len(trials),
+        "failed_trials": len(study.get_trials(deepcopy=False, states=(TrialState.FAIL,))),
+        "feasible": int(frame.feasible.sum()) if len(frame) else 0,
+        "objective": {"metric": spec.objective.metric, "aggregate": spec.objective.aggregate,
+                      "direction": spec.objective.direction},
+        "constraints": [con.id for con in spec.constraints],
+        "best": None if best is None else {
+            "trial": best.number, "feasible": feasible, "objective": _plain(best.value),
+            "parameters": spec.inputs(best.params),
+            "constraints": {k: _plain(v) for k, v in best.constraints.items()},
+            "worst": best.user_attrs.get(WORST_ATTR, {}),
+        },
+    }
+    if best is not None:
+        results.write_text(out / "best.ssv", _ssv(spec, best, feasible).decode("utf-8"))
+    results.write_text(out / "summary.json", json.dumps(summary, indent=2) + "\n")
+    plot(frame, spec, out / "tune.png")
+    if best is None:
+        return Outcome(False, "no trial finished", summary["best"])
+    if feasible:
+        line = (f"best feasible trial {best.number}: {spec.objective.aggregate} "
+                f"{spec.objective.metric} = {best.value:.6g} ({summary['feasible']} of "
+                f"{len(trials)} trials feasible)")
+        return Outcome(True, line, summary["best"])
+    line = (f"no feasible trial in {len(trials)}: the least-violating is trial {best.number}, "
+            f"{_misses(spec, best)}")
+    return Outcome(False, line, summary["best"])
+
+
+def _plain(value: float) -> float | None:
+    return None if value is None or not math.isfinite(value) else float(value)
+
+
+def plot(frame: pd.DataFrame, spec: TuneSpec, path: Path) -> Path:
+    """Objective against the worst relative constraint violation; feasible points marked,
+    the Pareto front (both minimized; the objective negated when maximized) drawn."""
+    from .figures import plt, save_figure
+
+    fig, ax = plt.subplots(figsize=(6.4, 4.4))
+    objective = f"objective:{spec.objective.metric}"
+    if len(frame):
+        x = pd.to_numeric(frame.worst_violation, errors="coerce")
+        y = pd.to_numeric(frame[objective], errors="coerce")
+        shown = np.isfinite(x) & np.isfinite(y)
+        ok = frame.feasible.astype(bool)
+        ax.scatter(x[shown & ok], y[shown & ok], s=22, color="tab:green", label="feasible")
+        ax.scatter(x[shown & ~ok], y[shown & ~ok], s=16, color="tab:gray", label="infeasible")
+        sign = 1.0 if spec.objective.direction == "minimize" else -1.0
+        front = _front(x[shown].to_numpy(), sign * y[shown].to_numpy())
+        if len(front):
+            ax.step(x[shown].to_numpy()[front], y[shown].to_numpy()[front], where="post",
+                    color="black", linewidth=1, label="Pareto front")
+        failed = int((~shown).sum())
+        if failed:
+            ax.set_title(f"{failed} trial(s) without a value not shown", fontsize="small")
+        ax.axvline(0.0, color="tab:red", linewidth=0.8, linestyle="--")
+        if shown.any() and (x[shown].abs().max() > 50 * max(x[shown].abs().min(), 1e-3)):
+            ax.set_xscale("symlog", linthresh=0.01)
+    ax.set_xlabel("worst constraint violation, relative to its bound [1] (<= 0: met)")
+    ax.set_ylabel(f"{spec.objective.aggregate} {spec.objective.metric}")
+    ax.legend(fontsize="small")
+    fig.tight_layout()
+    return save_figure(fig, path)
+
+
+def _front(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Indices of the points no other point beats in both ``x`` and ``y``, by ``x``."""
+    order = np.lexsort((y, x))
+    keep, best = [], math.inf
+    for i in order:
+        if y[i] < best:
+            keep.append(i)
+            best = y[i]
+    return np.array(keep, dtype=int)

@@ -1,0 +1,335 @@
+"""Tune specs: which parameters to search, on which runs, for which objective, under which
+constraints. A spec is TOML data; every key is checked and an error names it::
+
+    scenarios = ["helix", "broken-line"]   # names, or paths relative to this file
+    controllers = ["hybrid", "backstepping"]   # the same parameters apply to each
+    stop_time = 30.0                   # optional: each scenario's own otherwise
+    trials = 40                        # budget (--trials overrides)
+    seed = 0                           # sampler seed (--seed overrides)
+    sampler = "tpe"                    # "tpe" (constrained TPE) or "random"
+    startup_trials = 10                # TPE: random trials before it models
+    parallel_trials = 1                # trials asked at once (never depends on --workers)
+
+    [search]                           # "component.parameter" = one of:
+    "velocity.k_v" = { log_uniform = [0.05, 5.0] }
+    "velocity.A" = { uniform = [1.0, 8.0] }
+    "smc.switching_law" = { values = [true, false] }   # categorical
+    "velocity.B" = { same_as = "velocity.D" }          # tied to a searched parameter
+
+    [fixed]                            # set on every run, not searched
+    "plant.thrust_saturation" = false
+
+    [objective]
+    metric = "rms_position_error_after"   # any metric of docs/metrics.md, or peak_thrust
+    aggregate = "max"                  # over the runs: max, mean or min
+    direction = "minimize"             # or "maximize"
+    controllers = ["hybrid"]           # optional: the runs it is taken over
+
+    [constraints]                      # on every run: metric = { max = x } and/or { min = x }
+    peak_thrust = { max = 1.0 }
+    [constraints.backstepping]         # only on the runs of that controller
+    peak_thrust = { min = 1.0 }
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import tomllib
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from .campaign import number, scenario_reference
+from .errors import InputError
+from .parameters import ParameterSet, ParameterValue, split_name
+
+_TOP = {"scenarios", "controllers", "stop_time", "trials", "seed", "sampler", "startup_trials",
+        "parallel_trials", "search", "fixed", "objective", "constraints"}
+_OBJECTIVE = {"metric", "aggregate", "direction", "controllers"}
+SAMPLERS = ("tpe", "random")
+AGGREGATES = ("max", "mean", "min")
+DIRECTIONS = ("minimize", "maximize")
+MAX_TRIALS = 1_000_000
+MAX_RUNS_PER_TRIAL = 1000
+
+
+@dataclass(frozen=True)
+class Constraint:
+    """``metric <= bound`` (``kind == "max"``) or ``>=`` (``"min"``) on every run of
+    ``controller`` (every run when None). Its Optuna value is the worst run's violation
+    relative to the bound (to 1 when the bound is 0): <= 0 is met."""
+
+    metric: str
+    kind: str
+    bound: float
+    controller: str | None = None
+
+    @property
+    def id(self) -> str:
+        sign = "<=" if self.kind == "max" else ">="
+        where = f"{self.controller}:" if self.controller else ""
+        return f"{where}{self.metric}{sign}{self.bound:g}"
+
+    def applies(self, controller: str | None) -> bool:
+        return self.controller is None or self.controller == controller
+
+    def worst(self, values: Sequence[float]) -> float:
+        """The worst of the runs' values (NaN if any run has none)."""
+        if not values or any(not math.isfinite(v) for v in values):
+            return math.nan
+        return max(values) if self.kind == "max" else min(values)
+
+    def violation(self, worst: float) -> float:
+        """Relative violation of the worst value: <= 0 met, inf if it has no value."""
+        if not math.isfinite(worst):
+            return math.inf
+        excess = worst - self.bound if self.kind == "max" else self.bound - worst
+        return excess / (abs(self.bound) or 1.0)
+
+
+@dataclass(frozen=True)
+class Objective:
+    metric: str
+    aggregate: str = "max"
+    direction: str = "minimize"
+    controllers: tuple[str, ...] | None = None
+
+    def value(self, values: Sequence[float]) -> float:
+        """The aggregate of the runs' values; the worst possible if any run has none."""
+        if not values or any(not math.isfinite(v) for v in values):
+            return math.inf if self.direction == "minimize" else -math.inf
+        if self.aggregate == "mean":
+            return math.fsum(values) / len(values)
+        return max(values) if self.aggregate == "max" else min(values)
+
+
+@dataclass(frozen=True)
+class TuneSpec:
+    """A validated tune spec."""
+
+    path: Path
+    scenarios: tuple[Path | str, ...]
+    controllers: tuple[str | None, ...]
+    stop_time: float | None
+    trials: int
+    seed: int
+    sampler: str
+    startup_trials: int
+    parallel_trials: int
+    search: dict[str, dict]
+    fixed: dict[str, ParameterValue]
+    objective: Objective
+    constraints: tuple[Constraint, ...]
+    parameter_sets: tuple[ParameterSet, ...] = ()
+    content: str = ""  # the spec as canonical JSON, without the trial budget
+
+    def sha256(self, scenario_digests: Sequence[str] = ()) -> str:
+        """Identity of the search: the spec (not its budget), the seed, the parameter sets
+        given on the command line and the scenarios' content."""
+        key = json.dumps([self.content, self.seed,
+                          [[p.layer, sorted(p.values.items())] for p in self.parameter_sets],
+                          list(scenario_digests)], sort_keys=True)
+        return hashlib.sha256(key.encode()).hexdigest()
+
+    def inputs(self, params: dict[str, ParameterValue]) -> dict[str, ParameterValue]:
+        """Every value a trial sets: the fixed ones, the sampled ones, the tied ones."""
+        out = {**self.fixed, **params}
+        for key, spec in self.search.items():
+            if "same_as" in spec:
+                out[key] = params[spec["same_as"]]
+        return out
+
+
+def _whole(data: dict, key: str, default: int, where: str, low: int, high: int) -> int:
+    value = data.get(key, default)
+    if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
+        raise InputError(f"{where}: {key} must be a whole number from {low} to {high}")
+    return value
+
+
+def _choice(data: dict, key: str, default: str, allowed: tuple[str, ...], where: str) -> str:
+    value = data.get(key, default)
+    if value not in allowed:
+        raise InputError(f"{where}: {key} must be one of {', '.join(allowed)}")
+    return value
+
+
+def _names(value, where: str) -> tuple[str, ...]:
+    if not isinstance(value, list) or not value or not all(
+            isinstance(v, str) and v for v in value) or len(set(value)) != len(value):
+        raise InputError(f"{where} must be a non-empty list of distinct names")
+    return tuple(value)
+
+
+def _search(key: str, spec, where: str, keys: set[str]) -> dict:
+    w = f"{where}: search.{key}"
+    split_name(key, w)
+    if not isinstance(spec, dict) or len(spec) != 1:
+        raise InputError(f"{w} must be one of {{ uniform | log_uniform | values | same_as "
+                         "= ... }")
+    kind, args = next(iter(spec.items()))
+    if kind == "same_as":
+        if not isinstance(args, str) or args not in keys or args == key:
+            raise InputError(f"{w}: same_as must name another searched parameter")
+        return spec
+    if kind in ("normal", "range"):
+        raise InputError(f"{w}: {kind} is for campaigns; a search needs uniform, log_uniform "
+                         "or values")
+    if kind == "values":
+        if not isinstance(args, list) or not args:
+            raise InputError(f"{w}: values needs a non-empty list")
+        for v in args:
+            if not isinstance(v, bool | str | int | float):
+                raise InputError(f"{w}: values must be numbers, true/false or text")
+        values = [number(v, w) if isinstance(v, int | float) and not isinstance(v, bool)
+                  else v for v in args]
+        if len(set(map(repr, values))) != len(values):
+            raise InputError(f"{w}: values must be distinct")
+        return {kind: values}
+    if kind not in ("uniform", "log_uniform"):
+        raise InputError(f"{w}: unknown kind {kind!r}")
+    if not isinstance(args, list) or len(args) != 2:
+        raise InputError(f"{w}: {kind} needs [low, high]")
+    low, high = (number(a, w) for a in args)
+    if not low < high:
+        raise InputError(f"{w}: {kind} needs [low, high] with low < high")
+    if kind == "log_uniform" and low <= 0:
+        raise InputError(f"{w}: log_uniform needs low > 0")
+    return {kind: [low, high]}
+
+
+def _fixed(data, where: str) -> dict[str, ParameterValue]:
+    if not isinstance(data, dict):
+        raise InputError(f"{where}: fixed must be a table")
+    out: dict[str, ParameterValue] = {}
+    for key, value in data.items():
+        split_name(key, f"{where}: fixed.{key}")
+        if isinstance(value, bool | str):
+            out[key] = value
+        elif isinstance(value, int | float):
+            out[key] = number(value, f"{where}: fixed.{key}")
+        else:
+            raise InputError(f"{where}: fixed.{key} must be a number, true/false or text")
+    return out
+
+
+def _metric(name, where: str) -> str:
+    from auv.metrics import KEYS
+
+    known = (*KEYS, "peak_thrust")
+    if name not in known:
+        raise InputError(f"{where}: unknown metric {name!r} (docs/metrics.md lists them, "
+                         "and peak_thrust)")
+    return name
+
+
+def _bounds(metric: str, bounds, where: str, controller: str | None) -> list[Constraint]:
+    if not isinstance(bounds, dict) or not bounds or set(bounds) - {"max", "min"}:
+        raise InputError(f"{where} must be {{ max = x }} and/or {{ min = x }}")
+    _metric(metric, where)
+    return [Constraint(metric, kind, number(bounds[kind], f"{where}.{kind}"), controller)
+            for kind in ("max", "min") if kind in bounds]
+
+
+def _constraints(data, where: str, controllers: tuple[str | None, ...]) -> tuple[Constraint, ...]:
+    if not isinstance(data, dict):
+        raise InputError(f"{where}: constraints must be a table")
+    out: list[Constraint] = []
+    for key, value in data.items():
+        w = f"{where}: constraints.{key}"
+        if key in controllers:
+            if not isinstance(value, dict):
+                raise InputError(f"{w} must be a table of metric = {{ max/min = x }}")
+            for metric, bounds in value.items():
+                out += _bounds(metric, bounds, f"{w}.{metric}", key)
+        else:
+            if isinstance(value, dict) and value and not set(value) <= {"max", "min"} \
+                    and all(isinstance(v, dict) for v in value.values()):
+                raise InputError(f"{w}: {key!r} is not one of the spec's controllers")
+            out += _bounds(key, value, w, None)
+    return tuple(out)
+
+
+def _objective(data, where: str, controllers: tuple[str | None, ...]) -> Objective:
+    if not isinstance(data, dict):
+        raise InputError(f"{where}: needs an [objective] table with metric = \"...\"")
+    unknown = sorted(set(data) - _OBJECTIVE)
+    if unknown:
+        raise InputError(f"{where}: objective: unknown key {unknown[0]!r}")
+    if "metric" not in data:
+        raise InputError(f"{where}: objective needs metric = \"...\"")
+    chosen = None
+    if "controllers" in data:
+        chosen = _names(data["controllers"], f"{where}: objective.controllers")
+        for name in chosen:
+            if name not in controllers:
+                raise InputError(f"{where}: objective.controllers: {name!r} is not one of "
+                                 "the spec's controllers")
+    return Objective(_metric(data["metric"], f"{where}: objective.metric"),
+                     _choice(data, "aggregate", "max", AGGREGATES, f"{where}: objective"),
+                     _choice(data, "direction", "minimize", DIRECTIONS, f"{where}: objective"),
+                     chosen)
+
+
+def load(path: Path, trials: int | None = None, seed: int | None = None,
+         parameter_sets: Sequence[ParameterSet] = ()) -> TuneSpec:
+    """Read and check a tune spec (errors name the key); ``trials`` and ``seed`` override
+    the spec's, ``parameter_sets`` (``--parameters``, ``--set``) go under the trials'."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"tune spec {path} not found")
+    try:
+        data = tomllib.loads(path.read_text())
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise InputError(f"{path}: not valid TOML: {exc}") from None
+    where = str(path)
+    unknown = sorted(set(data) - _TOP)
+    if unknown:
+        raise InputError(f"{where}: unknown key {unknown[0]!r}")
+    if "scenarios" not in data:
+        raise InputError(f"{where}: needs scenarios = [\"name or path\", ...]")
+    scenarios = tuple(scenario_reference(s, path, where, "tune spec")
+                      for s in _names(data["scenarios"], f"{where}: scenarios"))
+    controllers: tuple[str | None, ...] = (
+        _names(data["controllers"], f"{where}: controllers") if "controllers" in data
+        else (None,))
+    stop = number(data["stop_time"], f"{where}: stop_time") if "stop_time" in data else None
+    search_raw = data.get("search")
+    if not isinstance(search_raw, dict) or not search_raw:
+        raise InputError(f"{where}: needs a [search] table naming at least one parameter")
+    search = {k: _search(k, v, where, set(search_raw)) for k, v in search_raw.items()}
+    for key, spec in search.items():
+        if "same_as" in spec and "same_as" in search[spec["same_as"]]:
+            raise InputError(f"{where}: search.{key}: same_as must name a searched "
+                             "parameter, not a tied one")
+    if all("same_as" in spec for spec in search.values()):
+        raise InputError(f"{where}: search: nothing is searched, only tied")
+    fixed = _fixed(data.get("fixed", {}), where)
+    for key in fixed:
+        if key in search:
+            raise InputError(f"{where}: fixed.{key} is also searched")
+    if "objective" not in data:
+        raise InputError(f"{where}: needs an [objective] table with metric = \"...\"")
+    runs = len(scenarios) * len(controllers)
+    if runs > MAX_RUNS_PER_TRIAL:
+        raise InputError(f"{where}: {runs} runs per trial is more than {MAX_RUNS_PER_TRIAL}")
+    budget = _whole(data, "trials", 20, where, 1, MAX_TRIALS)
+    if trials is not None:
+        budget = _whole({"trials": trials}, "trials", 0, "--trials", 1, MAX_TRIALS)
+    seed_value = _whole(data, "seed", 0, where, 0, 2**32 - 1)
+    if seed is not None:
+        seed_value = _whole({"seed": seed}, "seed", 0, "--seed", 0, 2**32 - 1)
+    content = {k: v for k, v in data.items() if k != "trials"}
+    return TuneSpec(
+        path=path, scenarios=scenarios, controllers=controllers, stop_time=stop,
+        trials=budget, seed=seed_value,
+        sampler=_choice(data, "sampler", "tpe", SAMPLERS, where),
+        startup_trials=_whole(data, "startup_trials", 10, where, 0, MAX_TRIALS),
+        parallel_trials=_whole(data, "parallel_trials", 1, where, 1, 1024),
+        search=search, fixed=fixed,
+        objective=_objective(data["objective"], where, controllers),
+        constraints=_constraints(data.get("constraints", {}), where, controllers),
+        parameter_sets=tuple(parameter_sets),
+        content=json.dumps(content, sort_keys=True, default=str))
