@@ -36,15 +36,17 @@ def tracking_summary(df: pd.DataFrame, last: float = 10.0) -> dict[str, float]:
 
 THRUSTERS = ("T1", "T2", "T3", "T4")
 COMMANDS = ("u_c", "w_c", "r_c")
-#: Every key :func:`metrics` returns (docs/metrics.md explains each).
-KEYS = (
-    *(f"{kind}{name}{end}" for name in COMMANDS
-      for kind, end in (("peak_", ""), ("t_peak_", ""), ("peak_", "_start"))),
-    *(f"peak_{name}{end}" for name in THRUSTERS for end in ("", "_start", "_window")),
-    "fraction_over_limit", "rms_position_error_after", "max_position_error_after",
-    "final_position_error", "final_heading_error", "settling_time", "chattering_index",
-    "control_effort",
-)
+_COMMAND_UNITS = {"u_c": "m/s", "w_c": "m/s", "r_c": "rad/s"}
+#: Every key :func:`metrics` returns, in order, with its unit (docs/metrics.md explains each).
+UNITS: dict[str, str] = {
+    **{key: unit for name, u in _COMMAND_UNITS.items()
+       for key, unit in ((f"peak_{name}", u), (f"t_peak_{name}", "s"), (f"peak_{name}_start", u))},
+    **{f"peak_{name}{end}": "1" for name in THRUSTERS for end in ("", "_start", "_window")},
+    "fraction_over_limit": "1", "rms_position_error_after": "m",
+    "max_position_error_after": "m", "final_position_error": "m", "final_heading_error": "rad",
+    "settling_time": "s", "chattering_index": "1/s", "control_effort": "s",
+}
+KEYS = tuple(UNITS)
 
 
 def settling_time(time: np.ndarray, err: np.ndarray, tol: float = 0.1) -> float:

@@ -14,6 +14,7 @@ workers are terminated.
 from __future__ import annotations
 
 import atexit
+import gc
 import math
 import multiprocessing
 import shutil
@@ -75,7 +76,11 @@ def _close_pool() -> None:
 
 def evaluate(job: Job, root: str | None = None) -> dict:
     """Run ``job``; return ``run_id``, its metrics, ``peak_thrust``, ``error`` (empty when it
-    ran) and ``wall_time`` [s]. NaN metrics are None.
+    ran), ``error_kind`` and ``wall_time`` [s]. NaN metrics are None.
+
+    ``error_kind`` is ``"run"`` when the run itself failed (an FMU error, a divergence: a
+    result of its inputs) and ``"environment"`` when it could not run here (a file that
+    cannot be read or written, a full disk, no memory): that says nothing of its inputs.
 
     The FMU instances come from this process's pool, extracted below ``root`` if that
     folder exists here (else below the system's temporary folder).
@@ -92,13 +97,15 @@ def evaluate(job: Job, root: str | None = None) -> dict:
         found = metrics(Master(sc, _pool(root)).run().to_dataframe())
         found["peak_thrust"] = peak_thrust(found)
         row.update(found)
-        row["error"] = ""
+        row["error"] = row["error_kind"] = ""
     except Interrupted:
         raise  # not a result: the run reruns when the campaign resumes
     except CosimError as exc:
         row["error"] = str(exc)
+        row["error_kind"] = "environment" if isinstance(exc, InputError) else "run"
     except Exception as exc:  # an FMU or numeric failure must not stop the campaign
         row["error"] = f"{type(exc).__name__}: {exc}"
+        row["error_kind"] = "environment" if isinstance(exc, OSError | MemoryError) else "run"
     finally:
         if sc is not None:
             api.cleanup(sc)
@@ -160,10 +167,7 @@ class Executor:
                 self.client.close()
                 if self.cluster is not None:
                     self.cluster.close()
-            if self.pool is not None:
-                # terminate, not close: pythonfmu's interpreter teardown can crash at exit
-                self.pool.terminate()
-                self.pool.join()
+            self._stop_pool()
             _close_pool()
         finally:
             shutil.rmtree(self.root, ignore_errors=True)
@@ -200,9 +204,16 @@ class Executor:
                     self.workers, initializer=_ignore_sigint)
             for row in self.pool.imap_unordered(_worker, [(j, self.root) for j in jobs]):
                 yield row
-                if INTERRUPT:
-                    # the pool's other runs go on: terminate it so nothing more is recorded
-                    self.pool.terminate()
-                    self.pool.join()
-                    self.pool = None
+                if INTERRUPT:  # the pool's other runs go on: stop it, nothing more is recorded
+                    self._stop_pool()
                     return
+
+    def _stop_pool(self) -> None:
+        """Terminate the pool (not close: pythonfmu's interpreter teardown can crash at
+        exit) and drop it now, so that its semaphores are released before the process ends
+        with ``os._exit``."""
+        if self.pool is not None:
+            self.pool.terminate()
+            self.pool.join()
+            self.pool = None
+            gc.collect()

@@ -69,7 +69,8 @@ def job(campaign: Campaign, spec: RunSpec) -> Job:
 
 def row_of(campaign: Campaign, spec: RunSpec, ran: dict) -> dict:
     """The table row of a finished run: its identity, inputs, metrics, verdict."""
-    found = {k: v for k, v in ran.items() if k not in ("run_id", "error", "wall_time")}
+    found = {k: v for k, v in ran.items()
+             if k not in ("run_id", "error", "error_kind", "wall_time")}
     passed = not ran["error"] and campaign.passed(
         {k: math.nan if v is None else v for k, v in found.items()})
     return {"run_id": spec.run_id, "index": spec.index, "label": spec.label,

@@ -132,6 +132,20 @@ def _locked(out: Path) -> Iterator[None]:
         handle.close()
 
 
+@contextlib.contextmanager
+def _storage_errors(db: Path) -> Iterator[None]:
+    """A storage that cannot be read or written ends the tune with one line."""
+    from sqlalchemy.exc import DatabaseError, OperationalError
+
+    try:
+        yield
+    except OperationalError as exc:  # disk full, read-only, locked
+        raise CosimError(f"cannot write {db}: {exc.orig}; the trials finished before are "
+                         "kept") from None
+    except DatabaseError as exc:
+        raise InputError(f"{db} is not a tune's storage: {exc.orig}") from None
+
+
 def _study(spec: TuneSpec, out: Path, identity: str):
     """The study in ``out/tune.db``: created, or resumed if it is this spec's."""
     import optuna
@@ -279,7 +293,7 @@ def run(spec: TuneSpec, out: Path, workers: int = 1, quiet: bool = False,
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise InputError(f"cannot write {out}: {exc.strerror or exc}") from None
-    with _locked(out):
+    with _locked(out), _storage_errors(out / "tune.db"):
         study = _study(spec, out, identity)
         show = _progress(spec, quiet)
         distributions = _distributions(spec)
@@ -296,6 +310,12 @@ def run(spec: TuneSpec, out: Path, workers: int = 1, quiet: bool = False,
                 rows: dict[int, list[dict]] = {n: [] for n in jobs}
                 for row in executor.map([j for js in jobs.values() for j in js]):
                     number = int(row["run_id"].split(":")[0])
+                    if row["error_kind"] == "environment":
+                        _requeue_running(study)  # not a result of its parameters
+                        raise CosimError(
+                            f"tune stopped: a run of trial {number} could not run here: "
+                            f"{row['error']}; {len(finished)} finished trials are kept in "
+                            f"{out / 'tune.db'}: run it again into the same folder to resume")
                     rows[number].append(row)
                     if len(rows[number]) == len(jobs[number]):
                         finished.append(_tell(study, trials[number], spec, rows[number]))
@@ -405,31 +425,40 @@ def _plain(value: float) -> float | None:
 
 def plot(frame: pd.DataFrame, spec: TuneSpec, path: Path) -> Path:
     """Objective against the worst relative constraint violation; feasible points marked,
-    the Pareto front (both minimized; the objective negated when maximized) drawn."""
+    the best one starred, the Pareto front (both minimized; the objective negated when
+    maximized) drawn."""
+    from auv.metrics import UNITS
+
     from .figures import plt, save_figure
 
     fig, ax = plt.subplots(figsize=(6.4, 4.4))
     objective = f"objective:{spec.objective.metric}"
     if len(frame):
-        x = pd.to_numeric(frame.worst_violation, errors="coerce")
-        y = pd.to_numeric(frame[objective], errors="coerce")
+        x = pd.to_numeric(frame.worst_violation, errors="coerce").to_numpy()
+        y = pd.to_numeric(frame[objective], errors="coerce").to_numpy()
         shown = np.isfinite(x) & np.isfinite(y)
-        ok = frame.feasible.astype(bool)
+        ok = frame.feasible.to_numpy(dtype=bool)
         ax.scatter(x[shown & ok], y[shown & ok], s=22, color="tab:green", label="feasible")
         ax.scatter(x[shown & ~ok], y[shown & ~ok], s=16, color="tab:gray", label="infeasible")
         sign = 1.0 if spec.objective.direction == "minimize" else -1.0
-        front = _front(x[shown].to_numpy(), sign * y[shown].to_numpy())
+        front = _front(x[shown], sign * y[shown])
         if len(front):
-            ax.step(x[shown].to_numpy()[front], y[shown].to_numpy()[front], where="post",
-                    color="black", linewidth=1, label="Pareto front")
-        failed = int((~shown).sum())
-        if failed:
-            ax.set_title(f"{failed} trial(s) without a value not shown", fontsize="small")
+            ax.step(x[shown][front], y[shown][front], where="post", color="black",
+                    linewidth=1, label="Pareto front")
+        if (shown & ok).any():
+            best = np.flatnonzero(shown & ok)[np.argmin(sign * y[shown & ok])]
+            ax.scatter([x[best]], [y[best]], marker="*", s=160, color="tab:red",
+                       label=f"best feasible (trial {frame.trial.iloc[best]})", zorder=3)
+        if (~shown).any():
+            ax.set_title(f"{int((~shown).sum())} trial(s) without a value not shown",
+                         fontsize="small")
         ax.axvline(0.0, color="tab:red", linewidth=0.8, linestyle="--")
-        if shown.any() and (x[shown].abs().max() > 50 * max(x[shown].abs().min(), 1e-3)):
-            ax.set_xscale("symlog", linthresh=0.01)
+        values = y[shown]
+        if len(values) and values.min() > 0 and values.max() > 10 * values.min():
+            ax.set_yscale("log")
     ax.set_xlabel("worst constraint violation, relative to its bound [1] (<= 0: met)")
-    ax.set_ylabel(f"{spec.objective.aggregate} {spec.objective.metric}")
+    ax.set_ylabel(f"{spec.objective.aggregate} {spec.objective.metric} "
+                  f"[{UNITS.get(spec.objective.metric, '1')}]")
     ax.legend(fontsize="small")
     fig.tight_layout()
     return save_figure(fig, path)

@@ -1,0 +1,392 @@
+"""tune: a small constrained search on the real co-simulation; resume, determinism,
+infeasible budgets, bad specs, engines, and the best set run back through run and SSP."""
+
+from __future__ import annotations
+
+import json
+import os
+import resource
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import optuna
+import pandas as pd
+import pytest
+from conftest import ROOT, run_cli
+
+from cosim import tune, tune_spec
+
+# A 5 s helix, one gain: the final error falls with k_v up to about 2, while the surge
+# command's peak (0.52 m/s at k_v = 0.05, 1.6 at 5) passes 0.9 m/s near k_v = 1.3: only
+# part of the range is feasible, and the best feasible point sits at its edge.
+SMALL = """
+scenarios = ["helix"]
+controllers = ["hybrid"]
+stop_time = 5.0
+trials = 12
+seed = 3
+startup_trials = 4
+
+[search]
+"velocity.k_v" = { log_uniform = [0.05, 5.0] }
+
+[objective]
+metric = "final_position_error"
+
+[constraints]
+peak_u_c = { max = 0.9 }
+"""
+
+
+def _spec(folder, text=SMALL, name="spec.toml"):
+    path = folder / name
+    path.write_text(text)
+    return path
+
+
+def _trials(folder) -> pd.DataFrame:
+    return pd.read_csv(folder / "trials.csv").drop(columns=["wall_time"])
+
+
+def _tune(spec, out, *extra, cwd):
+    return run_cli("tune", str(spec), "--out", str(out), "--quiet", *extra, cwd=cwd,
+                   tmpdir=cwd / "tmp")
+
+
+@pytest.fixture(scope="module")
+def small(fmu_dir, tmp_path_factory):
+    """The small tune, run once (serially) into ``out``."""
+    root = tmp_path_factory.mktemp("tune")
+    spec = _spec(root)
+    done = _tune(spec, root / "out", cwd=root)
+    assert done.returncode == 0, done.stderr
+    return root, spec, done
+
+
+def test_finds_a_feasible_point_within_a_few_trials(small):
+    root, _, done = small
+    trials = _trials(root / "out")
+    assert len(trials) == 12 and trials.trial.is_unique
+    # the constraint really splits the range: some trials meet it and some do not
+    assert 0 < trials.feasible.sum() < len(trials)
+    assert (trials.feasible == (trials["peak_u_c<=0.9"] <= 0.9)).all()
+    summary = json.loads((root / "out" / "summary.json").read_text())
+    best = trials.loc[trials.feasible].sort_values("objective:final_position_error").iloc[0]
+    assert summary["best"]["trial"] == best.trial and summary["best"]["feasible"]
+    assert summary["feasible"] == trials.feasible.sum() and summary["trials"] == 12
+    assert f"best feasible trial {best.trial}" in done.stdout
+    # the search homed in: the best feasible gain lies where the final error is small
+    assert best["objective:final_position_error"] < 0.3
+    assert 0.8 < best["velocity.k_v"] < 1.3
+    assert (root / "out" / "tune.png").stat().st_size > 10_000
+
+
+def test_best_ssv_runs_back_through_run_and_export_ssp(small):
+    root, _, _ = small
+    best = json.loads((root / "out" / "summary.json").read_text())["best"]
+    ssv = root / "out" / "best.ssv"
+    assert "feasible" in ssv.read_text() and "INFEASIBLE" not in ssv.read_text()
+    done = run_cli("run", "helix", "--stop", "5", "--parameters", str(ssv), "--quiet",
+                   "--out", str(root / "best.csv"), cwd=root, tmpdir=root / "tmp")
+    assert done.returncode == 0, done.stderr
+    velocity = json.loads((root / "best.json").read_text())["fmus"]["velocity"]
+    assert velocity["parameters"]["k_v"] == best["parameters"]["velocity.k_v"]  # every bit
+    assert velocity["set_by"]["k_v"] == "--parameters best.ssv"
+    from auv.metrics import metrics
+
+    found = metrics(pd.read_csv(root / "best.csv"))
+    assert found["final_position_error"] == best["objective"]  # the trial, reproduced
+    assert found["peak_u_c"] == best["worst"]["peak_u_c<=0.9"]
+    ssp = root / "best.ssp"
+    assert run_cli("export-ssp", "helix", "--parameters", str(ssv), "--out", str(ssp),
+                   cwd=root).returncode == 0
+    done = run_cli(str(ssp), "--stop", "5", "--quiet", "--out", str(root / "ssp.csv"),
+                   cwd=root, tmpdir=root / "tmp")
+    assert done.returncode == 0, done.stderr
+    direct = pd.read_csv(root / "best.csv")
+    assert np.array_equal(direct.to_numpy(),
+                          pd.read_csv(root / "ssp.csv")[direct.columns].to_numpy())
+
+
+def test_same_seed_same_trials_and_another_seed_others(small):
+    root, spec, _ = small
+    again = _tune(spec, root / "again", cwd=root)
+    assert again.returncode == 0, again.stderr
+    assert _trials(root / "again").equals(_trials(root / "out"))
+    other = _tune(spec, root / "other", "--seed", "4", cwd=root)
+    assert other.returncode == 0, other.stderr
+    assert not np.allclose(_trials(root / "other")["velocity.k_v"],
+                           _trials(root / "out")["velocity.k_v"])
+
+
+def test_resume_repeats_no_finished_trial_and_asks_a_killed_one_again(small):
+    root, spec, _ = small
+    out = root / "resumed"
+    assert _tune(spec, out, "--trials", "5", cwd=root).returncode == 0
+    first = _trials(out)
+    # a trial left RUNNING, as a kill leaves it
+    study = optuna.load_study(study_name=tune.STUDY, storage=f"sqlite:///{out / 'tune.db'}")
+    plan = tune_spec.load(spec)
+    study.sampler = tune._sampler(plan, 5)
+    killed = study.ask(tune._distributions(plan))
+    done = _tune(spec, out, cwd=root)
+    assert done.returncode == 0, done.stderr
+    resumed = _trials(out)
+    assert resumed.head(5).equals(first)  # kept, not rerun
+    assert killed.number not in set(resumed.trial)
+    assert resumed.trial.iloc[5] == killed.number + 1  # its parameters, asked again first
+    assert resumed["velocity.k_v"].iloc[5] == killed.params["velocity.k_v"]
+    states = [t.state for t in optuna.load_study(
+        study_name=tune.STUDY, storage=f"sqlite:///{out / 'tune.db'}").trials]
+    assert states.count(optuna.trial.TrialState.FAIL) == 1
+    assert states.count(optuna.trial.TrialState.COMPLETE) == 12
+    # and the trials are those of the uninterrupted tune, in order
+    uninterrupted = _trials(root / "out")
+    assert resumed.drop(columns="trial").equals(uninterrupted.drop(columns="trial"))
+    # a finished tune run again runs nothing and gives the same results
+    again = _tune(spec, out, cwd=root)
+    assert again.returncode == 0 and _trials(out).equals(resumed)
+
+
+def test_a_real_kill_loses_no_finished_trial(fmu_dir, tmp_path):
+    spec = _spec(tmp_path, SMALL.replace("trials = 12", "trials = 400"))
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "cosim", "tune", str(spec), "--out",
+                             str(out), "--quiet"], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+    storage = f"sqlite:///{out / 'tune.db'}"
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline:
+            time.sleep(0.3)
+            try:
+                trials = optuna.load_study(study_name=tune.STUDY, storage=storage).trials
+            except Exception:  # not created yet
+                continue
+            if sum(t.state == optuna.trial.TrialState.COMPLETE for t in trials) >= 4:
+                break
+        proc.send_signal(signal.SIGKILL)
+    finally:
+        proc.wait(timeout=30)
+    before = {t.number: t.params for t in optuna.load_study(
+        study_name=tune.STUDY, storage=storage).trials
+        if t.state == optuna.trial.TrialState.COMPLETE}
+    assert len(before) >= 4
+    done = _tune(spec, out, "--trials", str(len(before) + 3), cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    after = optuna.load_study(study_name=tune.STUDY, storage=storage).trials
+    assert not [t for t in after if t.state == optuna.trial.TrialState.RUNNING]
+    complete = {t.number: t.params for t in after if t.state == optuna.trial.TrialState.COMPLETE}
+    assert len(complete) == len(before) + 3
+    assert all(complete[n] == p for n, p in before.items())  # none repeated, none lost
+    assert len(pd.read_csv(out / "trials.csv")) == len(before) + 3
+
+
+def test_no_feasible_trial_exits_1_naming_the_least_violating(fmu_dir, tmp_path):
+    spec = _spec(tmp_path, SMALL.replace("max = 0.9", "max = 0.3"))
+    done = _tune(spec, tmp_path / "out", "--trials", "5", cwd=tmp_path)
+    assert done.returncode == 1
+    (line,) = done.stderr.strip().splitlines()
+    trials = _trials(tmp_path / "out")
+    least = trials.sort_values("peak_u_c<=0.3").iloc[0]
+    assert f"no feasible trial in 5: the least-violating is trial {least.trial}" in line
+    miss = least["peak_u_c<=0.3"] - 0.3
+    assert f"peak_u_c = {least['peak_u_c<=0.3']:.4g} > 0.3 on helix/hybrid" in line
+    assert f"(by {miss:.3g})" in line
+    ssv = (tmp_path / "out" / "best.ssv").read_text()
+    assert f"trial {least.trial} of spec.toml" in ssv and "INFEASIBLE" in ssv
+    assert repr(float(least["velocity.k_v"])) in ssv
+
+
+@pytest.mark.slow
+def test_engines_give_the_serial_trials(fmu_dir, tmp_path):
+    text = SMALL.replace('controllers = ["hybrid"]', 'controllers = ["hybrid", "backstepping"]')
+    text = text.replace("trials = 12", "trials = 6").replace("stop_time = 5.0",
+                                                             "stop_time = 2.0")
+    spec = _spec(tmp_path, text)
+    tables = {}
+    for name, extra in (("serial", []), ("pool", ["--workers", "2"]),
+                        ("dask", ["--workers", "2", "--dask", "local"])):
+        done = run_cli("tune", str(spec), "--out", str(tmp_path / name), "--quiet", *extra,
+                       cwd=tmp_path)
+        assert done.returncode in (0, 1), done.stderr
+        tables[name] = _trials(tmp_path / name)
+    assert len(tables["serial"]) == 6
+    assert tables["pool"].equals(tables["serial"])
+    assert tables["dask"].equals(tables["serial"])
+
+
+def test_two_tunes_into_one_folder_the_second_is_refused(fmu_dir, tmp_path):
+    spec = _spec(tmp_path, SMALL.replace("trials = 12", "trials = 400"))
+    out = tmp_path / "out"
+    first = subprocess.Popen([sys.executable, "-m", "cosim", "tune", str(spec), "--out",
+                              str(out), "--quiet"], stdout=subprocess.DEVNULL,
+                             stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 60
+        while not (out / "tune.db").exists() and time.monotonic() < deadline:
+            time.sleep(0.1)
+        second = _tune(spec, out, cwd=tmp_path)
+        assert first.poll() is None, "the first tune ended before the second started"
+    finally:
+        first.kill()
+        first.wait(timeout=30)
+    assert second.returncode == 2 and "in use by another tune" in second.stderr
+
+
+def test_another_spec_or_seed_into_a_used_folder_is_refused(small):
+    root, spec, _ = small
+    changed = _spec(root, SMALL.replace("max = 0.9", "max = 0.8"), "changed.toml")
+    for args in ([str(changed)], [str(spec), "--seed", "5"], [str(spec), "--set",
+                                                              "plant.x0=-0.4"]):
+        done = run_cli("tune", *args, "--out", str(root / "out"), "--quiet", cwd=root)
+        assert done.returncode == 2 and "another spec" in done.stderr, done.stderr
+    assert _trials(root / "out").equals(_trials(root / "again"))  # untouched
+
+
+def _limit_file_size():
+    signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+    resource.setrlimit(resource.RLIMIT_FSIZE, (150_000, 150_000))
+
+
+def test_a_full_disk_stops_the_tune_and_costs_no_trial(small):
+    root, spec, _ = small
+    out = root / "full"
+    env = {**os.environ, "TMPDIR": str(root / "tmp")}
+    done = subprocess.run([sys.executable, "-m", "cosim", "tune", str(spec), "--out", str(out),
+                           "--quiet"], capture_output=True, text=True, env=env,
+                          preexec_fn=_limit_file_size, timeout=300)
+    assert done.returncode == 1, done.stderr
+    (line,) = done.stderr.strip().splitlines()
+    assert "could not run here" in line and "File too large" in line
+    assert not (out / "trials.csv").exists()
+    resumed = _tune(spec, out, cwd=root)
+    assert resumed.returncode == 0, resumed.stderr
+    assert _trials(out).drop(columns="trial").equals(
+        _trials(root / "out").drop(columns="trial"))
+
+
+SEARCHED = '"velocity.k_v" = { log_uniform = [0.05, 5.0] }'
+BAD = [  # (text of SMALL, replaced by, what the one line names)
+    ('scenarios = ["helix"]', "scenarios = []", "scenarios"),
+    ('scenarios = ["helix"]', 'scenarios = ["nosuch"]', "nosuch"),
+    ('scenarios = ["helix"]', 'scenarios = ["../../../etc/x.toml"]', "outside"),
+    ('controllers = ["hybrid"]', 'controllers = ["nosuch"]', "nosuch"),
+    ("trials = 12", "trials = 0", "trials"),
+    ("trials = 12", "trials = 1.5", "trials"),
+    ("trials = 12", "trials = 100000000", "trials"),
+    ("stop_time = 5.0", "stop_time = 5.003", "whole number of steps"),
+    ("stop_time = 5.0", "stop_time = 1e12", "more than"),
+    ("seed = 3", 'seed = 3\nsampler = "grid"', "sampler"),
+    ("seed = 3", "seed = 3\nunknown = 1", "unknown key 'unknown'"),
+    ("{ log_uniform = [0.05, 5.0] }", "{ normal = [1.0, 0.1] }", "for campaigns"),
+    ("[0.05, 5.0]", "[0.0, 1.0]", "low > 0"),
+    ("{ log_uniform = [0.05, 5.0] }", "{ uniform = [2.0, 1.0] }", "low < high"),
+    ('"velocity.k_v" =', '"velocity.k_vv" =', "k_vv"),
+    ('"velocity.k_v" =', '"nocomp.k_v" =', "nocomp"),
+    (SEARCHED, '"velocity.neurodynamics" = { uniform = [0.0, 1.0] }', "is Boolean"),
+    ("{ log_uniform = [0.05, 5.0] }", '{ values = ["fast"] }', "is Real"),
+    (SEARCHED, '"velocity.A" = { same_as = "velocity.B" }', "same_as"),
+    ('metric = "final_position_error"', 'metric = "nope"', "unknown metric 'nope'"),
+    ('metric = "final_position_error"', 'metric = "final_position_error"\naggregate = "median"',
+     "aggregate"),
+    ('metric = "final_position_error"',
+     'metric = "final_position_error"\ncontrollers = ["backstepping"]',
+     "not one of the spec's controllers"),
+    ("{ max = 0.9 }", "{ below = 1.0 }", "max = x"),
+    ("peak_u_c = { max = 0.9 }", "nope = { max = 1.0 }", "unknown metric 'nope'"),
+    ("[constraints]\npeak_u_c", "[constraints.backstepping]\npeak_u_c", "not one of the spec's"),
+    ("[objective]", '[fixed]\n"velocity.k_v" = 1.0\n[objective]', "also searched"),
+    ("[objective]", '[fixed]\n"plant.x0" = "far"\n[objective]', "is Real"),
+    ("[objective]", "[objective]\n[objective]", "not valid TOML"),
+]
+
+
+@pytest.mark.parametrize(("old", "new", "needle"), BAD)
+def test_malformed_specs_fail_before_any_run(fmu_dir, tmp_path, old, new, needle):
+    assert SMALL.count(old) == 1
+    spec = _spec(tmp_path, SMALL.replace(old, new))
+    done = _tune(spec, tmp_path / "out", cwd=tmp_path)
+    assert done.returncode == 2, (done.returncode, done.stderr)
+    assert len(done.stderr.strip().splitlines()) == 1 and needle in done.stderr, done.stderr
+    assert not (tmp_path / "out").exists()
+
+
+def test_constraint_violation_is_relative_and_failed_runs_are_worst():
+    con = tune_spec.Constraint("peak_thrust", "max", 2.0)
+    assert con.violation(con.worst([1.0, 3.0])) == 0.5
+    assert con.violation(con.worst([1.0, float("nan")])) == float("inf")
+    low = tune_spec.Constraint("peak_thrust", "min", 0.0, "backstepping")
+    assert low.violation(low.worst([0.5, -0.25])) == 0.25  # a zero bound: absolute
+    assert low.applies("backstepping") and not low.applies("hybrid") and con.applies("x")
+    objective = tune_spec.Objective("rms_position_error_after", "mean", "maximize")
+    assert objective.value([1.0, 2.0]) == 1.5 and objective.value([1.0, float("nan")]) == \
+        -float("inf")
+
+
+def test_ctrl_c_keeps_the_finished_trials_and_resumes(fmu_dir, tmp_path):
+    spec = _spec(tmp_path, SMALL.replace("trials = 12", "trials = 400"))
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "cosim", "tune", str(spec), "--out",
+                             str(out), "--quiet"], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    storage = f"sqlite:///{out / 'tune.db'}"
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:
+        time.sleep(0.3)
+        try:
+            if len(tune._finished(optuna.load_study(study_name=tune.STUDY,
+                                                    storage=storage))) >= 3:
+                break
+        except Exception:  # not created yet
+            continue
+    proc.send_signal(signal.SIGINT)
+    _, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 130, stderr
+    (line,) = stderr.strip().splitlines()
+    assert "tune interrupted" in line and "resume" in line
+    kept = len(tune._finished(optuna.load_study(study_name=tune.STUDY, storage=storage)))
+    assert kept >= 3
+    done = _tune(spec, out, "--trials", str(kept + 2), cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    assert len(pd.read_csv(out / "trials.csv")) == kept + 2
+
+
+def test_a_storage_that_cannot_be_written_stops_with_one_line(fmu_dir, tmp_path, monkeypatch):
+    from sqlalchemy.exc import OperationalError
+
+    from cosim.errors import CosimError
+
+    spec = tune_spec.load(_spec(tmp_path))
+    calls = []
+    real = tune._tell
+
+    def failing(*args):
+        calls.append(1)
+        if len(calls) == 4:
+            raise OperationalError("INSERT", {}, Exception("database or disk is full"))
+        return real(*args)
+
+    monkeypatch.setattr(tune, "_tell", failing)
+    with pytest.raises(CosimError, match="cannot write .*tune.db: database or disk is full"):
+        tune.run(spec, tmp_path / "out", quiet=True)
+    monkeypatch.setattr(tune, "_tell", real)
+    assert len(tune._finished(optuna.load_study(
+        study_name=tune.STUDY, storage=f"sqlite:///{tmp_path / 'out' / 'tune.db'}"))) == 3
+    outcome = tune.run(spec, tmp_path / "out", quiet=True)
+    assert outcome.feasible and len(pd.read_csv(tmp_path / "out" / "trials.csv")) == 12
+
+
+def test_the_documented_spec_is_a_valid_spec(fmu_dir, tmp_path):
+    text = (ROOT / "docs" / "tuning.md").read_text()
+    block = text.split("```toml\n", 1)[1].split("```", 1)[0]
+    spec = tune_spec.load(_spec(tmp_path, block.replace('"../helix.toml"', '"helix"')))
+    assert set(spec.search) == {"velocity.k_v", "velocity.A", "velocity.D", "velocity.B",
+                                "smc.switching_law"}
+    assert len(spec.constraints) == 2 and spec.objective.controllers == ("hybrid",)
+    assert tune.check(spec)  # every name exists in its FMU, with its type
+    shipped = tune_spec.load(ROOT / "scenarios" / "tunes" / "helix-gains.toml")
+    assert tune.check(shipped)
