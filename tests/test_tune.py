@@ -151,6 +151,7 @@ def test_resume_repeats_no_finished_trial_and_asks_a_killed_one_again(small):
     assert again.returncode == 0 and _trials(out).equals(resumed)
 
 
+@pytest.mark.slow
 def test_a_real_kill_loses_no_finished_trial(fmu_dir, tmp_path):
     spec = _spec(tmp_path, SMALL.replace("trials = 12", "trials = 400"))
     out = tmp_path / "out"
@@ -219,6 +220,7 @@ def test_engines_give_the_serial_trials(fmu_dir, tmp_path):
     assert tables["dask"].equals(tables["serial"])
 
 
+@pytest.mark.slow
 def test_two_tunes_into_one_folder_the_second_is_refused(fmu_dir, tmp_path):
     spec = _spec(tmp_path, SMALL.replace("trials = 12", "trials = 400"))
     out = tmp_path / "out"
@@ -252,6 +254,7 @@ def _limit_file_size():
     resource.setrlimit(resource.RLIMIT_FSIZE, (150_000, 150_000))
 
 
+@pytest.mark.slow
 def test_a_full_disk_stops_the_tune_and_costs_no_trial(small):
     root, spec, _ = small
     out = root / "full"
@@ -327,6 +330,7 @@ def test_constraint_violation_is_relative_and_failed_runs_are_worst():
         -float("inf")
 
 
+@pytest.mark.slow
 def test_ctrl_c_keeps_the_finished_trials_and_resumes(fmu_dir, tmp_path):
     spec = _spec(tmp_path, SMALL.replace("trials = 12", "trials = 400"))
     out = tmp_path / "out"

@@ -24,6 +24,7 @@ import time
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from . import api
 from .errors import CosimError, InputError
@@ -61,7 +62,7 @@ def _pool(root: str | None) -> InstancePool:
         pool = None
     if pool is None:
         local = root is not None and Path(root).is_dir()
-        pool = _LOCAL.pool = InstancePool(Path(root) if local else None)
+        pool = _LOCAL.pool = InstancePool(Path(root) if root is not None and local else None)
         if not local:  # a Dask worker on another machine: nobody else removes its folder
             atexit.register(shutil.rmtree, pool.root, True)
     return pool
@@ -152,7 +153,9 @@ class Executor:
     def __init__(self, workers: int = 1, dask: str | None = None,
                  scheduler: str | None = None) -> None:
         self.workers, self.dask, self.scheduler = workers, dask, scheduler
-        self.client = self.cluster = self.pool = None
+        self.client: Any = None
+        self.cluster: Any = None
+        self.pool: Any = None  # multiprocessing.pool.Pool, made at the first map
         self.root = ""
 
     def __enter__(self) -> Executor:

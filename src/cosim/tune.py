@@ -28,6 +28,7 @@ import warnings
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -49,7 +50,7 @@ class Outcome:
 
     feasible: bool
     line: str
-    best: dict
+    best: dict | None  # the best trial as in summary.json
 
 
 # -------------------------------------------------------------------------- checks -------
@@ -90,9 +91,13 @@ def _probe_value(search: dict) -> ParameterValue:
 
 
 def _distributions(spec: TuneSpec) -> dict:
-    from optuna.distributions import CategoricalDistribution, FloatDistribution
+    from optuna.distributions import (
+        BaseDistribution,
+        CategoricalDistribution,
+        FloatDistribution,
+    )
 
-    out = {}
+    out: dict[str, BaseDistribution] = {}
     for key, search in spec.search.items():
         kind, args = next(iter(search.items()))
         if kind == "uniform":
@@ -153,7 +158,7 @@ def _study(spec: TuneSpec, out: Path, identity: str):
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     storage = optuna.storages.RDBStorage(f"sqlite:///{(out / 'tune.db').resolve()}",
                                          engine_kwargs={"connect_args": {"timeout": 30}})
-    direction = spec.objective.direction
+    direction = optuna.study.StudyDirection[spec.objective.direction.upper()]
     study = optuna.create_study(storage=storage, study_name=STUDY, direction=direction,
                                 load_if_exists=True)
     known = study.user_attrs.get("spec_sha256")
@@ -301,7 +306,7 @@ def run(spec: TuneSpec, out: Path, workers: int = 1, quiet: bool = False,
         ran = 0
         with Executor(workers, dask, scheduler) as executor:
             while not INTERRUPT and len(finished) < spec.trials:
-                trials = {}
+                trials: dict[int, Any] = {}
                 for _ in range(min(spec.parallel_trials, spec.trials - len(finished))):
                     study.sampler = _sampler(spec, len(finished) + len(trials))
                     trial = study.ask(distributions)
@@ -388,6 +393,12 @@ def write(spec: TuneSpec, study, out: Path, identity: str) -> Outcome:
     frame = table(spec, trials)
     results.write_text(out / "trials.csv", frame.to_csv(index=False, float_format="%.17g"))
     feasible = best is not None and _feasible(best)
+    info = None if best is None else {
+        "trial": best.number, "feasible": feasible, "objective": _plain(best.value),
+        "parameters": spec.inputs(best.params),
+        "constraints": {k: _plain(v) for k, v in best.constraints.items()},
+        "worst": best.user_attrs.get(WORST_ATTR, {}),
+    }
     summary = {
         "spec": str(spec.path), "spec_sha256": identity, "seed": spec.seed,
         "sampler": spec.sampler, "trials": len(trials),
@@ -396,27 +407,22 @@ def write(spec: TuneSpec, study, out: Path, identity: str) -> Outcome:
         "objective": {"metric": spec.objective.metric, "aggregate": spec.objective.aggregate,
                       "direction": spec.objective.direction},
         "constraints": [con.id for con in spec.constraints],
-        "best": None if best is None else {
-            "trial": best.number, "feasible": feasible, "objective": _plain(best.value),
-            "parameters": spec.inputs(best.params),
-            "constraints": {k: _plain(v) for k, v in best.constraints.items()},
-            "worst": best.user_attrs.get(WORST_ATTR, {}),
-        },
+        "best": info,
     }
     if best is not None:
         results.write_text(out / "best.ssv", _ssv(spec, best, feasible).decode("utf-8"))
     results.write_text(out / "summary.json", json.dumps(summary, indent=2) + "\n")
     plot(frame, spec, out / "tune.png")
     if best is None:
-        return Outcome(False, "no trial finished", summary["best"])
+        return Outcome(False, "no trial finished", info)
     if feasible:
         line = (f"best feasible trial {best.number}: {spec.objective.aggregate} "
                 f"{spec.objective.metric} = {best.value:.6g} ({summary['feasible']} of "
                 f"{len(trials)} trials feasible)")
-        return Outcome(True, line, summary["best"])
+        return Outcome(True, line, info)
     line = (f"no feasible trial in {len(trials)}: the least-violating is trial {best.number}, "
             f"{_misses(spec, best)}")
-    return Outcome(False, line, summary["best"])
+    return Outcome(False, line, info)
 
 
 def _plain(value: float) -> float | None:
