@@ -15,6 +15,10 @@ its repeats. Targets are in the README, never asserted in tests.
 * ``helix_realtime_factor``: simulated over wall-clock time for the helix (target >= 150).
 * ``sweep_parallel_efficiency``: a campaign on 2 workers against 1: ``T1 / (2 T2)``
   (target >= 0.9).
+* ``tune_overhead``: a serial tune (``scenarios/tunes/helix-gains.toml`` cut to a few
+  trials) against the sum of its runs' own wall times: what the optimizer, its SQLite
+  storage and the executor add (target <= 1.1); ``tune_trial_overhead_ms`` the same per
+  trial.
 * ``instantiate_ms`` / ``reset_ms``: extracting and instantiating one FMU, against
   ``fmi2Reset`` of an instance (the campaign workers reset).
 
@@ -204,6 +208,25 @@ def sweep_seconds(workers: int, runs: int) -> float:
         shutil.rmtree(out, ignore_errors=True)
 
 
+def tune_overhead(trials: int) -> tuple[float, float]:
+    """Wall time of a serial tune over its runs' wall times, and the difference per trial
+    [ms]."""
+    import pandas as pd
+
+    from cosim import tune, tune_spec
+
+    spec = tune_spec.load(ROOT / "scenarios" / "tunes" / "helix-gains.toml", trials=trials)
+    out = Path(tempfile.mkdtemp(prefix="bench-tune-"))
+    try:
+        start = time.perf_counter()
+        tune.run(spec, out, quiet=True)
+        wall = time.perf_counter() - start
+        runs = pd.read_csv(out / "trials.csv").wall_time.sum()
+        return wall / runs, (wall - runs) / trials * 1e3
+    finally:
+        shutil.rmtree(out, ignore_errors=True)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="fewer repeats and runs")
@@ -239,6 +262,9 @@ def main() -> None:
     one = sweep_seconds(1, runs)
     two = sweep_seconds(2, runs)
     line("sweep_parallel_efficiency", one / (2 * two))
+    ratio, per_trial = tune_overhead(8 if args.quick else 24)
+    line("tune_overhead", ratio)
+    line("tune_trial_overhead_ms", per_trial)
 
 
 if __name__ == "__main__":

@@ -267,3 +267,41 @@ def test_ssp_loader_reads_inline_and_system_level_sets(fmu_dir, tmp_path):
     _rewrite(ssp, tmp_path / "missing.ssp", lambda t: t, "resources/parameters/")
     with pytest.raises(InputError, match="not a file in the archive"):
         load_ssp(tmp_path / "missing.ssp")
+
+
+def test_compare_checks_every_controller_before_running_any(fmu_dir, tmp_path):
+    text = HELIX.read_text().replace('[controllers.backstepping]\n',
+                                     '[controllers.backstepping]\nparameter_set = "b.ssv"\n')
+    (tmp_path / "s.toml").write_text(text)
+    _ssv(tmp_path / "b.ssv", {"velocity.k_vv": 1.0})
+    done = run_cli("compare", str(tmp_path / "s.toml"), "--controllers", "hybrid,backstepping",
+                   "--stop", "1", "--out", str(tmp_path / "o"), cwd=tmp_path,
+                   tmpdir=tmp_path / "tmp")
+    assert done.returncode == 2 and "k_vv" in done.stderr, done.stderr
+    assert len(done.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "o").exists()
+
+
+def test_exports_of_a_broken_fmu_are_one_line(fmu_dir, tmp_path):
+    (tmp_path / "Broken.fmu").write_bytes(b"not a zip")
+    text = HELIX.read_text().replace('fmu = "AUVPlant"', 'fmu = "Broken.fmu"')
+    (tmp_path / "s.toml").write_text(text)
+    for command, out in (("export-ssp", "x.ssp"), ("export-osp", "osp")):
+        done = run_cli(command, str(tmp_path / "s.toml"), "--out", str(tmp_path / out),
+                       cwd=tmp_path, tmpdir=tmp_path / "tmp")
+        assert done.returncode == 2 and "Broken.fmu" in done.stderr, done.stderr
+        assert len(done.stderr.strip().splitlines()) == 1
+        assert not (tmp_path / out).exists()
+
+
+def test_commands_on_an_ssp_archive_leave_no_extraction_behind(fmu_dir, tmp_path):
+    ssp = tmp_path / "h.ssp"
+    assert run_cli("export-ssp", "helix", "--out", str(ssp), cwd=tmp_path).returncode == 0
+    (tmp_path / "c.toml").write_text('scenario = "h.ssp"\nstop_time = 0.5\n[vary]\n'
+                                     '"plant.x0" = { values = [0.0] }\n')
+    for args in (["sweep", str(tmp_path / "c.toml"), "--out", str(tmp_path / "sw")],
+                 ["export-ssp", str(ssp), "--out", str(tmp_path / "again.ssp")],
+                 ["export-osp", str(ssp), "--out", str(tmp_path / "osp")],
+                 ["export-ssp", str(ssp), "--set", "nope.x=1", "--out", str(tmp_path / "n")]):
+        done = run_cli(*args, cwd=tmp_path, tmpdir=tmp_path / "tmp")  # asserts tmp is empty
+        assert done.returncode == (2 if "nope.x=1" in args else 0), done.stderr

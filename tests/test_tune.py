@@ -7,9 +7,11 @@ import json
 import os
 import resource
 import signal
+import sqlite3
 import subprocess
 import sys
 import time
+from contextlib import closing
 
 import numpy as np
 import optuna
@@ -17,7 +19,7 @@ import pandas as pd
 import pytest
 from conftest import ROOT, run_cli
 
-from cosim import tune, tune_spec
+from cosim import api, tune, tune_spec
 
 # A 5 s helix, one gain: the final error falls with k_v up to about 2, while the surge
 # command's peak (0.52 m/s at k_v = 0.05, 1.6 at 5) passes 0.9 m/s near k_v = 1.3: only
@@ -49,6 +51,30 @@ def _spec(folder, text=SMALL, name="spec.toml"):
 
 def _trials(folder) -> pd.DataFrame:
     return pd.read_csv(folder / "trials.csv").drop(columns=["wall_time"])
+
+
+def _env(folder, name="tmp-killed"):
+    """This environment with a private TMPDIR ``folder/name`` (a killed tune leaves its
+    temporary folders there, not in the machine's /tmp)."""
+    (folder / name).mkdir(exist_ok=True)
+    return {**os.environ, "TMPDIR": str(folder / name)}
+
+
+def _wait_for_trials(out, count: int, timeout: float = 120.0) -> None:
+    """Wait until the tune writing ``out`` has finished ``count`` trials. The storage is
+    read through a read-only connection: Optuna's own loader would create its tables, and
+    racing the tune doing the same fails one of them."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        time.sleep(0.2)
+        try:
+            with closing(sqlite3.connect(f"file:{out / 'tune.db'}?mode=ro", uri=True)) as db:
+                done = db.execute("SELECT count(*) FROM trials WHERE state = 'COMPLETE'")
+                if done.fetchone()[0] >= count:
+                    return
+        except sqlite3.Error:  # not there yet, or its tables not yet made
+            continue
+    raise AssertionError(f"no {count} trials in {timeout} s")
 
 
 def _tune(spec, out, *extra, cwd):
@@ -157,18 +183,10 @@ def test_a_real_kill_loses_no_finished_trial(fmu_dir, tmp_path):
     out = tmp_path / "out"
     proc = subprocess.Popen([sys.executable, "-m", "cosim", "tune", str(spec), "--out",
                              str(out), "--quiet"], stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL)
+                            stderr=subprocess.DEVNULL, env=_env(tmp_path))
     storage = f"sqlite:///{out / 'tune.db'}"
     try:
-        deadline = time.monotonic() + 120
-        while time.monotonic() < deadline:
-            time.sleep(0.3)
-            try:
-                trials = optuna.load_study(study_name=tune.STUDY, storage=storage).trials
-            except Exception:  # not created yet
-                continue
-            if sum(t.state == optuna.trial.TrialState.COMPLETE for t in trials) >= 4:
-                break
+        _wait_for_trials(out, 4)
         proc.send_signal(signal.SIGKILL)
     finally:
         proc.wait(timeout=30)
@@ -226,7 +244,7 @@ def test_two_tunes_into_one_folder_the_second_is_refused(fmu_dir, tmp_path):
     out = tmp_path / "out"
     first = subprocess.Popen([sys.executable, "-m", "cosim", "tune", str(spec), "--out",
                               str(out), "--quiet"], stdout=subprocess.DEVNULL,
-                             stderr=subprocess.DEVNULL)
+                             stderr=subprocess.DEVNULL, env=_env(tmp_path))
     try:
         deadline = time.monotonic() + 60
         while not (out / "tune.db").exists() and time.monotonic() < deadline:
@@ -292,6 +310,9 @@ BAD = [  # (text of SMALL, replaced by, what the one line names)
     ('"velocity.k_v" =', '"nocomp.k_v" =', "nocomp"),
     (SEARCHED, '"velocity.neurodynamics" = { uniform = [0.0, 1.0] }', "is Boolean"),
     ("{ log_uniform = [0.05, 5.0] }", '{ values = ["fast"] }', "is Real"),
+    ("{ log_uniform = [0.05, 5.0] }", '{ values = [1.0, "fast"] }', "k_v = 'fast'"),
+    (SEARCHED, '"velocity.k_v" = { values = [1.0] }\n"velocity.neurodynamics" = '
+     '{ same_as = "velocity.k_v" }', "is Boolean"),
     (SEARCHED, '"velocity.A" = { same_as = "velocity.B" }', "same_as"),
     ('metric = "final_position_error"', 'metric = "nope"', "unknown metric 'nope'"),
     ('metric = "final_position_error"', 'metric = "final_position_error"\naggregate = "median"',
@@ -331,27 +352,22 @@ def test_constraint_violation_is_relative_and_failed_runs_are_worst():
 
 
 @pytest.mark.slow
-def test_ctrl_c_keeps_the_finished_trials_and_resumes(fmu_dir, tmp_path):
+@pytest.mark.parametrize("workers", ["1", "2"])
+def test_ctrl_c_keeps_the_finished_trials_and_resumes(fmu_dir, tmp_path, workers):
     spec = _spec(tmp_path, SMALL.replace("trials = 12", "trials = 400"))
     out = tmp_path / "out"
     proc = subprocess.Popen([sys.executable, "-m", "cosim", "tune", str(spec), "--out",
-                             str(out), "--quiet"], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+                             str(out), "--quiet", "--workers", workers],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env=_env(tmp_path, "tmp"))
     storage = f"sqlite:///{out / 'tune.db'}"
-    deadline = time.monotonic() + 120
-    while time.monotonic() < deadline:
-        time.sleep(0.3)
-        try:
-            if len(tune._finished(optuna.load_study(study_name=tune.STUDY,
-                                                    storage=storage))) >= 3:
-                break
-        except Exception:  # not created yet
-            continue
+    _wait_for_trials(out, 3)
     proc.send_signal(signal.SIGINT)
     _, stderr = proc.communicate(timeout=60)
     assert proc.returncode == 130, stderr
-    (line,) = stderr.strip().splitlines()
+    (line,) = stderr.strip().splitlines()  # one line: no warning of leaked semaphores either
     assert "tune interrupted" in line and "resume" in line
+    assert not list((tmp_path / "tmp").iterdir())  # extraction folders removed
     kept = len(tune._finished(optuna.load_study(study_name=tune.STUDY, storage=storage)))
     assert kept >= 3
     done = _tune(spec, out, "--trials", str(kept + 2), cwd=tmp_path)
@@ -359,29 +375,39 @@ def test_ctrl_c_keeps_the_finished_trials_and_resumes(fmu_dir, tmp_path):
     assert len(pd.read_csv(out / "trials.csv")) == kept + 2
 
 
-def test_a_storage_that_cannot_be_written_stops_with_one_line(fmu_dir, tmp_path, monkeypatch):
-    from sqlalchemy.exc import OperationalError
+FILL_DISK_AT_TRIAL_4 = """
+import os, resource, signal, sys
+from cosim import cli, tune
+real, calls = tune._tell, []
+def tell(*args):
+    calls.append(1)
+    if len(calls) == 4:  # from now on no file may grow: the storage's next write fails
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+        resource.setrlimit(resource.RLIMIT_FSIZE, (0, resource.RLIM_INFINITY))
+    return real(*args)
+tune._tell = tell
+code = cli.main(sys.argv[1:])
+sys.stderr.flush()
+os._exit(code)
+"""
 
-    from cosim.errors import CosimError
 
-    spec = tune_spec.load(_spec(tmp_path))
-    calls = []
-    real = tune._tell
-
-    def failing(*args):
-        calls.append(1)
-        if len(calls) == 4:
-            raise OperationalError("INSERT", {}, Exception("database or disk is full"))
-        return real(*args)
-
-    monkeypatch.setattr(tune, "_tell", failing)
-    with pytest.raises(CosimError, match="cannot write .*tune.db: database or disk is full"):
-        tune.run(spec, tmp_path / "out", quiet=True)
-    monkeypatch.setattr(tune, "_tell", real)
+def test_a_storage_that_cannot_be_written_stops_with_one_line(small):
+    root, spec, _ = small
+    out = root / "storage"
+    env = {**os.environ, "TMPDIR": str(root / "tmp")}
+    done = subprocess.run([sys.executable, "-c", FILL_DISK_AT_TRIAL_4, "tune", str(spec),
+                           "--out", str(out), "--quiet"], capture_output=True, text=True,
+                          env=env, timeout=300)
+    assert done.returncode == 1, done.stderr
+    (line,) = done.stderr.strip().splitlines()
+    assert f"cannot write {out / 'tune.db'}" in line and "kept" in line, line
     assert len(tune._finished(optuna.load_study(
-        study_name=tune.STUDY, storage=f"sqlite:///{tmp_path / 'out' / 'tune.db'}"))) == 3
-    outcome = tune.run(spec, tmp_path / "out", quiet=True)
-    assert outcome.feasible and len(pd.read_csv(tmp_path / "out" / "trials.csv")) == 12
+        study_name=tune.STUDY, storage=f"sqlite:///{out / 'tune.db'}"))) == 3
+    resumed = _tune(spec, out, cwd=root)
+    assert resumed.returncode == 0, resumed.stderr
+    assert _trials(out).drop(columns="trial").equals(
+        _trials(root / "out").drop(columns="trial"))
 
 
 def test_the_documented_spec_is_a_valid_spec(fmu_dir, tmp_path):
@@ -391,6 +417,36 @@ def test_the_documented_spec_is_a_valid_spec(fmu_dir, tmp_path):
     assert set(spec.search) == {"velocity.k_v", "velocity.A", "velocity.D", "velocity.B",
                                 "smc.switching_law"}
     assert len(spec.constraints) == 2 and spec.objective.controllers == ("hybrid",)
-    assert tune.check(spec)  # every name exists in its FMU, with its type
+    digests, types = tune.check(spec)  # every name exists in its FMU, with its type
+    assert digests == [api.prepare("helix").sha256]
+    assert types == {"velocity.k_v": "Real", "velocity.A": "Real", "velocity.D": "Real",
+                     "velocity.B": "Real", "smc.switching_law": "Boolean",
+                     "plant.thrust_saturation": "Boolean"}
     shipped = tune_spec.load(ROOT / "scenarios" / "tunes" / "helix-gains.toml")
-    assert tune.check(shipped)
+    assert set(tune.check(shipped)[1]) == set(shipped.inputs({k: 1.0 for k in shipped.search}))
+
+
+def test_without_constraints_every_trial_is_feasible(fmu_dir, tmp_path):
+    text = SMALL.split("[constraints]")[0].replace("trials = 12", "trials = 5")
+    done = _tune(_spec(tmp_path, text), tmp_path / "out", cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    trials = _trials(tmp_path / "out")
+    assert trials.feasible.all() and trials.worst_violation.isna().all()
+    best = trials.sort_values("objective:final_position_error").iloc[0]
+    assert f"best feasible trial {best.trial}" in done.stdout
+
+
+def test_resume_repeats_the_uninterrupted_tune_with_parallel_trials(fmu_dir, tmp_path):
+    text = SMALL.replace("seed = 3", "seed = 3\nparallel_trials = 2")
+    spec = _spec(tmp_path, text)
+    assert _tune(spec, tmp_path / "through", cwd=tmp_path).returncode == 0
+    out = tmp_path / "resumed"
+    assert _tune(spec, out, "--trials", "5", cwd=tmp_path).returncode == 0
+    # a kill in the middle of a batch: one trial of the next batch left RUNNING
+    study = optuna.load_study(study_name=tune.STUDY, storage=f"sqlite:///{out / 'tune.db'}")
+    plan = tune_spec.load(spec)
+    study.sampler = tune._sampler(plan, 5)
+    study.ask(tune._distributions(plan))
+    assert _tune(spec, out, cwd=tmp_path).returncode == 0
+    assert _trials(out).drop(columns="trial").equals(
+        _trials(tmp_path / "through").drop(columns="trial"))

@@ -5,7 +5,7 @@ from __future__ import annotations
 import zipfile
 from pathlib import Path, PurePosixPath
 
-from .errors import InputError
+from .errors import ResourceError
 
 
 def safe_extract(archive: Path, target: Path) -> None:
@@ -13,12 +13,12 @@ def safe_extract(archive: Path, target: Path) -> None:
     try:
         zf = zipfile.ZipFile(archive)
     except (zipfile.BadZipFile, OSError) as exc:
-        raise InputError(f"{archive} is not a readable archive: {exc}") from None
+        raise ResourceError(f"{archive} is not a readable archive: {exc}") from None
     with zf:
         for info in zf.infolist():
             name = PurePosixPath(info.filename.replace("\\", "/"))
             is_link = (info.external_attr >> 16) & 0o170000 == 0o120000
             if name.is_absolute() or ".." in name.parts or is_link or ":" in info.filename:
-                raise InputError(f"{archive}: entry {info.filename!r} points outside the "
-                                 "archive; refused")
+                raise ResourceError(f"{archive}: entry {info.filename!r} points outside the "
+                                    "archive; refused")
         zf.extractall(target)

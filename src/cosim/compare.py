@@ -12,7 +12,7 @@ from auv.metrics import metrics
 
 from . import api, figures, results
 from .errors import CosimError, InputError, SimulationError
-from .master import Interrupted
+from .master import Interrupted, check_parameters
 
 PAPER = ("backstepping", "hybrid")  # the paper's comparison: only the neuron stage differs
 SMC = ("hybrid", "switching")  # adaptive term (26)-(27) against the sign law (25)
@@ -26,6 +26,15 @@ def run_variants(scenario: str | Path, variants: dict[str, dict], out: Path,
     """
     runs = {}
     name = api.scenario_name(scenario)
+    for label, extra in variants.items():  # every variant checked before the first runs
+        try:
+            sc = api.prepare(scenario, **options, **extra)
+            try:
+                check_parameters(sc)
+            finally:
+                api.cleanup(sc)
+        except CosimError as exc:
+            raise InputError(f"scenario {name}, {label}: {exc}") from None
     for label, extra in variants.items():
         try:
             path, _ = api.run_to_csv(scenario, out / f"{name}-{label}.csv",

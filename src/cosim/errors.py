@@ -17,6 +17,11 @@ class InputError(CosimError):
     exit_code = 2
 
 
+class ResourceError(InputError):
+    """An FMU or file a run needs is missing, unreadable or unusable here (exit status 2):
+    bad input, but of the machine or the files, never of the run's parameter values."""
+
+
 class SimulationError(CosimError):
     """The simulation ran but failed (divergence, FMU error): exit status 1.
 

@@ -27,7 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from . import api
-from .errors import CosimError, InputError
+from .errors import CosimError, InputError, ResourceError
 from .master import INTERRUPT, InstancePool, Interrupted, Master
 from .parameters import ParameterSet, ParameterValue
 
@@ -103,7 +103,7 @@ def evaluate(job: Job, root: str | None = None) -> dict:
         raise  # not a result: the run reruns when the campaign resumes
     except CosimError as exc:
         row["error"] = str(exc)
-        row["error_kind"] = "environment" if isinstance(exc, InputError) else "run"
+        row["error_kind"] = "environment" if isinstance(exc, ResourceError) else "run"
     except Exception as exc:  # an FMU or numeric failure must not stop the campaign
         row["error"] = f"{type(exc).__name__}: {exc}"
         row["error_kind"] = "environment" if isinstance(exc, OSError | MemoryError) else "run"
@@ -205,11 +205,14 @@ class Executor:
             if self.pool is None:
                 self.pool = multiprocessing.get_context("spawn").Pool(
                     self.workers, initializer=_ignore_sigint)
-            for row in self.pool.imap_unordered(_worker, [(j, self.root) for j in jobs]):
+            rows = self.pool.imap_unordered(_worker, [(j, self.root) for j in jobs])
+            for row in rows:
                 yield row
-                if INTERRUPT:  # the pool's other runs go on: stop it, nothing more is recorded
-                    self._stop_pool()
-                    return
+                if INTERRUPT:
+                    break
+            if INTERRUPT:  # the pool's other runs go on: stop it, nothing more is recorded
+                del rows  # it holds the pool, whose semaphores must go before os._exit
+                self._stop_pool()
 
     def _stop_pool(self) -> None:
         """Terminate the pool (not close: pythonfmu's interpreter teardown can crash at

@@ -44,7 +44,8 @@ from fmpy.model_description import ModelDescription, ScalarVariable
 
 from . import paths
 from .archives import safe_extract
-from .errors import InputError, SimulationError
+from .errors import InputError, ResourceError, SimulationError
+from .parameters import ParameterValue
 from .scenario import Component, Scenario
 
 Progress = Callable[[int, int], None]
@@ -166,13 +167,13 @@ def _model_description(component: Component) -> ModelDescription:
     if not path.is_file():
         built_here = path.parent.resolve() == paths.fmu_dir().resolve()
         hint = ": run python build.py" if built_here else ""
-        raise InputError(f"FMU {path} of component {component.name!r} not found{hint}")
+        raise ResourceError(f"FMU {path} of component {component.name!r} not found{hint}")
     try:
         md = read_model_description(str(path), validate=False)
     except Exception as exc:  # fmpy raises plain Exceptions for broken archives
-        raise InputError(f"FMU {path} is not a readable FMU: {exc}") from None
+        raise ResourceError(f"FMU {path} is not a readable FMU: {exc}") from None
     if md.fmiVersion != "2.0" or md.coSimulation is None:
-        raise InputError(f"FMU {path} is not an FMI 2.0 co-simulation FMU")
+        raise ResourceError(f"FMU {path} is not an FMI 2.0 co-simulation FMU")
     return md
 
 
@@ -199,14 +200,15 @@ def _open(component: Component, stack: ExitStack, pool: InstancePool | None) -> 
     binary = Path(unzipdir) / "binaries" / PLATFORM / f"{md.coSimulation.modelIdentifier}.so"
     if not binary.is_file():
         found = sorted(p.name for p in (Path(unzipdir) / "binaries").glob("*")) or ["none"]
-        raise InputError(f"FMU {path} has no binary for {PLATFORM} (it has: "
+        raise ResourceError(f"FMU {path} has no binary for {PLATFORM} (it has: "
                          f"{', '.join(found)})")
     variables = {v.name: v for v in md.modelVariables}
     outputs = [v for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
     return _Instance(component, md, unzipdir, variables, outputs)
 
 
-def _coerce(var: ScalarVariable, value, where: str):
+def coerce_value(var: ScalarVariable, value, where: str) -> ParameterValue:
+    """``value`` as the variable's type, or an :class:`InputError` saying ``where``."""
     if var.type == "Real":
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise InputError(f"{where} is Real: give a number, not {value!r}")
@@ -228,7 +230,7 @@ def _coerce(var: ScalarVariable, value, where: str):
 
 
 def typed_parameters(component: Component, variables: dict[str, ScalarVariable],
-                     warnings: list[str]) -> list[tuple[ScalarVariable, object]]:
+                     warnings: list[str]) -> list[tuple[ScalarVariable, ParameterValue]]:
     """The component's parameter values as (variable, value of the variable's type).
 
     A name the FMU lacks, or a value of the wrong type, is an :class:`InputError` naming
@@ -245,7 +247,7 @@ def typed_parameters(component: Component, variables: dict[str, ScalarVariable],
                 unknown.append(pname)
                 continue
             raise InputError(f"{where}: {component.fmu.name} has no such parameter")
-        values.append((var, _coerce(var, value, where)))
+        values.append((var, coerce_value(var, value, where)))
     if unknown:
         warnings.append(
             f"warning: {component.fmu.name} ({component.name}) has no parameter "
@@ -426,7 +428,7 @@ class Master:
         unique = [c for c in chosen if not (c in seen or seen.add(c))]
         return unique + [key for key in index if key not in seen]
 
-    def _parameters(self, inst: _Instance) -> list[tuple[ScalarVariable, object]]:
+    def _parameters(self, inst: _Instance) -> list[tuple[ScalarVariable, ParameterValue]]:
         return typed_parameters(inst.component, inst.variables, self.warnings)
 
     # ------------------------------------------------------------------------------ run --
@@ -550,7 +552,7 @@ class Master:
         if slave is None:
             conflict = _python_conflict(inst.unzipdir, self.warnings)
             if conflict:
-                raise InputError(
+                raise ResourceError(
                     f"FMU {inst.component.fmu} ({inst.name}): {conflict}; pythonfmu FMUs share "
                     "one interpreter, so it would run that code: rebuild one of them with unique "
                     "module names (build.py does) or run them in separate processes")

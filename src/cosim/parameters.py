@@ -138,12 +138,14 @@ def read_ssv(path: Path, layer: str | None = None) -> ParameterSet:
     where = str(path)
     if not path.is_file():
         raise InputError(f"parameter set {path} not found")
-    if path.stat().st_size > MAX_SSV_BYTES:
-        raise InputError(f"{where}: larger than {MAX_SSV_BYTES // 2**20} MiB")
     try:
+        if path.stat().st_size > MAX_SSV_BYTES:
+            raise InputError(f"{where}: larger than {MAX_SSV_BYTES // 2**20} MiB")
         root = ET.fromstring(path.read_bytes())
     except ET.ParseError as exc:
         raise InputError(f"{where}: not valid XML: {exc}") from None
+    except OSError as exc:
+        raise InputError(f"{where}: cannot be read: {exc.strerror or exc}") from None
     if root.tag != f"{{{SSV}}}ParameterSet":
         raise InputError(f"{where}: not an SSP parameter set (root must be ssv:ParameterSet)")
     values = parameters_of(root, where)

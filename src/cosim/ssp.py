@@ -19,20 +19,20 @@ read annotations (a TODO in its code), and the step size lives in one.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import shutil
 import tempfile
 import zipfile
+from collections.abc import Iterator
 from dataclasses import replace
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
-from fmpy import read_model_description
-
-from . import api
+from . import api, results
 from .archives import safe_extract
 from .errors import InputError
-from .master import check_parameters, typed_parameters
+from .master import model_variables, typed_parameters
 from .parameters import ParameterValue, parameters_of, split_name, ssv_bytes, typed_text
 from .scenario import Component, Connection, Scenario
 
@@ -57,26 +57,28 @@ def _sub(parent, prefix, tag, **attrib):
     return ET.SubElement(parent, _q(prefix, tag), {k: str(v) for k, v in attrib.items()})
 
 
-def system_structure(sc: Scenario) -> ET.Element:
-    """The ``SystemStructure.ssd`` tree of a prepared scenario (FMUs under resources/)."""
+def system_structure(sc: Scenario,
+                     applied: dict[str, dict[str, ParameterValue]] | None = None) -> ET.Element:
+    """The ``SystemStructure.ssd`` tree of a prepared scenario (FMUs under resources/);
+    a component with ``applied`` values binds its parameter file."""
+    applied = applied_parameters(sc) if applied is None else applied
     root = ET.Element(_q("ssd", "SystemStructureDescription"),
                       {"version": "1.0", "name": sc.name})
     system = _sub(root, "ssd", "System", name=sc.name, description=sc.description)
     elements = _sub(system, "ssd", "Elements")
     for comp in sc.components:
-        md = read_model_description(str(comp.fmu))
         element = _sub(elements, "ssd", "Component", name=comp.name,
                        type="application/x-fmu-sharedlibrary",
                        source=f"resources/{comp.fmu.name}")
         connectors = _sub(element, "ssd", "Connectors")
-        for v in md.modelVariables:
+        for v in model_variables(comp).values():
             if v.causality in ("input", "output", "parameter") and v.type in (
                     "Real", "Boolean", "String"):
                 kind = {"input": "input", "output": "output", "parameter": "parameter"}
                 connector = _sub(connectors, "ssd", "Connector", name=v.name,
                                  kind=kind[v.causality])
                 _sub(connector, "ssc", v.type)
-        if comp.parameters:
+        if applied.get(comp.name):
             bindings = _sub(element, "ssd", "ParameterBindings")
             _sub(bindings, "ssd", "ParameterBinding", source=parameter_file(comp.name))
     connections = _sub(system, "ssd", "Connections")
@@ -103,22 +105,33 @@ def parameter_file(component: str) -> str:
 
 
 def applied_parameters(sc: Scenario) -> dict[str, dict[str, ParameterValue]]:
-    """Each component's parameter values, typed as its FMU declares them (checked)."""
-    out = {}
-    for comp in sc.components:
-        variables = {v.name: v for v in read_model_description(str(comp.fmu)).modelVariables}
-        out[comp.name] = {var.name: value
-                          for var, value in typed_parameters(comp, variables, [])}
-    return out
+    """Each component's parameter values, typed as its FMU declares them (checked: an
+    unknown name or a wrong type is an :class:`InputError`)."""
+    return {comp.name: {var.name: value
+                        for var, value in typed_parameters(comp, model_variables(comp), [])}
+            for comp in sc.components}
+
+
+@contextlib.contextmanager
+def _prepared(scenario, options: dict) -> Iterator[Scenario]:
+    """The scenario with the run options applied; an archive's extraction removed after."""
+    sc = api.prepare(scenario, **options)
+    try:
+        _require_fmus(sc)
+        yield sc
+    finally:
+        api.cleanup(sc)
 
 
 def export_ssp(scenario, out: Path, **options) -> Path:
     """Write ``out`` (an .ssp archive) for the scenario with the run ``options`` applied."""
-    sc = api.prepare(scenario, **options)
-    _require_fmus(sc)
-    check_parameters(sc)
-    out = Path(out)
-    xml = ET.tostring(system_structure(sc), encoding="UTF-8", xml_declaration=True)
+    with _prepared(scenario, options) as sc:
+        return _write_ssp(sc, Path(out))
+
+
+def _write_ssp(sc: Scenario, out: Path) -> Path:
+    applied = applied_parameters(sc)
+    xml = ET.tostring(system_structure(sc, applied), encoding="UTF-8", xml_declaration=True)
     tmp = out.with_name(f".{out.name}.tmp")
     try:
         out.parent.mkdir(parents=True, exist_ok=True)
@@ -126,7 +139,7 @@ def export_ssp(scenario, out: Path, **options) -> Path:
             archive.writestr("SystemStructure.ssd", xml)
             for fmu in dict.fromkeys(c.fmu for c in sc.components):
                 archive.write(fmu, f"resources/{fmu.name}")
-            for name, values in applied_parameters(sc).items():
+            for name, values in applied.items():
                 if values:
                     archive.writestr(parameter_file(name), ssv_bytes(
                         values, PARAMETER_SET, f"parameters of {name} as applied"))
@@ -145,14 +158,22 @@ def _require_fmus(sc: Scenario) -> None:
 
 def export_osp(scenario, out: Path, **options) -> Path:
     """Write folder ``out`` with the FMUs and an ``OspSystemStructure.xml``."""
-    sc = api.prepare(scenario, **options)
-    _require_fmus(sc)
-    applied = applied_parameters(sc)
-    out = Path(out)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise InputError(f"cannot write {out}: {exc.strerror or exc}") from None
+    with _prepared(scenario, options) as sc:
+        out = Path(out)
+        root = _osp_structure(sc, applied_parameters(sc))
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+            for fmu in dict.fromkeys(c.fmu for c in sc.components):
+                shutil.copy2(fmu, out / fmu.name)
+            path = out / "OspSystemStructure.xml"
+            results.write_text(path, ET.tostring(root, encoding="unicode",
+                                                 xml_declaration=True))
+        except OSError as exc:
+            raise InputError(f"cannot write {out}: {exc.strerror or exc}") from None
+        return path
+
+
+def _osp_structure(sc: Scenario, applied: dict[str, dict[str, ParameterValue]]) -> ET.Element:
     root = ET.Element("OspSystemStructure", {
         "xmlns": "http://opensimulationplatform.com/MSMI/OSPSystemStructure",
         "version": "0.1"})
@@ -161,10 +182,9 @@ def export_osp(scenario, out: Path, **options) -> Path:
     ET.SubElement(root, "Algorithm").text = "fixedStep"
     simulators = ET.SubElement(root, "Simulators")
     for comp in sc.components:
-        shutil.copy2(comp.fmu, out / comp.fmu.name)
         sim = ET.SubElement(simulators, "Simulator", name=comp.name, source=comp.fmu.name,
                             stepSize=repr(sc.step_size))
-        if comp.parameters:
+        if applied[comp.name]:
             values = ET.SubElement(sim, "InitialValues")
             for name, value in applied[comp.name].items():
                 kind, text = typed_text(value)
@@ -176,9 +196,7 @@ def export_osp(scenario, out: Path, **options) -> Path:
         ET.SubElement(conn, "Variable", simulator=c.source, name=c.source_var)
         ET.SubElement(conn, "Variable", simulator=c.target, name=c.target_var)
     ET.indent(root)
-    path = out / "OspSystemStructure.xml"
-    path.write_bytes(ET.tostring(root, encoding="UTF-8", xml_declaration=True))
-    return path
+    return root
 
 
 def load_ssp(path: Path, workdir: Path | None = None) -> Scenario:
@@ -252,6 +270,8 @@ def _parse_ssd(path: Path, target: Path) -> Scenario:
             raise InputError(f"{path}: component {element.get('name')!r} source is outside "
                              "the archive")
         name = element.get("name")
+        if not name:
+            raise InputError(f"{path}: a component has no name")
         params = _bound(element, path, target, f"{path}: component {name!r}")
         components.append(Component(name, fmu, params, origin=dict.fromkeys(params, "scenario")))
     names = {c.name for c in components}

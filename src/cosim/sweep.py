@@ -10,6 +10,7 @@ themselves go through :mod:`cosim.executor`.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -20,42 +21,39 @@ from dataclasses import replace
 from pathlib import Path
 
 import pandas as pd
-from fmpy import read_model_description
 
 from . import api, results
 from .campaign import Campaign, RunSpec
 from .errors import CosimError, InputError
 from .executor import Executor, Job
-from .master import INTERRUPT, check_parameters
+from .master import INTERRUPT, check_parameters, model_variables
 from .parameters import ParameterSet
 
 WALL_CLOCK = ("wall_time",)
 
 
 def check(campaign: Campaign) -> None:
-    """Every varied parameter exists in its component's FMU, and every value the scenario
-    and the parameter sets give is of the right type; fail before any run."""
-    sc = api.prepare(campaign.scenario, controller=campaign.controller, stop=campaign.stop_time,
-                     parameter_sets=campaign.parameter_sets)
-    check_parameters(sc)
-    for controller in campaign.baseline.values():
-        check_parameters(api.prepare(campaign.scenario, controller=controller,
-                                     stop=campaign.stop_time,
-                                     parameter_sets=campaign.parameter_sets))
+    """Every varied parameter exists in its component's FMU as a Real, and every value the
+    scenario and the parameter sets give is of the right type; fail before any run."""
+    for controller in (campaign.controller, *campaign.baseline.values()):
+        sc = api.prepare(campaign.scenario, controller=controller, stop=campaign.stop_time,
+                         parameter_sets=campaign.parameter_sets)
+        try:
+            check_parameters(sc)
+            if controller == campaign.controller:
+                _check_varied(campaign, sc)
+        finally:
+            api.cleanup(sc)
+
+
+def _check_varied(campaign: Campaign, sc) -> None:
     names = {c.name: c for c in sc.components}
     for key in campaign.vary:
         comp, _, param = key.partition(".")
         if comp not in names:
             raise InputError(f"campaign {campaign.path}: vary.{key}: no component {comp!r} in "
                              f"scenario {sc.name}")
-        if not names[comp].fmu.is_file():
-            raise InputError(f"FMU {names[comp].fmu} not found: run python build.py")
-        try:
-            variables = {v.name: v for v in read_model_description(
-                str(names[comp].fmu), validate=False).modelVariables}
-        except Exception as exc:  # fmpy raises plain Exceptions for broken archives
-            raise InputError(f"FMU {names[comp].fmu} is not a readable FMU: {exc}") from None
-        var = variables.get(param)
+        var = model_variables(names[comp]).get(param)
         if var is None or var.causality not in ("parameter", "input") or var.type != "Real":
             raise InputError(f"campaign {campaign.path}: vary.{key}: "
                              f"{names[comp].fmu.name} has no Real parameter {param!r}")
@@ -139,8 +137,9 @@ def run(campaign: Campaign, out: Path, workers: int = 1, quiet: bool = False,
     failed = sum(1 for r in done.values() if not r["passed"])
     count = len(specs) - len(todo)
     with Executor(workers, dask, scheduler) as executor, \
-            open(log, "a", encoding="utf-8") as handle:
-        for ran in executor.map([job(campaign, s) for s in todo.values()]):
+            open(log, "a", encoding="utf-8") as handle, \
+            contextlib.closing(executor.map([job(campaign, s) for s in todo.values()])) as runs:
+        for ran in runs:
             row = row_of(campaign, todo[ran["run_id"]], ran)
             handle.write(json.dumps(row) + "\n")
             handle.flush()

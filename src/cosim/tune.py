@@ -36,12 +36,12 @@ import pandas as pd
 from . import api, results
 from .errors import CosimError, InputError
 from .executor import Executor, Job
-from .master import INTERRUPT, check_parameters, model_variables
+from .master import INTERRUPT, check_parameters, coerce_value, model_variables
 from .parameters import ParameterValue, ssv_bytes
 from .tune_spec import TuneSpec
 
 STUDY = "tune"
-ERROR_ATTR, WORST_ATTR, WHERE_ATTR = "error", "worst", "where"
+RESULT = "result"  # the user attribute holding a trial's worst values, where, error, time
 
 
 @dataclass(frozen=True)
@@ -54,11 +54,12 @@ class Outcome:
 
 
 # -------------------------------------------------------------------------- checks -------
-def check(spec: TuneSpec) -> list[str]:
-    """Every run of a trial can be prepared and every value it sets exists in its FMU with
-    the right type (a searched one as Real unless categorical); fail before any run.
-    Returns the scenarios' digests."""
-    digests = []
+def check(spec: TuneSpec) -> tuple[list[str], dict[str, str]]:
+    """Every run of a trial can be prepared, and every value a trial may set exists in its
+    FMU with the right type: a parameter searched (or tied to one searched) over an
+    interval is Real, each categorical value is of its variable's type. Fails before any
+    run; returns the scenarios' digests and the FMI type of every value a trial sets."""
+    digests, types = [], {}
     probe = {key: _probe_value(s) for key, s in spec.search.items() if "same_as" not in s}
     for scenario in spec.scenarios:
         for controller in spec.controllers:
@@ -67,22 +68,35 @@ def check(spec: TuneSpec) -> list[str]:
             sc = job.prepare()
             try:
                 check_parameters(sc)
-                _check_continuous(spec, sc)
+                types.update(_check_domains(spec, sc))
             finally:
                 api.cleanup(sc)
             digests.append(sc.sha256)
-    return sorted(set(digests))
+    return sorted(set(digests)), types
 
 
-def _check_continuous(spec: TuneSpec, sc) -> None:
-    """A parameter searched over an interval must be Real in its FMU."""
-    for key, search in spec.search.items():
-        if "uniform" in search or "log_uniform" in search:
-            comp, _, name = key.partition(".")
-            var = model_variables(sc.component(comp))[name]
-            if var.type != "Real":
-                raise InputError(f"{spec.path}: search.{key}: {name} is {var.type}, not "
-                                 "Real: search it with values = [...]")
+def _check_domains(spec: TuneSpec, sc) -> dict[str, str]:
+    """The FMI type of each value a trial sets; every value it may take checked."""
+    types = {}
+    given = [key for pset in spec.parameter_sets for key in pset.values]
+    for key in [*given, *spec.inputs({k: _probe_value(s) for k, s in spec.search.items()
+                                      if "same_as" not in s})]:
+        comp, _, name = key.partition(".")
+        var = model_variables(sc.component(comp))[name]
+        types[key] = var.type
+        search = spec.search.get(key)
+        if search is None:
+            continue  # fixed: checked with the scenario
+        source = search["same_as"] if "same_as" in search else key
+        kind, args = next(iter(spec.search[source].items()))
+        where = f"{spec.path}: search.{key}"
+        if kind == "values":
+            for value in args:
+                coerce_value(var, value, f"{where}: {name} = {value!r}")
+        elif var.type != "Real":
+            raise InputError(f"{where}: {name} is {var.type}, not Real: search it with "
+                             "values = [...]")
+    return types
 
 
 def _probe_value(search: dict) -> ParameterValue:
@@ -126,7 +140,10 @@ def _sampler(spec: TuneSpec, finished: int):
 @contextlib.contextmanager
 def _locked(out: Path) -> Iterator[None]:
     """Hold ``out/.lock``: one tune at a time writes a folder."""
-    handle = open(out / ".lock", "w")  # noqa: SIM115 (held for the block)
+    try:
+        handle = open(out / ".lock", "w")  # noqa: SIM115 (held for the block)
+    except OSError as exc:
+        raise InputError(f"cannot write {out}: {exc.strerror or exc}") from None
     try:
         try:
             fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
@@ -138,17 +155,23 @@ def _locked(out: Path) -> Iterator[None]:
 
 
 @contextlib.contextmanager
-def _storage_errors(db: Path) -> Iterator[None]:
-    """A storage that cannot be read or written ends the tune with one line."""
-    from sqlalchemy.exc import DatabaseError, OperationalError
+def _storage_errors(db: Path, opening: bool) -> Iterator[None]:
+    """A storage that cannot be read (``opening``) or written ends the tune with one line.
+
+    Optuna wraps SQLAlchemy's errors inside a session in ``StorageInternalError``."""
+    from optuna.exceptions import StorageInternalError
+    from sqlalchemy.exc import SQLAlchemyError
 
     try:
         yield
-    except OperationalError as exc:  # disk full, read-only, locked
-        raise CosimError(f"cannot write {db}: {exc.orig}; the trials finished before are "
-                         "kept") from None
-    except DatabaseError as exc:
-        raise InputError(f"{db} is not a tune's storage: {exc.orig}") from None
+    except (StorageInternalError, SQLAlchemyError) as exc:
+        cause = exc.__cause__ or exc
+        reason = " ".join(str(getattr(cause, "orig", None) or cause).split())
+        if opening:
+            raise InputError(f"{db} is not a tune's storage, or cannot be opened: "
+                             f"{reason}") from None
+        raise CosimError(f"cannot write {db}: {reason}; the trials finished before are "
+                         "kept: run it again into the same folder to resume") from None
 
 
 def _study(spec: TuneSpec, out: Path, identity: str):
@@ -167,22 +190,31 @@ def _study(spec: TuneSpec, out: Path, identity: str):
     if known is not None and known != identity:
         raise InputError(f"{out} holds a tune of another spec, seed, parameter set or "
                          "scenario content (spec_sha256 differs): use another --out")
+    if study.direction != direction:
+        raise InputError(f"{out}/tune.db holds a study in the other direction")
     study.set_user_attr("spec_sha256", identity)
-    _requeue_running(study)
     return study
 
 
 def _requeue_running(study) -> int:
-    """Trials left RUNNING (the process was killed): mark them failed, ask them again."""
+    """Trials left RUNNING (a kill, a run that could not run here): mark them failed and
+    ask their parameters again, before any new trial."""
     from optuna.trial import TrialState
 
     stale = study.get_trials(deepcopy=False, states=(TrialState.RUNNING,))
-    waiting = [t.params for t in study.get_trials(deepcopy=False, states=(TrialState.WAITING,))]
+    queued = {t.user_attrs.get("requeued_from")
+              for t in study.get_trials(deepcopy=False, states=(TrialState.WAITING,))}
     for trial in stale:
-        study._storage.set_trial_state_values(trial._trial_id, TrialState.FAIL)
-        if trial.params not in waiting:
+        study.tell(trial.number, state=TrialState.FAIL)
+        if trial.number not in queued:
             study.enqueue_trial(trial.params, user_attrs={"requeued_from": trial.number})
     return len(stale)
+
+
+def _waiting(study) -> int:
+    from optuna.trial import TrialState
+
+    return len(study.get_trials(deepcopy=False, states=(TrialState.WAITING,)))
 
 
 def _finished(study) -> list:
@@ -238,10 +270,9 @@ def _tell(study, trial, spec: TuneSpec, rows: list[dict]):
     objective, violations, worst, where, error = _score(spec, rows)
     for key, value in violations.items():
         trial.set_constraint(key, value)
-    trial.set_user_attr(WORST_ATTR, {k: None if math.isnan(v) else v for k, v in worst.items()})
-    trial.set_user_attr(WHERE_ATTR, where)
-    trial.set_user_attr(ERROR_ATTR, error)
-    trial.set_user_attr("wall_time", sum(r["wall_time"] for r in rows))
+    trial.set_user_attr(RESULT, {  # one attribute: one storage transaction
+        "worst": {k: None if math.isnan(v) else v for k, v in worst.items()},
+        "where": where, "error": error, "wall_time": sum(r["wall_time"] for r in rows)})
     return study.tell(trial, objective)
 
 
@@ -290,72 +321,93 @@ def _best(spec: TuneSpec, trials: list):
 def run(spec: TuneSpec, out: Path, workers: int = 1, quiet: bool = False,
         dask: str | None = None, scheduler: str | None = None) -> Outcome:
     """Run (or resume) the tune into ``out``; write its results; say how it ended."""
-    identity = spec.sha256(check(spec))
+    digests, types = check(spec)
+    identity = spec.sha256(digests)
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise InputError(f"output {out} is a file, not a folder")
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise InputError(f"cannot write {out}: {exc.strerror or exc}") from None
-    with _locked(out), _storage_errors(out / "tune.db"):
-        study = _study(spec, out, identity)
-        show = _progress(spec, quiet)
-        distributions = _distributions(spec)
-        finished = _finished(study)
-        ran = 0
-        with Executor(workers, dask, scheduler) as executor:
-            while not INTERRUPT and len(finished) < spec.trials:
-                trials: dict[int, Any] = {}
-                for _ in range(min(spec.parallel_trials, spec.trials - len(finished))):
-                    study.sampler = _sampler(spec, len(finished) + len(trials))
-                    trial = study.ask(distributions)
-                    trials[trial.number] = trial
-                jobs = {n: _jobs(spec, n, t.params) for n, t in trials.items()}
-                rows: dict[int, list[dict]] = {n: [] for n in jobs}
-                for row in executor.map([j for js in jobs.values() for j in js]):
-                    number = int(row["run_id"].split(":")[0])
-                    if row["error_kind"] == "environment":
-                        _requeue_running(study)  # not a result of its parameters
-                        raise CosimError(
-                            f"tune stopped: a run of trial {number} could not run here: "
-                            f"{row['error']}; {len(finished)} finished trials are kept in "
-                            f"{out / 'tune.db'}: run it again into the same folder to resume")
-                    rows[number].append(row)
-                    if len(rows[number]) == len(jobs[number]):
-                        finished.append(_tell(study, trials[number], spec, rows[number]))
-                        ran += 1
-                        show(finished, ran)
-        if INTERRUPT:
-            raise CosimError(f"tune interrupted: {len(finished)} of {spec.trials} trials are "
-                             f"in {out / 'tune.db'}; run it again into the same folder to "
-                             "resume")
-        return write(spec, study, out, identity)
+    db = out / "tune.db"
+    with Executor(workers, dask, scheduler) as executor:  # an unreachable cluster: exit 2 now
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise InputError(f"cannot write {out}: {exc.strerror or exc}") from None
+        with _locked(out):
+            with _storage_errors(db, opening=True):
+                study = _study(spec, out, identity)
+            with _storage_errors(db, opening=False):
+                _requeue_running(study)
+                _search(spec, study, executor, _progress(spec, quiet), out)
+                if INTERRUPT:
+                    raise CosimError(f"tune interrupted: {len(_finished(study))} of "
+                                     f"{spec.trials} trials are in {db}; run it again into "
+                                     "the same folder to resume")
+                return write(spec, study, out, identity, types)
+
+
+def _search(spec: TuneSpec, study, executor: Executor, show, out: Path) -> None:
+    """Ask, run and tell trials until the budget is spent (or an interrupt)."""
+    distributions = _distributions(spec)
+    finished = _finished(study)
+    ran = 0
+    while not INTERRUPT and len(finished) < spec.trials:
+        # trials asked again after a kill go first, in a batch of their own, so that the
+        # batches after them are those of a tune that ran through
+        size = min(spec.parallel_trials, spec.trials - len(finished))
+        size = min(size, _waiting(study) or size)
+        trials: dict[int, Any] = {}
+        for _ in range(size):
+            study.sampler = _sampler(spec, len(finished) + len(trials))
+            trial = study.ask(distributions)
+            trials[trial.number] = trial
+        jobs = {n: _jobs(spec, n, t.params) for n, t in trials.items()}
+        rows: dict[int, list[dict]] = {n: [] for n in jobs}
+        # closed on any exit, so that a pool it runs on can be stopped cleanly
+        with contextlib.closing(executor.map([j for js in jobs.values() for j in js])) as done:
+            for row in done:
+                number = int(row["run_id"].split(":")[0])
+                if row["error_kind"] == "environment":
+                    _requeue_running(study)  # not a result of its parameters
+                    raise CosimError(
+                        f"tune stopped: a run of trial {number} could not run here: "
+                        f"{row['error']}; {len(finished)} finished trials are kept in "
+                        f"{out / 'tune.db'}: run it again into the same folder to resume")
+                rows[number].append(row)
+                if len(rows[number]) == len(jobs[number]):
+                    finished.append(_tell(study, trials[number], spec, rows[number]))
+                    ran += 1
+                    show(finished, ran)
 
 
 # ------------------------------------------------------------------------ results --------
+def _result(trial) -> dict:
+    return {"worst": {}, "where": {}, "error": "", "wall_time": None,
+            **trial.user_attrs.get(RESULT, {})}
+
+
 def table(spec: TuneSpec, trials: list) -> pd.DataFrame:
     """One row per finished trial: parameters, objective, each constraint's worst value,
     the worst relative violation, feasible, error."""
     rows = []
     for t in trials:
-        worst = t.user_attrs.get(WORST_ATTR, {})
+        result = _result(t)
+        worst = result["worst"]
         row = {"trial": t.number, **spec.inputs(t.params),
                f"objective:{spec.objective.metric}": t.value}
         for con in spec.constraints:
             row[con.id] = worst.get(con.id)
-        row["worst_violation"] = max(t.constraints.values(), default=-math.inf)
+        row["worst_violation"] = max(t.constraints.values(), default=None)
         row["feasible"] = _feasible(t)
-        row["error"] = t.user_attrs.get(ERROR_ATTR, "")
-        row["wall_time"] = t.user_attrs.get("wall_time")
+        row["error"] = result["error"]
+        row["wall_time"] = result["wall_time"]
         rows.append(row)
     return pd.DataFrame(rows)
 
 
 def _misses(spec: TuneSpec, trial) -> str:
     """How the trial misses its constraints, in the metrics' own units."""
-    worst = trial.user_attrs.get(WORST_ATTR, {})
-    where = trial.user_attrs.get(WHERE_ATTR, {})
+    result = _result(trial)
+    worst, where = result["worst"], result["where"]
     parts = []
     for con in spec.constraints:
         violation = trial.constraints.get(con.id, math.inf)
@@ -364,18 +416,25 @@ def _misses(spec: TuneSpec, trial) -> str:
         value = worst.get(con.id)
         sign = ">" if con.kind == "max" else "<"
         if value is None:
-            parts.append(f"{con.metric} has no value ({trial.user_attrs.get(ERROR_ATTR)})")
+            parts.append(f"{con.metric} has no value ({result['error']})")
         else:
             parts.append(f"{con.metric} = {value:.4g} {sign} {con.bound:g} on "
                          f"{where.get(con.id, '?')} (by {abs(value - con.bound):.3g})")
     return "; ".join(parts)
 
 
-def _ssv(spec: TuneSpec, trial, feasible: bool) -> bytes:
+def _ssv(spec: TuneSpec, trial, feasible: bool, types: dict[str, str]) -> bytes:
+    """The trial's values (over the parameter sets the tune ran on), typed as their FMUs
+    declare them."""
     values: dict[str, ParameterValue] = {}
-    for pset in spec.parameter_sets:  # what the tune ran on, under its own values
+    for pset in spec.parameter_sets:
         values.update(pset.values)
     values.update(spec.inputs(trial.params))
+    for key, value in values.items():
+        if types.get(key) in ("Integer", "Enumeration"):
+            values[key] = int(value)
+        elif types.get(key) == "Real":
+            values[key] = float(value)
     metric = spec.objective.metric
     state = "feasible" if feasible else ("INFEASIBLE, the least-violating trial: "
                                          + _misses(spec, trial))
@@ -384,7 +443,7 @@ def _ssv(spec: TuneSpec, trial, feasible: bool) -> bytes:
                      f"{metric} = {trial.value:.6g}; {state}")
 
 
-def write(spec: TuneSpec, study, out: Path, identity: str) -> Outcome:
+def write(spec: TuneSpec, study, out: Path, identity: str, types: dict[str, str]) -> Outcome:
     """``trials.csv``, ``best.ssv``, ``summary.json`` and ``tune.png``; the outcome."""
     from optuna.trial import TrialState
 
@@ -397,7 +456,7 @@ def write(spec: TuneSpec, study, out: Path, identity: str) -> Outcome:
         "trial": best.number, "feasible": feasible, "objective": _plain(best.value),
         "parameters": spec.inputs(best.params),
         "constraints": {k: _plain(v) for k, v in best.constraints.items()},
-        "worst": best.user_attrs.get(WORST_ATTR, {}),
+        "worst": _result(best)["worst"],
     }
     summary = {
         "spec": str(spec.path), "spec_sha256": identity, "seed": spec.seed,
@@ -410,7 +469,7 @@ def write(spec: TuneSpec, study, out: Path, identity: str) -> Outcome:
         "best": info,
     }
     if best is not None:
-        results.write_text(out / "best.ssv", _ssv(spec, best, feasible).decode("utf-8"))
+        results.write_text(out / "best.ssv", _ssv(spec, best, feasible, types).decode("utf-8"))
     results.write_text(out / "summary.json", json.dumps(summary, indent=2) + "\n")
     plot(frame, spec, out / "tune.png")
     if best is None:
@@ -432,15 +491,18 @@ def _plain(value: float) -> float | None:
 def plot(frame: pd.DataFrame, spec: TuneSpec, path: Path) -> Path:
     """Objective against the worst relative constraint violation; feasible points marked,
     the best one starred, the Pareto front (both minimized; the objective negated when
-    maximized) drawn."""
+    maximized) drawn. Without constraints: against the trial number, with the best so far
+    (the front of that pair)."""
     from auv.metrics import UNITS
 
     from .figures import plt, save_figure
 
     fig, ax = plt.subplots(figsize=(6.4, 4.4))
     objective = f"objective:{spec.objective.metric}"
+    constrained = bool(spec.constraints)
     if len(frame):
-        x = pd.to_numeric(frame.worst_violation, errors="coerce").to_numpy()
+        x = pd.to_numeric(frame.worst_violation if constrained else frame.trial,
+                          errors="coerce").to_numpy(dtype=float)
         y = pd.to_numeric(frame[objective], errors="coerce").to_numpy()
         shown = np.isfinite(x) & np.isfinite(y)
         ok = frame.feasible.to_numpy(dtype=bool)
@@ -450,7 +512,7 @@ def plot(frame: pd.DataFrame, spec: TuneSpec, path: Path) -> Path:
         front = _front(x[shown], sign * y[shown])
         if len(front):
             ax.step(x[shown][front], y[shown][front], where="post", color="black",
-                    linewidth=1, label="Pareto front")
+                    linewidth=1, label="Pareto front" if constrained else "best so far")
         if (shown & ok).any():
             best = np.flatnonzero(shown & ok)[np.argmin(sign * y[shown & ok])]
             ax.scatter([x[best]], [y[best]], marker="*", s=160, color="tab:red",
@@ -458,11 +520,13 @@ def plot(frame: pd.DataFrame, spec: TuneSpec, path: Path) -> Path:
         if (~shown).any():
             ax.set_title(f"{int((~shown).sum())} trial(s) without a value not shown",
                          fontsize="small")
-        ax.axvline(0.0, color="tab:red", linewidth=0.8, linestyle="--")
+        if constrained:
+            ax.axvline(0.0, color="tab:red", linewidth=0.8, linestyle="--")
         values = y[shown]
         if len(values) and values.min() > 0 and values.max() > 10 * values.min():
             ax.set_yscale("log")
-    ax.set_xlabel("worst constraint violation, relative to its bound [1] (<= 0: met)")
+    ax.set_xlabel("worst constraint violation, relative to its bound [1] (<= 0: met)"
+                  if constrained else "trial")
     ax.set_ylabel(f"{spec.objective.aggregate} {spec.objective.metric} "
                   f"[{UNITS.get(spec.objective.metric, '1')}]")
     ax.legend(fontsize="small")

@@ -284,6 +284,8 @@ def load(path: Path, trials: int | None = None, seed: int | None = None,
         data = tomllib.loads(path.read_text())
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise InputError(f"{path}: not valid TOML: {exc}") from None
+    except OSError as exc:
+        raise InputError(f"{path}: cannot be read: {exc.strerror or exc}") from None
     where = str(path)
     unknown = sorted(set(data) - _TOP)
     if unknown:
