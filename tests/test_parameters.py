@@ -305,3 +305,72 @@ def test_commands_on_an_ssp_archive_leave_no_extraction_behind(fmu_dir, tmp_path
                  ["export-ssp", str(ssp), "--set", "nope.x=1", "--out", str(tmp_path / "n")]):
         done = run_cli(*args, cwd=tmp_path, tmpdir=tmp_path / "tmp")  # asserts tmp is empty
         assert done.returncode == (2 if "nope.x=1" in args else 0), done.stderr
+
+
+@pytest.mark.parametrize(("args", "needle"), [
+    (["--set", "velocity.k_v=1" + "0" * 400], "too large"),
+    (["--set", "reference.path=a\x01b"], "control character"),
+    (["--set", "velocity.k\nv=1"], "control character"),
+    (["--stop", "1e-12"], "less than one step"),
+])
+def test_absurd_values_are_one_line(fmu_dir, tmp_path, args, needle):
+    done = run_cli("helix", "--out", str(tmp_path / "x.csv"), *args, cwd=tmp_path,
+                   tmpdir=tmp_path / "tmp")
+    assert done.returncode == 2 and needle in done.stderr, done.stderr
+    assert len(done.stderr.strip().splitlines()) == 1 and "Traceback" not in done.stderr
+    assert not list(tmp_path.glob("*.csv"))
+
+
+@pytest.mark.parametrize(("element", "needle"), [
+    ('<ssv:Real value="0_5" />', "not a valid Real"),
+    ('<ssv:Real value="1e400" />', "finite"),
+    ('<ssv:Integer value="1' + "0" * 400 + '" />', "not a valid Integer"),
+    ('<ssv:Boolean value="yes" />', "not a valid Boolean"),
+])
+def test_ssv_values_must_be_of_their_xml_type(fmu_dir, tmp_path, element, needle):
+    path = tmp_path / "p.ssv"
+    path.write_text(f'<ssv:ParameterSet xmlns:ssv="{SSV}" version="1.0" name="p">'
+                    '<ssv:Parameters><ssv:Parameter name="velocity.k_v">'
+                    f'{element}</ssv:Parameter></ssv:Parameters></ssv:ParameterSet>')
+    with pytest.raises(InputError, match=needle):
+        read_ssv(path)
+
+
+def test_ssv_entries_outside_its_namespace_are_refused(tmp_path):
+    path = tmp_path / "p.ssv"
+    path.write_text(f'<ssv:ParameterSet xmlns:ssv="{SSV}" version="1.0" name="p">'
+                    '<Parameters><Parameter name="nope.zzz"><Real value="1" /></Parameter>'
+                    '</Parameters></ssv:ParameterSet>')
+    with pytest.raises(InputError, match="not in the ssv namespace"):
+        read_ssv(path)
+
+
+@pytest.mark.parametrize(("old", "new", "needle"), [
+    ('baseStepSize="0.01"', 'baseStepSize="0"', "baseStepSize must be positive"),
+    ('baseStepSize="0.01"', 'baseStepSize="-0.01"', "baseStepSize must be positive"),
+    ('baseStepSize="0.01"', 'baseStepSize="inf"', "baseStepSize must be finite"),
+    ('algorithm="gauss-seidel"', 'algorithm="bogus"', "algorithm 'bogus'"),
+    ('<cosim:Record variable="plant.x" />', "<cosim:Record />", "record entry ''"),
+    ('<cosim:Record variable="plant.x" />', '<cosim:Record variable="nope.x" />',
+     "record entry 'nope.x'"),
+])
+def test_malformed_ssp_experiments_are_bad_input(fmu_dir, tmp_path, old, new, needle):
+    ssp = tmp_path / "h.ssp"
+    assert run_cli("export-ssp", "helix", "--out", str(ssp), cwd=tmp_path).returncode == 0
+    with zipfile.ZipFile(ssp) as src, zipfile.ZipFile(tmp_path / "bad.ssp", "w") as dst:
+        for name in src.namelist():
+            data = src.read(name)
+            if name.endswith(".ssd"):
+                assert data.count(old.encode()) == 1, old
+                data = data.replace(old.encode(), new.encode())
+            dst.writestr(name, data)
+    done = run_cli(str(tmp_path / "bad.ssp"), "--out", str(tmp_path / "x.csv"), cwd=tmp_path,
+                   tmpdir=tmp_path / "tmp")
+    assert done.returncode == 2 and needle in done.stderr, done.stderr
+    assert len(done.stderr.strip().splitlines()) == 1
+
+
+def test_export_ssp_to_a_folder_name_is_bad_input(fmu_dir, tmp_path):
+    for out in (".", str(tmp_path)):
+        done = run_cli("export-ssp", "helix", "--out", out, cwd=tmp_path)
+        assert done.returncode == 2 and len(done.stderr.strip().splitlines()) == 1, done.stderr

@@ -77,6 +77,16 @@ def _wait_for_trials(out, count: int, timeout: float = 120.0) -> None:
     raise AssertionError(f"no {count} trials in {timeout} s")
 
 
+def _start_long_tune(folder):
+    """A 400-trial tune into ``folder/out``, started in the background."""
+    spec = _spec(folder, SMALL.replace("trials = 12", "trials = 400"))
+    out = folder / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "cosim", "tune", str(spec), "--out",
+                             str(out), "--quiet"], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL, env=_env(folder))
+    return spec, out, proc
+
+
 def _tune(spec, out, *extra, cwd):
     return run_cli("tune", str(spec), "--out", str(out), "--quiet", *extra, cwd=cwd,
                    tmpdir=cwd / "tmp")
@@ -179,11 +189,7 @@ def test_resume_repeats_no_finished_trial_and_asks_a_killed_one_again(small):
 
 @pytest.mark.slow
 def test_a_real_kill_loses_no_finished_trial(fmu_dir, tmp_path):
-    spec = _spec(tmp_path, SMALL.replace("trials = 12", "trials = 400"))
-    out = tmp_path / "out"
-    proc = subprocess.Popen([sys.executable, "-m", "cosim", "tune", str(spec), "--out",
-                             str(out), "--quiet"], stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL, env=_env(tmp_path))
+    spec, out, proc = _start_long_tune(tmp_path)
     storage = f"sqlite:///{out / 'tune.db'}"
     try:
         _wait_for_trials(out, 4)
@@ -194,8 +200,10 @@ def test_a_real_kill_loses_no_finished_trial(fmu_dir, tmp_path):
         study_name=tune.STUDY, storage=storage).trials
         if t.state == optuna.trial.TrialState.COMPLETE}
     assert len(before) >= 4
-    done = _tune(spec, out, "--trials", str(len(before) + 3), cwd=tmp_path)
-    assert done.returncode == 0, done.stderr
+    assert list((tmp_path / "tmp-killed").glob("cosim-runs-*"))  # what the kill left
+    done = run_cli("tune", str(spec), "--out", str(out), "--quiet", "--trials",
+                   str(len(before) + 3), cwd=tmp_path, tmpdir=tmp_path / "tmp-killed")
+    assert done.returncode == 0, done.stderr  # and the resume removed it (tmpdir is empty)
     after = optuna.load_study(study_name=tune.STUDY, storage=storage).trials
     assert not [t for t in after if t.state == optuna.trial.TrialState.RUNNING]
     complete = {t.number: t.params for t in after if t.state == optuna.trial.TrialState.COMPLETE}
@@ -240,11 +248,7 @@ def test_engines_give_the_serial_trials(fmu_dir, tmp_path):
 
 @pytest.mark.slow
 def test_two_tunes_into_one_folder_the_second_is_refused(fmu_dir, tmp_path):
-    spec = _spec(tmp_path, SMALL.replace("trials = 12", "trials = 400"))
-    out = tmp_path / "out"
-    first = subprocess.Popen([sys.executable, "-m", "cosim", "tune", str(spec), "--out",
-                              str(out), "--quiet"], stdout=subprocess.DEVNULL,
-                             stderr=subprocess.DEVNULL, env=_env(tmp_path))
+    spec, out, first = _start_long_tune(tmp_path)
     try:
         deadline = time.monotonic() + 60
         while not (out / "tune.db").exists() and time.monotonic() < deadline:
@@ -326,6 +330,11 @@ BAD = [  # (text of SMALL, replaced by, what the one line names)
     ("[objective]", '[fixed]\n"velocity.k_v" = 1.0\n[objective]', "also searched"),
     ("[objective]", '[fixed]\n"plant.x0" = "far"\n[objective]', "is Real"),
     ("[objective]", "[objective]\n[objective]", "not valid TOML"),
+    ("stop_time = 5.0", "stop_time = 1" + "0" * 400, "too large"),
+    ("[0.05, 5.0]", "[0.05, 1" + "0" * 400 + "]", "too large"),
+    ("{ log_uniform = [0.05, 5.0] }", "{ uniform = [-1.7e308, 1.7e308] }", "largest float"),
+    ('"velocity.k_v" =', '"velocity.k\\nv" =', "control character"),
+    ("stop_time = 5.0", "stop_time = 1e-300", "less than one step"),
 ]
 
 
@@ -436,17 +445,71 @@ def test_without_constraints_every_trial_is_feasible(fmu_dir, tmp_path):
     assert f"best feasible trial {best.trial}" in done.stdout
 
 
-def test_resume_repeats_the_uninterrupted_tune_with_parallel_trials(fmu_dir, tmp_path):
+def test_resume_after_a_kill_between_batches_with_parallel_trials(fmu_dir, tmp_path):
     text = SMALL.replace("seed = 3", "seed = 3\nparallel_trials = 2")
     spec = _spec(tmp_path, text)
     assert _tune(spec, tmp_path / "through", cwd=tmp_path).returncode == 0
     out = tmp_path / "resumed"
-    assert _tune(spec, out, "--trials", "5", cwd=tmp_path).returncode == 0
-    # a kill in the middle of a batch: one trial of the next batch left RUNNING
+    assert _tune(spec, out, "--trials", "6", cwd=tmp_path).returncode == 0
+    # killed while the next batch ran: both of its trials asked, as the tune asks them
     study = optuna.load_study(study_name=tune.STUDY, storage=f"sqlite:///{out / 'tune.db'}")
     plan = tune_spec.load(spec)
-    study.sampler = tune._sampler(plan, 5)
-    study.ask(tune._distributions(plan))
+    for k in (6, 7):
+        study.sampler = tune._sampler(plan, k)
+        study.ask(tune._distributions(plan))
     assert _tune(spec, out, cwd=tmp_path).returncode == 0
     assert _trials(out).drop(columns="trial").equals(
         _trials(tmp_path / "through").drop(columns="trial"))
+
+
+def test_a_trial_killed_while_being_asked_is_asked_afresh(small):
+    root, spec, _ = small
+    out = root / "mid-ask"
+    assert _tune(spec, out, "--trials", "4", cwd=root).returncode == 0
+    study = optuna.load_study(study_name=tune.STUDY, storage=f"sqlite:///{out / 'tune.db'}")
+    study._storage.create_new_trial(study._study_id)  # RUNNING, no parameters stored yet
+    assert _tune(spec, out, cwd=root).returncode == 0
+    assert _trials(out).drop(columns="trial").equals(
+        _trials(root / "out").drop(columns="trial"))
+
+
+def test_an_objective_no_run_gives_a_value_exits_1(fmu_dir, tmp_path):
+    text = SMALL.replace('metric = "final_position_error"',
+                         'metric = "rms_position_error_after"')  # needs t >= 20 s: 5 s runs
+    done = _tune(_spec(tmp_path, text), tmp_path / "out", "--trials", "2", cwd=tmp_path)
+    assert done.returncode == 1, done.stderr
+    (line,) = done.stderr.strip().splitlines()
+    assert "gave the objective a value" in line and "longer than 20 s" in line
+
+
+def test_outputs_in_the_way_and_lock_links_are_refused_before_any_run(fmu_dir, tmp_path):
+    spec = _spec(tmp_path)
+    out = tmp_path / "out"
+    (out / "tune.png").mkdir(parents=True)
+    done = _tune(spec, out, cwd=tmp_path)
+    assert done.returncode == 2 and "tune.png is a folder" in done.stderr, done.stderr
+    assert sorted(p.name for p in out.iterdir()) == ["tune.png"]
+    (out / "tune.png").rmdir()
+    precious = tmp_path / "precious.txt"
+    precious.write_text("keep me")
+    (out / ".lock").symlink_to(precious)
+    done = _tune(spec, out, cwd=tmp_path)
+    assert done.returncode == 2 and "cannot lock" in done.stderr, done.stderr
+    assert precious.read_text() == "keep me"
+
+
+@pytest.mark.parametrize("address", ["notanaddress", "tcp://127.0.0.1:9"])
+def test_a_bad_scheduler_is_refused_before_anything_is_written(fmu_dir, tmp_path, address):
+    done = _tune(_spec(tmp_path), tmp_path / "out", "--scheduler", address, cwd=tmp_path)
+    assert done.returncode == 2 and "unreachable" in done.stderr, done.stderr
+    assert len(done.stderr.strip().splitlines()) == 1 and not (tmp_path / "out").exists()
+
+
+def test_a_foreign_study_in_tune_db_is_refused(fmu_dir, tmp_path):
+    out = tmp_path / "out"
+    out.mkdir()
+    optuna.create_study(storage=f"sqlite:///{out / 'tune.db'}", study_name=tune.STUDY,
+                        directions=["minimize", "minimize"])
+    done = _tune(_spec(tmp_path), out, cwd=tmp_path)
+    assert done.returncode == 2 and "not a tune's storage" in done.stderr, done.stderr
+    assert len(done.stderr.strip().splitlines()) == 1

@@ -38,7 +38,7 @@ import numpy as np
 
 from . import paths
 from .errors import InputError
-from .parameters import ParameterSet
+from .parameters import ParameterSet, finite
 
 _TOP = {"scenario", "controller", "runs", "seed", "stop_time", "vary", "criteria", "baseline"}
 DISTRIBUTIONS = ("uniform", "normal")
@@ -132,9 +132,7 @@ def _grid(spec: dict) -> list[float]:
 
 def number(value, where: str) -> float:
     """A finite number (not a boolean), as float."""
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-        raise InputError(f"{where} must be a finite number, not {value!r}")
-    return float(value)
+    return finite(value, where)
 
 
 def _check_vary(key: str, spec, where: str, keys: set[str]) -> dict:
@@ -176,19 +174,27 @@ def scenario_reference(text: str, spec: Path, where: str, kind: str = "campaign"
     return scenario
 
 
+def read_toml(path: Path, what: str, keys: set[str]) -> dict:
+    """The table of a TOML data file whose top-level keys must be among ``keys``."""
+    if not path.is_file():
+        raise InputError(f"{what} {path} not found")
+    try:
+        data = tomllib.loads(path.read_text())
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError, ValueError) as exc:
+        raise InputError(f"{path}: not valid TOML: {exc}") from None
+    except OSError as exc:
+        raise InputError(f"{path}: cannot be read: {exc.strerror or exc}") from None
+    unknown = sorted(set(data) - keys)
+    if unknown:
+        raise InputError(f"{path}: unknown key {unknown[0]!r}")
+    return data
+
+
 def load(path: Path) -> Campaign:
     """Read and check a campaign file (errors name the key)."""
     path = Path(path)
-    if not path.is_file():
-        raise InputError(f"campaign file {path} not found")
-    try:
-        data = tomllib.loads(path.read_text())
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise InputError(f"{path}: not valid TOML: {exc}") from None
+    data = read_toml(path, "campaign file", _TOP)
     where = str(path)
-    unknown = sorted(set(data) - _TOP)
-    if unknown:
-        raise InputError(f"{where}: unknown key {unknown[0]!r}")
     if "scenario" not in data or not isinstance(data["scenario"], str):
         raise InputError(f"{where}: needs scenario = \"name or path\"")
     scenario = scenario_reference(data["scenario"], path, where)

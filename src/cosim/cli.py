@@ -15,13 +15,14 @@ SIGINT (SIGTERM): the run stops at the next step boundary, its rows so far go to
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import signal
 import sys
 from contextlib import contextmanager
 from pathlib import Path
 
-from . import __version__, api
+from . import __version__, api, progress
 from . import scenario as scenarios
 from .errors import CosimError, InputError
 from .paths import results_dir
@@ -37,6 +38,16 @@ class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> None:  # type: ignore[override]
         sys.stderr.write(f"cosim: error: {message}\n")
         raise SystemExit(2)
+
+
+def _engine_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--workers", type=int, default=1, help="local processes (default 1)")
+    engine = parser.add_mutually_exclusive_group()
+    engine.add_argument("--dask", choices=("local",),
+                        help="run on a Dask LocalCluster of --workers processes")
+    engine.add_argument("--scheduler", metavar="ADDRESS",
+                        help="run on the Dask cluster at ADDRESS (tcp://host:port)")
+    parser.add_argument("--quiet", action="store_true", help="no progress")
 
 
 def _parameter_options(parser: argparse.ArgumentParser) -> None:
@@ -133,14 +144,8 @@ def _parser() -> argparse.ArgumentParser:
         "skips the runs already finished.")
     swp.add_argument("campaign", type=Path, help="campaign file")
     swp.add_argument("--out", type=Path, required=True, help="result folder")
-    swp.add_argument("--workers", type=int, default=1, help="local processes (default 1)")
     swp.add_argument("--runs", type=int, help="override the campaign's runs per grid point")
-    engine = swp.add_mutually_exclusive_group()
-    engine.add_argument("--dask", choices=("local",),
-                        help="run on a Dask LocalCluster of --workers processes")
-    engine.add_argument("--scheduler", metavar="ADDRESS",
-                        help="run on the Dask cluster at ADDRESS (tcp://host:port)")
-    swp.add_argument("--quiet", action="store_true", help="no progress")
+    _engine_options(swp)
     _parameter_options(swp)
     tun = sub.add_parser(
         "tune", help="constrained optimization of FMU parameters (resumable)",
@@ -152,13 +157,7 @@ def _parser() -> argparse.ArgumentParser:
     tun.add_argument("--out", type=Path, required=True, help="result folder")
     tun.add_argument("--trials", type=int, help="trials in all (default: the spec's)")
     tun.add_argument("--seed", type=int, help="sampler seed (default: the spec's)")
-    tun.add_argument("--workers", type=int, default=1, help="local processes (default 1)")
-    engine = tun.add_mutually_exclusive_group()
-    engine.add_argument("--dask", choices=("local",),
-                        help="run on a Dask LocalCluster of --workers processes")
-    engine.add_argument("--scheduler", metavar="ADDRESS",
-                        help="run on the Dask cluster at ADDRESS (tcp://host:port)")
-    tun.add_argument("--quiet", action="store_true", help="no progress")
+    _engine_options(tun)
     _parameter_options(tun)
     return parser
 
@@ -170,11 +169,8 @@ def _progress(label: str):
     def show(done: int, total: int) -> None:
         width = 30
         filled = width * done // total
-        sys.stderr.write(f"\r{label} [{'#' * filled}{' ' * (width - filled)}] "
-                         f"{100 * done // total:3d}%")
-        if done == total:
-            sys.stderr.write("\n")
-        sys.stderr.flush()
+        progress.show(f"{label} [{'#' * filled}{' ' * (width - filled)}] "
+                      f"{100 * done // total:3d}%", last=done == total)
 
     return show
 
@@ -376,12 +372,15 @@ def _main(argv: list[str] | None) -> int:
     except CosimError as exc:
         from .master import INTERRUPT
 
+        progress.end_line()
+        message = str(exc).replace("\r", "\\r").replace("\n", "\\n")  # always one line
         if INTERRUPT:
-            sys.stderr.write(f"cosim: {exc}\n")
+            sys.stderr.write(f"cosim: {message}\n")
             return 128 + INTERRUPT[0]
-        sys.stderr.write(f"cosim: error: {exc}\n")
+        sys.stderr.write(f"cosim: error: {message}\n")
         return exc.exit_code
     except KeyboardInterrupt:
+        progress.end_line()
         sys.stderr.write("cosim: interrupted\n")
         return 130
 
@@ -393,7 +392,11 @@ def exit_with(argv: list[str] | None = None) -> None:
     corrupted the heap in about 1 run in 100 (``corrupted double-linked list``, status 134),
     after all results were written. Results are complete and fsync'ed before this point.
     """
-    code = main(argv)
-    sys.stdout.flush()
-    sys.stderr.flush()
+    try:
+        code = main(argv)
+        sys.stdout.flush()
+    except BrokenPipeError:  # the reader went away (``| head``): nothing left to say
+        code = 1
+    with contextlib.suppress(OSError):
+        sys.stderr.flush()
     os._exit(code)

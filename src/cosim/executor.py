@@ -17,6 +17,7 @@ import atexit
 import gc
 import math
 import multiprocessing
+import os
 import shutil
 import tempfile
 import threading
@@ -126,8 +127,10 @@ def _ignore_sigint() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
-def _dask_client(dask: str | None, scheduler: str | None, workers: int):
-    """A Dask client: a LocalCluster (``dask == "local"``) or the scheduler at an address."""
+def _dask_client(dask: str | None, scheduler: str | None, workers: int,
+                 local_directory: str | None = None):
+    """A Dask client: a LocalCluster (``dask == "local"``, its scratch space in
+    ``local_directory``) or the scheduler at an address."""
     try:
         from distributed import Client, LocalCluster
     except ImportError:
@@ -136,11 +139,29 @@ def _dask_client(dask: str | None, scheduler: str | None, workers: int):
     if scheduler:
         try:
             return Client(scheduler, timeout="5s"), None
-        except (OSError, TimeoutError) as exc:
+        except (OSError, TimeoutError, ValueError) as exc:
             raise InputError(f"Dask scheduler {scheduler} unreachable: {exc}") from None
     cluster = LocalCluster(n_workers=max(workers, 1), threads_per_worker=1, processes=True,
-                           dashboard_address=None)
+                           dashboard_address=None, local_directory=local_directory)
     return Client(cluster), cluster
+
+
+_PREFIX = "cosim-runs-"
+
+
+def _remove_abandoned() -> None:
+    """Remove the run folders that killed processes left in the temporary folder (each
+    folder is named after the process that made it; only dead ones are removed)."""
+    for folder in Path(tempfile.gettempdir()).glob(f"{_PREFIX}*-*"):
+        pid = folder.name[len(_PREFIX):].split("-", 1)[0]
+        if not pid.isdigit() or int(pid) == os.getpid():
+            continue
+        try:
+            os.kill(int(pid), 0)
+        except ProcessLookupError:
+            shutil.rmtree(folder, ignore_errors=True)
+        except OSError:  # alive, someone else's
+            continue
 
 
 class Executor:
@@ -159,9 +180,15 @@ class Executor:
         self.root = ""
 
     def __enter__(self) -> Executor:
+        _remove_abandoned()
+        self.root = tempfile.mkdtemp(prefix=f"{_PREFIX}{os.getpid()}-")
         if self.dask or self.scheduler:
-            self.client, self.cluster = _dask_client(self.dask, self.scheduler, self.workers)
-        self.root = tempfile.mkdtemp(prefix="cosim-runs-")
+            try:
+                self.client, self.cluster = _dask_client(self.dask, self.scheduler,
+                                                         self.workers, self.root)
+            except BaseException:
+                shutil.rmtree(self.root, ignore_errors=True)
+                raise
         return self
 
     def __exit__(self, *exc) -> None:

@@ -18,6 +18,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
+from .errors import InputError  # noqa: E402
+
 STYLES = {"backstepping": dict(color="tab:blue", linestyle=":", linewidth=1.6),
           "hybrid": dict(color="tab:red", linestyle="-", linewidth=1.3)}
 OTHERS = ["tab:green", "tab:purple", "tab:orange", "tab:brown", "tab:gray"]
@@ -32,16 +34,20 @@ def style(label: str, index: int) -> dict:
 def save_figure(fig, path: Path) -> Path:
     """Write ``fig`` to ``path`` as PNG atomically, then close it."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".png")
-    os.close(fd)
+    tmp = None
     try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".png")
+        os.close(fd)
         fig.savefig(tmp, dpi=110, bbox_inches="tight", format="png")
         os.chmod(tmp, 0o644)
         os.replace(tmp, path)
+    except OSError as exc:  # a full disk, a folder in the way: nothing half-written stays
+        raise InputError(f"cannot write {path}: {exc.strerror or exc}") from None
     finally:
         plt.close(fig)
-        Path(tmp).unlink(missing_ok=True)
+        if tmp is not None:
+            Path(tmp).unlink(missing_ok=True)
     return path
 
 

@@ -15,6 +15,7 @@ as a TOML value (``1.5``, ``true``, ``"text"``), and a bare word is a string.
 from __future__ import annotations
 
 import math
+import re
 import tomllib
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
@@ -55,35 +56,90 @@ class ParameterSet:
 
 def split_name(key: str, where: str) -> tuple[str, str]:
     """``("component", "parameter")`` of ``"component.parameter"``."""
+    if _CONTROL.search(valid_text(key, where)):
+        raise InputError(f"{where}: {_short(key)} holds a control character")
     comp, dot, param = key.partition(".")
     if not (comp and dot and param):
         raise InputError(f"{where}: {key!r} must be named 'component.parameter'")
     return comp, param
 
 
-def _checked(value: ParameterValue, where: str) -> ParameterValue:
-    if isinstance(value, float) and not math.isfinite(value):
-        raise InputError(f"{where} must be finite, not {value!r}")
+def _short(value) -> str:
+    text = repr(value)
+    return text if len(text) <= 40 else f"{text[:37]}..."
+
+
+def finite(value, where: str) -> float:
+    """A finite number (not a boolean) as float; anything else an :class:`InputError`."""
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise InputError(f"{where} must be a number, not {_short(value)}")
+    try:
+        number = float(value)
+    except OverflowError:
+        raise InputError(f"{where} is too large: {_short(value)}") from None
+    if not math.isfinite(number):
+        raise InputError(f"{where} must be finite, not {_short(value)}")
+    return number
+
+
+def valid_text(value: str, where: str) -> str:
+    """A string that XML (SSV, SSD) and FMI can carry: UTF-8, no control characters."""
+    try:
+        value.encode("utf-8")
+    except UnicodeEncodeError:
+        raise InputError(f"{where}: {_short(value)} is not valid UTF-8 text") from None
+    if _ILLEGAL.search(value):
+        raise InputError(f"{where}: {_short(value)} holds a control character")
     return value
 
 
+_CONTROL = re.compile("[\x00-\x1f\x7f]")  # not in a name: newlines and tabs neither
+_ILLEGAL = re.compile("[\x00-\x08\x0b\x0c\x0e-\x1f\x7f\ufffe\uffff]")
+
+
+def checked(value: ParameterValue, where: str) -> ParameterValue:
+    """A parameter value as it may be set: a finite number, a boolean or valid text."""
+    if isinstance(value, bool):
+        return value
+    if isinstance(value, str):
+        return valid_text(value, where)
+    if isinstance(value, int):
+        finite(value, where)
+        return value
+    return finite(value, where)
+
+
+def values_table(table: Mapping, where: str) -> dict[str, ParameterValue]:
+    """The values of a TOML table of parameters (numbers as float), each checked."""
+    out: dict[str, ParameterValue] = {}
+    for key, value in table.items():
+        if isinstance(value, bool | str):
+            out[key] = checked(value, f"{where}.{key}")
+        elif isinstance(value, int | float):
+            out[key] = finite(value, f"{where}.{key}")
+        else:
+            raise InputError(f"{where}.{key} must be a number, true/false or text")
+    return out
+
+
 # ------------------------------------------------------------------------- --set ----------
-def parse_assignment(text: str) -> tuple[str, ParameterValue]:
+def parse_assignment(assignment: str) -> tuple[str, ParameterValue]:
     """``"component.parameter=value"`` as a name and a typed value (TOML syntax)."""
-    name, eq, raw = text.partition("=")
-    name = name.strip()
+    name, eq, raw = assignment.partition("=")
+    name = valid_text(name.strip(), "--set")
+    where = f"--set {_short(assignment)}"
     if not eq or not raw.strip():
-        raise InputError(f"--set {text!r}: write component.parameter=value")
-    split_name(name, f"--set {text!r}")
+        raise InputError(f"{where}: write component.parameter=value")
+    split_name(name, where)
     try:
         value = tomllib.loads(f"v = {raw.strip()}")["v"]
-    except tomllib.TOMLDecodeError:
+    except (tomllib.TOMLDecodeError, ValueError):
         value = raw.strip()  # a bare word: a string (helix, broken_line)
     if isinstance(value, int) and not isinstance(value, bool):
-        value = float(value)  # numbers are Real, as in scenario files (whole for Integers)
+        value = finite(value, f"--set {name}")  # Real, as in scenario files
     if isinstance(value, bool | str | float):
-        return name, _checked(value, f"--set {name}")
-    raise InputError(f"--set {text!r}: the value must be a number, true/false or text")
+        return name, checked(value, f"--set {name}")
+    raise InputError(f"{where}: the value must be a number, true/false or text")
 
 
 def from_assignments(texts: Iterable[str]) -> ParameterSet:
@@ -96,25 +152,29 @@ def _tag(element: ET.Element) -> str:
     return element.tag.rsplit("}", 1)[-1]
 
 
+_REAL = re.compile(r"[+-]?(\d+(\.\d*)?|\.\d+)([eE][+-]?\d+)?")  # xs:double, finite
+_INTEGER = re.compile(r"[+-]?\d+")
+_BOOLEAN = {"true": True, "1": True, "false": False, "0": False}
+
+
 def parse_value(element: ET.Element, where: str) -> ParameterValue:
-    """The typed value of an ``ssv:Parameter`` (or ``ssd`` inline) element."""
+    """The typed value of an ``ssv:Parameter`` (or ``ssd`` inline) element; the text must be
+    of its XML Schema type (``xs:double`` finite, ``xs:int``, ``xs:boolean``)."""
     for child in element:
-        kind, text = _tag(child), child.get("value")
-        if text is None:
+        kind, raw = _tag(child), child.get("value")
+        if raw is None:
             continue
-        try:
-            if kind == "Real":
-                return _checked(float(text), where)
-            if kind == "Integer":
-                return int(text)
-            if kind == "Boolean":
-                if text not in ("true", "false", "1", "0"):
-                    raise ValueError(text)
-                return text in ("true", "1")
-            if kind == "String":
-                return text
-        except ValueError:
-            raise InputError(f"{where}: {text!r} is not a valid {kind}") from None
+        value = raw.strip()
+        if kind == "Real" and _REAL.fullmatch(value):
+            return finite(float(value), where)
+        if kind == "Integer" and _INTEGER.fullmatch(value) and len(value) < 20:
+            return int(value)
+        if kind == "Boolean" and value in _BOOLEAN:
+            return _BOOLEAN[value]
+        if kind == "String":
+            return valid_text(raw, where)
+        if kind in ("Real", "Integer", "Boolean"):
+            raise InputError(f"{where}: {_short(raw)} is not a valid {kind}")
         raise InputError(f"{where}: unsupported value type {kind}")
     raise InputError(f"{where}: no value")
 
@@ -122,6 +182,13 @@ def parse_value(element: ET.Element, where: str) -> ParameterValue:
 def parameters_of(pset: ET.Element, where: str) -> dict[str, ParameterValue]:
     """The values of an ``ssv:ParameterSet`` element, by name."""
     values: dict[str, ParameterValue] = {}
+    for child in pset:
+        if _tag(child) == "Parameters" and child.tag != f"{{{SSV}}}Parameters":
+            raise InputError(f"{where}: Parameters is not in the ssv namespace ({SSV})")
+        for entry in child if child.tag == f"{{{SSV}}}Parameters" else ():
+            if entry.tag != f"{{{SSV}}}Parameter":
+                raise InputError(f"{where}: {_short(_tag(entry))} in Parameters is not an "
+                                 "ssv:Parameter")
     for param in pset.iterfind(f"{{{SSV}}}Parameters/{{{SSV}}}Parameter"):
         name = param.get("name")
         if not name:

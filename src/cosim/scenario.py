@@ -16,7 +16,7 @@ from typing import Any
 
 from . import paths
 from .errors import InputError
-from .parameters import ParameterSet, ParameterValue, read_ssv
+from .parameters import ParameterSet, ParameterValue, finite, read_ssv, values_table
 
 #: Subcommands of the CLI: never scenario names.
 RESERVED = (
@@ -111,7 +111,7 @@ class Scenario:
         """Apply the command-line options; each is checked like the file itself."""
         out = self
         if step is not None:
-            out = replace(out, step_size=_positive(step, "--step"))
+            out = replace(out, step_size=positive(step, "--step"))
         if stop is not None:
             out = replace(out, stop_time=_finite(stop, "--stop"))
         _check_grid(out.start_time, out.stop_time, out.step_size, f"scenario {out.name}")
@@ -167,6 +167,9 @@ def _check_grid(start: float, stop: float, step: float, where: str) -> None:
     if not math.isfinite(steps) or steps > MAX_STEPS:
         raise InputError(f"{where}: {steps:.3g} steps of {step!r} is more than {MAX_STEPS:.0e}")
     n = round(steps)
+    if n < 1:
+        raise InputError(f"{where}: stop_time - start_time = {stop - start!r} is less than one "
+                         f"step of {step!r}")
     if abs(n * step - (stop - start)) > 1e-9 * max(1.0, abs(stop)):
         raise InputError(
             f"{where}: stop_time - start_time = {stop - start!r} is not a whole number of "
@@ -174,14 +177,11 @@ def _check_grid(start: float, stop: float, step: float, where: str) -> None:
 
 
 def _finite(value: Any, where: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise InputError(f"{where} must be a number, not {value!r}")
-    if not math.isfinite(value):
-        raise InputError(f"{where} must be finite, not {value!r}")
-    return float(value)
+    return finite(value, where)
 
 
-def _positive(value: Any, where: str) -> float:
+def positive(value: Any, where: str) -> float:
+    """A finite number > 0, as float."""
     number = _finite(value, where)
     if number <= 0.0:
         raise InputError(f"{where} must be positive, not {value!r}")
@@ -217,16 +217,7 @@ def _strings(value: Any, where: str) -> tuple[str, ...]:
 
 
 def _parameters(value: Any, where: str) -> dict[str, ParameterValue]:
-    table = _table(value, where)
-    out: dict[str, ParameterValue] = {}
-    for key, v in table.items():
-        if isinstance(v, bool | str):
-            out[key] = v
-        elif isinstance(v, int | float):
-            out[key] = _finite(v, f"{where}.{key}")
-        else:
-            raise InputError(f"{where}.{key} must be a number, a boolean or a string")
-    return out
+    return values_table(_table(value, where), where)
 
 
 def resolve(reference: str | Path) -> Path:
@@ -281,11 +272,14 @@ def _merge(base: dict, over: dict) -> dict:
 
 def _read(path: Path, digest, depth: int = 0) -> dict:
     """Parse ``path`` and the chain of ``base`` files it extends (same folder only)."""
-    raw = path.read_bytes()
+    try:
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise InputError(f"{path}: cannot be read: {exc.strerror or exc}") from None
     digest.update(raw)
     try:
         data = tomllib.loads(raw.decode("utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError, ValueError) as exc:
         raise InputError(f"{path}: not valid TOML: {exc}") from None
     if "base" not in data:
         return data
@@ -318,7 +312,7 @@ def load(reference: str | Path) -> Scenario:
     name = _string(data.get("name", path.stem), f"{where}: name")
     start = _finite(data.get("start_time", 0.0), f"{where}: start_time")
     stop = _finite(data["stop_time"], f"{where}: stop_time")
-    step = _positive(data["step_size"], f"{where}: step_size")
+    step = positive(data["step_size"], f"{where}: step_size")
     _check_grid(start, stop, step, where)
     algorithm = data.get("algorithm", "gauss-seidel")
     if algorithm not in ALGORITHMS:

@@ -33,8 +33,15 @@ from . import api, results
 from .archives import safe_extract
 from .errors import InputError
 from .master import model_variables, typed_parameters
-from .parameters import ParameterValue, parameters_of, split_name, ssv_bytes, typed_text
-from .scenario import Component, Connection, Scenario
+from .parameters import (
+    ParameterValue,
+    finite,
+    parameters_of,
+    split_name,
+    ssv_bytes,
+    typed_text,
+)
+from .scenario import ALGORITHMS, Component, Connection, Scenario, positive
 
 NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -130,6 +137,9 @@ def export_ssp(scenario, out: Path, **options) -> Path:
 
 
 def _write_ssp(sc: Scenario, out: Path) -> Path:
+    results.check_writable(out)
+    if not out.name or out.name in (".", ".."):
+        raise InputError(f"output {out} must name a file")
     applied = applied_parameters(sc)
     xml = ET.tostring(system_structure(sc, applied), encoding="UTF-8", xml_declaration=True)
     tmp = out.with_name(f".{out.name}.tmp")
@@ -145,7 +155,8 @@ def _write_ssp(sc: Scenario, out: Path) -> Path:
                         values, PARAMETER_SET, f"parameters of {name} as applied"))
         tmp.replace(out)
     except OSError as exc:
-        tmp.unlink(missing_ok=True)
+        with contextlib.suppress(OSError):  # a read-only folder, say: nothing was made
+            tmp.unlink(missing_ok=True)
         raise InputError(f"cannot write {out}: {exc.strerror or exc}") from None
     return out
 
@@ -160,17 +171,39 @@ def export_osp(scenario, out: Path, **options) -> Path:
     """Write folder ``out`` with the FMUs and an ``OspSystemStructure.xml``."""
     with _prepared(scenario, options) as sc:
         out = Path(out)
-        root = _osp_structure(sc, applied_parameters(sc))
-        try:
-            out.mkdir(parents=True, exist_ok=True)
-            for fmu in dict.fromkeys(c.fmu for c in sc.components):
-                shutil.copy2(fmu, out / fmu.name)
-            path = out / "OspSystemStructure.xml"
-            results.write_text(path, ET.tostring(root, encoding="unicode",
-                                                 xml_declaration=True))
-        except OSError as exc:
-            raise InputError(f"cannot write {out}: {exc.strerror or exc}") from None
-        return path
+        if out.exists() and not out.is_dir():
+            raise InputError(f"output {out} is a file, not a folder")
+        xml = ET.tostring(_osp_structure(sc, applied_parameters(sc)), encoding="UTF-8",
+                          xml_declaration=True)
+        files = {fmu.name: fmu for fmu in dict.fromkeys(c.fmu for c in sc.components)}
+        _write_folder(out, files, {"OspSystemStructure.xml": xml})
+        return out / "OspSystemStructure.xml"
+
+
+def _write_folder(out: Path, copies: dict[str, Path], texts: dict[str, bytes]) -> None:
+    """Put files into folder ``out`` whole or not at all: each is written beside its target
+    first, and renamed into place only when all are written."""
+    out_made = not out.exists()
+    written: list[tuple[Path, Path]] = []
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        for name, source in copies.items():
+            tmp = out / f".{name}.tmp"
+            written.append((tmp, out / name))
+            shutil.copyfile(source, tmp)
+        for name, data in texts.items():
+            tmp = out / f".{name}.tmp"
+            written.append((tmp, out / name))
+            tmp.write_bytes(data)
+        for tmp, target in written:
+            tmp.replace(target)
+    except OSError as exc:
+        for tmp, _ in written:
+            with contextlib.suppress(OSError):
+                tmp.unlink(missing_ok=True)
+        if out_made:
+            shutil.rmtree(out, ignore_errors=True)
+        raise InputError(f"cannot write {out}: {exc.strerror or exc}") from None
 
 
 def _osp_structure(sc: Scenario, applied: dict[str, dict[str, ParameterValue]]) -> ET.Element:
@@ -297,13 +330,25 @@ def _parse_ssd(path: Path, target: Path) -> Scenario:
         raise InputError(f"{path}: needs a DefaultExperiment stopTime and an OSP "
                          "FixedStepAlgorithm baseStepSize")
     master = root.find(".//cosim:Master", NS)
-    record = tuple(r.get("variable") for r in root.findall(".//cosim:Record", NS))
+    record = tuple(r.get("variable") or "" for r in root.findall(".//cosim:Record", NS))
+    for item in record:
+        comp, _, var = item.partition(".")
+        if comp not in names or not var:
+            raise InputError(f"{path}: record entry {item!r} must be 'component.variable' "
+                             "of a component of the system")
+    algorithm = master.get("algorithm") if master is not None else "gauss-seidel"
+    if algorithm not in ALGORITHMS:
+        raise InputError(f"{path}: algorithm {algorithm!r} must be one of "
+                         f"{', '.join(ALGORITHMS)}")
     sc = Scenario(
         name=system.get("name") or path.stem, path=path,
         sha256=hashlib.sha256(path.read_bytes()).hexdigest(),
-        description=system.get("description", ""), start_time=start, stop_time=stop,
-        step_size=float(step.get("baseStepSize")),
-        algorithm=master.get("algorithm") if master is not None else "gauss-seidel",
+        description=system.get("description", ""),
+        start_time=finite(start, f"{path}: startTime"),
+        stop_time=finite(stop, f"{path}: stopTime"),
+        step_size=positive(float(step.get("baseStepSize", "nan")),
+                           f"{path}: baseStepSize"),
+        algorithm=algorithm,
         components=tuple(components), connections=tuple(connections), record=record,
         controllers={}, default_controller=None,
         controller=(master.get("controller") or None) if master is not None else None)

@@ -14,7 +14,6 @@ import contextlib
 import json
 import math
 import os
-import sys
 import time
 from collections.abc import Sequence
 from dataclasses import replace
@@ -22,7 +21,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from . import api, results
+from . import api, progress, results
 from .campaign import Campaign, RunSpec
 from .errors import CosimError, InputError
 from .executor import Executor, Job
@@ -90,19 +89,12 @@ def _finished(log: Path) -> dict[str, dict]:
 
 def _progress(total: int):
     start = time.perf_counter()
-    tty = sys.stderr.isatty()
 
     def show(done: int, failed: int, skipped: int) -> None:
         ran = done - skipped
         elapsed = time.perf_counter() - start
-        eta = elapsed / ran * (total - done) if ran else math.nan
-        text = (f"sweep [{done}/{total}] failures {failed}, "
-                f"ETA {eta:.0f} s" if math.isfinite(eta) else f"sweep [{done}/{total}] "
-                f"failures {failed}")
-        sys.stderr.write(("\r" if tty else "") + text + ("" if tty else "\n"))
-        if tty and done == total:
-            sys.stderr.write("\n")
-        sys.stderr.flush()
+        eta = f", ETA {elapsed / ran * (total - done):.0f} s" if ran else ""
+        progress.show(f"sweep [{done}/{total}] failures {failed}{eta}", last=done == total)
 
     return show
 

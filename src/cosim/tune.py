@@ -22,7 +22,7 @@ import contextlib
 import fcntl
 import json
 import math
-import sys
+import os
 import time
 import warnings
 from collections.abc import Iterator
@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from . import api, results
+from . import api, progress, results
 from .errors import CosimError, InputError
 from .executor import Executor, Job
 from .master import INTERRUPT, check_parameters, coerce_value, model_variables
@@ -41,6 +41,7 @@ from .parameters import ParameterValue, ssv_bytes
 from .tune_spec import TuneSpec
 
 STUDY = "tune"
+OUTPUTS = ("tune.db", "trials.csv", "best.ssv", "summary.json", "tune.png")
 RESULT = "result"  # the user attribute holding a trial's worst values, where, error, time
 
 
@@ -140,18 +141,18 @@ def _sampler(spec: TuneSpec, finished: int):
 @contextlib.contextmanager
 def _locked(out: Path) -> Iterator[None]:
     """Hold ``out/.lock``: one tune at a time writes a folder."""
-    try:
-        handle = open(out / ".lock", "w")  # noqa: SIM115 (held for the block)
+    try:  # never through a link, never truncating what is there
+        fd = os.open(out / ".lock", os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW, 0o644)
     except OSError as exc:
-        raise InputError(f"cannot write {out}: {exc.strerror or exc}") from None
+        raise InputError(f"cannot lock {out / '.lock'}: {exc.strerror or exc}") from None
     try:
         try:
-            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError:
             raise InputError(f"{out} is in use by another tune") from None
         yield
     finally:
-        handle.close()
+        os.close(fd)
 
 
 @contextlib.contextmanager
@@ -164,6 +165,11 @@ def _storage_errors(db: Path, opening: bool) -> Iterator[None]:
 
     try:
         yield
+    except RuntimeError as exc:  # a storage of another Optuna version, a multi-objective study
+        if not opening:
+            raise
+        raise InputError(f"{db} is not a tune's storage: {' '.join(str(exc).split())}") \
+            from None
     except (StorageInternalError, SQLAlchemyError) as exc:
         cause = exc.__cause__ or exc
         reason = " ".join(str(getattr(cause, "orig", None) or cause).split())
@@ -196,9 +202,11 @@ def _study(spec: TuneSpec, out: Path, identity: str):
     return study
 
 
-def _requeue_running(study) -> int:
+def _requeue_running(study, searched: int) -> int:
     """Trials left RUNNING (a kill, a run that could not run here): mark them failed and
-    ask their parameters again, before any new trial."""
+    ask their parameters again, before any new trial. A trial killed while it was being
+    asked, before all ``searched`` parameters were stored, is only marked failed: the
+    seeded sampler asks the same parameters again in its place."""
     from optuna.trial import TrialState
 
     stale = study.get_trials(deepcopy=False, states=(TrialState.RUNNING,))
@@ -206,15 +214,9 @@ def _requeue_running(study) -> int:
               for t in study.get_trials(deepcopy=False, states=(TrialState.WAITING,))}
     for trial in stale:
         study.tell(trial.number, state=TrialState.FAIL)
-        if trial.number not in queued:
+        if trial.number not in queued and len(trial.params) == searched:
             study.enqueue_trial(trial.params, user_attrs={"requeued_from": trial.number})
     return len(stale)
-
-
-def _waiting(study) -> int:
-    from optuna.trial import TrialState
-
-    return len(study.get_trials(deepcopy=False, states=(TrialState.WAITING,)))
 
 
 def _finished(study) -> list:
@@ -278,7 +280,6 @@ def _tell(study, trial, spec: TuneSpec, rows: list[dict]):
 
 def _progress(spec: TuneSpec, quiet: bool):
     start = time.perf_counter()
-    tty = sys.stderr.isatty()
 
     def show(finished: list, ran: int) -> None:
         if quiet:
@@ -290,11 +291,8 @@ def _progress(spec: TuneSpec, quiet: bool):
         eta = f", ETA {elapsed / ran * left:.0f} s" if ran and left > 0 else ""
         found = (f"best feasible {best.value:.6g} (trial {best.number})"
                  if best is not None and _feasible(best) else "no feasible trial yet")
-        text = f"tune [{len(finished)}/{spec.trials}] {found}, {feasible} feasible{eta}"
-        sys.stderr.write(("\r" if tty else "") + text + ("" if tty else "\n"))
-        if tty and left <= 0:
-            sys.stderr.write("\n")
-        sys.stderr.flush()
+        progress.show(f"tune [{len(finished)}/{spec.trials}] {found}, {feasible} feasible"
+                      f"{eta}", last=left <= 0)
 
     return show
 
@@ -327,6 +325,8 @@ def run(spec: TuneSpec, out: Path, workers: int = 1, quiet: bool = False,
     if out.exists() and not out.is_dir():
         raise InputError(f"output {out} is a file, not a folder")
     db = out / "tune.db"
+    for name in OUTPUTS:
+        results.check_writable(out / name)
     with Executor(workers, dask, scheduler) as executor:  # an unreachable cluster: exit 2 now
         try:
             out.mkdir(parents=True, exist_ok=True)
@@ -336,13 +336,17 @@ def run(spec: TuneSpec, out: Path, workers: int = 1, quiet: bool = False,
             with _storage_errors(db, opening=True):
                 study = _study(spec, out, identity)
             with _storage_errors(db, opening=False):
-                _requeue_running(study)
+                _requeue_running(study, len(_distributions(spec)))
                 _search(spec, study, executor, _progress(spec, quiet), out)
                 if INTERRUPT:
                     raise CosimError(f"tune interrupted: {len(_finished(study))} of "
                                      f"{spec.trials} trials are in {db}; run it again into "
                                      "the same folder to resume")
-                return write(spec, study, out, identity, types)
+                try:
+                    return write(spec, study, out, identity, types)
+                except InputError as exc:  # a full disk, say: the trials are in tune.db
+                    raise CosimError(f"{exc}; the trials are kept in {db}: run it again "
+                                     "into the same folder to write the results") from None
 
 
 def _search(spec: TuneSpec, study, executor: Executor, show, out: Path) -> None:
@@ -351,10 +355,8 @@ def _search(spec: TuneSpec, study, executor: Executor, show, out: Path) -> None:
     finished = _finished(study)
     ran = 0
     while not INTERRUPT and len(finished) < spec.trials:
-        # trials asked again after a kill go first, in a batch of their own, so that the
-        # batches after them are those of a tune that ran through
+        # trials asked again after a kill come first in the batch (Optuna pops them)
         size = min(spec.parallel_trials, spec.trials - len(finished))
-        size = min(size, _waiting(study) or size)
         trials: dict[int, Any] = {}
         for _ in range(size):
             study.sampler = _sampler(spec, len(finished) + len(trials))
@@ -367,7 +369,7 @@ def _search(spec: TuneSpec, study, executor: Executor, show, out: Path) -> None:
             for row in done:
                 number = int(row["run_id"].split(":")[0])
                 if row["error_kind"] == "environment":
-                    _requeue_running(study)  # not a result of its parameters
+                    _requeue_running(study, len(distributions))  # not the parameters' fault
                     raise CosimError(
                         f"tune stopped: a run of trial {number} could not run here: "
                         f"{row['error']}; {len(finished)} finished trials are kept in "
@@ -416,7 +418,8 @@ def _misses(spec: TuneSpec, trial) -> str:
         value = worst.get(con.id)
         sign = ">" if con.kind == "max" else "<"
         if value is None:
-            parts.append(f"{con.metric} has no value ({result['error']})")
+            why = f" ({result['error']})" if result["error"] else ""
+            parts.append(f"{con.metric} has no value{why}")
         else:
             parts.append(f"{con.metric} = {value:.4g} {sign} {con.bound:g} on "
                          f"{where.get(con.id, '?')} (by {abs(value - con.bound):.3g})")
@@ -474,6 +477,12 @@ def write(spec: TuneSpec, study, out: Path, identity: str, types: dict[str, str]
     plot(frame, spec, out / "tune.png")
     if best is None:
         return Outcome(False, "no trial finished", info)
+    if not math.isfinite(best.value):  # every feasible trial lacks the objective
+        error = _result(best)["error"]
+        why = error or (f"{spec.objective.metric} is NaN in these runs (docs/metrics.md: the "
+                        "error after 20 s needs runs longer than 20 s)")
+        return Outcome(False, f"no trial in {len(trials)} gave the objective a value; trial "
+                              f"{best.number}: {why}", info)
     if feasible:
         line = (f"best feasible trial {best.number}: {spec.objective.aggregate} "
                 f"{spec.objective.metric} = {best.value:.6g} ({summary['feasible']} of "

@@ -36,14 +36,13 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-import tomllib
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from .campaign import number, scenario_reference
+from .campaign import number, read_toml, scenario_reference
 from .errors import InputError
-from .parameters import ParameterSet, ParameterValue, split_name
+from .parameters import ParameterSet, ParameterValue, checked, split_name, values_table
 
 _TOP = {"scenarios", "controllers", "stop_time", "trials", "seed", "sampler", "startup_trials",
         "parallel_trials", "search", "fixed", "objective", "constraints"}
@@ -184,7 +183,7 @@ def _search(key: str, spec, where: str, keys: set[str]) -> dict:
             if not isinstance(v, bool | str | int | float):
                 raise InputError(f"{w}: values must be numbers, true/false or text")
         values = [number(v, w) if isinstance(v, int | float) and not isinstance(v, bool)
-                  else v for v in args]
+                  else checked(v, w) for v in args]
         if len(set(map(repr, values))) != len(values):
             raise InputError(f"{w}: values must be distinct")
         return {kind: values}
@@ -195,6 +194,8 @@ def _search(key: str, spec, where: str, keys: set[str]) -> dict:
     low, high = (number(a, w) for a in args)
     if not low < high:
         raise InputError(f"{w}: {kind} needs [low, high] with low < high")
+    if not math.isfinite(high - low):
+        raise InputError(f"{w}: {kind} spans more than the largest float")
     if kind == "log_uniform" and low <= 0:
         raise InputError(f"{w}: log_uniform needs low > 0")
     return {kind: [low, high]}
@@ -203,16 +204,9 @@ def _search(key: str, spec, where: str, keys: set[str]) -> dict:
 def _fixed(data, where: str) -> dict[str, ParameterValue]:
     if not isinstance(data, dict):
         raise InputError(f"{where}: fixed must be a table")
-    out: dict[str, ParameterValue] = {}
-    for key, value in data.items():
-        split_name(key, f"{where}: fixed.{key}")
-        if isinstance(value, bool | str):
-            out[key] = value
-        elif isinstance(value, int | float):
-            out[key] = number(value, f"{where}: fixed.{key}")
-        else:
-            raise InputError(f"{where}: fixed.{key} must be a number, true/false or text")
-    return out
+    for key in data:
+        split_name(key, f"{where}: fixed")
+    return values_table(data, f"{where}: fixed")
 
 
 def _metric(name, where: str) -> str:
@@ -278,18 +272,8 @@ def load(path: Path, trials: int | None = None, seed: int | None = None,
     """Read and check a tune spec (errors name the key); ``trials`` and ``seed`` override
     the spec's, ``parameter_sets`` (``--parameters``, ``--set``) go under the trials'."""
     path = Path(path)
-    if not path.is_file():
-        raise InputError(f"tune spec {path} not found")
-    try:
-        data = tomllib.loads(path.read_text())
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise InputError(f"{path}: not valid TOML: {exc}") from None
-    except OSError as exc:
-        raise InputError(f"{path}: cannot be read: {exc.strerror or exc}") from None
+    data = read_toml(path, "tune spec", _TOP)
     where = str(path)
-    unknown = sorted(set(data) - _TOP)
-    if unknown:
-        raise InputError(f"{where}: unknown key {unknown[0]!r}")
     if "scenarios" not in data:
         raise InputError(f"{where}: needs scenarios = [\"name or path\", ...]")
     scenarios = tuple(scenario_reference(s, path, where, "tune spec")
