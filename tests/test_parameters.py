@@ -374,3 +374,30 @@ def test_export_ssp_to_a_folder_name_is_bad_input(fmu_dir, tmp_path):
     for out in (".", str(tmp_path)):
         done = run_cli("export-ssp", "helix", "--out", out, cwd=tmp_path)
         assert done.returncode == 2 and len(done.stderr.strip().splitlines()) == 1, done.stderr
+
+
+def test_scenario_text_xml_cannot_carry_is_refused(fmu_dir, tmp_path):
+    text = HELIX.read_text().replace('description = "Section 5.2:', 'description = "\\u001b5.2:')
+    (tmp_path / "s.toml").write_text(text)
+    done = run_cli("export-ssp", str(tmp_path / "s.toml"), "--out", str(tmp_path / "s.ssp"),
+                   cwd=tmp_path)
+    assert done.returncode == 2 and "control character" in done.stderr, done.stderr
+    assert not (tmp_path / "s.ssp").exists()
+
+
+def test_an_ssp_master_annotation_without_algorithm_means_gauss_seidel(fmu_dir, tmp_path):
+    ssp = tmp_path / "h.ssp"
+    assert run_cli("export-ssp", "helix", "--out", str(ssp), cwd=tmp_path).returncode == 0
+    bare = tmp_path / "bare.ssp"
+    with zipfile.ZipFile(ssp) as src, zipfile.ZipFile(bare, "w") as dst:
+        for name in src.namelist():
+            data = src.read(name)
+            if name.endswith(".ssd"):
+                data = data.replace(b'algorithm="gauss-seidel" ', b"")
+                assert b"algorithm=" not in data
+            dst.writestr(name, data)
+    sc = load_ssp(bare)
+    try:
+        assert sc.algorithm == "gauss-seidel"
+    finally:
+        api.cleanup(sc)

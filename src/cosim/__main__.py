@@ -1,12 +1,19 @@
-"""``python -m cosim``: see :mod:`cosim.cli`."""
+"""``python -m cosim`` and the ``cosim`` command: see :mod:`cosim.cli`."""
 
 import os
 import sys
 
-try:  # Ctrl-C while the modules load (before the CLI handles signals): no traceback
-    from cosim.cli import exit_with
-except KeyboardInterrupt:
-    sys.stderr.write("cosim: interrupted\n")
-    os._exit(130)
 
-exit_with()
+def main() -> None:
+    """Load the command line and run it; a Ctrl-C while it loads ends without a traceback."""
+    try:
+        from cosim.cli import exit_with
+    except KeyboardInterrupt:
+        sys.stderr.write("cosim: interrupted\n")
+        sys.stderr.flush()
+        os._exit(130)
+    exit_with()
+
+
+if __name__ == "__main__":
+    main()

@@ -276,7 +276,7 @@ def _tune(args: argparse.Namespace) -> int:
     outcome = tune.run(spec, args.out, workers=args.workers, quiet=args.quiet, dask=args.dask,
                        scheduler=args.scheduler)
     if not outcome.feasible:  # results written; best.ssv holds the least-violating trial
-        sys.stderr.write(f"cosim: error: {outcome.line}\n")
+        sys.stderr.write(f"cosim: error: {_one_line(outcome.line)}\n")
         return 1
     print(outcome.line)
     print(args.out / "best.ssv")
@@ -314,6 +314,7 @@ def _interruptible():
 
     def handler(signum, frame):
         if INTERRUPT:  # the second one: the user insists
+            progress.end_line()
             sys.stderr.write("cosim: interrupted again: stopping now\n")
             sys.stderr.flush()
             os._exit(128 + signum)
@@ -373,7 +374,7 @@ def _main(argv: list[str] | None) -> int:
         from .master import INTERRUPT
 
         progress.end_line()
-        message = str(exc).replace("\r", "\\r").replace("\n", "\\n")  # always one line
+        message = _one_line(str(exc))
         if INTERRUPT:
             sys.stderr.write(f"cosim: {message}\n")
             return 128 + INTERRUPT[0]
@@ -383,6 +384,11 @@ def _main(argv: list[str] | None) -> int:
         progress.end_line()
         sys.stderr.write("cosim: interrupted\n")
         return 130
+
+
+def _one_line(message: str) -> str:
+    """A message as one line: its line breaks written as ``\\n``."""
+    return message.replace("\r", "\\r").replace("\n", "\\n")
 
 
 def exit_with(argv: list[str] | None = None) -> None:

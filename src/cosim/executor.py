@@ -14,11 +14,13 @@ workers are terminated.
 from __future__ import annotations
 
 import atexit
+import fcntl
 import gc
 import math
 import multiprocessing
 import os
 import shutil
+import stat
 import tempfile
 import threading
 import time
@@ -147,21 +149,32 @@ def _dask_client(dask: str | None, scheduler: str | None, workers: int,
 
 
 _PREFIX = "cosim-runs-"
+_ALIVE = ".alive"  # locked (flock) by the executor that made the folder, for its whole life
 
 
 def _remove_abandoned() -> None:
-    """Remove the run folders that killed processes left in the temporary folder (each
-    folder is named after the process that made it; only dead ones are removed)."""
-    for folder in Path(tempfile.gettempdir()).glob(f"{_PREFIX}*-*"):
-        pid = folder.name[len(_PREFIX):].split("-", 1)[0]
-        if not pid.isdigit() or int(pid) == os.getpid():
+    """Remove the run folders that killed executors left in the temporary folder.
+
+    A folder counts as abandoned only if it is a real folder of this user and nobody holds
+    the lock on its ``.alive`` file: the kernel drops a lock when its process dies, in any
+    PID namespace. Anything else (other users, links, older folders without the file, a
+    lock that cannot be tried) is left alone.
+    """
+    for folder in Path(tempfile.gettempdir()).glob(f"{_PREFIX}*"):
+        try:
+            info = folder.lstat()
+            if not stat.S_ISDIR(info.st_mode) or info.st_uid != os.getuid():
+                continue
+            fd = os.open(folder / _ALIVE, os.O_RDWR | os.O_NOFOLLOW)
+        except OSError:
             continue
         try:
-            os.kill(int(pid), 0)
-        except ProcessLookupError:
-            shutil.rmtree(folder, ignore_errors=True)
-        except OSError:  # alive, someone else's
-            continue
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            continue  # alive
+        finally:
+            os.close(fd)
+        shutil.rmtree(folder, ignore_errors=True)
 
 
 class Executor:
@@ -181,13 +194,16 @@ class Executor:
 
     def __enter__(self) -> Executor:
         _remove_abandoned()
-        self.root = tempfile.mkdtemp(prefix=f"{_PREFIX}{os.getpid()}-")
+        self.root = tempfile.mkdtemp(prefix=_PREFIX)
+        self._alive = os.open(Path(self.root) / _ALIVE, os.O_RDWR | os.O_CREAT, 0o600)
+        fcntl.flock(self._alive, fcntl.LOCK_EX)
         if self.dask or self.scheduler:
             try:
                 self.client, self.cluster = _dask_client(self.dask, self.scheduler,
                                                          self.workers, self.root)
             except BaseException:
                 shutil.rmtree(self.root, ignore_errors=True)
+                os.close(self._alive)
                 raise
         return self
 
@@ -201,6 +217,7 @@ class Executor:
             _close_pool()
         finally:
             shutil.rmtree(self.root, ignore_errors=True)
+            os.close(self._alive)
 
     def map(self, jobs: Sequence[Job]) -> Iterator[dict]:
         """Rows of ``jobs`` as they finish (any order); stops early on an interrupt (the

@@ -97,6 +97,11 @@ _CONTROL = re.compile("[\x00-\x1f\x7f]")  # not in a name: newlines and tabs nei
 _ILLEGAL = re.compile("[\x00-\x08\x0b\x0c\x0e-\x1f\x7f\ufffe\uffff]")
 
 
+def printable(value: str) -> str:
+    """``value`` with what XML cannot carry replaced by ``?`` (for descriptions)."""
+    return _ILLEGAL.sub("?", value.encode("utf-8", "replace").decode("utf-8"))
+
+
 def checked(value: ParameterValue, where: str) -> ParameterValue:
     """A parameter value as it may be set: a finite number, a boolean or valid text."""
     if isinstance(value, bool):
@@ -134,7 +139,7 @@ def parse_assignment(assignment: str) -> tuple[str, ParameterValue]:
     try:
         value = tomllib.loads(f"v = {raw.strip()}")["v"]
     except (tomllib.TOMLDecodeError, ValueError):
-        value = raw.strip()  # a bare word: a string (helix, broken_line)
+        value = raw.strip(_XML_SPACE)  # a bare word: a string (helix, broken_line)
     if isinstance(value, int) and not isinstance(value, bool):
         value = finite(value, f"--set {name}")  # Real, as in scenario files
     if isinstance(value, bool | str | float):
@@ -152,8 +157,9 @@ def _tag(element: ET.Element) -> str:
     return element.tag.rsplit("}", 1)[-1]
 
 
-_REAL = re.compile(r"[+-]?(\d+(\.\d*)?|\.\d+)([eE][+-]?\d+)?")  # xs:double, finite
-_INTEGER = re.compile(r"[+-]?\d+")
+_REAL = re.compile(r"[+-]?([0-9]+(\.[0-9]*)?|\.[0-9]+)([eE][+-]?[0-9]+)?")  # xs:double
+_INTEGER = re.compile(r"[+-]?[0-9]+")
+_XML_SPACE = " \t\r\n"
 _BOOLEAN = {"true": True, "1": True, "false": False, "0": False}
 
 
@@ -164,7 +170,7 @@ def parse_value(element: ET.Element, where: str) -> ParameterValue:
         kind, raw = _tag(child), child.get("value")
         if raw is None:
             continue
-        value = raw.strip()
+        value = raw.strip(_XML_SPACE)
         if kind == "Real" and _REAL.fullmatch(value):
             return finite(float(value), where)
         if kind == "Integer" and _INTEGER.fullmatch(value) and len(value) < 20:

@@ -15,8 +15,15 @@ from pathlib import Path
 from typing import Any
 
 from . import paths
-from .errors import InputError
-from .parameters import ParameterSet, ParameterValue, finite, read_ssv, values_table
+from .errors import InputError, ResourceError
+from .parameters import (
+    ParameterSet,
+    ParameterValue,
+    finite,
+    read_ssv,
+    valid_text,
+    values_table,
+)
 
 #: Subcommands of the CLI: never scenario names.
 RESERVED = (
@@ -191,13 +198,13 @@ def positive(value: Any, where: str) -> float:
 def _string(value: Any, where: str) -> str:
     if not isinstance(value, str) or not value:
         raise InputError(f"{where} must be a non-empty string, not {value!r}")
-    return value
+    return valid_text(value, where)
 
 
 def _text(value: Any, where: str) -> str:
     if not isinstance(value, str):
         raise InputError(f"{where} must be a string, not {value!r}")
-    return value
+    return valid_text(value, where)
 
 
 def _table(value: Any, where: str, allowed: set[str] | None = None) -> dict[str, Any]:
@@ -275,7 +282,7 @@ def _read(path: Path, digest, depth: int = 0) -> dict:
     try:
         raw = path.read_bytes()
     except OSError as exc:
-        raise InputError(f"{path}: cannot be read: {exc.strerror or exc}") from None
+        raise ResourceError(f"{path}: cannot be read: {exc.strerror or exc}") from None
     digest.update(raw)
     try:
         data = tomllib.loads(raw.decode("utf-8"))
@@ -320,7 +327,7 @@ def load(reference: str | Path) -> Scenario:
 
     components: dict[str, Component] = {}
     for cname, spec in _table(data["components"], f"{where}: components").items():
-        cwhere = f"{where}: components.{cname}"
+        cwhere = f"{where}: components.{_string(cname, f'{where}: component name')}"
         spec = _table(spec, cwhere, _COMPONENT_KEYS)
         if "fmu" not in spec:
             raise InputError(f"{cwhere}: missing key 'fmu'")
@@ -368,7 +375,7 @@ def load(reference: str | Path) -> Scenario:
     controllers: dict[str, dict[str, dict[str, ParameterValue]]] = {}
     controller_sets: dict[str, tuple[ParameterSet, ...]] = {}
     for ctrl, overrides in _table(data.get("controllers", {}), f"{where}: controllers").items():
-        cw = f"{where}: controllers.{ctrl}"
+        cw = f"{where}: controllers.{_string(ctrl, f'{where}: controller name')}"
         controllers[ctrl] = {}
         overrides = dict(_table(overrides, cw))
         if PARAMETER_SET_KEY in overrides:

@@ -336,7 +336,7 @@ def _parse_ssd(path: Path, target: Path) -> Scenario:
         if comp not in names or not var:
             raise InputError(f"{path}: record entry {item!r} must be 'component.variable' "
                              "of a component of the system")
-    algorithm = master.get("algorithm") if master is not None else "gauss-seidel"
+    algorithm = master.get("algorithm", "gauss-seidel") if master is not None else "gauss-seidel"
     if algorithm not in ALGORITHMS:
         raise InputError(f"{path}: algorithm {algorithm!r} must be one of "
                          f"{', '.join(ALGORITHMS)}")

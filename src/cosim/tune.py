@@ -37,7 +37,7 @@ from . import api, progress, results
 from .errors import CosimError, InputError
 from .executor import Executor, Job
 from .master import INTERRUPT, check_parameters, coerce_value, model_variables
-from .parameters import ParameterValue, ssv_bytes
+from .parameters import ParameterValue, printable, ssv_bytes
 from .tune_spec import TuneSpec
 
 STUDY = "tune"
@@ -290,7 +290,8 @@ def _progress(spec: TuneSpec, quiet: bool):
         left = spec.trials - len(finished)
         eta = f", ETA {elapsed / ran * left:.0f} s" if ran and left > 0 else ""
         found = (f"best feasible {best.value:.6g} (trial {best.number})"
-                 if best is not None and _feasible(best) else "no feasible trial yet")
+                 if best is not None and _feasible(best) and math.isfinite(best.value)
+                 else "no feasible trial yet")
         progress.show(f"tune [{len(finished)}/{spec.trials}] {found}, {feasible} feasible"
                       f"{eta}", last=left <= 0)
 
@@ -441,9 +442,9 @@ def _ssv(spec: TuneSpec, trial, feasible: bool, types: dict[str, str]) -> bytes:
     metric = spec.objective.metric
     state = "feasible" if feasible else ("INFEASIBLE, the least-violating trial: "
                                          + _misses(spec, trial))
-    return ssv_bytes(values, "tune-best",
-                     f"trial {trial.number} of {spec.path.name}: {spec.objective.aggregate} "
-                     f"{metric} = {trial.value:.6g}; {state}")
+    return ssv_bytes(values, "tune-best", printable(
+        f"trial {trial.number} of {spec.path.name}: {spec.objective.aggregate} {metric} = "
+        f"{trial.value:.6g}; {state}"))
 
 
 def write(spec: TuneSpec, study, out: Path, identity: str, types: dict[str, str]) -> Outcome:
@@ -477,12 +478,13 @@ def write(spec: TuneSpec, study, out: Path, identity: str, types: dict[str, str]
     plot(frame, spec, out / "tune.png")
     if best is None:
         return Outcome(False, "no trial finished", info)
-    if not math.isfinite(best.value):  # every feasible trial lacks the objective
+    if not math.isfinite(best.value) and (feasible or not any(
+            math.isfinite(t.value) for t in trials)):
         error = _result(best)["error"]
-        why = error or (f"{spec.objective.metric} is NaN in these runs (docs/metrics.md: the "
-                        "error after 20 s needs runs longer than 20 s)")
-        return Outcome(False, f"no trial in {len(trials)} gave the objective a value; trial "
-                              f"{best.number}: {why}", info)
+        who = "feasible trial" if feasible else "trial"
+        return Outcome(False, f"no {who} in {len(trials)} gave the objective a value; trial "
+                              f"{best.number}: {error or _no_value(spec.objective.metric)}",
+                       info)
     if feasible:
         line = (f"best feasible trial {best.number}: {spec.objective.aggregate} "
                 f"{spec.objective.metric} = {best.value:.6g} ({summary['feasible']} of "
@@ -491,6 +493,15 @@ def write(spec: TuneSpec, study, out: Path, identity: str, types: dict[str, str]
     line = (f"no feasible trial in {len(trials)}: the least-violating is trial {best.number}, "
             f"{_misses(spec, best)}")
     return Outcome(False, line, info)
+
+
+def _no_value(metric: str) -> str:
+    """Why a metric of runs that ran has no value (docs/metrics.md)."""
+    if metric.endswith("_after"):
+        return f"{metric} is NaN: it is taken after 20 s, and the runs are shorter"
+    if metric == "settling_time":
+        return "settling_time is NaN: the runs never settle within 0.1 m"
+    return f"{metric} is NaN in these runs"
 
 
 def _plain(value: float) -> float | None:
