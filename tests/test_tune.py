@@ -327,6 +327,10 @@ BAD = [  # (text of SMALL, replaced by, what the one line names)
     ("{ max = 0.9 }", "{ below = 1.0 }", "max = x"),
     ("peak_u_c = { max = 0.9 }", "nope = { max = 1.0 }", "unknown metric 'nope'"),
     ("[constraints]\npeak_u_c", "[constraints.backstepping]\npeak_u_c", "not one of the spec's"),
+    ("[constraints]\npeak_u_c", '[constraints."helix/nosuch"]\npeak_u_c',
+     "must be 'scenario/controller'"),
+    ('scenarios = ["helix"]', f'scenarios = ["helix", "{ROOT / "scenarios" / "helix.toml"}"]',
+     "distinct"),
     ("[objective]", '[fixed]\n"velocity.k_v" = 1.0\n[objective]', "also searched"),
     ("[objective]", '[fixed]\n"plant.x0" = "far"\n[objective]', "is Real"),
     ("[objective]", "[objective]\n[objective]", "not valid TOML"),
@@ -355,6 +359,11 @@ def test_constraint_violation_is_relative_and_failed_runs_are_worst():
     low = tune_spec.Constraint("peak_thrust", "min", 0.0, "backstepping")
     assert low.violation(low.worst([0.5, -0.25])) == 0.25  # a zero bound: absolute
     assert low.applies("backstepping") and not low.applies("hybrid") and con.applies("x")
+    scoped = tune_spec.Constraint("peak_u_c_start", "min", 5.0, "backstepping", "broken-line")
+    assert scoped.applies("backstepping", "broken-line")
+    assert not scoped.applies("backstepping", "helix") and not scoped.applies("hybrid",
+                                                                             "broken-line")
+    assert scoped.id == "broken-line/backstepping:peak_u_c_start>=5"
     objective = tune_spec.Objective("rms_position_error_after", "mean", "maximize")
     assert objective.value([1.0, 2.0]) == 1.5 and objective.value([1.0, float("nan")]) == \
         -float("inf")
@@ -513,3 +522,27 @@ def test_a_foreign_study_in_tune_db_is_refused(fmu_dir, tmp_path):
     done = _tune(_spec(tmp_path), out, cwd=tmp_path)
     assert done.returncode == 2 and "not a tune's storage" in done.stderr, done.stderr
     assert len(done.stderr.strip().splitlines()) == 1
+
+
+def test_constraints_scoped_to_a_scenario_and_controller(fmu_dir, tmp_path):
+    text = SMALL.replace('scenarios = ["helix"]', 'scenarios = ["helix", "broken-line"]')
+    text = text.replace('controllers = ["hybrid"]', 'controllers = ["hybrid", "backstepping"]')
+    text = text.replace("[constraints]\npeak_u_c = { max = 0.9 }",
+                        '[constraints."broken-line/backstepping"]\npeak_u_c = { max = 0.9 }')
+    text = text.replace("trials = 12", "trials = 3").replace("stop_time = 5.0",
+                                                             "stop_time = 1.0")
+    done = _tune(_spec(tmp_path, text), tmp_path / "out", cwd=tmp_path)
+    assert done.returncode in (0, 1), done.stderr
+    trials = _trials(tmp_path / "out")
+    column = "broken-line/backstepping:peak_u_c<=0.9"
+    assert column in trials and len(trials) == 3
+    # its worst value is that one run's peak, not the worst of all four runs
+    best = json.loads((tmp_path / "out" / "summary.json").read_text())["best"]
+    trial = trials.set_index("trial").loc[best["trial"]]
+    done = run_cli("run", "broken-line", "--controller", "backstepping", "--stop", "1",
+                   "--set", f"velocity.k_v={float(trial['velocity.k_v'])!r}", "--quiet",
+                   "--out", str(tmp_path / "bl.csv"), cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    from auv.metrics import metrics
+
+    assert metrics(pd.read_csv(tmp_path / "bl.csv"))["peak_u_c"] == trial[column]

@@ -38,7 +38,7 @@ from .errors import CosimError, InputError
 from .executor import Executor, Job
 from .master import INTERRUPT, check_parameters, coerce_value, model_variables
 from .parameters import ParameterValue, printable, ssv_bytes
-from .tune_spec import TuneSpec
+from .tune_spec import TuneSpec, scenario_label
 
 STUDY = "tune"
 OUTPUTS = ("tune.db", "trials.csv", "best.ssv", "summary.json", "tune.png")
@@ -236,8 +236,7 @@ def _jobs(spec: TuneSpec, number: int, params: dict) -> list[Job]:
 
 def _label(spec: TuneSpec, job_id: str) -> tuple[str, str | None]:
     _, i, j = job_id.split(":")
-    scenario = spec.scenarios[int(i)]
-    return Path(str(scenario)).stem, spec.controllers[int(j)]
+    return scenario_label(spec.scenarios[int(i)]), spec.controllers[int(j)]
 
 
 def _value(row: dict, metric: str) -> float:
@@ -256,7 +255,7 @@ def _score(spec: TuneSpec, rows: list[dict]) -> tuple[float, dict, dict, dict, s
     violations, worst, where = {}, {}, {}
     for con in spec.constraints:
         runs = [(f"{s}/{c}" if c else s, _value(r, con.metric)) for (s, c), r in labelled
-                if con.applies(c)]
+                if con.applies(c, s)]
         value = con.worst([v for _, v in runs])
         worst[con.id] = value
         violations[con.id] = con.violation(value)

@@ -29,6 +29,8 @@ constraints. A spec is TOML data; every key is checked and an error names it::
     peak_thrust = { max = 1.0 }
     [constraints.backstepping]         # only on the runs of that controller
     peak_thrust = { min = 1.0 }
+    [constraints."broken-line/backstepping"]   # or of one scenario (and controller)
+    peak_u_c_start = { min = 5.0 }
 """
 
 from __future__ import annotations
@@ -57,22 +59,25 @@ MAX_RUNS_PER_TRIAL = 1000
 @dataclass(frozen=True)
 class Constraint:
     """``metric <= bound`` (``kind == "max"``) or ``>=`` (``"min"``) on every run of
-    ``controller`` (every run when None). Its Optuna value is the worst run's violation
-    relative to the bound (to 1 when the bound is 0): <= 0 is met."""
+    ``controller`` on ``scenario`` (None: any). Its Optuna value is the worst run's
+    violation relative to the bound (to 1 when the bound is 0): <= 0 is met."""
 
     metric: str
     kind: str
     bound: float
     controller: str | None = None
+    scenario: str | None = None  # a scenario's name as the spec lists it (file stem)
 
     @property
     def id(self) -> str:
         sign = "<=" if self.kind == "max" else ">="
-        where = f"{self.controller}:" if self.controller else ""
-        return f"{where}{self.metric}{sign}{self.bound:g}"
+        scope = "/".join(p for p in (self.scenario, self.controller) if p)
+        return f"{scope}:{self.metric}{sign}{self.bound:g}" if scope else \
+            f"{self.metric}{sign}{self.bound:g}"
 
-    def applies(self, controller: str | None) -> bool:
-        return self.controller is None or self.controller == controller
+    def applies(self, controller: str | None, scenario: str | None = None) -> bool:
+        return (self.controller is None or self.controller == controller) and (
+            self.scenario is None or self.scenario == scenario)
 
     def worst(self, values: Sequence[float]) -> float:
         """The worst of the runs' values (NaN if any run has none)."""
@@ -219,30 +224,54 @@ def _metric(name, where: str) -> str:
     return name
 
 
-def _bounds(metric: str, bounds, where: str, controller: str | None) -> list[Constraint]:
+def _bounds(metric: str, bounds, where: str, controller: str | None = None,
+            scenario: str | None = None) -> list[Constraint]:
     if not isinstance(bounds, dict) or not bounds or set(bounds) - {"max", "min"}:
         raise InputError(f"{where} must be {{ max = x }} and/or {{ min = x }}")
     _metric(metric, where)
-    return [Constraint(metric, kind, number(bounds[kind], f"{where}.{kind}"), controller)
-            for kind in ("max", "min") if kind in bounds]
+    return [Constraint(metric, kind, number(bounds[kind], f"{where}.{kind}"), controller,
+                       scenario) for kind in ("max", "min") if kind in bounds]
 
 
-def _constraints(data, where: str, controllers: tuple[str | None, ...]) -> tuple[Constraint, ...]:
+def scenario_label(reference: Path | str) -> str:
+    """How a spec's constraints and messages name one of its scenarios: the file stem."""
+    return Path(str(reference)).stem
+
+
+def _scope(key: str, w: str, controllers: tuple[str | None, ...],
+           scenarios: tuple[str, ...]) -> tuple[str | None, str | None]:
+    """(controller, scenario) of a constraints sub-table: ``controller``, ``scenario`` or
+    ``"scenario/controller"``."""
+    scenario, slash, controller = key.rpartition("/")
+    if slash:
+        if scenario not in scenarios or controller not in controllers:
+            raise InputError(f"{w}: {key!r} must be 'scenario/controller' of the spec's "
+                             f"scenarios ({', '.join(scenarios)}) and controllers")
+        return controller, scenario
+    if key in controllers:
+        return key, None
+    if key in scenarios:
+        return None, key
+    raise InputError(f"{w}: {key!r} is not one of the spec's controllers or scenarios")
+
+
+def _constraints(data, where: str, controllers: tuple[str | None, ...],
+                 scenarios: tuple[str, ...]) -> tuple[Constraint, ...]:
     if not isinstance(data, dict):
         raise InputError(f"{where}: constraints must be a table")
     out: list[Constraint] = []
     for key, value in data.items():
         w = f"{where}: constraints.{key}"
-        if key in controllers:
-            if not isinstance(value, dict):
+        scoped = isinstance(value, dict) and value and not set(value) <= {"max", "min"} \
+            and all(isinstance(v, dict) for v in value.values())
+        if scoped or "/" in key or key in controllers or key in scenarios:
+            controller, scenario = _scope(key, w, controllers, scenarios)
+            if not isinstance(value, dict) or not value:
                 raise InputError(f"{w} must be a table of metric = {{ max/min = x }}")
             for metric, bounds in value.items():
-                out += _bounds(metric, bounds, f"{w}.{metric}", key)
+                out += _bounds(metric, bounds, f"{w}.{metric}", controller, scenario)
         else:
-            if isinstance(value, dict) and value and not set(value) <= {"max", "min"} \
-                    and all(isinstance(v, dict) for v in value.values()):
-                raise InputError(f"{w}: {key!r} is not one of the spec's controllers")
-            out += _bounds(key, value, w, None)
+            out += _bounds(key, value, w)
     return tuple(out)
 
 
@@ -278,6 +307,10 @@ def load(path: Path, trials: int | None = None, seed: int | None = None,
         raise InputError(f"{where}: needs scenarios = [\"name or path\", ...]")
     scenarios = tuple(scenario_reference(s, path, where, "tune spec")
                       for s in _names(data["scenarios"], f"{where}: scenarios"))
+    labels = [scenario_label(s) for s in scenarios]
+    if len(set(labels)) != len(labels):
+        raise InputError(f"{where}: scenarios must have distinct file names (constraints "
+                         "name them so)")
     controllers: tuple[str | None, ...] = (
         _names(data["controllers"], f"{where}: controllers") if "controllers" in data
         else (None,))
@@ -316,6 +349,7 @@ def load(path: Path, trials: int | None = None, seed: int | None = None,
         parallel_trials=_whole(data, "parallel_trials", 1, where, 1, 1024),
         search=search, fixed=fixed,
         objective=_objective(data["objective"], where, controllers),
-        constraints=_constraints(data.get("constraints", {}), where, controllers),
+        constraints=_constraints(data.get("constraints", {}), where, controllers,
+                                 tuple(scenario_label(s) for s in scenarios)),
         parameter_sets=tuple(parameter_sets),
         content=json.dumps(content, sort_keys=True, default=str))
