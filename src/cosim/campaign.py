@@ -130,11 +130,6 @@ def _grid(spec: dict) -> list[float]:
     return list(np.linspace(start, stop, int(count)))
 
 
-def number(value, where: str) -> float:
-    """A finite number (not a boolean), as float."""
-    return finite(value, where)
-
-
 def _check_vary(key: str, spec, where: str, keys: set[str]) -> dict:
     w = f"{where}: vary.{key}"
     if "." not in key:
@@ -151,7 +146,7 @@ def _check_vary(key: str, spec, where: str, keys: set[str]) -> dict:
         raise InputError(f"{w}: unknown kind {kind!r}")
     if not isinstance(args, list) or not args:
         raise InputError(f"{w}: {kind} needs a non-empty list")
-    nums = [number(a, w) for a in args]
+    nums = [finite(a, w) for a in args]
     if kind == "uniform" and (len(nums) != 2 or nums[0] > nums[1]):
         raise InputError(f"{w}: uniform needs [low, high] with low <= high")
     if kind == "normal" and (len(nums) != 2 or nums[1] < 0):
@@ -204,7 +199,7 @@ def load(path: Path) -> Campaign:
     seed = data.get("seed", 0)
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise InputError(f"{where}: seed must be a whole number >= 0")
-    stop = number(data["stop_time"], f"{where}: stop_time") if "stop_time" in data else None
+    stop = finite(data["stop_time"], f"{where}: stop_time") if "stop_time" in data else None
     vary_raw = data.get("vary", {})
     if not isinstance(vary_raw, dict):
         raise InputError(f"{where}: vary must be a table")
@@ -220,7 +215,7 @@ def load(path: Path) -> Campaign:
         if not isinstance(bounds, dict) or not bounds or set(bounds) - {"max", "min"}:
             raise InputError(f"{where}: criteria.{name} must be {{ max = x }} and/or "
                              "{ min = x }")
-        criteria[name] = {k: number(v, f"{where}: criteria.{name}.{k}")
+        criteria[name] = {k: finite(v, f"{where}: criteria.{name}.{k}")
                           for k, v in bounds.items()}
     baseline = data.get("baseline", {})
     if not isinstance(baseline, dict) or not all(isinstance(v, str) for v in baseline.values()):

@@ -267,12 +267,9 @@ def _tune(args: argparse.Namespace) -> int:
 
     if args.workers < 1:
         raise InputError("--workers must be at least 1")
-    if args.trials is not None and args.trials < 1:
-        raise InputError("--trials must be at least 1")
-    if args.seed is not None and args.seed < 0:
-        raise InputError("--seed must be a whole number >= 0")
+    # the spec's loader checks --trials and --seed as it checks the spec's own values
     spec = tune_spec.load(args.spec, trials=args.trials, seed=args.seed,
-                     parameter_sets=_parameter_sets(args))
+                          parameter_sets=_parameter_sets(args))
     outcome = tune.run(spec, args.out, workers=args.workers, quiet=args.quiet, dask=args.dask,
                        scheduler=args.scheduler)
     if not outcome.feasible:  # results written; best.ssv holds the least-violating trial

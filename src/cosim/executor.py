@@ -24,7 +24,7 @@ import stat
 import tempfile
 import threading
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Generator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -219,7 +219,7 @@ class Executor:
             shutil.rmtree(self.root, ignore_errors=True)
             os.close(self._alive)
 
-    def map(self, jobs: Sequence[Job]) -> Iterator[dict]:
+    def map(self, jobs: Sequence[Job]) -> Generator[dict, None, None]:
         """Rows of ``jobs`` as they finish (any order); stops early on an interrupt (the
         rows not yielded are not results: those runs rerun on resume)."""
         if not jobs:
@@ -229,7 +229,7 @@ class Executor:
         except Interrupted:
             return  # the run under way in this process
 
-    def _map(self, jobs: Sequence[Job]) -> Iterator[dict]:
+    def _map(self, jobs: Sequence[Job]) -> Generator[dict, None, None]:
         if self.client is not None:
             from distributed import as_completed
 

@@ -205,22 +205,32 @@ def parameters_of(pset: ET.Element, where: str) -> dict[str, ParameterValue]:
     return values
 
 
-def read_ssv(path: Path, layer: str | None = None) -> ParameterSet:
-    """Read an SSP 1.0 parameter values file; names are ``component.parameter``."""
-    path = Path(path)
-    where = str(path)
+def ssv_root(path: Path, where: str, digest=None) -> ET.Element:
+    """The ``ssv:ParameterSet`` element of an ``.ssv`` file, read once (its bytes also go
+    into ``digest`` if given); too large, unreadable, not XML or another root is bad input."""
     if not path.is_file():
         raise InputError(f"parameter set {path} not found")
     try:
         if path.stat().st_size > MAX_SSV_BYTES:
             raise InputError(f"{where}: larger than {MAX_SSV_BYTES // 2**20} MiB")
-        root = ET.fromstring(path.read_bytes())
+        data = path.read_bytes()
+        root = ET.fromstring(data)
     except ET.ParseError as exc:
         raise InputError(f"{where}: not valid XML: {exc}") from None
     except OSError as exc:
         raise InputError(f"{where}: cannot be read: {exc.strerror or exc}") from None
     if root.tag != f"{{{SSV}}}ParameterSet":
         raise InputError(f"{where}: not an SSP parameter set (root must be ssv:ParameterSet)")
+    if digest is not None:
+        digest.update(data)
+    return root
+
+
+def read_ssv(path: Path, layer: str | None = None, digest=None) -> ParameterSet:
+    """Read an SSP 1.0 parameter values file; names are ``component.parameter``."""
+    path = Path(path)
+    where = str(path)
+    root = ssv_root(path, where, digest)
     values = parameters_of(root, where)
     for name in values:
         split_name(name, where)

@@ -120,7 +120,7 @@ class Scenario:
         if step is not None:
             out = replace(out, step_size=positive(step, "--step"))
         if stop is not None:
-            out = replace(out, stop_time=_finite(stop, "--stop"))
+            out = replace(out, stop_time=finite(stop, "--stop"))
         _check_grid(out.start_time, out.stop_time, out.step_size, f"scenario {out.name}")
         chosen = controller or out.default_controller
         if chosen is not None:
@@ -183,13 +183,9 @@ def _check_grid(start: float, stop: float, step: float, where: str) -> None:
             f"steps of {step!r}")
 
 
-def _finite(value: Any, where: str) -> float:
-    return finite(value, where)
-
-
 def positive(value: Any, where: str) -> float:
     """A finite number > 0, as float."""
-    number = _finite(value, where)
+    number = finite(value, where)
     if number <= 0.0:
         raise InputError(f"{where} must be positive, not {value!r}")
     return number
@@ -317,8 +313,8 @@ def load(reference: str | Path) -> Scenario:
         if key not in data:
             raise InputError(f"{where}: missing key {key!r}")
     name = _string(data.get("name", path.stem), f"{where}: name")
-    start = _finite(data.get("start_time", 0.0), f"{where}: start_time")
-    stop = _finite(data["stop_time"], f"{where}: stop_time")
+    start = finite(data.get("start_time", 0.0), f"{where}: start_time")
+    stop = finite(data["stop_time"], f"{where}: stop_time")
     step = positive(data["step_size"], f"{where}: step_size")
     _check_grid(start, stop, step, where)
     algorithm = data.get("algorithm", "gauss-seidel")
@@ -414,7 +410,5 @@ def _controller_sets(value: Any, where: str, base: Path, controller: str,
         path = (base / name).resolve()
         if not path.is_relative_to(base.resolve()):
             raise InputError(f"{where}: {name!r} is outside the scenario's folder")
-        pset = read_ssv(path, layer=f"controller {controller}: {name}")
-        digest.update(path.read_bytes())
-        sets.append(pset)
+        sets.append(read_ssv(path, layer=f"controller {controller}: {name}", digest=digest))
     return tuple(sets)

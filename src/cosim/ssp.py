@@ -39,6 +39,7 @@ from .parameters import (
     parameters_of,
     split_name,
     ssv_bytes,
+    ssv_root,
     typed_text,
 )
 from .scenario import ALGORITHMS, Component, Connection, Scenario, positive
@@ -261,11 +262,7 @@ def _bound(element, path: Path, target: Path, where: str) -> dict[str, Parameter
             if target.resolve() not in file.parents or not file.is_file():
                 raise InputError(f"{where}: parameter binding source {source!r} is not a "
                                  "file in the archive")
-            try:
-                pset = ET.parse(file).getroot()
-            except ET.ParseError as exc:
-                raise InputError(f"{where}: {source} is not valid XML: {exc}") from None
-            sets = [pset] if pset.tag == _q("ssv", "ParameterSet") else []
+            sets = [ssv_root(file, f"{where}: {source}")]
         else:
             sets = binding.findall("ssd:ParameterValues/ssv:ParameterSet", NS)
         if not sets:

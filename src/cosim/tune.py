@@ -277,14 +277,19 @@ def _tell(study, trial, spec: TuneSpec, rows: list[dict]):
     return study.tell(trial, objective)
 
 
-def _progress(spec: TuneSpec, quiet: bool):
+def _progress(spec: TuneSpec, quiet: bool, finished: list):
+    """Show trials done, the best feasible so far and the time left, after each trial."""
     start = time.perf_counter()
+    best = _best(spec, finished)
+    feasible = sum(1 for t in finished if _feasible(t))
 
     def show(finished: list, ran: int) -> None:
+        nonlocal best, feasible
+        new = finished[-1]
+        best = min((t for t in (best, new) if t is not None), key=_rank(spec))
+        feasible += _feasible(new)
         if quiet:
             return
-        best = _best(spec, finished)
-        feasible = sum(1 for t in finished if _feasible(t))
         elapsed = time.perf_counter() - start
         left = spec.trials - len(finished)
         eta = f", ETA {elapsed / ran * left:.0f} s" if ran and left > 0 else ""
@@ -305,15 +310,22 @@ def _total_violation(trial) -> float:
     return math.fsum(max(v, 0.0) for v in trial.constraints.values())
 
 
+def _rank(spec: TuneSpec):
+    """Sort key of trials, best first: feasible ones by objective, then the others by total
+    violation (then objective); ties by trial number."""
+    sign = 1.0 if spec.objective.direction == "minimize" else -1.0
+
+    def key(t) -> tuple:
+        if _feasible(t):
+            return (0, sign * t.value, 0.0, t.number)
+        return (1, _total_violation(t), sign * t.value, t.number)
+
+    return key
+
+
 def _best(spec: TuneSpec, trials: list):
     """The best feasible trial, else the least violating one (None: no trial)."""
-    if not trials:
-        return None
-    sign = 1.0 if spec.objective.direction == "minimize" else -1.0
-    feasible = [t for t in trials if _feasible(t)]
-    if feasible:
-        return min(feasible, key=lambda t: (sign * t.value, t.number))
-    return min(trials, key=lambda t: (_total_violation(t), sign * t.value, t.number))
+    return min(trials, key=_rank(spec), default=None)
 
 
 def run(spec: TuneSpec, out: Path, workers: int = 1, quiet: bool = False,
@@ -336,8 +348,9 @@ def run(spec: TuneSpec, out: Path, workers: int = 1, quiet: bool = False,
             with _storage_errors(db, opening=True):
                 study = _study(spec, out, identity)
             with _storage_errors(db, opening=False):
-                _requeue_running(study, len(_distributions(spec)))
-                _search(spec, study, executor, _progress(spec, quiet), out)
+                distributions = _distributions(spec)
+                _requeue_running(study, len(distributions))
+                _search(spec, study, distributions, executor, quiet, out)
                 if INTERRUPT:
                     raise CosimError(f"tune interrupted: {len(_finished(study))} of "
                                      f"{spec.trials} trials are in {db}; run it again into "
@@ -349,10 +362,11 @@ def run(spec: TuneSpec, out: Path, workers: int = 1, quiet: bool = False,
                                      "into the same folder to write the results") from None
 
 
-def _search(spec: TuneSpec, study, executor: Executor, show, out: Path) -> None:
+def _search(spec: TuneSpec, study, distributions: dict, executor: Executor, quiet: bool,
+            out: Path) -> None:
     """Ask, run and tell trials until the budget is spent (or an interrupt)."""
-    distributions = _distributions(spec)
     finished = _finished(study)
+    show = _progress(spec, quiet, finished)
     ran = 0
     while not INTERRUPT and len(finished) < spec.trials:
         # trials asked again after a kill come first in the batch (Optuna pops them)

@@ -42,9 +42,16 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from .campaign import number, read_toml, scenario_reference
+from .campaign import read_toml, scenario_reference
 from .errors import InputError
-from .parameters import ParameterSet, ParameterValue, checked, split_name, values_table
+from .parameters import (
+    ParameterSet,
+    ParameterValue,
+    checked,
+    finite,
+    split_name,
+    values_table,
+)
 
 _TOP = {"scenarios", "controllers", "stop_time", "trials", "seed", "sampler", "startup_trials",
         "parallel_trials", "search", "fixed", "objective", "constraints"}
@@ -187,7 +194,7 @@ def _search(key: str, spec, where: str, keys: set[str]) -> dict:
         for v in args:
             if not isinstance(v, bool | str | int | float):
                 raise InputError(f"{w}: values must be numbers, true/false or text")
-        values = [number(v, w) if isinstance(v, int | float) and not isinstance(v, bool)
+        values = [finite(v, w) if isinstance(v, int | float) and not isinstance(v, bool)
                   else checked(v, w) for v in args]
         if len(set(map(repr, values))) != len(values):
             raise InputError(f"{w}: values must be distinct")
@@ -196,7 +203,7 @@ def _search(key: str, spec, where: str, keys: set[str]) -> dict:
         raise InputError(f"{w}: unknown kind {kind!r}")
     if not isinstance(args, list) or len(args) != 2:
         raise InputError(f"{w}: {kind} needs [low, high]")
-    low, high = (number(a, w) for a in args)
+    low, high = (finite(a, w) for a in args)
     if not low < high:
         raise InputError(f"{w}: {kind} needs [low, high] with low < high")
     if not math.isfinite(high - low):
@@ -229,7 +236,7 @@ def _bounds(metric: str, bounds, where: str, controller: str | None = None,
     if not isinstance(bounds, dict) or not bounds or set(bounds) - {"max", "min"}:
         raise InputError(f"{where} must be {{ max = x }} and/or {{ min = x }}")
     _metric(metric, where)
-    return [Constraint(metric, kind, number(bounds[kind], f"{where}.{kind}"), controller,
+    return [Constraint(metric, kind, finite(bounds[kind], f"{where}.{kind}"), controller,
                        scenario) for kind in ("max", "min") if kind in bounds]
 
 
@@ -314,7 +321,7 @@ def load(path: Path, trials: int | None = None, seed: int | None = None,
     controllers: tuple[str | None, ...] = (
         _names(data["controllers"], f"{where}: controllers") if "controllers" in data
         else (None,))
-    stop = number(data["stop_time"], f"{where}: stop_time") if "stop_time" in data else None
+    stop = finite(data["stop_time"], f"{where}: stop_time") if "stop_time" in data else None
     search_raw = data.get("search")
     if not isinstance(search_raw, dict) or not search_raw:
         raise InputError(f"{where}: needs a [search] table naming at least one parameter")
