@@ -37,6 +37,7 @@ FMUS = {
     "AUVPlant": "auv_plant.py",
     "AUVPlantCurrent": "auv_plant_current.py",
     "AUVPlantCoupled": "auv_plant_coupled.py",
+    "AUVPlantRealistic": "auv_plant_realistic.py",
 }
 IMPORT = re.compile(r"^(\s*)(from|import)\s+auv(?=[\s.])", re.MULTILINE)
 

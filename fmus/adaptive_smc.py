@@ -8,31 +8,32 @@ from auv import parameters as P
 from auv.components import AdaptiveSMC as SMCModel
 from auv.fmi import ModelSlave, Var
 from auv.parameters import ThrusterParameters, VehicleParameters
-from auv.smc import SMCParameters, pole_placement
+from auv.smc import SMCParameters
 
 AXES = ("u", "w", "r")
 COMMAND = ("u_c", "w_c", "r_c")
 COMMAND_RATE = ("u_c_dot", "w_c_dot", "r_c_dot")
 TAU = ("tau_X", "tau_Z", "tau_N")
 SPEED_UNIT = {"u": "m/s", "w": "m/s", "r": "rad/s"}
+POSITION_UNIT = {"u": "m", "w": "m", "r": "rad"}
 FORCE_UNIT = {"u": "N", "w": "N", "r": "N.m"}
 GAIN_UNIT = {"u": "kg/s", "w": "kg/s", "r": "N.m.s"}  # force per speed
 RATE_UNIT = {"u": "N/m", "w": "N/m", "r": "N.m"}  # force rate per speed
-M_HAT = {"u": P.M11, "w": P.M22, "r": P.M33}
 command, command_rate, speed = (attrgetter(*names) for names in (COMMAND, COMMAND_RATE, AXES))
 S = tuple(f"s_{a}" for a in AXES)
 TAU_EST = tuple(f"tau_est_{a}" for a in AXES)
+E_INT = tuple(f"e_int_{a}" for a in AXES)
 
 
 def _gain_vars(axis: str) -> tuple[Var, ...]:
-    nominal = pole_placement(M_HAT[axis])
+    i = AXES.index(axis)
     return (
         Var(f"lambda_{axis}", "parameter", "1/s",
-            f"surface bandwidth Lambda of the {axis} axis, eq 18", nominal.lam),
+            f"surface bandwidth Lambda of the {axis} axis, eq 18", P.SMC_LAMBDA[i]),
         Var(f"k_s_{axis}", "parameter", GAIN_UNIT[axis],
-            f"sliding gain K_s of the {axis} axis, eq 28", nominal.k_s),
+            f"sliding gain K_s of the {axis} axis, eq 28", P.SMC_K_S[i]),
         Var(f"gamma_{axis}", "parameter", RATE_UNIT[axis],
-            f"adaptation rate Gamma of the {axis} axis, eq 27", nominal.gamma),
+            f"adaptation rate Gamma of the {axis} axis, eq 27", P.SMC_GAMMA[i]),
     )
 
 
@@ -56,6 +57,8 @@ class AdaptiveSMC(ModelSlave):
           for a in AXES),
         *(Var(f"tau_est_{a}", "output", FORCE_UNIT[a],
               f"adaptive estimate of the unknown {a}-axis force, eq 27") for a in AXES),
+        *(Var(f"e_int_{a}", "output", POSITION_UNIT[a],
+              f"integral of the {a}-axis velocity error in the surface, eq 18") for a in AXES),
         *(v for a in AXES for v in _gain_vars(a)),
         Var("m11_hat", "parameter", "kg", "model estimate of m11", P.M11),
         Var("m22_hat", "parameter", "kg", "model estimate of m22", P.M22),
@@ -78,8 +81,8 @@ class AdaptiveSMC(ModelSlave):
             "true: use the backward difference of q_c over one step, not the q_c_dot inputs",
             False, fixed=True),
         Var("anti_windup", "parameter", "",
-            "true: stop integrating while the allocated demand exceeds |T| = 1", False,
-            fixed=True),
+            "true: stop integrating while the allocated demand exceeds |T| = 1 (conditional "
+            "integration); false: the paper's literal law", True, fixed=True),
         Var("K", "parameter", "1", "thruster force factor K of eq 7 (for anti-windup)",
             P.K_THRUST),
         Var("R", "parameter", "m", "yaw moment arm R of eq 7 (for anti-windup)", P.R_ARM),
@@ -113,6 +116,7 @@ class AdaptiveSMC(ModelSlave):
         self.put(TAU, tau)
         self.put(S, s)
         self.put(TAU_EST, self.smc.tau_est)
+        self.put(E_INT, self.smc.integral)
 
     def advance(self, h: float) -> None:
         self.smc.advance(command(self), command_rate(self), speed(self), h)

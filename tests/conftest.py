@@ -13,9 +13,9 @@ ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = ROOT / "scenarios"
 MODEL_IDS = (
     "ReferenceTrajectory", "NeuroVelocityController", "AdaptiveSMC", "ThrusterAllocation",
-    "AUVPlant", "AUVPlantCurrent", "AUVPlantCoupled",
+    "AUVPlant", "AUVPlantCurrent", "AUVPlantCoupled", "AUVPlantRealistic",
 )
-PLANTS = ("AUVPlant", "AUVPlantCurrent", "AUVPlantCoupled")
+PLANTS = ("AUVPlant", "AUVPlantCurrent", "AUVPlantCoupled", "AUVPlantRealistic")
 
 
 @pytest.fixture(scope="session")

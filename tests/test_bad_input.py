@@ -16,7 +16,7 @@ from conftest import SCENARIOS, run_cli
 
 HELIX = SCENARIOS / "helix.toml"
 HEADER = ("time,x,y,z,psi,u,w,r,x_d,y_d,z_d,psi_d,u_c,w_c,r_c,tau_X,tau_Z,tau_N,"
-          "T1,T2,T3,T4").split(",")
+          "e_int_u,e_int_w,e_int_r,tau_est_u,tau_est_w,tau_est_r,T1,T2,T3,T4").split(",")
 SMC = 'fmu = "AdaptiveSMC"'
 
 

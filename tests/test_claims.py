@@ -12,7 +12,9 @@ import pytest
 from conftest import ROOT, run_cli
 
 from auv.metrics import metrics
+from auv.parameters import K_V
 from cosim import claims, run_scenario
+from cosim.parameters import read_ssv
 
 CONTROLLERS = {
     "broken-line": "backstepping,hybrid,switching,backstepping-differenced",
@@ -51,9 +53,9 @@ def test_the_marked_claims_hold(measured):
         if row["mark"] == claims.DIRECTION:  # the effect is there: hybrid at most half
             assert row["hybrid"] <= 0.5 * row["backstepping"], row["id"]
     # the marks the docs explain
-    assert marks["C1"]["mark"] == claims.DIRECTION and marks["C1"]["hybrid"] < 2.0
+    assert marks["C1"]["mark"] == claims.REPRODUCED and marks["C1"]["hybrid"] < 2.0
     assert marks["C2"]["mark"] == claims.DIRECTION
-    assert marks["C5a"]["mark"] == marks["C5b"]["mark"] == claims.DIRECTION
+    assert marks["C5a"]["mark"] == marks["C5b"]["mark"] == claims.REPRODUCED
     assert marks["C3"]["mark"] == marks["C4"]["mark"] == claims.NOT_REPRODUCED
 
 
@@ -72,7 +74,7 @@ def test_hybrid_starts_without_a_speed_jump(measured):
     df = tables[("broken-line", "hybrid")]
     assert df.u_c.iloc[0] == pytest.approx(0.3 * np.sqrt(2), abs=1e-12)
     assert tables[("broken-line", "backstepping")].u_c.iloc[0] == pytest.approx(
-        0.3 * np.sqrt(2) - 0.5 * 3.0, abs=1e-12)
+        0.3 * np.sqrt(2) - K_V * 3.0, abs=1e-12)
 
 
 @pytest.mark.parametrize("scenario", ["broken-line", "helix"])
@@ -91,16 +93,41 @@ def test_differencing_q_c_makes_the_corner_spike_an_order_of_magnitude_larger(me
 
 
 def test_saturation_winds_up_and_anti_windup_cures_it(fmu_dir):
+    """With the rule-based set, whose demand exceeds the limit 2-6x, the literal law winds
+    up on clipped thrusters; the shipped set's hybrid stays close to it even so."""
     from auv.metrics import tracking_summary
 
+    rule = (read_ssv(ROOT / "scenarios" / "parameters" / "rule-based.ssv"),)
     final = {}
-    for ctrl in ("hybrid-saturated", "hybrid-saturated-antiwindup", "hybrid-no-integral-gamma0",
-                 "hybrid"):
-        df = run_scenario("helix-robust", controller=ctrl)
+    for ctrl in ("hybrid-saturated", "hybrid-saturated-antiwindup"):
+        df = run_scenario("helix-robust", controller=ctrl, parameter_sets=rule)
         final[ctrl] = tracking_summary(df)["final_position_error"]
-        if ctrl.endswith("saturated") or ctrl.endswith("antiwindup"):
-            assert np.abs(df[["T1", "T2", "T3", "T4"]].to_numpy()).max() > 1.0
+        assert np.abs(df[["T1", "T2", "T3", "T4"]].to_numpy()).max() > 1.0
     assert final["hybrid-saturated"] > 1.0  # windup: the vehicle never recovers
     assert final["hybrid-saturated-antiwindup"] < 0.01
-    assert final["hybrid"] < 0.01  # model error and disturbance rejected
-    assert final["hybrid-no-integral-gamma0"] > 0.03  # without any integrator: steady error
+    for ctrl in ("hybrid-saturated", "hybrid", "hybrid-no-integral-gamma0"):  # shipped set
+        final[ctrl] = tracking_summary(run_scenario("helix-robust", controller=ctrl))[
+            "final_position_error"]
+    assert final["hybrid-saturated"] < 0.3 and final["hybrid"] < 0.15  # slowly rejected
+    assert final["hybrid-no-integral-gamma0"] > 1.0  # without any integrator: lost
+
+
+@pytest.mark.parametrize("name", ["price", "rule-based", "real-thrusters"])
+def test_the_generated_tables_have_their_markers(name):
+    doc = (ROOT / "docs" / "paper-claims.md").read_text()
+    assert claims.table_in(doc, name).startswith("| ")
+
+
+def test_the_rule_based_claims_table_is_what_we_measure(fmu_dir, tmp_path):
+    rule = read_ssv(ROOT / "scenarios" / "parameters" / "rule-based.ssv")
+    rows = claims.evaluate(claims.measure(tmp_path, parameter_sets=(rule,)))
+    doc = (ROOT / "docs" / "paper-claims.md").read_text()
+    assert claims.table_in(doc, "rule-based") == claims.markdown(rows)
+    assert claims.table_in(doc, "price").count("| rule-based |") == 4
+
+
+@pytest.mark.slow
+def test_the_real_thrusters_table_is_what_we_measure(fmu_dir, tmp_path):
+    doc = (ROOT / "docs" / "paper-claims.md").read_text()
+    assert claims.table_in(doc, "real-thrusters") == claims.real_markdown(
+        claims.real_thrusters(tmp_path))

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -21,6 +22,7 @@ from auv.components import AdaptiveSMC, Plant, ThrusterAllocation, VelocityContr
 from auv.metrics import position_error
 from auv.parameters import KinematicGains
 from auv.reference import Helix, broken_line
+from auv.smc import SMCParameters
 from cosim import run_scenario, simulate
 from cosim.api import prepare
 
@@ -37,7 +39,9 @@ def compose(name: str, controller: str, jacobi: bool = False, stop: float | None
     plant.reset([plant_p[k] for k in ("x0", "y0", "z0", "psi0")])
     velocity = VelocityController(KinematicGains(),
                                   sc.component("velocity").parameters["neurodynamics"])
-    return composition.compose(reference, plant, velocity, AdaptiveSMC(), ThrusterAllocation(),
+    smc = AdaptiveSMC(replace(SMCParameters.default(), anti_windup=sc.component("smc").parameters
+                              .get("anti_windup", True)))  # backstepping: the literal law
+    return composition.compose(reference, plant, velocity, smc, ThrusterAllocation(),
                                sc.start_time, sc.step_size, sc.n_steps, jacobi)
 
 
@@ -67,10 +71,13 @@ def test_jacobi_coupling_sees_outputs_at_t_k(fmu_dir, tmp_path):
 
 @pytest.mark.parametrize("name", ["broken-line", "helix"])
 def test_hybrid_converges(fmu_dir, name):
+    """Slowly, with the thrust-feasible defaults (docs/paper-claims.md, "The price"): within
+    15 cm over the last 10 s, within 5 cm at the end, and still closing in."""
     df = run_scenario(name, controller="hybrid")
     err = position_error(df)
     last = (df.time >= df.time.iloc[-1] - 10.0).to_numpy()
-    assert err[last].max() < 0.05
+    assert err[last].max() < 0.15 and err[-1] < 0.05
+    assert err[-1] < err[last][0]
 
 
 @pytest.mark.parametrize("name", ["broken-line", "helix"])
@@ -116,9 +123,11 @@ class AUVPlant(PlantSlave):
                     "--model-id", "AUVPlant", "--out", str(tmp_path)], check=True,
                    capture_output=True)
     fmu = tmp_path / "AUVPlant.fmu"
-    result, warnings = simulate("helix", plant=fmu, stop=2.0)
+    # the controller sets the plant's thrust_saturation, which the variant lacks
+    result, warnings = simulate("helix-robust", controller="hybrid-saturated", plant=fmu,
+                                stop=2.0)
     assert len(warnings) == 1 and "thrust_saturation" in warnings[0]
     swapped = result.to_dataframe()
-    nominal = run_scenario("helix", stop=2.0)
+    nominal = run_scenario("helix-robust", controller="hybrid-saturated", stop=2.0)
     assert swapped.x.iloc[0] == nominal.x.iloc[0] == -0.5  # x0 was set on the variant
     assert np.max(np.abs(swapped.u - nominal.u)) > 1e-3  # and it is another plant

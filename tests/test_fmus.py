@@ -43,8 +43,10 @@ CONTRACT = {
     },
 }
 CONTRACT["AUVPlantCurrent"] = CONTRACT["AUVPlantCoupled"] = CONTRACT["AUVPlant"]
+CONTRACT["AUVPlantRealistic"] = CONTRACT["AUVPlant"]
 BOOLEANS = {"thrust_saturation", "neurodynamics"}
 ROLE = {"AUVPlant": "plant", "AUVPlantCurrent": "plant", "AUVPlantCoupled": "plant",
+        "AUVPlantRealistic": "plant",
         "NeuroVelocityController": "velocity", "AdaptiveSMC": "smc",
         "ThrusterAllocation": "allocation", "ReferenceTrajectory": "reference"}
 
@@ -130,6 +132,36 @@ print('ok')
                           text=True, timeout=300)
     assert done.returncode == 0, done.stderr
     assert done.stdout.strip().endswith("ok")
+
+
+def test_instantiating_an_fmu_again_and_again_keeps_its_module_alive(fmu_dir, tmp_path):
+    """pythonfmu 0.7 drops a reference to the wrapper module's globals per instance; the
+    base class adds one back (auv.fmi._keep_module_alive). Without it the realistic plant,
+    whose module defines no function of its own, lost its globals and the garbage collector
+    crashed the process."""
+    script = f"""
+import gc, sys
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave
+path = r'{fmu_dir}/AUVPlantRealistic.fmu'
+md, where = read_model_description(path), extract(path)
+counts = []
+for i in range(30):
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=where, instanceName=f'p{{i}}',
+                    modelIdentifier=md.coSimulation.modelIdentifier)
+    fmu.instantiate()
+    fmu.reset()
+    fmu.freeInstance()
+    gc.collect()
+    module = next(m for n, m in sys.modules.items() if n.startswith('auv_plant_realistic_'))
+    counts.append(sys.getrefcount(vars(module)))
+assert counts == sorted(counts), counts
+print('ok', counts[0], counts[-1])
+"""
+    done = subprocess.run([sys.executable, "-c", script], cwd=tmp_path, capture_output=True,
+                          text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.startswith("ok")
 
 
 def test_interface_doc_is_generated_from_the_variable_rows():

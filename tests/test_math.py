@@ -139,7 +139,7 @@ def _unicycle_run(eta0, trajectory, controller: VelocityController, t_end=60.0, 
 @pytest.mark.parametrize("neurodynamics", [False, True])
 @pytest.mark.parametrize("eta0", [[-0.5, 0.5, 0, 0], [2.0, -2.0, -1.0, 2.5], [0, -1, 3, -3.0]])
 def test_kinematic_law_drives_unicycle_error_to_zero(eta0, neurodynamics):
-    ctrl = VelocityController(KinematicGains(), neurodynamics)
+    ctrl = VelocityController(KinematicGains.rule_based(), neurodynamics)
     e, lyap = _unicycle_run(eta0, Helix(), ctrl)
     assert np.max(np.abs(e)) < 1e-3
     if not neurodynamics:  # the Lyapunov function of eq (13) never increases (to O(h))
@@ -148,7 +148,7 @@ def test_kinematic_law_drives_unicycle_error_to_zero(eta0, neurodynamics):
 
 def test_kinematic_law_with_the_printed_sign_diverges():
     """Taken literally (e = eta - eta_d), law (13) is positive feedback."""
-    gains = KinematicGains()
+    gains = KinematicGains.rule_based()
 
     class Literal(VelocityController):
         def outputs(self, eta, q, eta_d, q_d):
@@ -170,7 +170,7 @@ def _random_states(rng, n=20):
 
 def test_command_rate_is_the_derivative_of_the_command():
     rng = np.random.default_rng(1)
-    gains = KinematicGains()
+    gains = KinematicGains.rule_based()
     for eta, q, eta_d, q_d, e, e_dot in _random_states(rng):
         rate = kinematic.velocity_command_rate(e, e_dot, eta[3], eta_d[3], q, q_d, gains)
         dt = 1e-6
@@ -186,7 +186,7 @@ def test_command_rate_is_the_derivative_of_the_command():
 
 def test_law_is_invariant_to_whole_turns_of_the_headings():
     rng = np.random.default_rng(2)
-    gains = KinematicGains()
+    gains = KinematicGains.rule_based()
     for eta, q, eta_d, q_d, e, e_dot in _random_states(rng):
         for turns in (-3, 1, 5):
             eta_t = eta_d + np.array([0, 0, 0, 2 * math.pi * turns])
@@ -210,7 +210,7 @@ def test_wrap_angle():
 
 # -- adaptive SMC (eqs 18-28) ----------------------------------------------------------------
 def _smc_velocity_run(model: VehicleParameters, disturbance, gamma_on=True, t_end=20.0):
-    p = smc.SMCParameters.default()
+    p = smc.SMCParameters.rule_based()
     if not gamma_on:
         p = smc.SMCParameters(p.lam, p.k_s, np.zeros(3), p.model)
     ctrl = AdaptiveSMC(p)
@@ -323,7 +323,7 @@ def _velocity_loop_taus(p: smc.SMCParameters, steps: int = 2000):
 
 
 def test_switching_law_rejects_the_disturbance_it_was_sized_for_and_chatters():
-    base = smc.SMCParameters.default()
+    base = smc.SMCParameters.rule_based()
     switching = smc.SMCParameters(base.lam, base.k_s, base.gamma, base.model,
                                   switching_law=True)
     e_sw, tau_sw, ctrl = _velocity_loop_taus(switching)
@@ -337,7 +337,7 @@ def test_switching_law_rejects_the_disturbance_it_was_sized_for_and_chatters():
 
 
 def test_anti_windup_stops_integration_while_saturating():
-    base = smc.SMCParameters.default()
+    base = smc.SMCParameters.rule_based()
     weak = ThrusterParameters(1.0, 0.3, 1.0)  # 1 N thrusters: every demand saturates
     for anti_windup, moves in ((True, False), (False, True)):
         p = smc.SMCParameters(base.lam, base.k_s, base.gamma, base.model,
@@ -361,7 +361,7 @@ def test_differencing_uses_the_backward_difference_of_q_c():
 
 
 def test_surface_without_integral_is_s_equals_e():
-    base = smc.SMCParameters.default()
+    base = smc.SMCParameters.rule_based()
     p = smc.SMCParameters(base.lam, base.k_s, base.gamma, base.model, surface_integral=False)
     e = np.array([0.1, -0.2, 0.3])
     integral = np.array([5.0, 5.0, 5.0])

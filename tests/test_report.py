@@ -38,6 +38,9 @@ def test_report_runs_everything_and_prints_its_path(built):
     total = sum(len(c) for _, c in report.SETS)
     assert f"[{total}/{total}]" in done.stderr  # progress, one line per run
     assert not [p for p in out.parent.iterdir() if p.name.startswith(".report")]
+    page = (out / "index.html").read_text()
+    assert "<h2>Real thrusters</h2>" in page and "not measured" not in page
+    assert page.count("<td class=\"text\">AUVPlantRealistic</td>") == 6  # 3 scenarios x 2
 
 
 def test_report_renders_in_chromium_with_the_claims_table(built, tmp_path):

@@ -74,7 +74,7 @@ def test_resume_runs_only_what_is_missing(fmu_dir, tmp_path):
 def test_a_diverging_run_is_recorded_and_the_others_go_on(fmu_dir, tmp_path):
     path = tmp_path / "c.toml"
     path.write_text(f'scenario = "{SCENARIOS / "helix.toml"}"\nstop_time = 2.0\n'
-                    '[vary]\n"smc.k_s_u" = {{ values = [320.0, 1e12, 330.0] }}\n'.replace(
+                    '[vary]\n"smc.k_s_u" = {{ values = [320.0, 1e150, 330.0] }}\n'.replace(
                         "{{", "{").replace("}}", "}"))
     done = run_cli("sweep", str(path), "--out", str(tmp_path / "o"))
     assert done.returncode == 0, done.stderr
@@ -117,10 +117,22 @@ def test_repeated_grid_points_are_distinct_runs(tmp_path):
 def test_a_campaign_whose_runs_all_fail_still_gives_its_table(fmu_dir, tmp_path):
     path = tmp_path / "c.toml"
     path.write_text(f'scenario = "{SCENARIOS / "helix.toml"}"\nstop_time = 1.0\n[vary]\n'
-                    '"smc.k_s_u" = { values = [1e12] }\n')
+                    '"smc.k_s_u" = { values = [1e150] }\n')
     done = run_cli("sweep", str(path), "--out", str(tmp_path / "o"))
     assert done.returncode == 0, done.stderr
     assert "0/1 runs passed" in done.stdout
+    assert (tmp_path / "o" / "metrics.png").is_file()
+
+
+def test_a_huge_but_finite_metric_still_gives_the_figure(fmu_dir, tmp_path):
+    """A gain of 1e12 sends the vehicle 1e39 m away in 2 s without overflowing: the
+    histogram of one such value has no 20 finite bins, and the figure must not fail."""
+    path = tmp_path / "c.toml"
+    path.write_text(f'scenario = "{SCENARIOS / "helix.toml"}"\nstop_time = 2.0\n[vary]\n'
+                    '"smc.k_s_u" = { values = [1e12] }\n')
+    done = run_cli("sweep", str(path), "--out", str(tmp_path / "o"))
+    assert done.returncode == 0, done.stderr
+    assert pd.read_csv(tmp_path / "o" / "table.csv").final_position_error[0] > 1e30
     assert (tmp_path / "o" / "metrics.png").is_file()
 
 

@@ -21,8 +21,8 @@ from conftest import ROOT, run_cli
 
 from cosim import api, tune, tune_spec
 
-# A 5 s helix, one gain: the final error falls with k_v up to about 2, while the surge
-# command's peak (0.52 m/s at k_v = 0.05, 1.6 at 5) passes 0.9 m/s near k_v = 1.3: only
+# A 5 s helix, one gain: the final error falls as k_v grows, while the surge
+# command's peak (0.50 m/s at k_v = 0.05, 0.71 at 5) passes 0.6 m/s near k_v = 2.3: only
 # part of the range is feasible, and the best feasible point sits at its edge.
 SMALL = """
 scenarios = ["helix"]
@@ -39,7 +39,7 @@ startup_trials = 4
 metric = "final_position_error"
 
 [constraints]
-peak_u_c = { max = 0.9 }
+peak_u_c = { max = 0.6 }
 """
 
 
@@ -108,15 +108,15 @@ def test_finds_a_feasible_point_within_a_few_trials(small):
     assert len(trials) == 12 and trials.trial.is_unique
     # the constraint really splits the range: some trials meet it and some do not
     assert 0 < trials.feasible.sum() < len(trials)
-    assert (trials.feasible == (trials["peak_u_c<=0.9"] <= 0.9)).all()
+    assert (trials.feasible == (trials["peak_u_c<=0.6"] <= 0.6)).all()
     summary = json.loads((root / "out" / "summary.json").read_text())
     best = trials.loc[trials.feasible].sort_values("objective:final_position_error").iloc[0]
     assert summary["best"]["trial"] == best.trial and summary["best"]["feasible"]
     assert summary["feasible"] == trials.feasible.sum() and summary["trials"] == 12
     assert f"best feasible trial {best.trial}" in done.stdout
     # the search homed in: the best feasible gain lies where the final error is small
-    assert best["objective:final_position_error"] < 0.3
-    assert 0.8 < best["velocity.k_v"] < 1.3
+    assert best["objective:final_position_error"] < 1.1  # 1.47 at the lowest gain
+    assert 1.5 < best["velocity.k_v"] < 2.4
     assert (root / "out" / "tune.png").stat().st_size > 10_000
 
 
@@ -135,7 +135,7 @@ def test_best_ssv_runs_back_through_run_and_export_ssp(small):
 
     found = metrics(pd.read_csv(root / "best.csv"))
     assert found["final_position_error"] == best["objective"]  # the trial, reproduced
-    assert found["peak_u_c"] == best["worst"]["peak_u_c<=0.9"]
+    assert found["peak_u_c"] == best["worst"]["peak_u_c<=0.6"]
     ssp = root / "best.ssp"
     assert run_cli("export-ssp", "helix", "--parameters", str(ssv), "--out", str(ssp),
                    cwd=root).returncode == 0
@@ -213,7 +213,7 @@ def test_a_real_kill_loses_no_finished_trial(fmu_dir, tmp_path):
 
 
 def test_no_feasible_trial_exits_1_naming_the_least_violating(fmu_dir, tmp_path):
-    spec = _spec(tmp_path, SMALL.replace("max = 0.9", "max = 0.3"))
+    spec = _spec(tmp_path, SMALL.replace("max = 0.6", "max = 0.3"))
     done = _tune(spec, tmp_path / "out", "--trials", "5", cwd=tmp_path)
     assert done.returncode == 1
     (line,) = done.stderr.strip().splitlines()
@@ -263,7 +263,7 @@ def test_two_tunes_into_one_folder_the_second_is_refused(fmu_dir, tmp_path):
 
 def test_another_spec_or_seed_into_a_used_folder_is_refused(small):
     root, spec, _ = small
-    changed = _spec(root, SMALL.replace("max = 0.9", "max = 0.8"), "changed.toml")
+    changed = _spec(root, SMALL.replace("max = 0.6", "max = 0.8"), "changed.toml")
     for args in ([str(changed)], [str(spec), "--seed", "5"], [str(spec), "--set",
                                                               "plant.x0=-0.4"]):
         done = run_cli("tune", *args, "--out", str(root / "out"), "--quiet", cwd=root)
@@ -324,8 +324,8 @@ BAD = [  # (text of SMALL, replaced by, what the one line names)
     ('metric = "final_position_error"',
      'metric = "final_position_error"\ncontrollers = ["backstepping"]',
      "not one of the spec's controllers"),
-    ("{ max = 0.9 }", "{ below = 1.0 }", "max = x"),
-    ("peak_u_c = { max = 0.9 }", "nope = { max = 1.0 }", "unknown metric 'nope'"),
+    ("{ max = 0.6 }", "{ below = 1.0 }", "max = x"),
+    ("peak_u_c = { max = 0.6 }", "nope = { max = 1.0 }", "unknown metric 'nope'"),
     ("[constraints]\npeak_u_c", "[constraints.backstepping]\npeak_u_c", "not one of the spec's"),
     ("[constraints]\npeak_u_c", '[constraints."helix/nosuch"]\npeak_u_c',
      "must be 'scenario/controller'"),
@@ -339,6 +339,15 @@ BAD = [  # (text of SMALL, replaced by, what the one line names)
     ("{ log_uniform = [0.05, 5.0] }", "{ uniform = [-1.7e308, 1.7e308] }", "largest float"),
     ('"velocity.k_v" =', '"velocity.k\\nv" =', "control character"),
     ("stop_time = 5.0", "stop_time = 1e-300", "less than one step"),
+    ("[objective]", '[scenario_controllers]\nnosuch = ["hybrid"]\n[objective]',
+     "'nosuch' is not one of the spec's scenarios"),
+    ("[objective]", '[scenario_controllers]\nhelix = ["backstepping"]\n[objective]',
+     "'backstepping' is not one of the spec's controllers"),
+    ("[objective]", '[scenario_controllers]\nhelix = "hybrid"\n[objective]',
+     "scenario_controllers.helix"),
+    ('metric = "final_position_error"',
+     'metric = "final_position_error"\nscenarios = ["broken-line"]',
+     "objective.scenarios: 'broken-line' is not one of"),
 ]
 
 
@@ -527,14 +536,14 @@ def test_a_foreign_study_in_tune_db_is_refused(fmu_dir, tmp_path):
 def test_constraints_scoped_to_a_scenario_and_controller(fmu_dir, tmp_path):
     text = SMALL.replace('scenarios = ["helix"]', 'scenarios = ["helix", "broken-line"]')
     text = text.replace('controllers = ["hybrid"]', 'controllers = ["hybrid", "backstepping"]')
-    text = text.replace("[constraints]\npeak_u_c = { max = 0.9 }",
-                        '[constraints."broken-line/backstepping"]\npeak_u_c = { max = 0.9 }')
+    text = text.replace("[constraints]\npeak_u_c = { max = 0.6 }",
+                        '[constraints."broken-line/backstepping"]\npeak_u_c = { max = 0.6 }')
     text = text.replace("trials = 12", "trials = 3").replace("stop_time = 5.0",
                                                              "stop_time = 1.0")
     done = _tune(_spec(tmp_path, text), tmp_path / "out", cwd=tmp_path)
     assert done.returncode in (0, 1), done.stderr
     trials = _trials(tmp_path / "out")
-    column = "broken-line/backstepping:peak_u_c<=0.9"
+    column = "broken-line/backstepping:peak_u_c<=0.6"
     assert column in trials and len(trials) == 3
     # its worst value is that one run's peak, not the worst of all four runs
     best = json.loads((tmp_path / "out" / "summary.json").read_text())["best"]
@@ -546,3 +555,33 @@ def test_constraints_scoped_to_a_scenario_and_controller(fmu_dir, tmp_path):
     from auv.metrics import metrics
 
     assert metrics(pd.read_csv(tmp_path / "bl.csv"))["peak_u_c"] == trial[column]
+
+
+def test_scenario_controllers_and_objective_scenarios_choose_the_runs(fmu_dir, tmp_path):
+    text = SMALL.replace('scenarios = ["helix"]', 'scenarios = ["helix", "broken-line"]')
+    text = text.replace('controllers = ["hybrid"]', 'controllers = ["hybrid", "backstepping"]')
+    text = text.replace("trials = 12", "trials = 2").replace("stop_time = 5.0",
+                                                             "stop_time = 1.0")
+    text = text.replace('metric = "final_position_error"',
+                        'metric = "final_position_error"\nscenarios = ["helix"]')
+    text = text.replace("[objective]", '[scenario_controllers]\n"broken-line" = ["hybrid"]'
+                                       "\n\n[objective]")
+    spec = tune_spec.load(_spec(tmp_path, text))
+    runs = [(tune_spec.scenario_label(s), c) for _, s, _, c in spec.runs()]
+    assert runs == [("helix", "hybrid"), ("helix", "backstepping"), ("broken-line", "hybrid")]
+    assert spec.objective.takes("helix", "backstepping")
+    assert not spec.objective.takes("broken-line", "hybrid")
+    done = _tune(spec.path, tmp_path / "out", cwd=tmp_path)
+    assert done.returncode in (0, 1), done.stderr
+    trials = _trials(tmp_path / "out").set_index("trial")
+    k_v = float(trials.loc[0, "velocity.k_v"])
+    finals = []
+    for controller in ("hybrid", "backstepping"):  # the objective: the helix runs only
+        out = tmp_path / f"{controller}.csv"
+        done = run_cli("run", "helix", "--controller", controller, "--stop", "1", "--quiet",
+                       "--set", f"velocity.k_v={k_v!r}", "--out", str(out), cwd=tmp_path)
+        assert done.returncode == 0, done.stderr
+        from auv.metrics import metrics
+
+        finals.append(metrics(pd.read_csv(out))["final_position_error"])
+    assert trials.loc[0, "objective:final_position_error"] == max(finals)

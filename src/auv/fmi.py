@@ -28,6 +28,8 @@ positive, a communication point that is not the FMU's time (within
 
 from __future__ import annotations
 
+import ctypes
+import sys
 from collections.abc import Iterable
 from dataclasses import dataclass
 from math import isfinite
@@ -123,6 +125,10 @@ class ModelSlave(Fmi2Slave):
     license = "MIT"
     #: The paper's longer scenario (helix): 60 s at h = 0.01 s.
     default_experiment = DefaultExperiment(start_time=0.0, stop_time=60.0, step_size=0.01)
+
+    def __init_subclass__(cls, **kwargs) -> None:
+        super().__init_subclass__(**kwargs)
+        _keep_module_alive(cls.__module__)
 
     def __init__(self, **kwargs) -> None:
         super().__init__(**kwargs)
@@ -286,6 +292,23 @@ class ModelSlave(Fmi2Slave):
             return list(map(self.__dict__.__getitem__, map(self._real_names.__getitem__, vrs)))
         except KeyError:
             return super().get_real(vrs)  # pythonfmu's error for a reference not a Real
+
+
+def _keep_module_alive(name: str) -> None:
+    """Add one reference to the ``__dict__`` of the module ``name`` (a class is defined).
+
+    pythonfmu 0.7's ``fmi2Instantiate`` runs the wrapper script again in the wrapper
+    module's globals (defining its class once more) and then releases a reference to that
+    ``__dict__`` it never owned (``Py_DECREF`` on the borrowed result of
+    ``PyModule_GetDict``). A wrapper module that holds no function of its own has one
+    reference to its globals: the first instance freed them, and the garbage collector
+    crashed the process on the freed dict (docs/reliability.md). Called from
+    ``__init_subclass__``, this adds the reference back each time the class statement
+    runs, before pythonfmu takes it; a module lives as long as the interpreter anyway.
+    """
+    module = sys.modules.get(name)
+    if module is not None:
+        ctypes.pythonapi.Py_IncRef(ctypes.py_object(vars(module)))
 
 
 def _reason(exc: Exception) -> str:

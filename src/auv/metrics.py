@@ -43,7 +43,8 @@ UNITS: dict[str, str] = {
        for key, unit in ((f"peak_{name}", u), (f"t_peak_{name}", "s"), (f"peak_{name}_start", u))},
     **{f"peak_{name}{end}": "1" for name in THRUSTERS for end in ("", "_start", "_window")},
     "fraction_over_limit": "1", "rms_position_error_after": "m",
-    "max_position_error_after": "m", "final_position_error": "m", "final_heading_error": "rad",
+    "max_position_error_after": "m", "max_position_error_last": "m",
+    "final_position_error": "m", "final_heading_error": "rad",
     "settling_time": "s", "chattering_index": "1/s", "control_effort": "s",
 }
 KEYS = tuple(UNITS)
@@ -60,12 +61,14 @@ def settling_time(time: np.ndarray, err: np.ndarray, tol: float = 0.1) -> float:
 
 
 def metrics(df: pd.DataFrame, after: float = 20.0, start: float = 1.0,
-            window: tuple[float, float] = (9.5, 11.0), tol: float = 0.1) -> dict[str, float]:
+            window: tuple[float, float] = (9.5, 11.0), tol: float = 0.1,
+            last: float = 10.0) -> dict[str, float]:
     """The comparison metrics of one run, from its result table.
 
     ``after`` [s]: RMS and max position error are taken over t >= after; ``start`` [s]: the
     "at the start" peaks are over t <= start; ``window`` [s]: the corner window of the broken
-    line for the thrust peaks; ``tol`` [m]: the settling tolerance. Keys are listed in
+    line for the thrust peaks; ``tol`` [m]: the settling tolerance; ``last`` [s]: the final
+    stretch of ``max_position_error_last``. Keys are listed in
     ``docs/metrics.md``.
     """
     t = df.time.to_numpy()
@@ -91,6 +94,7 @@ def metrics(df: pd.DataFrame, after: float = 20.0, start: float = 1.0,
     tail = err[t >= after]  # empty if the run ends before ``after``: NaN
     out["rms_position_error_after"] = float(np.sqrt(np.mean(tail**2))) if len(tail) else math.nan
     out["max_position_error_after"] = float(tail.max()) if len(tail) else math.nan
+    out["max_position_error_last"] = float(err[t >= t[-1] - last].max())
     out["final_position_error"] = float(err[-1])
     out["final_heading_error"] = float(abs(heading_error(df)[-1]))
     out["settling_time"] = settling_time(t, err, tol)

@@ -53,14 +53,27 @@ class ThrusterParameters:
     Tm: float = T_MAX
 
 
-# Kinematic loop: small-error convergence rate 0.5 1/s in every channel.
-K_V = 0.5  # 1/s, along-track gain
-K_Z = 0.5  # 1/s, depth gain
-K_PSI = 2.0  # rad/s; damping >= 1/sqrt(2) of the cross-track/heading pair up to 0.5 m/s
-# Shunting neuron: 4x faster than the kinematic loop, unit small-signal gain (B/A = 1).
-NEURON_A = 2.0  # 1/s, passive decay rate
-NEURON_B = 2.0  # upper bound of the activity (m or rad)
-NEURON_D = 2.0  # lower bound of the activity (m or rad)
+# The controllers' constants (the paper gives none): chosen against the thrust limit by
+# ``python -m cosim tune scenarios/tunes/paper.toml`` (docs/paper-notes.md section 7) and
+# shipped as scenarios/parameters/paper.ssv; a test checks these literals are that file.
+#@tuned-begin
+# (seed 2014, 300 trials: best feasible trial 281)
+K_V = 1.9991017359415197  # 1/s, along-track gain
+K_Z = 0.12019669716209606  # 1/s, depth gain
+K_PSI = 5.421580089115698  # rad/s, heading gain
+NEURON_A = 0.3075421067118902  # 1/s, passive decay rate
+NEURON_B = 0.15455742312995258  # upper bound of the activity (m or rad), = D
+NEURON_D = 0.15455742312995258  # lower bound of the activity (m or rad)
+#: SMC per axis (u, w, r): surface bandwidth Lambda [1/s], sliding gain K_s, rate Gamma.
+SMC_LAMBDA = (0.5060613156197755, 0.5019838835223966,
+              0.591737307905135)
+SMC_K_S = (66.71954148270666, 155.6993925456164, 78.48979197976811)
+SMC_GAMMA = (27.700906395470955, 52.49228806465938,
+             0.060669978920690336)
+#@tuned-end
+# The rate rules that gave the constants before (scenarios/parameters/rule-based.ssv):
+# kinematic rate 0.5 1/s, neurons A = B = D = 2, SMC poles at -2 1/s (pole_placement).
+RULE_LAMBDA = 2.0  # 1/s
 
 
 @dataclass(frozen=True)
@@ -74,9 +87,11 @@ class KinematicGains:
     B: float = NEURON_B
     D: float = NEURON_D
 
+    @classmethod
+    def rule_based(cls) -> KinematicGains:
+        """The rule-based gains of before (docs/paper-notes.md section 7)."""
+        return cls(k_v=0.5, k_z=0.5, k_psi=2.0, A=2.0, B=2.0, D=2.0)
 
-# Dynamic loop: all three closed-loop poles of each axis at -LAMBDA, 4x the kinematic loop.
-LAMBDA = 2.0  # 1/s
 
 #: Constant disturbance of the robustness scenarios: 5 % of each axis' maximum force
 #: (2 K Tm = 240 N, 2 K R Tm = 72 N m), on [X_ext, Z_ext, N_ext] [N, N, N m].
@@ -94,7 +109,8 @@ class SMCGains:
     """Gains of the adaptive sliding-mode controller, eqs (18)-(28), for one axis.
 
     With a perfect model the error obeys (d/dt + lam)^3 of the integral of e = 0 when
-    ``k_s = 2*m_hat*lam`` and ``gamma = m_hat*lam**2`` (see :func:`auv.smc.pole_placement`).
+    ``k_s = 2*m_hat*lam`` and ``gamma = m_hat*lam**2`` (see :func:`auv.smc.pole_placement`,
+    the rule-based set); the shipped gains are searched per axis instead.
     """
 
     lam: float

@@ -9,6 +9,7 @@ and a ``state`` array.
 
 from __future__ import annotations
 
+from dataclasses import replace
 from operator import attrgetter
 
 import numpy as np
@@ -16,6 +17,7 @@ import numpy as np
 from . import parameters as P
 from .fmi import ModelSlave, Var, inputs, nonnegative
 from .parameters import ThrusterParameters, VehicleParameters
+from .variants import Current, CurrentPlant
 
 POSE = ("x0", "y0", "z0", "psi0")
 VELOCITY = ("u0", "w0", "r0")
@@ -90,7 +92,7 @@ class PlantSlave(ModelSlave):
         self.model.reset([getattr(self, n) for n in POSE], [getattr(self, n) for n in VELOCITY])
 
     def compute_outputs(self) -> None:
-        self.put(OUTPUTS, self.model.outputs())
+        self.put(OUTPUTS, [float(v) for v in self.model.outputs()])  # never numpy scalars
 
     def commands(self) -> tuple[tuple[float, ...], tuple[float, ...]]:
         """``(T_bar, tau_ext)`` from the inputs."""
@@ -107,3 +109,46 @@ class PlantSlave(ModelSlave):
 
 SATURATION = Var("thrust_saturation", "parameter", "",
                  "clip each thruster command to [-1, 1] before applying it", False)
+
+
+#: The realistic plant: +30 % mass and inertia, +50 % drag (linear and quadratic).
+REALISTIC_FACTORS = {**{n: 1.3 for n in ("m11", "m22", "m33")},
+                     **{n: 1.5 for n in ("d11", "d22", "d33", "d11q", "d22q", "d33q")}}
+REALISTIC_WHY = "realistic plant: mass x1.3, drag x1.5"
+
+
+def current_variables(speed: float) -> tuple[Var, ...]:
+    """The variables of a plant in a current with first-order thrusters (``speed`` [m/s])."""
+    return (
+        nonnegative("current_speed", "m/s", "current speed over ground", speed),
+        Var("current_direction", "parameter", "rad",
+            "direction the current flows towards, earth frame", 1.5707963267948966),
+        nonnegative("current_variation", "1",
+                    "relative amplitude of the sinusoidal variation of the current speed", 0.0),
+        nonnegative("current_period", "s", "period of that variation", 100.0),
+        nonnegative("tau_thruster", "s",
+                    "time constant of the thrusters' first-order response (0: ideal)", 0.2),
+    )
+
+
+def scaled(variables: tuple[Var, ...], factors: dict[str, float], why: str) -> tuple[Var, ...]:
+    """``variables`` with the start values of ``factors`` multiplied, ``why`` in the text."""
+    return tuple(replace(v, start=v.start * factors[v.name],
+                         description=f"{v.description}, {why}") if v.name in factors else v
+                 for v in variables)
+
+
+class CurrentSlave(PlantSlave):
+    """Plant FMUs on :class:`auv.variants.CurrentPlant`: current, thruster lag, limits."""
+
+    def make_model(self) -> CurrentPlant:
+        return CurrentPlant()
+
+    def configure_model(self, model: CurrentPlant) -> None:
+        super().configure_model(model)
+        model.current = Current(self.current_speed, self.current_direction,
+                                self.current_variation, max(self.current_period, 1e-9))
+        model.tau_thruster = float(self.tau_thruster)
+
+    def advance(self, h: float) -> None:
+        self.model.advance(self.time, *self.commands(), h)

@@ -17,15 +17,25 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
-from .parameters import LAMBDA, SWITCHING_GAIN, SMCGains, ThrusterParameters, VehicleParameters
+from .parameters import (
+    RULE_LAMBDA,
+    SMC_GAMMA,
+    SMC_K_S,
+    SMC_LAMBDA,
+    SWITCHING_GAIN,
+    SMCGains,
+    ThrusterParameters,
+    VehicleParameters,
+)
 from .plant import damping, inertia
 
 Floats = Sequence[float]
 Vector3 = tuple[float, float, float]
 
 
-def pole_placement(m_hat: float, lam: float = LAMBDA) -> SMCGains:
-    """Gains that put the three nominal closed-loop poles of one axis at ``-lam``."""
+def pole_placement(m_hat: float, lam: float = RULE_LAMBDA) -> SMCGains:
+    """Gains that put the three nominal closed-loop poles of one axis at ``-lam`` (the rule
+    of the rule-based set)."""
     return SMCGains(lam=lam, k_s=2.0 * m_hat * lam, gamma=m_hat * lam**2)
 
 
@@ -39,8 +49,9 @@ class SMCParameters:
 
     ``switching_law`` selects the conventional law (25), ``tau_eq + k_sw sgn(s)``, instead of
     the adaptive term (26)-(27); ``surface_integral = False`` drops the integral from the
-    surface (s = e); ``anti_windup`` stops integrating ``integral(e)`` and ``tau_est`` while
-    the demanded thrust (allocated with ``thrusters``) exceeds 1.
+    surface (s = e); ``anti_windup`` (default) stops integrating ``integral(e)`` and
+    ``tau_est`` while the demanded thrust (allocated with ``thrusters``) exceeds 1; without it
+    the law is the paper's literal one.
     """
 
     lam: Floats
@@ -50,20 +61,22 @@ class SMCParameters:
     k_sw: Floats = field(default_factory=lambda: SWITCHING_GAIN)
     switching_law: bool = False
     surface_integral: bool = True
-    anti_windup: bool = False
+    anti_windup: bool = True
     thrusters: ThrusterParameters = field(default_factory=ThrusterParameters)
 
     @classmethod
     def default(cls, model: VehicleParameters | None = None) -> SMCParameters:
-        """Pole placement at ``-LAMBDA`` on each axis for the given model estimates."""
+        """The shipped gains (:mod:`auv.parameters`) with the given model estimates."""
+        return cls(lam=SMC_LAMBDA, k_s=SMC_K_S, gamma=SMC_GAMMA,
+                   model=model or VehicleParameters())
+
+    @classmethod
+    def rule_based(cls, model: VehicleParameters | None = None) -> SMCParameters:
+        """Pole placement at ``-RULE_LAMBDA`` on each axis for the given model estimates."""
         model = model or VehicleParameters()
         gains = [pole_placement(m) for m in inertia(model)]
-        return cls(
-            lam=tuple(g.lam for g in gains),
-            k_s=tuple(g.k_s for g in gains),
-            gamma=tuple(g.gamma for g in gains),
-            model=model,
-        )
+        return cls(lam=tuple(g.lam for g in gains), k_s=tuple(g.k_s for g in gains),
+                   gamma=tuple(g.gamma for g in gains), model=model)
 
 
 def sliding_variable(e: Floats, integral: Floats, p: SMCParameters) -> Vector3:

@@ -16,6 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import allocation, plant
+from .components import clip_unit
 from .parameters import D22, D22Q, M22, ThrusterParameters, VehicleParameters
 
 Vector = NDArray[np.float64]
@@ -49,6 +50,8 @@ class CurrentPlant:
 
     For an irrotational current the relative-velocity dynamics are those of eqs (4)-(6)
     (Fossen 2011, section 10.3); the current only adds to the earth-frame kinematics.
+    Plain floats, like :class:`auv.components.Plant` (on 3- and 11-vectors numpy costs
+    more than the arithmetic).
     """
 
     vehicle: VehicleParameters = field(default_factory=VehicleParameters)
@@ -56,45 +59,50 @@ class CurrentPlant:
     current: Current = field(default_factory=Current)
     tau_thruster: float = 0.2
     thrust_saturation: bool = True
-    state: Vector = field(default_factory=lambda: np.zeros(11))
+    state: tuple[float, ...] = (0.0,) * 11
 
-    def reset(self, eta0: Vector, q0: Vector | None = None) -> None:
+    def reset(self, eta0, q0=None) -> None:
         """Pose, relative velocity (default at rest), thrusters idle."""
-        q0 = np.zeros(3) if q0 is None else np.asarray(q0, dtype=float)
-        self.state = np.concatenate((np.asarray(eta0, dtype=float), q0, np.zeros(4)))
+        q0 = (0.0, 0.0, 0.0) if q0 is None else q0
+        self.state = tuple(float(v) for v in (*eta0, *q0, 0.0, 0.0, 0.0, 0.0))
 
-    def outputs(self) -> Vector:
+    def outputs(self) -> tuple[float, ...]:
         """``[x, y, z, psi, u, w, r]``."""
-        return self.state[:7].copy()
+        return self.state[:7]
 
-    def advance(self, t: float, t_bar: Vector, tau_ext: Vector, h: float) -> None:
+    def advance(self, t: float, t_bar, tau_ext, h: float) -> None:
         """Integrate from ``t`` over ``h`` with the command held (RK4, current frozen)."""
-        command = np.asarray(t_bar, dtype=float)
-        if self.thrust_saturation:
-            command = np.clip(command, -1.0, 1.0)
+        command = clip_unit(t_bar) if self.thrust_saturation else tuple(map(float, t_bar))
         vx, vy = self.current.velocity(t + 0.5 * h)
-
-        tau_ext = np.asarray(tau_ext, dtype=float)
-
-        def f(s) -> Vector:
-            s = np.asarray(s)
-            tau = np.asarray(allocation.generalized_force(s[7:11], self.thrusters)) + tau_ext
-            d = np.array(plant.derivatives(s[:7], tau, self.vehicle))
-            d[0] += vx
-            d[1] += vy
-            f_dot = (command - s[7:11]) / max(self.tau_thruster, 1e-9)
-            return np.concatenate((d, f_dot))
-
+        ext = tuple(map(float, tau_ext))
         if self.tau_thruster < 0.5 * h:  # faster than the step: ideal, still limited
-            self.state[7:11] = command
-            base = self.state[:7]
-            tau = np.asarray(allocation.generalized_force(command, self.thrusters)) + tau_ext
-            new = np.array(plant.rk4_step(base, tau, self.vehicle, h))
-            new[0] += vx * h
-            new[1] += vy * h
-            self.state[:7] = new
+            tau = _force(command, ext, self.thrusters)
+            new = plant.rk4_step(self.state[:7], tau, self.vehicle, h)
+            self.state = (new[0] + vx * h, new[1] + vy * h, *new[2:], *command)
             return
-        self.state = _rk4(f, self.state, h)
+        # classical RK4 on the 11 states, the command and the current held over the step
+        args = (command, 1.0 / self.tau_thruster, (vx, vy), ext, self.thrusters, self.vehicle)
+        x = self.state
+        k1 = _lagged_rates(x, *args)
+        k2 = _lagged_rates([a + 0.5 * h * b for a, b in zip(x, k1)], *args)
+        k3 = _lagged_rates([a + 0.5 * h * b for a, b in zip(x, k2)], *args)
+        k4 = _lagged_rates([a + h * b for a, b in zip(x, k3)], *args)
+        self.state = tuple([a + h / 6.0 * (b + 2.0 * c + 2.0 * d + e)
+                            for a, b, c, d, e in zip(x, k1, k2, k3, k4)])
+
+
+def _force(thrust, ext, thrusters: ThrusterParameters) -> tuple[float, float, float]:
+    tau = allocation.generalized_force(thrust, thrusters)
+    return (tau[0] + ext[0], tau[1] + ext[1], tau[2] + ext[2])
+
+
+def _lagged_rates(s, command, rate: float, current, ext, thrusters: ThrusterParameters,
+                  vehicle: VehicleParameters) -> tuple[float, ...]:
+    """Rates of the state ``[x..r, F1..F4]``: eqs (1), (4)-(6) with the delivered thrust F,
+    the current added to the kinematics, F following the command at ``rate`` [1/s]."""
+    d = plant.derivatives(s[:7], _force(s[7:11], ext, thrusters), vehicle)
+    return (d[0] + current[0], d[1] + current[1], *d[2:],
+            *[(c - f) * rate for c, f in zip(command, s[7:11])])
 
 
 @dataclass(frozen=True)

@@ -43,6 +43,15 @@ def prepare(
     return sc
 
 
+def metric_options(scenario: str | Path | scenarios.Scenario) -> dict[str, float]:
+    """The scenario's ``[metrics]`` table (the windows its metrics are taken over)."""
+    if isinstance(scenario, scenarios.Scenario):
+        return dict(scenario.metric_options)
+    if str(scenario).endswith(".ssp"):
+        return {}
+    return dict(scenarios.load(scenario).metric_options)
+
+
 def cleanup(sc: scenarios.Scenario) -> None:
     """Remove the temporary folder of an extracted SSP archive, if any."""
     if sc.extracted is not None:

@@ -40,7 +40,8 @@ from . import paths
 from .errors import InputError
 from .parameters import ParameterSet, finite
 
-_TOP = {"scenario", "controller", "runs", "seed", "stop_time", "vary", "criteria", "baseline"}
+_TOP = {"scenario", "controller", "plant", "runs", "seed", "stop_time", "vary", "criteria",
+        "baseline"}
 DISTRIBUTIONS = ("uniform", "normal")
 GRIDS = ("values", "range")
 
@@ -70,6 +71,7 @@ class Campaign:
     criteria: dict[str, dict[str, float]]
     baseline: dict[str, str]
     parameter_sets: tuple[ParameterSet, ...] = ()  # --parameters, --set: under the samples
+    plant: Path | None = None  # an FMU swapped in for the component 'plant', as --plant
 
     def specs(self) -> list[RunSpec]:
         """Every run of the campaign, in a fixed order (baselines last)."""
@@ -223,4 +225,16 @@ def load(path: Path) -> Campaign:
     controller = data.get("controller")
     if controller is not None and not isinstance(controller, str):
         raise InputError(f"{where}: controller must be a name")
-    return Campaign(path, scenario, controller, runs, seed, stop, vary, criteria, baseline)
+    return Campaign(path, scenario, controller, runs, seed, stop, vary, criteria, baseline,
+                    plant=_plant(data.get("plant"), path, where))
+
+
+def _plant(value, path: Path, where: str) -> Path | None:
+    """The ``plant`` key: an FMU by name (in the build folder) or a path from the file."""
+    if value is None:
+        return None
+    if not isinstance(value, str) or not value:
+        raise InputError(f"{where}: plant must be an FMU name or path")
+    if not (value.endswith(".fmu") or "/" in value):
+        return paths.fmu_dir() / f"{value}.fmu"
+    return path.parent / value

@@ -88,14 +88,33 @@ def markdown(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
-def table_in(text: str) -> str:
+def markers(name: str | None = None) -> tuple[str, str]:
+    """The start and end markers of the generated table ``name`` (None: the claims)."""
+    if name is None:
+        return TABLE_START, TABLE_END
+    return f"<!-- {name}-table:start -->", f"<!-- {name}-table:end -->"
+
+
+def table_in(text: str, name: str | None = None) -> str:
     """The generated table between the markers of a document."""
-    start = text.index(TABLE_START) + len(TABLE_START)
-    return text[start:text.index(TABLE_END)].strip()
+    begin, end = markers(name)
+    start = text.index(begin) + len(begin)
+    return text[start:text.index(end)].strip()
 
 
-def measure(out, progress=None) -> dict[str, dict[str, dict[str, float]]]:
-    """Run backstepping and hybrid on both paper scenarios into ``out``; their metrics."""
+def replace_table(text: str, table: str, name: str | None = None) -> str:
+    """``text`` with the table between the markers ``name`` replaced by ``table``."""
+    begin, end = markers(name)
+    if begin not in text or end not in text:
+        raise ValueError(f"no {begin} ... {end} markers")
+    head, rest = text.split(begin, 1)
+    return f"{head}{begin}\n{table}\n{end}{rest.split(end, 1)[1]}"
+
+
+def measure(out, progress=None, parameter_sets=()) -> dict[str, dict[str, dict[str, float]]]:
+    """Run backstepping and hybrid on both paper scenarios into ``out``; their metrics.
+
+    ``parameter_sets`` go on top of the scenarios' values (``--parameters``)."""
     from pathlib import Path
 
     from auv.metrics import metrics
@@ -104,33 +123,123 @@ def measure(out, progress=None) -> dict[str, dict[str, dict[str, float]]]:
 
     found = {}
     for scenario in sorted({c.scenario for c in CLAIMS}):
-        runs = run_all(scenario, PAPER, Path(out) / scenario, progress)
+        runs = run_all(scenario, PAPER, Path(out) / scenario, progress,
+                       parameter_sets=tuple(parameter_sets))
         found[scenario] = {ctrl: metrics(df) for ctrl, df in runs.items()}
     return found
 
 
+#: The price of the thrust-feasible constants: what each set gives, paper scenarios.
+PRICE_KEYS = ("rms_position_error_after", "max_position_error_last", "settling_time")
+
+
+def price_markdown(sets: dict[str, dict[str, dict[str, dict[str, float]]]]) -> str:
+    """Tracking and thrust of each named parameter set (``sets[name]`` as :func:`measure`
+    returns it), both paper scenarios and controllers."""
+    lines = ["| parameter set | scenario | controller | RMS error after 20 s [m] | max error, "
+             "last 10 s [m] | settling to 0.1 m [s] | peak demanded T̄ |",
+             "|---|---|---|---|---|---|---|"]
+    for name, found in sets.items():
+        for scenario, runs in found.items():
+            for ctrl, m in runs.items():
+                lines.append(f"| {name} | {scenario} | {ctrl} | "
+                             + " | ".join(f"{m[k]:.3g}" for k in PRICE_KEYS)
+                             + f" | {peak_thrust(m):.3g} |")
+    return "\n".join(lines)
+
+
+#: The real-thrusters comparison: scenarios, and the two plants with real thrusters.
+REAL_SCENARIOS = ("broken-line", "helix", "survey")
+REAL_PLANTS = ("AUVPlant, saturating", "AUVPlantRealistic")
+REAL_KEYS = ("max_position_error_last", "max_position_error_after", "final_position_error",
+             "fraction_over_limit")
+
+
+def real_thrusters(out, progress=None) -> list[dict]:
+    """Backstepping and hybrid with real thrusters: the paper's plant with its thrust clipped
+    to [-1, 1], and the realistic plant; one row per scenario, plant and controller."""
+    from pathlib import Path
+
+    from auv.metrics import metrics
+
+    from . import api
+    from .compare import PAPER, run_variants
+    from .parameters import ParameterSet
+    from .paths import fmu_dir
+
+    plants = {
+        REAL_PLANTS[0]: {"parameter_sets": (ParameterSet({"plant.thrust_saturation": True},
+                                                         "real thrusters"),)},
+        REAL_PLANTS[1]: {"plant": fmu_dir() / "AUVPlantRealistic.fmu"},
+    }
+    rows = []
+    for scenario in REAL_SCENARIOS:
+        options = api.metric_options(scenario)
+        for plant, extra in plants.items():
+            variants = {ctrl: {"controller": ctrl, **extra} for ctrl in PAPER}
+            runs = run_variants(scenario, variants, Path(out) / scenario / plant.split(",")[0],
+                                progress)
+            for ctrl, df in runs.items():
+                found = metrics(df, **options)
+                rows.append(dict(scenario=scenario, plant=plant, controller=ctrl,
+                                 after=options.get("after", 20.0),
+                                 **{k: found[k] for k in REAL_KEYS}))
+    return rows
+
+
+def real_markdown(rows: list[dict]) -> str:
+    """The real-thrusters table in Markdown."""
+    lines = ["| scenario | plant | controller | max error, last 10 s [m] | max error after "
+             "t_a [m] (t_a) | final error [m] | time with demanded T̄ over 1 |",
+             "|---|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r['scenario']} | {r['plant']} | {r['controller']} | "
+                     f"{r['max_position_error_last']:.3g} | "
+                     f"{r['max_position_error_after']:.3g} ({r['after']:g} s) | "
+                     f"{r['final_position_error']:.3g} | {100 * r['fraction_over_limit']:.1f} % |")
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
-    """``python -m cosim.claims [--write DOC] [--out DIR]``: measure and print the table."""
+    """``python -m cosim.claims [--write DOC] [--out DIR] [--parameters F.ssv --table NAME]
+    [--real-thrusters]``: measure and print a table (and write it between its markers)."""
     import argparse
     import tempfile
     from pathlib import Path
 
+    from .parameters import read_ssv
     from .results import write_text
 
     parser = argparse.ArgumentParser(prog="python -m cosim.claims", description=main.__doc__)
     parser.add_argument("--write", type=Path, help="replace the table between the markers")
     parser.add_argument("--out", type=Path, help="keep the runs' CSVs here")
+    parser.add_argument("--parameters", type=Path, help="an SSP parameter set on top")
+    parser.add_argument("--table", help="markers <!-- NAME-table:start --> (with --parameters)")
+    parser.add_argument("--real-thrusters", action="store_true",
+                        help="the real-thrusters table (markers real-thrusters-table)")
+    parser.add_argument("--price", type=Path, metavar="OTHER.ssv",
+                        help="the price table: the defaults against OTHER.ssv (markers "
+                             "price-table)")
     args = parser.parse_args(argv)
+    name = "real-thrusters" if args.real_thrusters else "price" if args.price else args.table
+    sets = (read_ssv(args.parameters, layer=f"--parameters {args.parameters}"),) \
+        if args.parameters else ()
     with tempfile.TemporaryDirectory() as tmp:
-        table = markdown(evaluate(measure(args.out or Path(tmp))))
+        out = args.out or Path(tmp)
+        if args.real_thrusters:
+            table = real_markdown(real_thrusters(out))
+        elif args.price:
+            other = read_ssv(args.price, layer=f"--price {args.price}")
+            table = price_markdown({"shipped": measure(out / "shipped"),
+                                    args.price.stem: measure(out / "other", None, (other,))})
+        else:
+            table = markdown(evaluate(measure(out, parameter_sets=sets)))
     print(table)
     if args.write:
-        text = args.write.read_text()
-        if TABLE_START not in text or TABLE_END not in text:
-            raise SystemExit(f"{args.write} has no {TABLE_START} ... {TABLE_END} markers")
-        old = table_in(text)
-        write_text(args.write, text.replace(old, table, 1) if old else text.replace(
-            TABLE_START, f"{TABLE_START}\n{table}", 1))
+        try:
+            write_text(args.write, replace_table(args.write.read_text(), table, name))
+        except ValueError as exc:
+            raise SystemExit(f"{args.write}: {exc}") from None
     return 0
 
 

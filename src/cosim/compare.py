@@ -63,7 +63,8 @@ def _clean(value: float):
 def summarize(scenario: str | Path, runs: dict[str, pd.DataFrame],
               out: Path) -> dict[str, dict[str, float]]:
     """Metrics of each run into ``out/metrics.json``, and the four figures."""
-    table = {label: metrics(df) for label, df in runs.items()}
+    options = api.metric_options(scenario)
+    table = {label: metrics(df, **options) for label, df in runs.items()}
     results.write_text(Path(out) / "metrics.json", json.dumps(
         {c: {k: _clean(v) for k, v in m.items()} for c, m in table.items()}, indent=2) + "\n")
     figures.all_figures(runs, out, title=api.scenario_name(scenario))

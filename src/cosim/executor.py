@@ -49,10 +49,12 @@ class Job:
     parameter_sets: tuple[ParameterSet, ...] = ()
     inputs: dict[str, ParameterValue] = field(default_factory=dict)
     layer: str = "sample"
+    plant: Path | None = None  # swapped in for the component 'plant' (--plant)
 
     def prepare(self):
         """The scenario of this run, every layer applied (check it before running)."""
         return api.prepare(self.scenario, controller=self.controller, stop=self.stop_time,
+                           plant=self.plant,
                            parameter_sets=(*self.parameter_sets,
                                            ParameterSet(dict(self.inputs), self.layer)))
 
@@ -98,7 +100,7 @@ def evaluate(job: Job, root: str | None = None) -> dict:
     sc = None
     try:
         sc = job.prepare()
-        found = metrics(Master(sc, _pool(root)).run().to_dataframe())
+        found = metrics(Master(sc, _pool(root)).run().to_dataframe(), **sc.metric_options)
         found["peak_thrust"] = peak_thrust(found)
         row.update(found)
         row["error"] = row["error_kind"] = ""

@@ -63,6 +63,21 @@ def _run_set(scenario: str, controllers: tuple[str, ...], folder: Path, log) -> 
     return runs, failures, meta
 
 
+def _real_table(rows: list[dict]) -> str:
+    head = ("<tr><th>scenario</th><th>plant</th><th>controller</th><th>max error, last 10 s "
+            "[m]</th><th>max error after t_a [m]</th><th>final error [m]</th>"
+            "<th>time with demanded |T| &gt; 1</th></tr>")
+    body = "".join(
+        f'<tr><td class="text">{html.escape(r["scenario"])}</td>'
+        f'<td class="text">{html.escape(r["plant"])}</td>'
+        f'<td class="text">{html.escape(r["controller"])}</td>'
+        f'<td>{r["max_position_error_last"]:.3g}</td>'
+        f'<td>{r["max_position_error_after"]:.3g} (t_a = {r["after"]:g} s)</td>'
+        f'<td>{r["final_position_error"]:.3g}</td>'
+        f'<td>{100 * r["fraction_over_limit"]:.1f} %</td></tr>' for r in rows)
+    return f"<table>{head}{body}</table>"
+
+
 def _png(path: Path) -> str:
     data = base64.b64encode(path.read_bytes()).decode()
     return f'<img alt="{html.escape(path.stem)}" src="data:image/png;base64,{data}">'
@@ -131,7 +146,8 @@ def build(out: Path, log=None, sets=SETS) -> Path:
         for scenario, ctrls in sets:
             folder = tmp / scenario
             runs, failures, meta = _run_set(scenario, ctrls, folder, step)
-            measured = {c: metrics(df) for c, df in runs.items()}
+            options = api.metric_options(scenario)
+            measured = {c: metrics(df, **options) for c, df in runs.items()}
             found.setdefault(scenario, {}).update(measured)
             title = f"{scenario}: {', '.join(ctrls)}"
             images = ""
@@ -140,6 +156,14 @@ def build(out: Path, log=None, sets=SETS) -> Path:
                 images = "".join(_png(p) for p in pngs)
             sections.append(f"<h2>{html.escape(title)}</h2>{_metrics_table(measured, failures)}"
                             f"{images}{_provenance(meta)}")
+        log("real thrusters: 3 scenarios, 2 plants, 2 controllers")
+        try:
+            real_html = _real_table(claims.real_thrusters(tmp / "real-thrusters"))
+        except Interrupted:
+            raise
+        except CosimError as exc:
+            real_html = ('<p class="failed">real thrusters not measured: '
+                         f"{html.escape(str(exc))}</p>")
         needed = {(c.scenario, ctrl) for c in claims.CLAIMS for ctrl in PAPER}
         if all(ctrl in found.get(s, {}) for s, ctrl in needed):
             claims_html = _claims_table(claims.evaluate(found))
@@ -150,7 +174,11 @@ def build(out: Path, log=None, sets=SETS) -> Path:
                 f"<p>auv-cosim {__version__}; Python {sys.version.split()[0]}. Marks: "
                 "reproduced (both bounds of the paper met), direction only (hybrid at most half "
                 "of backstepping, bounds not met), not reproduced. See docs/paper-claims.md."
-                f"</p><h2>Claims of Section 5</h2>{claims_html}{''.join(sections)}"
+                f"</p><h2>Claims of Section 5</h2>{claims_html}"
+                "<h2>Real thrusters</h2><p>Thrust clipped to [-1, 1] on the paper's plant, and "
+                "the realistic plant (limits, 0.2 s lag, mass x1.3, drag x1.5, 0.1 m/s current); "
+                "bounds in docs/real-thrusters.md.</p>"
+                f"{real_html}{''.join(sections)}"
                 "</body></html>\n")
         write_text(tmp / "index.html", page)
         if out.exists():

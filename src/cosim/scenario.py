@@ -37,8 +37,10 @@ PARAMETER_SET_KEY = "parameter_set"
 
 _TOP_KEYS = {
     "name", "description", "start_time", "stop_time", "step_size", "algorithm", "order",
-    "record", "default_controller", "components", "connections", "controllers",
+    "record", "default_controller", "components", "connections", "controllers", "metrics",
 }
+#: Keys of the ``[metrics]`` table: keyword arguments of the metrics function (seconds, m).
+_METRIC_KEYS = {"after", "start", "tol", "last"}
 _COMPONENT_KEYS = {"fmu", "parameters"}
 _CONNECTION_KEYS = {"from", "to", "variables", "to_variables"}
 
@@ -98,6 +100,7 @@ class Scenario:
     controller: str | None = None
     extracted: Path | None = None  # temporary folder of an SSP archive, removed after a run
     controller_sets: dict[str, tuple[ParameterSet, ...]] = field(default_factory=dict)
+    metric_options: dict[str, float] = field(default_factory=dict)  # the [metrics] table
 
     @property
     def n_steps(self) -> int:
@@ -386,6 +389,9 @@ def load(reference: str | Path) -> Scenario:
     if default is not None and default not in controllers:
         raise InputError(f"{where}: default_controller {default!r} is not in controllers")
 
+    metric_options = {key: finite(value, f"{where}: metrics.{key}") for key, value in
+                      _table(data.get("metrics", {}), f"{where}: metrics", _METRIC_KEYS).items()}
+
     return Scenario(
         name=name, path=path, sha256=digest.hexdigest(),
         description=_text(data.get("description", ""), f"{where}: description"),
@@ -393,7 +399,7 @@ def load(reference: str | Path) -> Scenario:
         step_size=step, algorithm=algorithm,
         components=tuple(components[n] for n in order), connections=tuple(connections),
         record=record, controllers=controllers, default_controller=default,
-        controller_sets=controller_sets,
+        controller_sets=controller_sets, metric_options=metric_options,
     )
 
 

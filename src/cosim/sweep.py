@@ -19,6 +19,7 @@ from collections.abc import Sequence
 from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 
 from . import api, progress, results
@@ -36,7 +37,7 @@ def check(campaign: Campaign) -> None:
     scenario and the parameter sets give is of the right type; fail before any run."""
     for controller in (campaign.controller, *campaign.baseline.values()):
         sc = api.prepare(campaign.scenario, controller=controller, stop=campaign.stop_time,
-                         parameter_sets=campaign.parameter_sets)
+                         parameter_sets=campaign.parameter_sets, plant=campaign.plant)
         try:
             check_parameters(sc)
             if controller == campaign.controller:
@@ -61,7 +62,8 @@ def _check_varied(campaign: Campaign, sc) -> None:
 def job(campaign: Campaign, spec: RunSpec) -> Job:
     """The run of ``spec``: the campaign's scenario, its samples as the top layer."""
     return Job(spec.run_id, campaign.scenario, spec.controller or campaign.controller,
-               campaign.stop_time, campaign.parameter_sets, spec.inputs, "campaign")
+               campaign.stop_time, campaign.parameter_sets, spec.inputs, "campaign",
+               plant=campaign.plant)
 
 
 def row_of(campaign: Campaign, spec: RunSpec, ran: dict) -> dict:
@@ -190,8 +192,14 @@ def plot(table: pd.DataFrame, path: Path) -> Path:
     units = {"rms_position_error_after": "m", "final_position_error": "m",
              "peak_thrust": "1", "fraction_over_limit": "1"}
     for ax, key in zip(axes, keys):
-        values = pd.to_numeric(runs[key], errors="coerce").dropna()
-        ax.hist(values, bins=20, color="tab:red", alpha=0.8)
+        values = pd.to_numeric(runs[key], errors="coerce")
+        values = values[np.isfinite(values)]
+        try:
+            ax.hist(values, bins=20, color="tab:red", alpha=0.8)
+        except ValueError:  # values so large that 20 bins around them are not finite-sized
+            lo, hi = float(values.min()), float(values.max())
+            span = 0.01 * max(abs(lo), abs(hi))
+            ax.hist(values, bins=[lo - span, hi + span], color="tab:red", alpha=0.8)
         ax.ticklabel_format(axis="x", useOffset=False)
         ax.locator_params(axis="x", nbins=4)
         ax.tick_params(axis="x", labelrotation=20)

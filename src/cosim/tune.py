@@ -230,8 +230,7 @@ def _jobs(spec: TuneSpec, number: int, params: dict) -> list[Job]:
     inputs = spec.inputs(params)
     return [Job(f"{number}:{i}:{j}", scenario, controller, spec.stop_time,
                 spec.parameter_sets, inputs, "tune")
-            for i, scenario in enumerate(spec.scenarios)
-            for j, controller in enumerate(spec.controllers)]
+            for i, scenario, j, controller in spec.runs()]
 
 
 def _label(spec: TuneSpec, job_id: str) -> tuple[str, str | None]:
@@ -248,10 +247,9 @@ def _score(spec: TuneSpec, rows: list[dict]) -> tuple[float, dict, dict, dict, s
     """Objective, constraint values (relative violation), worst metric values and where,
     and the first error, of one trial's runs."""
     labelled = [(_label(spec, r["run_id"]), r) for r in rows]
-    chosen = spec.objective.controllers
     objective = spec.objective.value(
-        [_value(r, spec.objective.metric) for (_, ctrl), r in labelled
-         if chosen is None or ctrl in chosen])
+        [_value(r, spec.objective.metric) for (scen, ctrl), r in labelled
+         if spec.objective.takes(scen, ctrl)])
     violations, worst, where = {}, {}, {}
     for con in spec.constraints:
         runs = [(f"{s}/{c}" if c else s, _value(r, con.metric)) for (s, c), r in labelled

@@ -39,7 +39,7 @@ import hashlib
 import json
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from .campaign import read_toml, scenario_reference
@@ -54,8 +54,9 @@ from .parameters import (
 )
 
 _TOP = {"scenarios", "controllers", "stop_time", "trials", "seed", "sampler", "startup_trials",
-        "parallel_trials", "search", "fixed", "objective", "constraints"}
-_OBJECTIVE = {"metric", "aggregate", "direction", "controllers"}
+        "parallel_trials", "search", "fixed", "objective", "constraints",
+        "scenario_controllers"}
+_OBJECTIVE = {"metric", "aggregate", "direction", "controllers", "scenarios"}
 SAMPLERS = ("tpe", "random")
 AGGREGATES = ("max", "mean", "min")
 DIRECTIONS = ("minimize", "maximize")
@@ -106,6 +107,12 @@ class Objective:
     aggregate: str = "max"
     direction: str = "minimize"
     controllers: tuple[str, ...] | None = None
+    scenarios: tuple[str, ...] | None = None  # scenario labels (None: all)
+
+    def takes(self, scenario: str, controller: str | None) -> bool:
+        """Whether the run of ``controller`` on ``scenario`` counts towards the objective."""
+        return ((self.controllers is None or controller in self.controllers)
+                and (self.scenarios is None or scenario in self.scenarios))
 
     def value(self, values: Sequence[float]) -> float:
         """The aggregate of the runs' values; the worst possible if any run has none."""
@@ -135,6 +142,17 @@ class TuneSpec:
     constraints: tuple[Constraint, ...]
     parameter_sets: tuple[ParameterSet, ...] = ()
     content: str = ""  # the spec as canonical JSON, without the trial budget
+    scenario_controllers: dict[str, tuple[str, ...]] = field(default_factory=dict)
+
+    def runs(self) -> list[tuple[int, Path | str, int, str | None]]:
+        """``(i, scenario, j, controller)`` of every run of a trial, in a fixed order: each
+        scenario with each controller, or with those ``scenario_controllers`` names."""
+        out = []
+        for i, scenario in enumerate(self.scenarios):
+            only = self.scenario_controllers.get(scenario_label(scenario))
+            out += [(i, scenario, j, c) for j, c in enumerate(self.controllers)
+                    if only is None or c in only]
+        return out
 
     def sha256(self, scenario_digests: Sequence[str] = ()) -> str:
         """Identity of the search: the spec (not its budget), the seed, the parameter sets
@@ -282,7 +300,8 @@ def _constraints(data, where: str, controllers: tuple[str | None, ...],
     return tuple(out)
 
 
-def _objective(data, where: str, controllers: tuple[str | None, ...]) -> Objective:
+def _objective(data, where: str, controllers: tuple[str | None, ...],
+               scenarios: tuple[str, ...]) -> Objective:
     if not isinstance(data, dict):
         raise InputError(f"{where}: needs an [objective] table with metric = \"...\"")
     unknown = sorted(set(data) - _OBJECTIVE)
@@ -290,17 +309,42 @@ def _objective(data, where: str, controllers: tuple[str | None, ...]) -> Objecti
         raise InputError(f"{where}: objective: unknown key {unknown[0]!r}")
     if "metric" not in data:
         raise InputError(f"{where}: objective needs metric = \"...\"")
-    chosen = None
-    if "controllers" in data:
-        chosen = _names(data["controllers"], f"{where}: objective.controllers")
-        for name in chosen:
-            if name not in controllers:
-                raise InputError(f"{where}: objective.controllers: {name!r} is not one of "
-                                 "the spec's controllers")
     return Objective(_metric(data["metric"], f"{where}: objective.metric"),
                      _choice(data, "aggregate", "max", AGGREGATES, f"{where}: objective"),
                      _choice(data, "direction", "minimize", DIRECTIONS, f"{where}: objective"),
-                     chosen)
+                     _subset(data, "controllers", controllers, f"{where}: objective"),
+                     _subset(data, "scenarios", scenarios, f"{where}: objective"))
+
+
+def _subset(data: dict, key: str, known: tuple[str | None, ...],
+            where: str) -> tuple[str, ...] | None:
+    """``data[key]``: names among the spec's ``known`` controllers or scenarios (None: all)."""
+    if key not in data:
+        return None
+    names = _names(data[key], f"{where}.{key}")
+    for name in names:
+        if name not in known:
+            raise InputError(f"{where}.{key}: {name!r} is not one of the spec's {key} "
+                             f"({', '.join(str(k) for k in known)})")
+    return names
+
+
+def _scenario_controllers(data, where: str, controllers: tuple[str | None, ...],
+                          scenarios: tuple[str, ...]) -> dict[str, tuple[str, ...]]:
+    w = f"{where}: scenario_controllers"
+    if not isinstance(data, dict):
+        raise InputError(f"{w} must be a table of scenario = [controllers]")
+    out = {}
+    for key, value in data.items():
+        if key not in scenarios:
+            raise InputError(f"{w}: {key!r} is not one of the spec's scenarios "
+                             f"({', '.join(scenarios)})")
+        names = _names(value, f"{w}.{key}")
+        for name in names:
+            if name not in controllers:
+                raise InputError(f"{w}.{key}: {name!r} is not one of the spec's controllers")
+        out[key] = names
+    return out
 
 
 def load(path: Path, trials: int | None = None, seed: int | None = None,
@@ -338,7 +382,7 @@ def load(path: Path, trials: int | None = None, seed: int | None = None,
             raise InputError(f"{where}: fixed.{key} is also searched")
     if "objective" not in data:
         raise InputError(f"{where}: needs an [objective] table with metric = \"...\"")
-    runs = len(scenarios) * len(controllers)
+    runs = len(scenarios) * len(controllers)  # an upper bound (scenario_controllers)
     if runs > MAX_RUNS_PER_TRIAL:
         raise InputError(f"{where}: {runs} runs per trial is more than {MAX_RUNS_PER_TRIAL}")
     budget = _whole(data, "trials", 20, where, 1, MAX_TRIALS)
@@ -355,8 +399,10 @@ def load(path: Path, trials: int | None = None, seed: int | None = None,
         startup_trials=_whole(data, "startup_trials", 10, where, 0, MAX_TRIALS),
         parallel_trials=_whole(data, "parallel_trials", 1, where, 1, 1024),
         search=search, fixed=fixed,
-        objective=_objective(data["objective"], where, controllers),
+        objective=_objective(data["objective"], where, controllers, tuple(labels)),
         constraints=_constraints(data.get("constraints", {}), where, controllers,
-                                 tuple(scenario_label(s) for s in scenarios)),
+                                 tuple(labels)),
+        scenario_controllers=_scenario_controllers(
+            data.get("scenario_controllers", {}), where, controllers, tuple(labels)),
         parameter_sets=tuple(parameter_sets),
         content=json.dumps(content, sort_keys=True, default=str))

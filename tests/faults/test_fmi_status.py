@@ -81,8 +81,8 @@ def _run_faulty(tmp_path, faulty_plant, fault: str, fault_time: float = 0.5):
     shutil.copy(faulty_plant, tmp_path / "FaultyPlant.fmu")  # a scenario's FMUs: its folder
     sc = scenario_with(tmp_path, {
         'fmu = "AUVPlant"': 'fmu = "FaultyPlant.fmu"',
-        "thrust_saturation = false }":
-            f'thrust_saturation = false, fault = "{fault}", fault_time = {fault_time} }}'})
+        "psi0 = 0.0 }":
+            f'psi0 = 0.0, fault = "{fault}", fault_time = {fault_time} }}'})
     out = tmp_path / "out.csv"
     return cosim("run", str(sc), "--stop", "2", "--out", str(out)), out
 
@@ -148,7 +148,7 @@ def test_a_failed_run_in_compare_is_one_line_too(tmp_path, faulty_plant):
     shutil.copy(faulty_plant, tmp_path / "FaultyPlant.fmu")
     sc = scenario_with(tmp_path, {
         'fmu = "AUVPlant"': 'fmu = "FaultyPlant.fmu"',
-        "thrust_saturation = false }": 'thrust_saturation = false, fault = "discard" }'})
+        "psi0 = 0.0 }": 'psi0 = 0.0, fault = "discard" }'})
     proc = cosim("compare", str(sc), "--out", str(tmp_path / "cmp"), "--controllers",
                  "hybrid")
     assert proc.returncode == 1, proc.stderr
