@@ -69,10 +69,18 @@ def test_malformed_toml(tmp_path):
     ("stop_time = 60.0", "stop_time = 60.0\nbogus_top = 1", "bogus_top"),
     (SMC, f"{SMC}\nbogus_component = 1", "bogus_component"),
     ('from = "smc"', 'from = "smc"\nbogus_connection = 1', "bogus_connection"),
-], ids=["top-level", "component", "connection"])
+    ("stop_time = 60.0", "stop_time = 60.0\nmetrics = { after = 5.0, windows = 2 }",
+     "windows"),
+], ids=["top-level", "component", "connection", "metrics"])
 def test_unknown_key_is_named(tmp_path, fmu_dir, old, new, key):
     path = _helix_variant(tmp_path, old, new)
     _bad_input(run_cli(str(path), cwd=tmp_path), tmp_path, repr(key))
+
+
+def test_a_metrics_window_must_be_a_number(tmp_path, fmu_dir):
+    path = _helix_variant(tmp_path, "stop_time = 60.0",
+                          'stop_time = 60.0\nmetrics = { after = "late" }')
+    _bad_input(run_cli(str(path), cwd=tmp_path), tmp_path, "metrics.after")
 
 
 # -- 4. missing FMU ---------------------------------------------------------------------------

@@ -110,6 +110,19 @@ def test_the_shipped_set_reruns_the_paper_scenarios_unchanged(fmu_dir):
     pd.testing.assert_frame_equal(default, shipped, check_exact=True)
 
 
+def test_the_rule_based_file_is_the_rule_based_math():
+    from auv.parameters import KinematicGains
+    from auv.smc import SMCParameters
+
+    values = read_ssv(SCENARIOS / "parameters" / "rule-based.ssv").by_component
+    gains, smc = KinematicGains.rule_based(), SMCParameters.rule_based()
+    assert values["velocity"] == {k: getattr(gains, k) for k in values["velocity"]}
+    for i, axis in enumerate("uwr"):
+        assert values["smc"][f"lambda_{axis}"] == smc.lam[i]
+        assert values["smc"][f"k_s_{axis}"] == smc.k_s[i]
+        assert values["smc"][f"gamma_{axis}"] == smc.gamma[i]
+
+
 def test_the_rule_based_set_is_still_available_and_differs(fmu_dir):
     rule = run_scenario("helix", controller="hybrid", stop=5.0,
                         parameter_sets=(read_ssv(SCENARIOS / "parameters" / "rule-based.ssv"),))
