@@ -50,6 +50,11 @@ def run_cli(*args: str, cwd: Path | None = None,
     return done
 
 
+def pytest_addoption(parser):
+    parser.addoption("--bless", action="store_true",
+                     help="rewrite tests/goldens from this code's runs (test_goldens.py)")
+
+
 _EXIT_STATUS = [0]
 
 
