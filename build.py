@@ -1,4 +1,4 @@
-"""Build the five FMUs into ``build/fmus/`` (or ``--out DIR``).
+"""Build the FMUs (the paper's five and the plant variants) into ``build/fmus/`` or ``--out``.
 
 Each FMU bundles its wrapper script from ``fmus/``, a copy of the math package ``auv`` and
 pythonfmu, so it runs without this repository. pythonfmu FMUs loaded into one process share

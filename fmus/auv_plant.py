@@ -13,6 +13,3 @@ class AUVPlant(PlantSlave):
 
     def make_model(self) -> Plant:
         return Plant()
-
-    def configure_model(self, model: Plant) -> None:
-        super().configure_model(model)

@@ -1,4 +1,4 @@
-"""Shared fixtures: one fresh build of the five FMUs per test session."""
+"""Shared fixtures: one fresh build of the FMUs per test session."""
 
 from __future__ import annotations
 
@@ -20,7 +20,7 @@ PLANTS = ("AUVPlant", "AUVPlantCurrent", "AUVPlantCoupled", "AUVPlantRealistic")
 
 @pytest.fixture(scope="session")
 def fmu_dir(tmp_path_factory) -> Path:
-    """Folder with the five FMUs, built by ``build.py`` for this session.
+    """Folder with the FMUs, built by ``build.py`` for this session.
 
     ``COSIM_FMU_DIR`` points the master (in this process and in subprocesses) at it.
     """

@@ -1,4 +1,4 @@
-"""FMI interface declared once, as data, and the pythonfmu base class of the five FMUs.
+"""FMI interface declared once, as data, and the pythonfmu base class of the FMUs.
 
 Each FMU script in ``fmus/`` lists its variables as :class:`Var` rows; :class:`ModelSlave`
 registers them with pythonfmu, keeps the parameter objects in sync with the parameter

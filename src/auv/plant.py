@@ -12,8 +12,6 @@ from collections.abc import Sequence
 
 from .parameters import VehicleParameters
 
-STATE_NAMES = ("x", "y", "z", "psi", "u", "w", "r")
-
 
 def kinematics(psi: float, u: float, w: float, r: float) -> tuple[float, float, float, float]:
     """Earth-frame rates ``eta_dot = J(eta) q`` of eq (1) with sway v = 0.

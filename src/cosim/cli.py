@@ -29,7 +29,6 @@ from .paths import results_dir
 
 COMMANDS = ("run", "list", "compare", "report", "check", "compare-plants", "export-ssp",
             "export-osp", "sweep", "tune")
-LATER = tuple(c for c in scenarios.RESERVED if c not in COMMANDS)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -340,9 +339,6 @@ def main(argv: list[str] | None = None) -> int:
 
 def _main(argv: list[str] | None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
-    if argv and argv[0] in LATER:
-        sys.stderr.write(f"cosim: error: '{argv[0]}' is not available in this version\n")
-        return 2
     if argv and not argv[0].startswith("-") and argv[0] not in COMMANDS:
         argv.insert(0, "run")
     args = _parser().parse_args(argv)

@@ -25,11 +25,8 @@ class ResourceError(InputError):
 class SimulationError(CosimError):
     """The simulation ran but failed (divergence, FMU error): exit status 1.
 
-    ``partial`` is the path of the incomplete result written, if any.
+    ``partial`` is the path of the incomplete result written, if any (set by the writer).
     """
 
     exit_code = 1
-
-    def __init__(self, message: str, partial: Path | None = None) -> None:
-        super().__init__(message)
-        self.partial = partial
+    partial: Path | None = None

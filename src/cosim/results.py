@@ -56,16 +56,11 @@ def csv_rows(rows: np.ndarray) -> str:
     return "".join([",".join(map(repr, row)) + "\n" for row in rows.tolist()])
 
 
-def csv_text(result: Result) -> str:
-    """CSV with a header of exact variable names; numbers in shortest round-trip form."""
-    return ",".join(result.columns) + "\n" + csv_rows(result.data)
-
-
 class CsvStream:
     """A CSV result written while it is produced, into a temporary file beside ``path``.
 
     :meth:`finish` renames it into place with its sidecar (also to the ``.incomplete.csv``
-    of a failed run); :meth:`discard` removes it. The text equals :func:`csv_text`'s.
+    of a failed run); :meth:`discard` removes it. Header: the exact variable names.
     """
 
     def __init__(self, path: Path) -> None:
@@ -122,15 +117,6 @@ class CsvStream:
 def sidecar_path(csv_path: Path) -> Path:
     """``name.json`` beside ``name.csv``."""
     return csv_path.with_suffix(".json")
-
-
-def write(result: Result, csv_path: Path) -> Path:
-    """Write ``csv_path`` and its JSON sidecar (units, provenance); return the CSV path."""
-    csv_path = Path(csv_path)
-    write_text(csv_path, csv_text(result))
-    write_text(sidecar_path(csv_path), json.dumps(_sidecar(result, len(result.data)),
-                                                  indent=2) + "\n")
-    return csv_path
 
 
 def _sidecar(result: Result, rows: int) -> dict:

@@ -29,8 +29,6 @@ from .executor import Executor, Job
 from .master import INTERRUPT, check_parameters, model_variables
 from .parameters import ParameterSet
 
-WALL_CLOCK = ("wall_time",)
-
 
 def check(campaign: Campaign) -> None:
     """Every varied parameter exists in its component's FMU as a Real, and every value the
