@@ -40,6 +40,22 @@ def test_archive_is_self_contained(exported):
         assert f"resources/{model}.fmu" in names
 
 
+def test_the_system_structure_validates_against_the_ssp_schema(exported):
+    from fmpy.ssp.ssd import read_ssd
+
+    ssp, *_ = exported
+    read_ssd(str(ssp), validate=True)  # raises naming the element if it does not
+    # the recorded columns travel inside the one element of our annotation
+    loaded = load_ssp(ssp)
+    try:
+        assert loaded.record[:2] == ("plant.x", "plant.y")
+    finally:
+        if loaded.extracted is not None:
+            import shutil
+
+            shutil.rmtree(loaded.extracted, ignore_errors=True)
+
+
 def test_our_master_runs_the_archive_like_the_scenario(exported, tmp_path):
     ssp, *_ = exported
     done = run_cli(str(ssp), "--out", str(tmp_path / "from-ssp.csv"), cwd=tmp_path)

@@ -100,9 +100,9 @@ def system_structure(sc: Scenario,
     _sub(_sub(osp, "osp", "Algorithm"), "osp", "FixedStepAlgorithm",
          baseStepSize=repr(sc.step_size))
     ours = _sub(annotations, "ssc", "Annotation", type="com.auv-cosim")
-    _sub(ours, "cosim", "Master", algorithm=sc.algorithm, controller=sc.controller or "")
-    for item in sc.record:
-        _sub(ours, "cosim", "Record", variable=item)
+    master = _sub(ours, "cosim", "Master", algorithm=sc.algorithm, controller=sc.controller or "")
+    for item in sc.record:  # inside Master: an ssc:Annotation holds one element (SSP 1.0)
+        _sub(master, "cosim", "Record", variable=item)
     ET.indent(root)
     return root
 
