@@ -77,10 +77,14 @@ def test_unknown_key_is_named(tmp_path, fmu_dir, old, new, key):
     _bad_input(run_cli(str(path), cwd=tmp_path), tmp_path, repr(key))
 
 
-def test_a_metrics_window_must_be_a_number(tmp_path, fmu_dir):
+@pytest.mark.parametrize(("value", "key"), [
+    ('after = "late"', "metrics.after"), ("last = -5.0", "metrics.last must be positive"),
+    ("tol = 0.0", "metrics.tol must be positive"), ("last = nan", "metrics.last")])
+def test_a_metrics_window_must_be_a_usable_number(tmp_path, fmu_dir, value, key):
     path = _helix_variant(tmp_path, "stop_time = 60.0",
-                          'stop_time = 60.0\nmetrics = { after = "late" }')
-    _bad_input(run_cli(str(path), cwd=tmp_path), tmp_path, "metrics.after")
+                          f"stop_time = 60.0\nmetrics = {{ {value} }}")
+    _bad_input(run_cli("compare", str(path), "--out", str(tmp_path / "c"), cwd=tmp_path),
+               tmp_path, key)
 
 
 # -- 4. missing FMU ---------------------------------------------------------------------------

@@ -389,8 +389,10 @@ def load(reference: str | Path) -> Scenario:
     if default is not None and default not in controllers:
         raise InputError(f"{where}: default_controller {default!r} is not in controllers")
 
-    metric_options = {key: finite(value, f"{where}: metrics.{key}") for key, value in
-                      _table(data.get("metrics", {}), f"{where}: metrics", _METRIC_KEYS).items()}
+    metric_options = {  # a tolerance and a final stretch must be positive, times finite
+        key: (positive if key in ("last", "tol") else finite)(value, f"{where}: metrics.{key}")
+        for key, value in
+        _table(data.get("metrics", {}), f"{where}: metrics", _METRIC_KEYS).items()}
 
     return Scenario(
         name=name, path=path, sha256=digest.hexdigest(),
