@@ -92,7 +92,7 @@ class PlantSlave(ModelSlave):
         self.model.reset([getattr(self, n) for n in POSE], [getattr(self, n) for n in VELOCITY])
 
     def compute_outputs(self) -> None:
-        self.put(OUTPUTS, [float(v) for v in self.model.outputs()])  # never numpy scalars
+        self.put(OUTPUTS, self.model.outputs())
 
     def commands(self) -> tuple[tuple[float, ...], tuple[float, ...]]:
         """``(T_bar, tau_ext)`` from the inputs."""

@@ -80,15 +80,8 @@ class CurrentPlant:
             new = plant.rk4_step(self.state[:7], tau, self.vehicle, h)
             self.state = (new[0] + vx * h, new[1] + vy * h, *new[2:], *command)
             return
-        # classical RK4 on the 11 states, the command and the current held over the step
         args = (command, 1.0 / self.tau_thruster, (vx, vy), ext, self.thrusters, self.vehicle)
-        x = self.state
-        k1 = _lagged_rates(x, *args)
-        k2 = _lagged_rates([a + 0.5 * h * b for a, b in zip(x, k1)], *args)
-        k3 = _lagged_rates([a + 0.5 * h * b for a, b in zip(x, k2)], *args)
-        k4 = _lagged_rates([a + h * b for a, b in zip(x, k3)], *args)
-        self.state = tuple([a + h / 6.0 * (b + 2.0 * c + 2.0 * d + e)
-                            for a, b, c, d, e in zip(x, k1, k2, k3, k4)])
+        self.state = plant.rk4(lambda s: _lagged_rates(s, *args), self.state, h)
 
 
 def _force(thrust, ext, thrusters: ThrusterParameters) -> tuple[float, float, float]:

@@ -167,18 +167,17 @@ def real_thrusters(out, progress=None) -> list[dict]:
     from .parameters import ParameterSet
     from .paths import fmu_dir
 
-    plants = {
-        REAL_PLANTS[0]: {"parameter_sets": (ParameterSet({"plant.thrust_saturation": True},
-                                                         "real thrusters"),)},
-        REAL_PLANTS[1]: {"plant": fmu_dir() / "AUVPlantRealistic.fmu"},
+    plants = {  # label: (folder, run options)
+        REAL_PLANTS[0]: ("saturating", {"parameter_sets": (ParameterSet(
+            {"plant.thrust_saturation": True}, "real thrusters"),)}),
+        REAL_PLANTS[1]: ("realistic", {"plant": fmu_dir() / "AUVPlantRealistic.fmu"}),
     }
     rows = []
     for scenario in REAL_SCENARIOS:
         options = api.metric_options(scenario)
-        for plant, extra in plants.items():
+        for plant, (folder, extra) in plants.items():
             variants = {ctrl: {"controller": ctrl, **extra} for ctrl in PAPER}
-            runs = run_variants(scenario, variants, Path(out) / scenario / plant.split(",")[0],
-                                progress)
+            runs = run_variants(scenario, variants, Path(out) / scenario / folder, progress)
             for ctrl, df in runs.items():
                 found = metrics(df, **options)
                 rows.append(dict(scenario=scenario, plant=plant, controller=ctrl,

@@ -316,16 +316,17 @@ def _objective(data, where: str, controllers: tuple[str | None, ...],
                      _subset(data, "scenarios", scenarios, f"{where}: objective"))
 
 
-def _subset(data: dict, key: str, known: tuple[str | None, ...],
-            where: str) -> tuple[str, ...] | None:
-    """``data[key]``: names among the spec's ``known`` controllers or scenarios (None: all)."""
+def _subset(data: dict, key: str, known: tuple[str | None, ...], where: str,
+            kind: str | None = None) -> tuple[str, ...] | None:
+    """``data[key]``: names among the spec's ``known`` ``kind`` (controllers or scenarios;
+    default: ``key``); None when ``data`` has no ``key``."""
     if key not in data:
         return None
     names = _names(data[key], f"{where}.{key}")
     for name in names:
         if name not in known:
-            raise InputError(f"{where}.{key}: {name!r} is not one of the spec's {key} "
-                             f"({', '.join(str(k) for k in known)})")
+            raise InputError(f"{where}.{key}: {name!r} is not one of the spec's "
+                             f"{kind or key} ({', '.join(str(k) for k in known)})")
     return names
 
 
@@ -334,16 +335,12 @@ def _scenario_controllers(data, where: str, controllers: tuple[str | None, ...],
     w = f"{where}: scenario_controllers"
     if not isinstance(data, dict):
         raise InputError(f"{w} must be a table of scenario = [controllers]")
-    out = {}
-    for key, value in data.items():
+    out: dict[str, tuple[str, ...]] = {}
+    for key in data:
         if key not in scenarios:
             raise InputError(f"{w}: {key!r} is not one of the spec's scenarios "
                              f"({', '.join(scenarios)})")
-        names = _names(value, f"{w}.{key}")
-        for name in names:
-            if name not in controllers:
-                raise InputError(f"{w}.{key}: {name!r} is not one of the spec's controllers")
-        out[key] = names
+        out[key] = _subset(data, key, controllers, w, "controllers") or ()
     return out
 
 
