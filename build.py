@@ -1,23 +1,29 @@
 """Build the FMUs (the paper's five and the plant variants) into ``build/fmus/`` or ``--out``.
 
-Each FMU bundles its wrapper script from ``fmus/``, a copy of the math package ``auv`` and
-pythonfmu, so it runs without this repository. pythonfmu FMUs loaded into one process share
-one interpreter and ``sys.modules`` (pythonfmu issue #228), so the bundled script and
-package get module names unique to the FMU and to the code's content hash. The model
-description is then completed with units (from the ``Var`` rows) and checked.
+Each FMU bundles its wrapper script from ``fmus/``, the modules of the math (``auv``) and
+the FMU kit (``auv_fmu``) it imports, directly or not, and pythonfmu, so it runs without
+this repository. pythonfmu FMUs loaded into one process share one interpreter and
+``sys.modules`` (pythonfmu issue #228), so the bundled script and packages get module names
+unique to the FMU and to the code's content hash. The model description is then completed
+with units (from the ``Var`` rows) and checked, and ``contracts.json`` beside the FMUs
+records every FMU's variables and the roles (``auv_fmu.roles``): the file ``python -m
+cosim check`` reads, and the source of ``docs/interface.md`` and the README's table.
 
-Usage: ``python build.py [--out DIR]``; a variant of one FMU (say, a plant with other
-dynamics, importing ``auv`` like the scripts in ``fmus/``):
+Usage: ``python build.py [--out DIR]`` (default: ``$COSIM_FMU_DIR``, else ``build/fmus``);
+a variant of one FMU (say, a plant with other dynamics, importing ``auv`` and ``auv_fmu``
+like the scripts in ``fmus/``):
 ``python build.py --script my_plant.py --model-id AUVPlant --out variants/``
 """
 
 from __future__ import annotations
 
 import argparse
+import ast
 import hashlib
 import importlib.util
+import json
+import os
 import re
-import shutil
 import sys
 import tempfile
 import zipfile
@@ -25,8 +31,12 @@ from pathlib import Path
 from xml.etree import ElementTree as ET
 
 ROOT = Path(__file__).resolve().parent
-PACKAGE = ROOT / "src" / "auv"
-DEFAULT_OUT = ROOT / "build" / "fmus"
+SOURCE = ROOT / "src"
+#: The packages an FMU may bundle (what its wrapper imports of them).
+BUNDLED = ("auv", "auv_fmu")
+DEFAULT_OUT = Path(os.environ["COSIM_FMU_DIR"]) if os.environ.get("COSIM_FMU_DIR") else (
+    ROOT / "build" / "fmus")
+CONTRACT_FORMAT = "cosim-contracts/1"
 
 #: modelIdentifier -> wrapper script in fmus/
 FMUS = {
@@ -39,39 +49,89 @@ FMUS = {
     "AUVPlantCoupled": "auv_plant_coupled.py",
     "AUVPlantRealistic": "auv_plant_realistic.py",
 }
-IMPORT = re.compile(r"^(\s*)(from|import)\s+auv(?=[\s.])", re.MULTILINE)
+IMPORT = re.compile(rf"^(\s*)(from|import)\s+({'|'.join(BUNDLED)})(?=[\s.])", re.MULTILINE)
 
 
-def _package_files() -> list[Path]:
-    return sorted(p for p in PACKAGE.rglob("*.py") if "__pycache__" not in p.parts)
+def _module_file(name: str) -> Path | None:
+    """The source file of module ``name`` of a bundled package, if it is one."""
+    if name.split(".")[0] not in BUNDLED:
+        return None
+    base = SOURCE.joinpath(*name.split("."))
+    for candidate in (base.with_suffix(".py"), base / "__init__.py"):
+        if candidate.is_file():
+            return candidate
+    return None
+
+
+def _imports(path: Path, module: str) -> set[str]:
+    """The modules of the bundled packages that the file ``path`` (module ``module``)
+    imports, absolutely or relatively."""
+    package = module if path.name == "__init__.py" else module.rpartition(".")[0]
+    found: set[str] = set()
+    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        if isinstance(node, ast.Import):
+            found.update(alias.name for alias in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                parts = package.split(".")[: len(package.split(".")) - node.level + 1]
+                base = ".".join(parts + ([node.module] if node.module else []))
+            else:
+                base = node.module or ""
+            found.add(base)
+            found.update(f"{base}.{alias.name}" for alias in node.names)
+    return {name for name in found if _module_file(name) is not None}
+
+
+def bundled_files(script: Path) -> list[Path]:
+    """The files of ``auv`` and ``auv_fmu`` the wrapper needs: what it imports, what those
+    import, and each package's ``__init__``, sorted."""
+    todo = sorted(_imports(script, "__wrapper__"))
+    seen: set[str] = set()
+    while todo:
+        name = todo.pop()
+        if name in seen:
+            continue
+        seen.add(name)
+        parts = name.split(".")
+        parents = [".".join(parts[:i]) for i in range(1, len(parts))]
+        todo += [p for p in parents if p not in seen]
+        todo += sorted(_imports(_module_file(name), name) - seen)
+    return sorted({_module_file(n) for n in seen})
 
 
 def content_hash(script: Path) -> str:
-    """Hash of the wrapper, the bundled math package and pythonfmu's version."""
+    """Hash of the wrapper, the modules it bundles and pythonfmu's version."""
     import pythonfmu
 
     digest = hashlib.sha256(pythonfmu.__version__.encode())
     digest.update(script.read_bytes())
-    for path in _package_files():
-        digest.update(path.relative_to(PACKAGE).as_posix().encode())
+    for path in bundled_files(script):
+        digest.update(path.relative_to(SOURCE).as_posix().encode())
         digest.update(path.read_bytes())
     return digest.hexdigest()[:12]
 
 
 def stage(model_id: str, script: Path, where: Path) -> tuple[Path, Path]:
-    """Copy the wrapper and the package under unique module names into ``where``."""
+    """Copy the wrapper and the modules it needs, under one package whose name is unique to
+    the FMU and its content, into ``where``; imports of them are rewritten to match."""
     tag = content_hash(script)
     package_name = f"auv_{model_id.lower()}_{tag}"
     package_dir = where / package_name
-    shutil.copytree(PACKAGE, package_dir, ignore=shutil.ignore_patterns("__pycache__"))
-    source = IMPORT.sub(rf"\1\2 {package_name}", script.read_text())
+    package_dir.mkdir()
+    (package_dir / "__init__.py").write_text("")
+    for path in bundled_files(script):
+        target = package_dir / path.relative_to(SOURCE)
+        target.parent.mkdir(parents=True, exist_ok=True)
+        target.write_text(IMPORT.sub(rf"\1\2 {package_name}.\3", path.read_text()))
+    source = IMPORT.sub(rf"\1\2 {package_name}.\3", script.read_text())
     staged = where / f"{script.stem}_{tag}.py"
     staged.write_text(source)
     return staged, package_dir
 
 
 def add_units(fmu: Path, variables, units: dict[str, dict[str, int]]) -> None:
-    """Add ``<UnitDefinitions>`` and ``unit=`` on every Real variable of ``fmu``."""
+    """Add ``<UnitDefinitions>`` and ``unit=`` on every Real variable of ``fmu``, with its
+    bounds and its start value in full (shortest round-trip) precision."""
     with zipfile.ZipFile(fmu) as archive:
         entries = {n: archive.read(n) for n in archive.namelist()}
     root = ET.fromstring(entries["modelDescription.xml"])
@@ -79,7 +139,7 @@ def add_units(fmu: Path, variables, units: dict[str, dict[str, int]]) -> None:
     used = sorted({v.unit for v in variables if v.type_name == "Real"})
     missing = [u for u in used if u not in units]
     if missing:
-        raise SystemExit(f"build.py: unit(s) {', '.join(missing)} missing from auv.fmi.UNITS")
+        raise SystemExit(f"build.py: unit(s) {', '.join(missing)} missing from auv_fmu.slave.UNITS")
     definitions = ET.Element("UnitDefinitions")
     for name in used:
         unit = ET.SubElement(definitions, "Unit", name=name)
@@ -92,6 +152,8 @@ def add_units(fmu: Path, variables, units: dict[str, dict[str, int]]) -> None:
         if real is not None:
             var = by_name[scalar.get("name")]
             real.set("unit", var.unit)
+            if real.get("start") is not None:  # pythonfmu writes 15 digits: write them all
+                real.set("start", repr(float(var.start)))
             for bound in ("min", "max"):
                 if getattr(var, bound) is not None:
                     real.set(bound, repr(float(getattr(var, bound))))
@@ -119,46 +181,134 @@ def build_fmu(script: Path, model_id: str, out: Path) -> Path:
         )
     # The builder imported the staged script and its package copy to write the description.
     variables = getattr(sys.modules[staged.stem], model_id).VARIABLES
-    units = sys.modules[f"{package_dir.name}.fmi"].UNITS
+    units = sys.modules[f"{package_dir.name}.auv_fmu.slave"].UNITS
     add_units(Path(fmu), variables, units)
     return Path(fmu)
 
 
-def interface_markdown() -> str:
-    """Markdown tables of every FMU's variables, generated from the ``Var`` rows."""
-    sys.path.insert(0, str(ROOT / "src"))
+def _wrapper_class(model_id: str, script: Path):
+    """The wrapper class ``model_id`` of ``script``, imported from this checkout."""
+    if str(SOURCE) not in sys.path:
+        sys.path.insert(0, str(SOURCE))
+    spec = importlib.util.spec_from_file_location(f"_contract_{script.stem}", script)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return getattr(module, model_id)
+
+
+def _variable(v) -> dict:
+    row = {"name": v.name, "causality": v.causality, "type": v.type_name, "unit": v.unit,
+           "start": v.start, "description": v.description}
+    row.update({b: getattr(v, b) for b in ("min", "max") if getattr(v, b) is not None})
+    return row
+
+
+def contract(scripts: dict[str, Path] | None = None) -> dict:
+    """Every FMU's variables (from its ``Var`` rows) and the roles, as one JSON document."""
+    from auv_fmu.roles import ROLES
+
+    scripts = scripts or {m: ROOT / "fmus" / s for m, s in FMUS.items()}
+    fmus = {}
+    for model_id, script in scripts.items():
+        cls = _wrapper_class(model_id, script)
+        fmus[model_id] = {"summary": cls.__doc__.strip().splitlines()[0],
+                          "variables": [_variable(v) for v in cls.VARIABLES]}
+    roles = {}
+    for role in ROLES:
+        if role.model not in fmus:
+            continue
+        by_name = {v["name"]: v for v in fmus[role.model]["variables"]}
+        missing = [n for n in (*role.required, *role.optional) if n not in by_name]
+        if missing:
+            raise SystemExit(f"build.py: role {role.name}: {role.model} has no {missing[0]}")
+        roles[role.name] = {"model": role.model, **{
+            kind: {n: [by_name[n]["causality"], by_name[n]["type"]] for n in names}
+            for kind, names in (("required", role.required), ("optional", role.optional))}}
+    return {"format": CONTRACT_FORMAT, "fmus": fmus, "roles": roles}
+
+
+def write_contract(out: Path, document: dict) -> Path:
+    """Write ``contracts.json`` into ``out`` atomically."""
+    path = out / "contracts.json"
+    tmp = path.with_name(".contracts.json.tmp")
+    tmp.write_text(json.dumps(document, indent=1) + "\n")
+    tmp.replace(path)
+    return path
+
+
+def interface_markdown(document: dict | None = None) -> str:
+    """Markdown tables of every FMU's variables, from the contract."""
+    document = document or contract()
     lines = ["# FMU interfaces", "",
              "Generated by `python build.py --interface docs/interface.md` from the `Var` rows "
-             "in `fmus/`; do not edit by hand.", ""]
-    for model_id, script in FMUS.items():
-        spec = importlib.util.spec_from_file_location(f"_doc_{script[:-3]}", ROOT / "fmus" / script)
-        module = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(module)
-        cls = getattr(module, model_id)
-        lines += [f"## {model_id}", "", cls.__doc__.strip().splitlines()[0], "",
+             "in `fmus/` (the same data as `contracts.json` beside the built FMUs); do not edit "
+             "by hand.", ""]
+    for model_id, fmu in document["fmus"].items():
+        lines += [f"## {model_id}", "", fmu["summary"], "",
                   "| name | causality | type | unit | start | description |",
                   "|---|---|---|---|---|---|"]
-        for v in cls.VARIABLES:
-            start = str(v.start).lower() if isinstance(v.start, bool) else repr(v.start)
-            lines.append(f"| `{v.name}` | {v.causality} | {v.type_name} | {v.unit} | "
-                         f"{start} | {v.description} |")
+        for v in fmu["variables"]:
+            start = str(v["start"]).lower() if isinstance(v["start"], bool) else repr(v["start"])
+            unit = v["unit"] if v["type"] == "Real" else ""
+            lines.append(f"| `{v['name']}` | {v['causality']} | {v['type']} | {unit} | "
+                         f"{start} | {v['description']} |")
         lines.append("")
+    roles = document["roles"]
+    lines += ["## Roles", "",
+              "What any FMU must have to play each role (`python -m cosim check FMU --role "
+              "ROLE`); optional inputs may be missing (left unconnected).", "",
+              "| role | built FMU | required | optional |", "|---|---|---|---|"]
+    for name, role in roles.items():
+        required = " ".join(f"`{n}`" for n in role["required"])
+        optional = " ".join(f"`{n}`" for n in role["optional"]) or "–"
+        lines.append(f"| `{name}` | `{role['model']}` | {required} | {optional} |")
+    lines.append("")
+    return "\n".join(lines)
+
+
+README_START = "<!-- roles-table:start -->"
+README_END = "<!-- roles-table:end -->"
+
+
+def readme_table(document: dict | None = None) -> str:
+    """The README's interface table: each role's FMU, inputs, outputs and parameters
+    (``?``: an optional input)."""
+    document = document or contract()
+    lines = [README_START, "| modelIdentifier (role) | inputs (`?`: optional) | outputs | "
+             "parameters (at least) |",
+             "|---|---|---|---|"]
+    for name, role in document["roles"].items():
+        by_name = {v["name"]: v for v in document["fmus"][role["model"]]["variables"]}
+        cells = []
+        for causality in ("input", "output", "parameter"):
+            names = [n for n in (*role["required"], *role["optional"])
+                     if by_name[n]["causality"] == causality]
+            cells.append(" ".join(f"`{n}`" + ("?" if n in role["optional"] else "")
+                                  for n in names) or "–")
+        lines.append(f"| `{role['model']}` ({name}) | " + " | ".join(cells) + " |")
+    lines.append(README_END)
     return "\n".join(lines)
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT,
-                        help=f"output folder (default {DEFAULT_OUT.relative_to(ROOT)})")
+                        help=f"output folder (default {DEFAULT_OUT}: $COSIM_FMU_DIR if set)")
     parser.add_argument("--interface", type=Path, metavar="FILE",
-                        help="write the variable tables (Markdown) to FILE and stop")
+                        help="write the variable tables (Markdown) to FILE, refresh the "
+                             "README's roles table, and stop")
     parser.add_argument("--script", type=Path,
                         help="build only this wrapper script (e.g. a plant variant)")
     parser.add_argument("--model-id", help="class name in --script (its modelIdentifier)")
     args = parser.parse_args(argv)
     if args.interface:
-        args.interface.write_text(interface_markdown())
-        print(f"wrote {args.interface}")
+        document = contract()
+        args.interface.write_text(interface_markdown(document))
+        readme = ROOT / "README.md"
+        text = readme.read_text()
+        start, end = text.index(README_START), text.index(README_END) + len(README_END)
+        readme.write_text(text[:start] + readme_table(document) + text[end:])
+        print(f"wrote {args.interface} and the roles table of {readme}")
         return 0
     if args.script or args.model_id:
         if not (args.script and args.model_id):
@@ -169,6 +319,7 @@ def main(argv: list[str] | None = None) -> int:
     for model_id in FMUS:
         path = build_fmu(ROOT / "fmus" / FMUS[model_id], model_id, args.out)
         print(f"built {path}")
+    print(f"wrote {write_contract(args.out, contract())}")
     return 0
 
 

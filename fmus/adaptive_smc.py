@@ -6,9 +6,9 @@ from operator import attrgetter
 
 from auv import parameters as P
 from auv.components import AdaptiveSMC as SMCModel
-from auv.fmi import ModelSlave, Var
 from auv.parameters import ThrusterParameters, VehicleParameters
 from auv.smc import SMCParameters
+from auv_fmu.slave import ModelSlave, Var
 
 AXES = ("u", "w", "r")
 COMMAND = ("u_c", "w_c", "r_c")

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from auv.components import Plant
-from auv.plant_fmu import PLANT_VARIABLES, SATURATION, PlantSlave
+from auv_fmu.plant import PLANT_VARIABLES, SATURATION, PlantSlave
 
 
 class AUVPlant(PlantSlave):

@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-from auv.fmi import Var, nonnegative
 from auv.parameters import D22, D22Q, M22
-from auv.plant_fmu import PLANT_VARIABLES, SATURATION, PlantSlave
 from auv.variants import CoupledPlant, SwayParameters
+from auv_fmu.plant import PLANT_VARIABLES, SATURATION, PlantSlave
+from auv_fmu.slave import Var, nonnegative
 
 
 class AUVPlantCoupled(PlantSlave):

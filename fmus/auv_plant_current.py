@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import replace
 
-from auv.plant_fmu import PLANT_VARIABLES, SATURATION, CurrentSlave, current_variables
+from auv_fmu.plant import PLANT_VARIABLES, SATURATION, CurrentSlave, current_variables
 
 
 class AUVPlantCurrent(CurrentSlave):

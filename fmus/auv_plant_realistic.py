@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from dataclasses import replace
 
-from auv.plant_fmu import (
+from auv_fmu.plant import (
     PLANT_VARIABLES,
     REALISTIC_FACTORS,
     REALISTIC_WHY,

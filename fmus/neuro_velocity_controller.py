@@ -7,8 +7,8 @@ from operator import attrgetter
 
 from auv import parameters as P
 from auv.components import VelocityController
-from auv.fmi import ModelSlave, Var, inputs, nonnegative
 from auv.parameters import KinematicGains
+from auv_fmu.slave import ModelSlave, Var, inputs, nonnegative
 
 ETA = ("x", "y", "z", "psi")
 Q = ("u", "w", "r")

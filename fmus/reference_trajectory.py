@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-from auv.fmi import ModelSlave, Var
 from auv.reference import REFERENCE_COLUMNS, Helix, Table, Waypoints, broken_line, parse_waypoints
+from auv_fmu.slave import ModelSlave, Var
 
 PATHS = ("helix", "broken_line", "waypoints", "table")
 

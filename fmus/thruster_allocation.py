@@ -6,8 +6,8 @@ from operator import attrgetter
 
 from auv import parameters as P
 from auv.components import ThrusterAllocation as AllocationModel
-from auv.fmi import ModelSlave, Var, nonnegative
 from auv.parameters import ThrusterParameters
+from auv_fmu.slave import ModelSlave, Var, nonnegative
 
 TAU = ("tau_X", "tau_Z", "tau_N")
 COMMANDS = ("T1", "T2", "T3", "T4")

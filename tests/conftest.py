@@ -18,6 +18,22 @@ MODEL_IDS = (
 PLANTS = ("AUVPlant", "AUVPlantCurrent", "AUVPlantCoupled", "AUVPlantRealistic")
 
 
+def helix_text() -> str:
+    """The helix scenario as one self-contained file (``helix.toml`` extends
+    ``_paper.toml``): for tests that copy it and change its text. A test checks it loads
+    to the same scenario as ``helix.toml``."""
+    base = (SCENARIOS / "_paper.toml").read_text()
+    reference = 'role = "reference"\n'
+    plant = 'role = "plant"\n'
+    assert reference in base and plant in base
+    return ('name = "helix"\n'
+            'description = "Section 5.2: helix x=sin(0.5t), y=-cos(0.5t), z=0.2t, psi=0.5t; '
+            '60 s"\nstop_time = 60.0\n' + base
+            .replace(reference, reference + 'parameters = { path = "helix", helix_radius = 1.0, '
+                     'helix_omega = 0.5, helix_climb = 0.2 }\n')
+            .replace(plant, plant + "parameters = { x0 = -0.5, y0 = 0.5, z0 = 0.0, psi0 = 0.0 }\n"))
+
+
 @pytest.fixture(scope="session")
 def fmu_dir(tmp_path_factory) -> Path:
     """Folder with the FMUs, built by ``build.py`` for this session.

@@ -12,7 +12,7 @@ import re
 from pathlib import Path
 
 import pytest
-from conftest import SCENARIOS, run_cli
+from conftest import SCENARIOS, helix_text, run_cli
 
 HELIX = SCENARIOS / "helix.toml"
 HEADER = ("time,x,y,z,psi,u,w,r,x_d,y_d,z_d,psi_d,u_c,w_c,r_c,tau_X,tau_Z,tau_N,"
@@ -44,7 +44,7 @@ def _bad_input(proc, where: Path, *needles: str) -> str:
 
 def _helix_variant(where: Path, old: str, new: str, name: str = "variant") -> Path:
     """A copy of scenarios/helix.toml in ``where`` with ``old`` (found once) replaced."""
-    text = HELIX.read_text()
+    text = helix_text()
     assert text.count(old) == 1, old
     path = where / f"{name}.toml"
     path.write_text(text.replace(old, new))

@@ -11,9 +11,10 @@ import pandas as pd
 import pytest
 from conftest import ROOT, run_cli
 
-from auv.metrics import metrics
 from auv.parameters import K_V
-from cosim import claims, run_scenario
+from auv_study import claims
+from auv_study.metrics import metrics
+from cosim import run_scenario
 from cosim.parameters import read_ssv
 
 CONTROLLERS = {
@@ -43,7 +44,7 @@ def test_claims_table_in_the_docs_is_what_we_measure(measured):
     rows = claims.evaluate(found)
     doc = (ROOT / "docs" / "paper-claims.md").read_text()
     assert claims.table_in(doc) == claims.markdown(rows), (
-        "docs/paper-claims.md is stale: python -m cosim.claims --write docs/paper-claims.md")
+        "docs/paper-claims.md is stale: python -m auv_study.claims --write docs/paper-claims.md")
 
 
 def test_the_marked_claims_hold(measured):
@@ -95,7 +96,7 @@ def test_differencing_q_c_makes_the_corner_spike_an_order_of_magnitude_larger(me
 def test_saturation_winds_up_and_anti_windup_cures_it(fmu_dir):
     """With the rule-based set, whose demand exceeds the limit 2-6x, the literal law winds
     up on clipped thrusters; the shipped set's hybrid stays close to it even so."""
-    from auv.metrics import tracking_summary
+    from auv_study.metrics import tracking_summary
 
     rule = (read_ssv(ROOT / "scenarios" / "parameters" / "rule-based.ssv"),)
     final = {}

@@ -9,7 +9,7 @@ import pandas as pd
 import pytest
 from conftest import run_cli
 
-from auv.metrics import metrics
+from auv_study.metrics import metrics
 
 FIGURES = ("trajectory.png", "errors.png", "velocities.png", "thrusters.png")
 

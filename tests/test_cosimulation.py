@@ -14,15 +14,15 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from conftest import ROOT, SCENARIOS
+from conftest import ROOT, SCENARIOS, helix_text
 from numpy.testing import assert_allclose
 
 from auv import composition
 from auv.components import AdaptiveSMC, Plant, ThrusterAllocation, VelocityController
-from auv.metrics import position_error
 from auv.parameters import KinematicGains
 from auv.reference import Helix, broken_line
 from auv.smc import SMCParameters
+from auv_study.metrics import position_error
 from cosim import run_scenario, simulate
 from cosim.api import prepare
 
@@ -57,7 +57,7 @@ def test_cosimulation_equals_in_process_composition(fmu_dir, name, controller):
 
 
 def test_jacobi_coupling_sees_outputs_at_t_k(fmu_dir, tmp_path):
-    text = (SCENARIOS / "helix.toml").read_text().replace(
+    text = helix_text().replace(
         'algorithm = "gauss-seidel"', 'algorithm = "jacobi"')
     path = tmp_path / "helix-jacobi.toml"
     path.write_text(text)
@@ -100,7 +100,7 @@ from dataclasses import replace
 
 from auv import composition
 from auv.components import Plant
-from auv.plant_fmu import PLANT_VARIABLES, PlantSlave
+from auv_fmu.plant import PLANT_VARIABLES, PlantSlave
 
 
 class AUVPlant(PlantSlave):
@@ -124,8 +124,8 @@ class AUVPlant(PlantSlave):
                    capture_output=True)
     fmu = tmp_path / "AUVPlant.fmu"
     # the controller sets the plant's thrust_saturation, which the variant lacks
-    result, warnings = simulate("helix-robust", controller="hybrid-saturated", plant=fmu,
-                                stop=2.0)
+    result, warnings = simulate("helix-robust", controller="hybrid-saturated",
+                                replace={"plant": fmu}, stop=2.0)
     assert len(warnings) == 1 and "thrust_saturation" in warnings[0]
     swapped = result.to_dataframe()
     nominal = run_scenario("helix-robust", controller="hybrid-saturated", stop=2.0)

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import SCENARIOS
+from conftest import helix_text
 
 from cosim import simulate
 from cosim.engines import recorded, run_ecos, run_libcosim
@@ -18,7 +18,7 @@ STOP = 60.0
 
 @pytest.fixture(scope="module")
 def jacobi(fmu_dir, tmp_path_factory):
-    text = (SCENARIOS / "helix.toml").read_text().replace(
+    text = helix_text().replace(
         'algorithm = "gauss-seidel"', 'algorithm = "jacobi"')
     path = tmp_path_factory.mktemp("engines") / "helix-jacobi.toml"
     path.write_text(text)

@@ -2,53 +2,33 @@
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 import zipfile
 
 import pytest
-from conftest import MODEL_IDS, run_cli
+from conftest import MODEL_IDS
 from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 
-from cosim.contracts import ROLES as CONTRACTS
+from cosim import cli, contracts
 
-CONTRACT = {
-    "AUVPlant": {
-        "input": ["T1", "T2", "T3", "T4", "X_ext", "Z_ext", "N_ext"],
-        "output": ["x", "y", "z", "psi", "u", "w", "r"],
-        "parameter": ["x0", "y0", "z0", "psi0", "m11", "m22", "m33", "d11", "d22", "d33",
-                      "d11q", "d22q", "d33q", "K", "R", "Tm", "thrust_saturation"],
-    },
-    "NeuroVelocityController": {
-        "input": ["x", "y", "z", "psi", "u", "w", "r", "x_d", "y_d", "z_d", "psi_d", "u_d",
-                  "w_d", "r_d"],
-        "output": ["u_c", "w_c", "r_c", "u_c_dot", "w_c_dot", "r_c_dot"],
-        "parameter": ["neurodynamics", "k_v", "k_psi", "k_z", "A", "B", "D"],
-    },
-    "AdaptiveSMC": {
-        "input": ["u_c", "w_c", "r_c", "u_c_dot", "w_c_dot", "r_c_dot", "u", "w", "r"],
-        "output": ["tau_X", "tau_Z", "tau_N"],
-        "parameter": ["lambda_u", "k_s_u", "gamma_u", "m11_hat", "d11_hat", "d11q_hat"],
-    },
-    "ThrusterAllocation": {
-        "input": ["tau_X", "tau_Z", "tau_N"],
-        "output": ["T1", "T2", "T3", "T4"],
-        "parameter": ["K", "R", "Tm"],
-    },
-    "ReferenceTrajectory": {
-        "input": [],
-        "output": ["x_d", "y_d", "z_d", "psi_d", "u_d", "w_d", "r_d"],
-        "parameter": ["path", "waypoints", "table_file"],
-    },
-}
-CONTRACT["AUVPlantCurrent"] = CONTRACT["AUVPlantCoupled"] = CONTRACT["AUVPlant"]
-CONTRACT["AUVPlantRealistic"] = CONTRACT["AUVPlant"]
-BOOLEANS = {"thrust_saturation", "neurodynamics"}
 ROLE = {"AUVPlant": "plant", "AUVPlantCurrent": "plant", "AUVPlantCoupled": "plant",
         "AUVPlantRealistic": "plant",
         "NeuroVelocityController": "velocity", "AdaptiveSMC": "smc",
         "ThrusterAllocation": "allocation", "ReferenceTrajectory": "reference"}
+
+
+def _build_module():
+    import importlib.util
+
+    from conftest import ROOT
+
+    spec = importlib.util.spec_from_file_location("auv_cosim_build_doc", ROOT / "build.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
 
 
 @pytest.mark.parametrize("model_id", MODEL_IDS)
@@ -82,25 +62,25 @@ def test_fmu_declares_state_units_and_a_default_experiment(fmu_dir, model_id):
 
 
 @pytest.mark.parametrize("model_id", MODEL_IDS)
-def test_fmu_honours_the_contract(fmu_dir, model_id):
+def test_fmu_matches_its_contract_entry(fmu_dir, model_id):
+    """Every variable build.py recorded in contracts.json is in the FMU, with its causality,
+    type, unit and start; the FMU has no other."""
     md = read_model_description(str(fmu_dir / f"{model_id}.fmu"))
     assert md.fmiVersion == "2.0"
     assert md.coSimulation.modelIdentifier == model_id
     assert md.coSimulation.needsExecutionTool is False
+    declared = contracts.load(fmu_dir / "contracts.json").fmus[model_id]["variables"]
     variables = {v.name: v for v in md.modelVariables}
-    for causality, names in CONTRACT[model_id].items():
-        for name in names:
-            assert name in variables, f"{model_id} lacks {name}"
-            var = variables[name]
-            assert var.causality == causality, f"{model_id}.{name} is {var.causality}"
-            assert var.type == ("Boolean" if name in BOOLEANS else
-                                "String" if name in ("path", "waypoints", "table_file")
-                                else "Real")
-    for var in md.modelVariables:
-        assert var.description, f"{model_id}.{var.name} has no description"
+    assert sorted(variables) == sorted(v["name"] for v in declared)
+    for row in declared:
+        var = variables[row["name"]]
+        assert (var.causality, var.type) == (row["causality"], row["type"]), row["name"]
         if var.type == "Real":
-            assert var.unit, f"{model_id}.{var.name} has no unit"
+            assert var.unit == row["unit"], row["name"]
             assert f"[{var.unit}]" in var.description
+            if var.causality != "output":
+                assert float(var.start) == row["start"], row["name"]
+        assert var.description, f"{model_id}.{var.name} has no description"
 
 
 def test_every_fmu_bundles_uniquely_named_modules(fmu_dir):
@@ -136,7 +116,7 @@ print('ok')
 
 def test_instantiating_an_fmu_again_and_again_keeps_its_module_alive(fmu_dir, tmp_path):
     """pythonfmu 0.7 drops a reference to the wrapper module's globals per instance; the
-    base class adds one back (auv.fmi._keep_module_alive). Without it the realistic plant,
+    base class adds one back (auv_fmu.slave._keep_module_alive). Without it the realistic plant,
     whose module defines no function of its own, lost its globals and the garbage collector
     crashed the process."""
     script = f"""
@@ -164,34 +144,54 @@ print('ok', counts[0], counts[-1])
     assert done.stdout.startswith("ok")
 
 
-def test_interface_doc_is_generated_from_the_variable_rows():
-    import importlib.util
-
+def test_interface_doc_and_readme_table_are_generated_from_the_contract(fmu_dir):
     from conftest import ROOT
 
-    spec = importlib.util.spec_from_file_location("auv_cosim_build_doc", ROOT / "build.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    assert (ROOT / "docs" / "interface.md").read_text() == module.interface_markdown(), (
+    build = _build_module()
+    document = build.contract()
+    assert json.loads((fmu_dir / "contracts.json").read_text()) == json.loads(
+        json.dumps(document)), "contracts.json differs from the Var rows"
+    assert (ROOT / "docs" / "interface.md").read_text() == build.interface_markdown(document), (
         "docs/interface.md is stale: run python build.py --interface docs/interface.md")
+    assert build.readme_table(document) in (ROOT / "README.md").read_text(), (
+        "the README's roles table is stale: run python build.py --interface docs/interface.md")
 
 
 @pytest.mark.parametrize("model_id", MODEL_IDS)
-def test_check_says_every_fmu_honours_its_role(fmu_dir, model_id):
-    done = run_cli("check", str(fmu_dir / f"{model_id}.fmu"), "--role", ROLE[model_id])
-    assert done.returncode == 0, done.stdout
-    assert done.stdout.strip().endswith(f"honours the {CONTRACTS[ROLE[model_id]].model} "
-                                        f"contract ({ROLE[model_id]})")
+def test_check_says_every_fmu_honours_its_role(fmu_dir, model_id, capsys):
+    code = cli.main(["check", str(fmu_dir / f"{model_id}.fmu"), "--role", ROLE[model_id]])
+    out = capsys.readouterr().out
+    assert code == 0, out
+    model = contracts.load().role(ROLE[model_id]).model
+    assert out.strip().endswith(f"honours the {model} contract ({ROLE[model_id]})")
 
 
-def test_check_names_every_missing_or_mistyped_variable(fmu_dir):
-    done = run_cli("check", str(fmu_dir / "ThrusterAllocation.fmu"), "--role", "plant")
-    assert done.returncode == 1
-    out = done.stdout
+def test_check_names_every_missing_or_mistyped_variable(fmu_dir, capsys):
+    assert cli.main(["check", str(fmu_dir / "ThrusterAllocation.fmu"), "--role", "plant"]) == 1
+    out = capsys.readouterr().out
     assert "T1 is output, expected input" in out
     for name in ("x0", "m11", "d33q", "thrust_saturation"):
         assert f"missing parameter {name}" in out
     assert "missing output psi (Real)" in out
     assert "K is" not in out  # K, R, Tm are there with the right causality and type
-    bad = run_cli("check", str(fmu_dir / "nothing.fmu"), "--role", "plant")
-    assert bad.returncode == 2 and "not found" in bad.stderr
+    assert "optional: no input X_ext (Real): left unconnected" in out
+    assert cli.main(["check", str(fmu_dir / "nothing.fmu"), "--role", "plant"]) == 2
+    assert "not found" in capsys.readouterr().err
+    assert cli.main(["check", str(fmu_dir / "AUVPlant.fmu"), "--role", "pilot"]) == 2
+    assert "unknown role 'pilot'" in capsys.readouterr().err
+
+
+def test_an_fmu_lacking_only_optional_inputs_honours_the_role(fmu_dir):
+    role = contracts.load().role("plant")
+    lenient = contracts.RoleContract("plant", role.model, role.required,
+                                     {**role.optional, "current_u": ("input", "Real")})
+    found, optional = contracts.problems(fmu_dir / "AUVPlant.fmu", lenient)
+    assert found == []
+    assert optional == ["no input current_u (Real): left unconnected"]
+
+
+def test_check_without_a_contract_file_says_how_to_make_one(tmp_path, monkeypatch, capsys,
+                                                            fmu_dir):
+    monkeypatch.setenv("COSIM_FMU_DIR", str(tmp_path))
+    assert cli.main(["check", str(fmu_dir / "AUVPlant.fmu"), "--role", "plant"]) == 2
+    assert "contracts.json not found: run python build.py" in capsys.readouterr().err

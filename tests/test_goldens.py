@@ -63,3 +63,21 @@ def test_a_departure_is_named_by_its_first_time_and_columns():
     found = _departure(written, golden)
     assert f"t = {float(golden.time[7])!r} in u_c:" in found and "x " not in found
     assert "columns differ" in _departure(written.drop(columns="T4"), golden)
+
+
+def test_the_flat_helix_of_the_tests_is_the_helix(tmp_path):
+    """conftest.helix_text (a self-contained copy the tests edit) loads to the scenario
+    helix.toml (which extends _paper.toml) gives."""
+    from conftest import helix_text
+
+    from cosim import scenario as scenarios
+
+    flat = tmp_path / "helix.toml"
+    flat.write_text(helix_text())
+    a, b = scenarios.load(flat), scenarios.load("helix")
+    for field in ("name", "description", "start_time", "stop_time", "step_size", "algorithm",
+                  "connections", "record", "controllers", "default_controller",
+                  "metric_options"):
+        assert getattr(a, field) == getattr(b, field), field
+    assert [(c.name, c.fmu, c.parameters, c.role) for c in a.components] == [
+        (c.name, c.fmu, c.parameters, c.role) for c in b.components]

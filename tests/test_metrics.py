@@ -8,7 +8,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from auv.metrics import KEYS, metrics, settling_time, tracking_summary
+from auv_study.metrics import KEYS, metrics, settling_time, tracking_summary
 
 
 def table(n: int = 2001, h: float = 0.01) -> pd.DataFrame:

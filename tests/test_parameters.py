@@ -9,7 +9,7 @@ from xml.etree import ElementTree as ET
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import SCENARIOS, run_cli
+from conftest import SCENARIOS, helix_text, run_cli
 
 from cosim import api
 from cosim.errors import InputError
@@ -68,7 +68,7 @@ def test_malformed_assignments_are_bad_input(text, needle):
 def layered(tmp_path):
     """A helix copy setting velocity.k_v at the scenario, controller and controller-SSV
     levels, and two --parameters files."""
-    text = HELIX.read_text()
+    text = helix_text()
     text = text.replace('[components.velocity]\nfmu = "NeuroVelocityController"',
                         '[components.velocity]\nfmu = "NeuroVelocityController"\n'
                         'parameters = { k_v = 0.11 }')
@@ -192,7 +192,7 @@ def test_malformed_ssv_files_are_bad_input(fmu_dir, tmp_path):
 
 def test_a_controller_ssv_outside_the_scenario_folder_is_bad_input(fmu_dir, tmp_path):
     (tmp_path / "sub").mkdir()
-    text = HELIX.read_text().replace('[controllers.hybrid]\n',
+    text = helix_text().replace('[controllers.hybrid]\n',
                                      '[controllers.hybrid]\nparameter_set = "../x.ssv"\n')
     (tmp_path / "sub" / "s.toml").write_text(text)
     _ssv(tmp_path / "x.ssv", {"velocity.k_v": 1.0})
@@ -270,7 +270,7 @@ def test_ssp_loader_reads_inline_and_system_level_sets(fmu_dir, tmp_path):
 
 
 def test_compare_checks_every_controller_before_running_any(fmu_dir, tmp_path):
-    text = HELIX.read_text().replace('[controllers.backstepping]\n',
+    text = helix_text().replace('[controllers.backstepping]\n',
                                      '[controllers.backstepping]\nparameter_set = "b.ssv"\n')
     (tmp_path / "s.toml").write_text(text)
     _ssv(tmp_path / "b.ssv", {"velocity.k_vv": 1.0})
@@ -284,7 +284,7 @@ def test_compare_checks_every_controller_before_running_any(fmu_dir, tmp_path):
 
 def test_exports_of_a_broken_fmu_are_one_line(fmu_dir, tmp_path):
     (tmp_path / "Broken.fmu").write_bytes(b"not a zip")
-    text = HELIX.read_text().replace('fmu = "AUVPlant"', 'fmu = "Broken.fmu"')
+    text = helix_text().replace('fmu = "AUVPlant"', 'fmu = "Broken.fmu"')
     (tmp_path / "s.toml").write_text(text)
     for command, out in (("export-ssp", "x.ssp"), ("export-osp", "osp")):
         done = run_cli(command, str(tmp_path / "s.toml"), "--out", str(tmp_path / out),
@@ -377,7 +377,7 @@ def test_export_ssp_to_a_folder_name_is_bad_input(fmu_dir, tmp_path):
 
 
 def test_scenario_text_xml_cannot_carry_is_refused(fmu_dir, tmp_path):
-    text = HELIX.read_text().replace('description = "Section 5.2:', 'description = "\\u001b5.2:')
+    text = helix_text().replace('description = "Section 5.2:', 'description = "\\u001b5.2:')
     (tmp_path / "s.toml").write_text(text)
     done = run_cli("export-ssp", str(tmp_path / "s.toml"), "--out", str(tmp_path / "s.ssp"),
                    cwd=tmp_path)

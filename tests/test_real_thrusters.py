@@ -12,7 +12,7 @@ import pandas as pd
 import pytest
 from conftest import SCENARIOS, run_cli
 
-from auv.metrics import metrics
+from auv_study.metrics import metrics
 from cosim import api, run_scenario
 from cosim.parameters import ParameterSet, read_ssv
 
@@ -27,7 +27,7 @@ SHIPPED = SCENARIOS / "parameters" / "paper.ssv"
 def realistic(fmu_dir):
     """The hybrid's run of each scenario with the realistic plant swapped in (--plant)."""
     plant = fmu_dir / "AUVPlantRealistic.fmu"
-    return {s: run_scenario(s, controller="hybrid", plant=plant)
+    return {s: run_scenario(s, controller="hybrid", replace={"plant": plant})
             for s in (*PAPER_SCENARIOS, "survey")}
 
 
@@ -67,7 +67,7 @@ def test_the_realistic_plant_limits_its_thrust_and_no_paper_scenario_lifts_the_l
 
 def test_plain_backstepping_with_the_literal_law_loses_the_survey_on_real_thrusters(fmu_dir):
     df = run_scenario("survey", controller="backstepping",
-                      plant=fmu_dir / "AUVPlantRealistic.fmu")
+                      replace={"plant": fmu_dir / "AUVPlantRealistic.fmu"})
     assert metrics(df, **api.metric_options("survey"))["max_position_error_after"] > 10.0
     assert max(np.abs(df[f"e_int_{a}"]).max() / b
                for a, b in zip("uwr", INTEGRAL_BOUND)) > 1.0  # it winds up

@@ -10,7 +10,7 @@ import pytest
 from conftest import run_cli
 from matplotlib.image import imread
 
-from cosim import report
+from auv_study import report
 
 CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
                   "--no-first-run", "--disable-background-networking",

@@ -137,11 +137,12 @@ def test_a_huge_but_finite_metric_still_gives_the_figure(fmu_dir, tmp_path):
 
 
 @pytest.mark.parametrize(("plant", "needle"), [
-    ('"NoSuchPlant"', "not found"), ("3", "plant must be an FMU name or path")])
+    ('"NoSuchPlant"', "not found"), ("3", "replace.plant must be an FMU name or path"),
+    ('"x.fmu", nobody = "y.fmu"', "no component plays the role or is called 'nobody'")])
 def test_a_bad_campaign_plant_is_one_line_before_any_run(fmu_dir, tmp_path, plant, needle):
     path = tmp_path / "c.toml"
     path.write_text(f'scenario = "{SCENARIOS / "helix.toml"}"\nstop_time = 1.0\n'
-                    f'plant = {plant}\n[vary]\n"plant.x0" = {{ values = [0.0] }}\n')
+                    f'replace = {{ plant = {plant} }}\n[vary]\n"plant.x0" = {{ values = [0.0] }}\n')
     done = run_cli("sweep", str(path), "--out", str(tmp_path / "o"))
     assert done.returncode == 2 and needle in done.stderr, done.stderr
     assert len(done.stderr.strip().splitlines()) == 1 and not (tmp_path / "o").exists()

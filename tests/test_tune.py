@@ -131,7 +131,7 @@ def test_best_ssv_runs_back_through_run_and_export_ssp(small):
     velocity = json.loads((root / "best.json").read_text())["fmus"]["velocity"]
     assert velocity["parameters"]["k_v"] == best["parameters"]["velocity.k_v"]  # every bit
     assert velocity["set_by"]["k_v"] == "--parameters best.ssv"
-    from auv.metrics import metrics
+    from auv_study.metrics import metrics
 
     found = metrics(pd.read_csv(root / "best.csv"))
     assert found["final_position_error"] == best["objective"]  # the trial, reproduced
@@ -552,7 +552,7 @@ def test_constraints_scoped_to_a_scenario_and_controller(fmu_dir, tmp_path):
                    "--set", f"velocity.k_v={float(trial['velocity.k_v'])!r}", "--quiet",
                    "--out", str(tmp_path / "bl.csv"), cwd=tmp_path)
     assert done.returncode == 0, done.stderr
-    from auv.metrics import metrics
+    from auv_study.metrics import metrics
 
     assert metrics(pd.read_csv(tmp_path / "bl.csv"))["peak_u_c"] == trial[column]
 
@@ -581,7 +581,7 @@ def test_scenario_controllers_and_objective_scenarios_choose_the_runs(fmu_dir, t
         done = run_cli("run", "helix", "--controller", controller, "--stop", "1", "--quiet",
                        "--set", f"velocity.k_v={k_v!r}", "--out", str(out), cwd=tmp_path)
         assert done.returncode == 0, done.stderr
-        from auv.metrics import metrics
+        from auv_study.metrics import metrics
 
         finals.append(metrics(pd.read_csv(out))["final_position_error"])
     assert trials.loc[0, "objective:final_position_error"] == max(finals)

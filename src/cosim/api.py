@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import shutil
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 from . import results
@@ -11,14 +11,17 @@ from . import scenario as scenarios
 from .master import Master, Progress, Result, RunFailed
 from .parameters import ParameterSet
 from .paths import results_dir
+from .ssp import load_ssp
 
 
 def prepare(
     scenario: str | Path | scenarios.Scenario, *, controller: str | None = None,
-    plant: str | Path | None = None, step: float | None = None, stop: float | None = None,
-    parameter_sets: Sequence[ParameterSet] = (),
+    replace: Mapping[str, str | Path] | None = None, step: float | None = None,
+    stop: float | None = None, parameter_sets: Sequence[ParameterSet] = (),
 ) -> scenarios.Scenario:
     """Load a scenario (name, path or loaded) and apply the run options.
+
+    ``replace`` maps a role (or a component's name) to the FMU that plays it instead.
 
     ``parameter_sets`` (``--parameters`` files, then ``--set``) go on top of the scenario's
     and the controller's values, in order.
@@ -26,14 +29,13 @@ def prepare(
     if isinstance(scenario, scenarios.Scenario):
         sc = scenario
     elif str(scenario).endswith(".ssp"):
-        from .ssp import load_ssp
-
         sc = load_ssp(Path(scenario))
     else:
         sc = scenarios.load(scenario)
     try:
         sc = sc.with_options(controller=controller,
-                             plant=None if plant is None else Path(plant), step=step, stop=stop)
+                             replace={k: Path(v) for k, v in (replace or {}).items()},
+                             step=step, stop=stop)
         for pset in parameter_sets:
             sc = sc.with_parameters(pset)
     except BaseException:
@@ -82,7 +84,8 @@ def run_scenario(scenario: str | Path | scenarios.Scenario, **options):
     """Run a scenario and return its result as a pandas DataFrame (``time`` first).
 
     Options: ``controller`` ('hybrid' or 'backstepping' in the paper's scenarios),
-    ``plant`` (path of a replacement plant FMU), ``step`` and ``stop`` [s],
+    ``replace`` ({role or component: FMU path}, e.g. ``{"plant": "Other.fmu"}``),
+    ``step`` and ``stop`` [s],
     ``parameter_sets`` (:class:`~cosim.parameters.ParameterSet`, e.g. ``read_ssv(path)``).
     """
     result, _ = simulate(scenario, **options)

@@ -7,6 +7,7 @@ A campaign file (TOML, data only) names a scenario and what to vary::
     runs = 20                      # samples of the distributions per grid point (default 1)
     seed = 1
     stop_time = 60.0               # optional
+    replace = { plant = "AUVPlantRealistic" }  # optional: role (or component) = FMU
 
     [vary]                         # "component.parameter" = one of:
     "plant.x0" = { uniform = [-1.0, 0.0] }
@@ -31,16 +32,16 @@ import itertools
 import json
 import math
 import tomllib
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from . import paths
+from . import paths, plugins
 from .errors import InputError
 from .parameters import ParameterSet, finite
 
-_TOP = {"scenario", "controller", "plant", "runs", "seed", "stop_time", "vary", "criteria",
+_TOP = {"scenario", "controller", "replace", "runs", "seed", "stop_time", "vary", "criteria",
         "baseline"}
 DISTRIBUTIONS = ("uniform", "normal")
 GRIDS = ("values", "range")
@@ -71,7 +72,7 @@ class Campaign:
     criteria: dict[str, dict[str, float]]
     baseline: dict[str, str]
     parameter_sets: tuple[ParameterSet, ...] = ()  # --parameters, --set: under the samples
-    plant: Path | None = None  # an FMU swapped in for the component 'plant', as --plant
+    replace: dict[str, Path] = field(default_factory=dict)  # role -> FMU, as --replace
 
     def specs(self) -> list[RunSpec]:
         """Every run of the campaign, in a fixed order (baselines last)."""
@@ -160,14 +161,14 @@ def _check_vary(key: str, spec, where: str, keys: set[str]) -> dict:
 
 def scenario_reference(text: str, spec: Path, where: str, kind: str = "campaign") -> Path | str:
     """A scenario named in a campaign or tune file ``spec``: a name, or a path relative to
-    ``spec`` that must stay below its folder or the scenarios folder."""
+    ``spec`` that must stay below its folder or a scenario folder."""
     if not (text.endswith((".toml", ".ssp")) or "/" in text):
         return text
     scenario = (spec.parent / text).resolve()
-    roots = (spec.parent.resolve(), paths.scenario_dir().resolve())
+    roots = (spec.parent.resolve(), *(f.resolve() for f in paths.scenario_dirs()))
     if not any(scenario.is_relative_to(root) for root in roots):
         raise InputError(f"{where}: scenario {text!r} is outside the {kind}'s folder and the "
-                         "scenarios folder")
+                         "scenario folders")
     return scenario
 
 
@@ -217,6 +218,7 @@ def load(path: Path) -> Campaign:
         if not isinstance(bounds, dict) or not bounds or set(bounds) - {"max", "min"}:
             raise InputError(f"{where}: criteria.{name} must be {{ max = x }} and/or "
                              "{ min = x }")
+        plugins.check_metric(name, f"{where}: criteria")
         criteria[name] = {k: finite(v, f"{where}: criteria.{name}.{k}")
                           for k, v in bounds.items()}
     baseline = data.get("baseline", {})
@@ -226,15 +228,18 @@ def load(path: Path) -> Campaign:
     if controller is not None and not isinstance(controller, str):
         raise InputError(f"{where}: controller must be a name")
     return Campaign(path, scenario, controller, runs, seed, stop, vary, criteria, baseline,
-                    plant=_plant(data.get("plant"), path, where))
+                    replace=_replace(data.get("replace", {}), path, where))
 
 
-def _plant(value, path: Path, where: str) -> Path | None:
-    """The ``plant`` key: an FMU by name (in the build folder) or a path from the file."""
-    if value is None:
-        return None
-    if not isinstance(value, str) or not value:
-        raise InputError(f"{where}: plant must be an FMU name or path")
-    if not (value.endswith(".fmu") or "/" in value):
-        return paths.fmu_dir() / f"{value}.fmu"
-    return path.parent / value
+def _replace(value, path: Path, where: str) -> dict[str, Path]:
+    """The ``replace`` table: role (or component) -> an FMU by name (in the build folder)
+    or a path from the file."""
+    if not isinstance(value, dict):
+        raise InputError(f"{where}: replace must be a table of role = FMU")
+    out = {}
+    for name, fmu in value.items():
+        if not isinstance(fmu, str) or not fmu:
+            raise InputError(f"{where}: replace.{name} must be an FMU name or path")
+        plain = not (fmu.endswith(".fmu") or "/" in fmu)
+        out[name] = paths.fmu_dir() / f"{fmu}.fmu" if plain else path.parent / fmu
+    return out

@@ -1,10 +1,10 @@
-"""Command line of auv-cosim.
+"""Command line of the co-simulation engine (subcommands of plugins join it).
 
 Examples::
 
     python -m cosim helix                       # = python -m cosim run helix
     python -m cosim run broken-line --controller backstepping --out bl.csv
-    python -m cosim run helix --plant my/AUVPlant.fmu --step 0.005
+    python -m cosim run helix --replace plant=my/AUVPlant.fmu --step 0.005
     python -m cosim list
 
 Exit status: 0 success, 1 the simulation failed, 2 bad input, 130 (143) interrupted by
@@ -22,13 +22,17 @@ import sys
 from contextlib import contextmanager
 from pathlib import Path
 
-from . import __version__, api, progress
+from . import __version__, api, plugins, progress
 from . import scenario as scenarios
 from .errors import CosimError, InputError
-from .paths import results_dir
 
-COMMANDS = ("run", "list", "compare", "report", "check", "compare-plants", "export-ssp",
-            "export-osp", "sweep", "tune")
+#: The engine's own subcommands (plugins add theirs: :func:`commands`).
+ENGINE_COMMANDS = ("run", "list", "check", "export-ssp", "export-osp", "sweep", "tune")
+
+
+def commands() -> tuple[str, ...]:
+    """Every subcommand: the engine's and the registered plugins'."""
+    return (*ENGINE_COMMANDS, *plugins.registry().commands)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -49,7 +53,7 @@ def _engine_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quiet", action="store_true", help="no progress")
 
 
-def _parameter_options(parser: argparse.ArgumentParser) -> None:
+def parameter_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--parameters", type=Path, action="append", default=[],
                         metavar="FILE.ssv", help="SSP parameter set (component.parameter "
                         "names) on top of the scenario's values; repeatable, later wins")
@@ -59,7 +63,7 @@ def _parameter_options(parser: argparse.ArgumentParser) -> None:
                         "repeatable, wins over --parameters")
 
 
-def _parameter_sets(args: argparse.Namespace) -> list:
+def parameter_sets(args: argparse.Namespace) -> list:
     """The ``--parameters`` files, then the ``--set`` assignments, as parameter sets."""
     from .parameters import from_assignments, read_ssv
 
@@ -67,6 +71,24 @@ def _parameter_sets(args: argparse.Namespace) -> list:
     if args.assignments:
         sets.append(from_assignments(args.assignments))
     return sets
+
+
+def replace_option(parser: argparse.ArgumentParser) -> None:
+    """``--replace NAME=FMU`` (repeatable) on ``parser``."""
+    parser.add_argument("--replace", action="append", default=[], metavar="NAME=FMU",
+                        help="swap FMU in for the component NAME, or for the components "
+                        "playing the role NAME; repeatable")
+
+
+def replacements(args: argparse.Namespace) -> dict[str, Path]:
+    """The ``--replace NAME=FMU`` arguments as {name: FMU path}."""
+    out: dict[str, Path] = {}
+    for item in args.replace:
+        name, sep, fmu = item.partition("=")
+        if not sep or not name.strip() or not fmu.strip():
+            raise InputError(f"--replace {item!r}: give NAME=FMU")
+        out[name.strip()] = Path(fmu.strip())
+    return out
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -78,56 +100,22 @@ def _parser() -> argparse.ArgumentParser:
                          description="Run a scenario (a name in scenarios/ or a .toml path).")
     run.add_argument("scenario", help="scenario name or path")
     run.add_argument("--controller", help="controller variant (hybrid, backstepping)")
-    run.add_argument("--plant", type=Path, help="plant FMU to swap in (AUVPlant contract)")
+    replace_option(run)
     run.add_argument("--out", type=Path, help="CSV to write (default results/<scenario>-"
                      "<controller>.csv)")
     run.add_argument("--step", type=float, help="communication step size [s]")
     run.add_argument("--stop", type=float, help="stop time [s]")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
-    _parameter_options(run)
+    parameter_options(run)
     sub.add_parser("list", help="list the scenarios in scenarios/")
-    cmp = sub.add_parser(
-        "compare", help="run a scenario with several controllers; metrics and figures",
-        description="Run SCENARIO with backstepping and hybrid (or --smc: the adaptive and "
-        "the switching SMC, or --controllers), write the CSVs, metrics.json and "
-        "trajectory/errors/velocities/thrusters.png into DIR.")
-    cmp.add_argument("scenario", help="scenario name or path")
-    cmp.add_argument("--out", type=Path, help="folder (default results/<scenario>-compare/)")
-    group = cmp.add_mutually_exclusive_group()
-    group.add_argument("--smc", action="store_true",
-                       help="compare the adaptive SMC (hybrid) with the switching law")
-    group.add_argument("--controllers", help="comma-separated controller names")
-    cmp.add_argument("--step", type=float, help="communication step size [s]")
-    cmp.add_argument("--stop", type=float, help="stop time [s]")
-    cmp.add_argument("--quiet", action="store_true", help="no progress bar")
-    _parameter_options(cmp)
-    rep = sub.add_parser(
-        "report", help="run the paper's and the robustness scenarios; write index.html",
-        description="Run the paper's scenarios and the robustness set and write a "
-        "self-contained DIR/index.html with the claims table, metrics, figures and the "
-        "parameters and FMU versions used.")
-    rep.add_argument("--out", type=Path, default=Path("results") / "report",
-                     help="folder (default results/report)")
-    rep.add_argument("--quiet", action="store_true", help="no progress lines")
     chk = sub.add_parser("check", help="does an FMU honour a role's interface contract?",
                          description="Name every missing or mistyped variable of FMU for "
                          "ROLE; exit 0 if it honours the contract, 1 if not.")
     chk.add_argument("fmu", type=Path, help="FMU file")
-    chk.add_argument("--role", required=True,
-                     choices=("plant", "velocity", "smc", "allocation", "reference"))
-    cpl = sub.add_parser(
-        "compare-plants", help="run one controller against several plant FMUs",
-        description="Run SCENARIO with each --plant FMU (AUVPlant contract) and write the "
-        "CSVs, metrics.json and overlaid figures into DIR; print final and RMS error, peak "
-        "|T| and time over the thrust limit.")
-    cpl.add_argument("scenario", help="scenario name or path")
-    cpl.add_argument("--plant", type=Path, action="append", required=True,
-                     help="plant FMU (repeat)")
-    cpl.add_argument("--controller", help="controller variant (default: the scenario's)")
-    cpl.add_argument("--out", type=Path, help="folder (default results/<scenario>-plants/)")
-    cpl.add_argument("--stop", type=float, help="stop time [s]")
-    cpl.add_argument("--quiet", action="store_true", help="no progress bar")
-    _parameter_options(cpl)
+    chk.add_argument("--role", required=True, help="a role of the contract file")
+    chk.add_argument("--contract", type=Path,
+                     help="contract file (default: contracts.json in the FMU folder, written "
+                          "by build.py)")
     for name, what in (("export-ssp", "an SSP 1.0 archive (FILE.ssp)"),
                        ("export-osp", "a folder with the FMUs and OspSystemStructure.xml")):
         exp = sub.add_parser(name, help=f"write the scenario as {what}",
@@ -135,7 +123,8 @@ def _parser() -> argparse.ArgumentParser:
         exp.add_argument("scenario", help="scenario name or path")
         exp.add_argument("--out", type=Path, required=True, help="file or folder to write")
         exp.add_argument("--controller", help="controller variant (default: the scenario's)")
-        _parameter_options(exp)
+        replace_option(exp)
+        parameter_options(exp)
     swp = sub.add_parser(
         "sweep", help="run a validation campaign (resumable)",
         description="Run every run of CAMPAIGN.toml into DIR (runs.jsonl as they finish; "
@@ -145,7 +134,7 @@ def _parser() -> argparse.ArgumentParser:
     swp.add_argument("--out", type=Path, required=True, help="result folder")
     swp.add_argument("--runs", type=int, help="override the campaign's runs per grid point")
     _engine_options(swp)
-    _parameter_options(swp)
+    parameter_options(swp)
     tun = sub.add_parser(
         "tune", help="constrained optimization of FMU parameters (resumable)",
         description="Search the parameters of SPEC.toml on the co-simulation (Optuna TPE, "
@@ -157,11 +146,19 @@ def _parser() -> argparse.ArgumentParser:
     tun.add_argument("--trials", type=int, help="trials in all (default: the spec's)")
     tun.add_argument("--seed", type=int, help="sampler seed (default: the spec's)")
     _engine_options(tun)
-    _parameter_options(tun)
+    parameter_options(tun)
+    registry = plugins.registry()
+    for command in registry.commands.values():
+        extra = sub.add_parser(command.name, help=command.help, description=command.description)
+        command.configure(extra)
+    for option in registry.options:
+        if option.command in sub.choices:
+            option.configure(sub.choices[option.command])
     return parser
 
 
-def _progress(label: str):
+def progress_bar(label: str):
+    """A progress bar on stderr (when it is a terminal) labelled ``label``, or None."""
     if not sys.stderr.isatty():
         return None
 
@@ -177,9 +174,9 @@ def _progress(label: str):
 def _run(args: argparse.Namespace) -> int:
     label = Path(str(args.scenario)).stem
     path, warnings = api.run_to_csv(
-        args.scenario, args.out, controller=args.controller, plant=args.plant,
-        step=args.step, stop=args.stop, progress=None if args.quiet else _progress(label),
-        parameter_sets=_parameter_sets(args),
+        args.scenario, args.out, controller=args.controller, replace=replacements(args),
+        step=args.step, stop=args.stop, progress=None if args.quiet else progress_bar(label),
+        parameter_sets=parameter_sets(args),
     )
     for line in warnings:
         sys.stderr.write(line + "\n")
@@ -187,56 +184,12 @@ def _run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _compare(args: argparse.Namespace) -> int:
-    from . import compare
-
-    if args.controllers:
-        controllers = tuple(c.strip() for c in args.controllers.split(",") if c.strip())
-    else:
-        controllers = compare.SMC if args.smc else compare.PAPER
-    name = api.scenario_name(args.scenario)
-    out = args.out or results_dir() / f"{name}-compare"
-    label = Path(str(args.scenario)).stem
-    progress = None if args.quiet else (lambda ctrl: _progress(f"{label} {ctrl}"))
-    table = compare.compare(args.scenario, out, controllers, progress=progress,
-                            step=args.step, stop=args.stop,
-                            parameter_sets=_parameter_sets(args))
-    print(compare.format_table(table))
-    print(out)
-    return 0
-
-
-def _report(args: argparse.Namespace) -> int:
-    from . import report
-
-    def log(text: str) -> None:
-        sys.stderr.write(f"report {text}\n")
-        sys.stderr.flush()
-
-    print(report.build(args.out, log=None if args.quiet else log))
-    return 0
-
-
-def _compare_plants(args: argparse.Namespace) -> int:
-    from . import compare
-
-    name = api.scenario_name(args.scenario)
-    out = args.out or results_dir() / f"{name}-plants"
-    progress = None if args.quiet else (lambda label: _progress(f"{name} {label}"))
-    table = compare.compare_plants(args.scenario, args.plant, out, progress=progress,
-                                   controller=args.controller, stop=args.stop,
-                                   parameter_sets=_parameter_sets(args))
-    print(compare.format_table(table, compare.PLANT_KEYS))
-    print(out)
-    return 0
-
-
 def _export(args: argparse.Namespace) -> int:
-    from . import ssp
+    from . import export as exports
 
-    export = ssp.export_ssp if args.command == "export-ssp" else ssp.export_osp
+    export = exports.export_ssp if args.command == "export-ssp" else exports.export_osp
     print(export(args.scenario, args.out, controller=args.controller,
-                 parameter_sets=_parameter_sets(args)))
+                 replace=replacements(args), parameter_sets=parameter_sets(args)))
     return 0
 
 
@@ -253,7 +206,7 @@ def _sweep(args: argparse.Namespace) -> int:
     if args.workers < 1:
         raise InputError("--workers must be at least 1")
     table = sweep.run(plan, args.out, workers=args.workers, quiet=args.quiet, dask=args.dask,
-                      scheduler=args.scheduler, parameter_sets=_parameter_sets(args))
+                      scheduler=args.scheduler, parameter_sets=parameter_sets(args))
     info = sweep.summary(table)
     print(f"{info['passed']}/{info['runs']} runs passed ({info['pass_rate']:.1%}), "
           f"{info['failed_with_error']} with an error")
@@ -268,7 +221,7 @@ def _tune(args: argparse.Namespace) -> int:
         raise InputError("--workers must be at least 1")
     # the spec's loader checks --trials and --seed as it checks the spec's own values
     spec = tune_spec.load(args.spec, trials=args.trials, seed=args.seed,
-                          parameter_sets=_parameter_sets(args))
+                          parameter_sets=parameter_sets(args))
     outcome = tune.run(spec, args.out, workers=args.workers, quiet=args.quiet, dask=args.dask,
                        scheduler=args.scheduler)
     if not outcome.feasible:  # results written; best.ssv holds the least-violating trial
@@ -280,14 +233,16 @@ def _tune(args: argparse.Namespace) -> int:
 
 
 def _check(args: argparse.Namespace) -> int:
-    from .contracts import ROLES, problems
+    from . import contracts
 
-    found = problems(args.fmu, args.role)
-    contract = ROLES[args.role].model
+    role = contracts.load(args.contract).role(args.role)
+    found, optional = contracts.problems(args.fmu, role)
     for line in found:
         print(f"{args.fmu.name}: {line}")
+    for line in optional:
+        print(f"{args.fmu.name}: optional: {line}")
     verdict = "does not honour" if found else "honours"
-    print(f"{args.fmu.name} {verdict} the {contract} contract ({args.role})")
+    print(f"{args.fmu.name} {verdict} the {role.model} contract ({role.name})")
     return 1 if found else 0
 
 
@@ -339,28 +294,28 @@ def main(argv: list[str] | None = None) -> int:
 
 def _main(argv: list[str] | None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
-    if argv and not argv[0].startswith("-") and argv[0] not in COMMANDS:
-        argv.insert(0, "run")
-    args = _parser().parse_args(argv)
     try:
+        if argv and not argv[0].startswith("-") and argv[0] not in commands():
+            argv.insert(0, "run")
+        args = _parser().parse_args(argv)
+        for option in plugins.registry().options:
+            if option.command == args.command:
+                option.apply(args)
         if args.command == "run":
             return _run(args)
         if args.command == "list":
             return _list()
-        if args.command == "compare":
-            return _compare(args)
-        if args.command == "report":
-            return _report(args)
         if args.command == "check":
             return _check(args)
-        if args.command == "compare-plants":
-            return _compare_plants(args)
         if args.command in ("export-ssp", "export-osp"):
             return _export(args)
         if args.command == "sweep":
             return _sweep(args)
         if args.command == "tune":
             return _tune(args)
+        registered = plugins.registry().commands.get(args.command)
+        if registered is not None:
+            return registered.run(args)
         _parser().print_help()
         return 2
     except CosimError as exc:

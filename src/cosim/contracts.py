@@ -1,75 +1,81 @@
-"""The interface contracts of the five roles (README), and a checker for any FMU.
+"""Interface contracts of FMU roles, read from a contract file, and a checker for any FMU.
 
-A contract lists the variables an FMU in that role must have, with causality and type;
-extra variables are welcome. ``python -m cosim check FMU --role ROLE`` applies it.
+The contract file (``contracts.json``, written by ``build.py`` beside the FMUs it builds)
+holds every built FMU's variables and the roles: for each, the FMU built for it and the
+variables any FMU in the role must have (``required``, with causality and type) or may
+lack (``optional`` inputs: left unconnected). Extra variables are welcome.
+``python -m cosim check FMU --role ROLE`` applies one.
 """
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
-from fmpy import read_model_description
-
+from . import paths
 from .errors import InputError
+from .fmu_files import model_description
+
+FORMAT = "cosim-contracts/1"
+FILE = "contracts.json"
 
 
 @dataclass(frozen=True)
-class Contract:
-    """Required variables of one role: name -> (causality, type)."""
+class RoleContract:
+    """One role: name -> (causality, type) of the variables it requires and allows."""
 
+    name: str
     model: str
-    variables: dict[str, tuple[str, str]]
+    required: dict[str, tuple[str, str]]
+    optional: dict[str, tuple[str, str]]
 
 
-def _many(causality: str, names: str, kind: str = "Real") -> dict[str, tuple[str, str]]:
-    return {n: (causality, kind) for n in names.split()}
+@dataclass(frozen=True)
+class Contracts:
+    """A contract file: every FMU's variables (as written) and the roles."""
+
+    path: Path
+    fmus: dict[str, dict[str, Any]]
+    roles: dict[str, RoleContract]
+
+    def role(self, name: str) -> RoleContract:
+        """The contract of role ``name`` (an :class:`InputError` names the known ones)."""
+        if name not in self.roles:
+            raise InputError(f"unknown role {name!r} (roles in {self.path}: "
+                             f"{', '.join(self.roles) or 'none'})")
+        return self.roles[name]
 
 
-ROLES: dict[str, Contract] = {
-    "plant": Contract("AUVPlant", {
-        **_many("input", "T1 T2 T3 T4 X_ext Z_ext N_ext"),
-        **_many("output", "x y z psi u w r"),
-        **_many("parameter", "x0 y0 z0 psi0 m11 m22 m33 d11 d22 d33 d11q d22q d33q K R Tm"),
-        "thrust_saturation": ("parameter", "Boolean"),
-    }),
-    "velocity": Contract("NeuroVelocityController", {
-        **_many("input", "x y z psi u w r x_d y_d z_d psi_d u_d w_d r_d"),
-        **_many("output", "u_c w_c r_c u_c_dot w_c_dot r_c_dot"),
-        **_many("parameter", "k_v k_psi k_z A B D"),
-        "neurodynamics": ("parameter", "Boolean"),
-    }),
-    "smc": Contract("AdaptiveSMC", {
-        **_many("input", "u_c w_c r_c u_c_dot w_c_dot r_c_dot u w r"),
-        **_many("output", "tau_X tau_Z tau_N"),
-    }),
-    "allocation": Contract("ThrusterAllocation", {
-        **_many("input", "tau_X tau_Z tau_N"),
-        **_many("output", "T1 T2 T3 T4"),
-        **_many("parameter", "K R Tm"),
-    }),
-    "reference": Contract("ReferenceTrajectory", {
-        **_many("output", "x_d y_d z_d psi_d u_d w_d r_d"),
-    }),
-}
-
-
-def problems(fmu: Path, role: str) -> list[str]:
-    """Every way ``fmu`` departs from the ``role`` contract (empty: it honours it)."""
-    if role not in ROLES:
-        raise InputError(f"unknown role {role!r} (roles: {', '.join(ROLES)})")
-    fmu = Path(fmu)
-    if not fmu.is_file():
-        raise InputError(f"FMU {fmu} not found")
+def load(path: Path | None = None) -> Contracts:
+    """Read a contract file (default: ``contracts.json`` in the FMU folder)."""
+    path = Path(path) if path is not None else paths.fmu_dir() / FILE
     try:
-        md = read_model_description(str(fmu), validate=False)
-    except Exception as exc:  # fmpy raises plain Exceptions for broken archives
-        raise InputError(f"{fmu} is not a readable FMU: {exc}") from None
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise InputError(f"contract file {path} not found: run python build.py "
+                         "(or give --contract FILE)") from None
+    except (OSError, ValueError) as exc:
+        raise InputError(f"contract file {path} cannot be read: {exc}") from None
+    if not isinstance(data, dict) or data.get("format") != FORMAT:
+        raise InputError(f"contract file {path} is not a {FORMAT} file")
+    roles = {}
+    for name, spec in data["roles"].items():
+        roles[name] = RoleContract(
+            name, spec["model"],
+            {v: (c, t) for v, (c, t) in spec["required"].items()},
+            {v: (c, t) for v, (c, t) in spec.get("optional", {}).items()})
+    return Contracts(path, data["fmus"], roles)
+
+
+def problems(fmu: Path, role: RoleContract) -> tuple[list[str], list[str]]:
+    """Every way ``fmu`` departs from ``role`` (empty: it honours it), and the optional
+    variables it lacks (allowed; reported)."""
+    md = model_description(Path(fmu), InputError)
     found = []
-    if md.fmiVersion != "2.0" or md.coSimulation is None:
-        found.append("not an FMI 2.0 co-simulation FMU")
     have = {v.name: v for v in md.modelVariables}
-    for name, (causality, kind) in ROLES[role].variables.items():
+    for name, (causality, kind) in role.required.items():
         var = have.get(name)
         if var is None:
             found.append(f"missing {causality} {name} ({kind})")
@@ -77,4 +83,11 @@ def problems(fmu: Path, role: str) -> list[str]:
             found.append(f"{name} is {var.causality}, expected {causality}")
         elif var.type != kind:
             found.append(f"{name} is {var.type}, expected {kind}")
-    return found
+    optional = []
+    for name, (causality, kind) in role.optional.items():
+        var = have.get(name)
+        if var is None:
+            optional.append(f"no {causality} {name} ({kind}): left unconnected")
+        elif var.causality != causality or var.type != kind:
+            found.append(f"{name} is {var.causality} {var.type}, expected {causality} {kind}")
+    return found, optional

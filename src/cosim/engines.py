@@ -22,10 +22,10 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
-from fmpy import read_model_description
 
 from .api import prepare
 from .errors import SimulationError
+from .fmu_files import model_description
 from .master import Result
 from .scenario import Scenario
 
@@ -38,7 +38,7 @@ def recorded(result: Result) -> pd.DataFrame:
 
 
 def _variables(sc: Scenario) -> dict[str, dict]:
-    return {c.name: {v.name: v for v in read_model_description(str(c.fmu)).modelVariables}
+    return {c.name: {v.name: v for v in model_description(c.fmu).modelVariables}
             for c in sc.components}
 
 

@@ -16,7 +16,6 @@ from __future__ import annotations
 import atexit
 import fcntl
 import gc
-import math
 import multiprocessing
 import os
 import shutil
@@ -29,7 +28,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from . import api
+from . import api, plugins
 from .errors import CosimError, InputError, ResourceError
 from .master import INTERRUPT, InstancePool, Interrupted, Master
 from .parameters import ParameterSet, ParameterValue
@@ -49,12 +48,12 @@ class Job:
     parameter_sets: tuple[ParameterSet, ...] = ()
     inputs: dict[str, ParameterValue] = field(default_factory=dict)
     layer: str = "sample"
-    plant: Path | None = None  # swapped in for the component 'plant' (--plant)
+    replace: dict[str, Path] = field(default_factory=dict)  # role -> FMU (--replace)
 
     def prepare(self):
         """The scenario of this run, every layer applied (check it before running)."""
         return api.prepare(self.scenario, controller=self.controller, stop=self.stop_time,
-                           plant=self.plant,
+                           replace=self.replace,
                            parameter_sets=(*self.parameter_sets,
                                            ParameterSet(dict(self.inputs), self.layer)))
 
@@ -81,8 +80,9 @@ def _close_pool() -> None:
 
 
 def evaluate(job: Job, root: str | None = None) -> dict:
-    """Run ``job``; return ``run_id``, its metrics, ``peak_thrust``, ``error`` (empty when it
-    ran), ``error_kind`` and ``wall_time`` [s]. NaN metrics are None.
+    """Run ``job``; return ``run_id``, its metrics (every registered one,
+    :mod:`cosim.plugins`), ``error`` (empty when it ran), ``error_kind`` and ``wall_time``
+    [s]. NaN metrics are None.
 
     ``error_kind`` is ``"run"`` when the run itself failed (an FMU error, a divergence: a
     result of its inputs) and ``"environment"`` when it could not run here (a file that
@@ -91,18 +91,13 @@ def evaluate(job: Job, root: str | None = None) -> dict:
     The FMU instances come from this process's pool, extracted below ``root`` if that
     folder exists here (else below the system's temporary folder).
     """
-    from auv.metrics import metrics
-
-    from .claims import peak_thrust
-
     row: dict = {"run_id": job.run_id}
     start = time.perf_counter()
     sc = None
     try:
         sc = job.prepare()
-        found = metrics(Master(sc, _pool(root)).run().to_dataframe(), **sc.metric_options)
-        found["peak_thrust"] = peak_thrust(found)
-        row.update(found)
+        table = Master(sc, _pool(root)).run().to_dataframe()
+        row.update(plugins.registry().metrics(table, sc.metric_options))
         row["error"] = row["error_kind"] = ""
     except Interrupted:
         raise  # not a result: the run reruns when the campaign resumes
@@ -116,7 +111,7 @@ def evaluate(job: Job, root: str | None = None) -> dict:
         if sc is not None:
             api.cleanup(sc)
     row["wall_time"] = time.perf_counter() - start
-    return {k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in row.items()}
+    return plugins.plain(row)
 
 
 def _worker(args: tuple[Job, str]) -> dict:

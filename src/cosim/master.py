@@ -29,7 +29,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (
     FMU2Slave,
@@ -45,6 +44,7 @@ from fmpy.model_description import ModelDescription, ScalarVariable
 from . import paths
 from .archives import safe_extract
 from .errors import InputError, ResourceError, SimulationError
+from .fmu_files import model_description
 from .parameters import ParameterValue
 from .scenario import Component, Scenario
 
@@ -168,13 +168,7 @@ def _model_description(component: Component) -> ModelDescription:
         built_here = path.parent.resolve() == paths.fmu_dir().resolve()
         hint = ": run python build.py" if built_here else ""
         raise ResourceError(f"FMU {path} of component {component.name!r} not found{hint}")
-    try:
-        md = read_model_description(str(path), validate=False)
-    except Exception as exc:  # fmpy raises plain Exceptions for broken archives
-        raise ResourceError(f"FMU {path} is not a readable FMU: {exc}") from None
-    if md.fmiVersion != "2.0" or md.coSimulation is None:
-        raise ResourceError(f"FMU {path} is not an FMI 2.0 co-simulation FMU")
-    return md
+    return model_description(path)
 
 
 def _extract(component: Component, root: Path | None) -> tuple[ModelDescription, str]:

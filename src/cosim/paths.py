@@ -1,7 +1,11 @@
-"""Where the project keeps scenarios, built FMUs and results.
+"""Where the engine finds named scenarios and built FMUs, and writes results.
 
-Defaults are relative to the repository this package lives in; the environment variables
-``COSIM_SCENARIO_DIR`` and ``COSIM_FMU_DIR`` override them.
+* Named scenarios: the folders of ``COSIM_SCENARIO_DIR`` (one or more, separated by
+  ``os.pathsep``), then the folders plugins register (the paper study's ``scenarios/``);
+  the first folder holding ``NAME.toml`` wins.
+* Built FMUs: ``COSIM_FMU_DIR``, else ``build/fmus`` of the source checkout the engine runs
+  from (where ``python build.py`` writes them), else ``build/fmus`` in the working folder
+  (an installed package: ``python build.py --out DIR`` with ``COSIM_FMU_DIR=DIR``).
 """
 
 from __future__ import annotations
@@ -9,17 +13,26 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-REPOSITORY = Path(__file__).resolve().parents[2]
+from . import plugins
+
+#: The source checkout this package runs from, if it does (``src/cosim`` in it).
+CHECKOUT = Path(__file__).resolve().parents[2]
 
 
-def scenario_dir() -> Path:
-    """Folder of the named scenarios (``scenarios/``)."""
-    return Path(os.environ.get("COSIM_SCENARIO_DIR", REPOSITORY / "scenarios"))
+def scenario_dirs() -> list[Path]:
+    """The folders searched for named scenarios, in order."""
+    listed = os.environ.get("COSIM_SCENARIO_DIR", "")
+    mine = [Path(p) for p in listed.split(os.pathsep) if p]
+    return [*mine, *plugins.registry().scenario_folders]
 
 
 def fmu_dir() -> Path:
-    """Folder of the built FMUs (``build/fmus/``, written by ``python build.py``)."""
-    return Path(os.environ.get("COSIM_FMU_DIR", REPOSITORY / "build" / "fmus"))
+    """Folder of the built FMUs (see the module's docstring)."""
+    if "COSIM_FMU_DIR" in os.environ:
+        return Path(os.environ["COSIM_FMU_DIR"])
+    if (CHECKOUT / "build.py").is_file() and (CHECKOUT / "src" / "cosim").is_dir():
+        return CHECKOUT / "build" / "fmus"
+    return Path("build") / "fmus"
 
 
 def results_dir() -> Path:

@@ -10,11 +10,13 @@ from __future__ import annotations
 import hashlib
 import math
 import tomllib
-from dataclasses import dataclass, field, replace
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from dataclasses import replace as dataclass_replace
 from pathlib import Path
 from typing import Any
 
-from . import paths
+from . import paths, plugins
 from .errors import InputError, ResourceError
 from .parameters import (
     ParameterSet,
@@ -25,11 +27,6 @@ from .parameters import (
     values_table,
 )
 
-#: Subcommands of the CLI: never scenario names.
-RESERVED = (
-    "run", "list", "compare", "report", "export-ssp", "export-osp", "check",
-    "compare-plants", "sweep", "tune",
-)
 ALGORITHMS = ("gauss-seidel", "jacobi")
 MAX_STEPS = 1e9
 #: Key of a controller table naming SSP parameter sets (it cannot be a component's name).
@@ -39,9 +36,7 @@ _TOP_KEYS = {
     "name", "description", "start_time", "stop_time", "step_size", "algorithm", "order",
     "record", "default_controller", "components", "connections", "controllers", "metrics",
 }
-#: Keys of the ``[metrics]`` table: keyword arguments of the metrics function (seconds, m).
-_METRIC_KEYS = {"after", "start", "tol", "last"}
-_COMPONENT_KEYS = {"fmu", "parameters"}
+_COMPONENT_KEYS = {"fmu", "parameters", "role"}
 _CONNECTION_KEYS = {"from", "to", "variables", "to_variables"}
 
 
@@ -54,12 +49,13 @@ class Component:
     parameters: dict[str, ParameterValue] = field(default_factory=dict)
     replaced: bool = False  # FMU swapped in from the command line (lenient parameters)
     origin: dict[str, str] = field(default_factory=dict)  # parameter -> layer that set it
+    role: str | None = None  # the part it plays, named by the scenario (--replace ROLE=FMU)
 
     def updated(self, values: dict[str, ParameterValue], layer: str) -> Component:
         """This component with ``values`` set on top, each recorded as set by ``layer``."""
         if not values:
             return self
-        return replace(self, parameters={**self.parameters, **values},
+        return dataclass_replace(self, parameters={**self.parameters, **values},
                        origin={**self.origin, **dict.fromkeys(values, layer)})
 
     def set_by(self, name: str) -> str:
@@ -115,15 +111,15 @@ class Scenario:
         raise InputError(f"scenario {self.name}: no component named {name!r}")
 
     def with_options(
-        self, controller: str | None = None, plant: Path | None = None,
+        self, controller: str | None = None, replace: Mapping[str, Path] | None = None,
         step: float | None = None, stop: float | None = None,
     ) -> Scenario:
         """Apply the command-line options; each is checked like the file itself."""
         out = self
         if step is not None:
-            out = replace(out, step_size=positive(step, "--step"))
+            out = dataclass_replace(out, step_size=positive(step, "--step"))
         if stop is not None:
-            out = replace(out, stop_time=finite(stop, "--stop"))
+            out = dataclass_replace(out, stop_time=finite(stop, "--stop"))
         _check_grid(out.start_time, out.stop_time, out.step_size, f"scenario {out.name}")
         chosen = controller or out.default_controller
         if chosen is not None:
@@ -134,20 +130,29 @@ class Scenario:
             overrides = out.controllers[chosen]
             comps = tuple(c.updated(overrides.get(c.name, {}), f"controller {chosen}")
                           for c in out.components)
-            out = replace(out, components=comps, controller=chosen)
+            out = dataclass_replace(out, components=comps, controller=chosen)
             for pset in out.controller_sets.get(chosen, ()):
                 out = out.with_parameters(pset)
-        if plant is not None:
-            plant = Path(plant)
-            names = [c.name for c in out.components]
-            if "plant" not in names:
-                raise InputError(f"scenario {out.name}: --plant needs a component named 'plant'")
-            comps = tuple(
-                replace(c, fmu=plant, replaced=True) if c.name == "plant" else c
-                for c in out.components
-            )
-            out = replace(out, components=comps)
+        for name, fmu in (replace or {}).items():
+            out = out.replaced(name, Path(fmu))
         return out
+
+    def replaced(self, name: str, fmu: Path) -> Scenario:
+        """The components playing the role ``name`` (or, if none does, the component called
+        ``name``) run ``fmu`` instead; the scenario's values for parameters it lacks are
+        dropped with a warning (:func:`cosim.master.typed_parameters`)."""
+        chosen = [c for c in self.components if c.role == name] or [
+            c for c in self.components if c.name == name]
+        if not chosen:
+            roles = sorted({c.role for c in self.components if c.role})
+            raise InputError(
+                f"scenario {self.name}: --replace {name}: no component plays the role or is "
+                f"called {name!r} (roles: {', '.join(roles) or 'none'}; components: "
+                f"{', '.join(c.name for c in self.components)})")
+        names = {c.name for c in chosen}
+        return dataclass_replace(self, components=tuple(
+            dataclass_replace(c, fmu=fmu, replaced=True) if c.name in names else c
+            for c in self.components))
 
     def with_parameters(self, pset: ParameterSet) -> Scenario:
         """Set a parameter set's values (``component.parameter``) on the components.
@@ -161,7 +166,7 @@ class Scenario:
                 raise InputError(f"{pset.layer}: {comp}.{next(iter(params))}: no component "
                                  f"{comp!r} in scenario {self.name} (it has: "
                                  f"{', '.join(sorted(names))})")
-        return replace(self, components=tuple(
+        return dataclass_replace(self, components=tuple(
             c.updated(pset.by_component.get(c.name, {}), pset.layer) for c in self.components))
 
 
@@ -227,26 +232,36 @@ def _parameters(value: Any, where: str) -> dict[str, ParameterValue]:
 
 
 def resolve(reference: str | Path) -> Path:
-    """Path of a scenario given by name (in ``scenarios/``) or by path."""
+    """Path of a scenario given by name (in the scenario folders, :mod:`cosim.paths`) or by
+    path."""
     text = str(reference)
     candidate = Path(text)
     if candidate.suffix == ".toml" or candidate.parent != Path("."):
         if not candidate.is_file():
             raise InputError(f"scenario file {candidate} not found")
         return candidate
-    if text in RESERVED:
+    if text in reserved():
         raise InputError(f"{text!r} is a command, not a scenario")
-    named = paths.scenario_dir() / f"{text}.toml"
-    if not named.is_file():
-        known = ", ".join(available()) or "none"
-        raise InputError(f"unknown scenario {text!r} (known: {known})")
-    return named
+    if not text.startswith("_"):
+        for folder in paths.scenario_dirs():
+            if (folder / f"{text}.toml").is_file():
+                return folder / f"{text}.toml"
+    known = ", ".join(available()) or "none"
+    raise InputError(f"unknown scenario {text!r} (known: {known})")
+
+
+def reserved() -> tuple[str, ...]:
+    """Names that are never scenarios: the CLI's subcommands, the engine's and plugins'."""
+    return ("run", "list", "check", "export-ssp", "export-osp", "sweep", "tune",
+            *plugins.registry().commands)
 
 
 def available() -> list[str]:
-    """Names of the scenarios in ``scenarios/``."""
-    folder = paths.scenario_dir()
-    return sorted(p.stem for p in folder.glob("*.toml")) if folder.is_dir() else []
+    """Names of the scenarios in the scenario folders (files starting with ``_`` are parts
+    other scenarios start from, not scenarios)."""
+    names = {p.stem for folder in paths.scenario_dirs() if folder.is_dir()
+             for p in folder.glob("*.toml") if not p.name.startswith("_")}
+    return sorted(names)
 
 
 def _fmu_path(value: Any, where: str, base: Path) -> Path:
@@ -291,10 +306,14 @@ def _read(path: Path, digest, depth: int = 0) -> dict:
         return data
     name = data.pop("base")
     if not isinstance(name, str) or Path(name).name != name or not name.endswith(".toml"):
-        raise InputError(f"{path}: base must be the name of a .toml file in the same folder")
-    base = path.parent / name
-    if depth >= 4 or not base.is_file():
-        raise InputError(f"{path}: base {name!r} not found (or nested deeper than 4)")
+        raise InputError(f"{path}: base must be the name of a .toml file (in the same folder "
+                         "or a scenario folder)")
+    found = [f / name for f in (path.parent, *paths.scenario_dirs())
+             if (f / name).is_file() and (f / name).resolve() != path.resolve()]
+    if depth >= 4 or not found:
+        raise InputError(f"{path}: base {name!r} not found in its folder or the scenario "
+                         "folders (or nested deeper than 4)")
+    base = found[0]
     inherited = _read(base, digest, depth + 1)
     for key in ("name", "description"):
         inherited.pop(key, None)
@@ -304,8 +323,9 @@ def _read(path: Path, digest, depth: int = 0) -> dict:
 def load(reference: str | Path) -> Scenario:
     """Read and validate a scenario by name or path.
 
-    A file may say ``base = "other.toml"`` (same folder): it then starts from that file's
-    content (but its name and description) and changes or adds tables and keys.
+    A file may say ``base = "other.toml"`` (in its folder, else in a scenario folder): it
+    then starts from that file's content (but its name and description) and changes or adds
+    tables and keys.
     """
     path = resolve(reference)
     digest = hashlib.sha256()
@@ -333,9 +353,10 @@ def load(reference: str | Path) -> Scenario:
         if cname == PARAMETER_SET_KEY:
             raise InputError(f"{cwhere}: {cname!r} is a reserved name")
         params = _parameters(spec.get("parameters", {}), f"{cwhere}.parameters")
+        role = _string(spec["role"], f"{cwhere}.role") if "role" in spec else None
         components[cname] = Component(
             cname, _fmu_path(spec["fmu"], f"{cwhere}.fmu", path.parent), params,
-            origin=dict.fromkeys(params, "scenario"))
+            origin=dict.fromkeys(params, "scenario"), role=role)
     if not components:
         raise InputError(f"{where}: no components")
     order = _strings(data["order"], f"{where}: order") if "order" in data else tuple(components)
@@ -389,10 +410,7 @@ def load(reference: str | Path) -> Scenario:
     if default is not None and default not in controllers:
         raise InputError(f"{where}: default_controller {default!r} is not in controllers")
 
-    metric_options = {  # a tolerance and a final stretch must be positive, times finite
-        key: (positive if key in ("last", "tol") else finite)(value, f"{where}: metrics.{key}")
-        for key, value in
-        _table(data.get("metrics", {}), f"{where}: metrics", _METRIC_KEYS).items()}
+    metric_options = _metric_options(data.get("metrics", {}), f"{where}: metrics")
 
     return Scenario(
         name=name, path=path, sha256=digest.hexdigest(),
@@ -403,6 +421,17 @@ def load(reference: str | Path) -> Scenario:
         record=record, controllers=controllers, default_controller=default,
         controller_sets=controller_sets, metric_options=metric_options,
     )
+
+
+def _metric_options(value: Any, where: str) -> dict[str, float]:
+    """The ``[metrics]`` table: options of the registered metrics (:mod:`cosim.plugins`),
+    each checked as the metric set declares (``positive`` or ``finite``)."""
+    if not value:
+        return {}
+    kinds = plugins.registry().metric_options()
+    table = _table(value, where, set(kinds))
+    return {key: (positive if kinds[key] == "positive" else finite)(v, f"{where}.{key}")
+            for key, v in table.items()}
 
 
 def _controller_sets(value: Any, where: str, base: Path, controller: str,

@@ -1,14 +1,14 @@
-"""SSP 1.0 archives and OSP system structures of a scenario: export, and read back.
+"""SSP 1.0 system structures of a scenario, and SSP archives read back.
 
-``export_ssp`` writes a self-contained archive: ``SystemStructure.ssd`` (components,
-connectors, connections, default experiment with the OSP fixed-step annotation that
+:func:`cosim.export.export_ssp` writes a self-contained archive: ``SystemStructure.ssd``
+(components, connectors, connections, default experiment with the OSP fixed-step annotation that
 libcosim reads for the step size), the FMUs under ``resources/`` and the applied parameter
 values (every layer: scenario, controller, ``--parameters``, ``--set``) as one SSP parameter
 set per component, ``resources/parameters/<component>.ssv``, bound by that component's
 ``ParameterBinding source``. Per component, because libcosim and ecos read component
 bindings only (a system-level binding is ignored by both); each set is named ``scenario``,
-the name ecos applies sets by. ``export_osp`` writes a folder with the FMUs and an
-``OspSystemStructure.xml``. ``load_ssp`` turns an archive back into a :class:`Scenario`
+the name ecos applies sets by. :func:`cosim.export.export_osp` writes a folder with the FMUs
+and an ``OspSystemStructure.xml``. ``load_ssp`` turns an archive back into a :class:`Scenario`
 for our master, reading parameter bindings inline or from ``.ssv`` files in the archive, on
 components and on the system (names ``component.parameter``); entries that would land
 outside the extraction folder are refused first.
@@ -19,17 +19,13 @@ read annotations (a TODO in its code), and the step size lives in one.
 
 from __future__ import annotations
 
-import contextlib
 import hashlib
 import shutil
 import tempfile
-import zipfile
-from collections.abc import Iterator
 from dataclasses import replace
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
-from . import api, results
 from .archives import safe_extract
 from .errors import InputError
 from .master import model_variables, typed_parameters
@@ -38,9 +34,7 @@ from .parameters import (
     finite,
     parameters_of,
     split_name,
-    ssv_bytes,
     ssv_root,
-    typed_text,
 )
 from .scenario import ALGORITHMS, Component, Connection, Scenario, positive
 
@@ -118,119 +112,6 @@ def applied_parameters(sc: Scenario) -> dict[str, dict[str, ParameterValue]]:
     return {comp.name: {var.name: value
                         for var, value in typed_parameters(comp, model_variables(comp), [])}
             for comp in sc.components}
-
-
-@contextlib.contextmanager
-def _prepared(scenario, options: dict) -> Iterator[Scenario]:
-    """The scenario with the run options applied; an archive's extraction removed after."""
-    sc = api.prepare(scenario, **options)
-    try:
-        _require_fmus(sc)
-        yield sc
-    finally:
-        api.cleanup(sc)
-
-
-def export_ssp(scenario, out: Path, **options) -> Path:
-    """Write ``out`` (an .ssp archive) for the scenario with the run ``options`` applied."""
-    with _prepared(scenario, options) as sc:
-        return _write_ssp(sc, Path(out))
-
-
-def _write_ssp(sc: Scenario, out: Path) -> Path:
-    results.check_writable(out)
-    if not out.name or out.name in (".", ".."):
-        raise InputError(f"output {out} must name a file")
-    applied = applied_parameters(sc)
-    xml = ET.tostring(system_structure(sc, applied), encoding="UTF-8", xml_declaration=True)
-    tmp = out.with_name(f".{out.name}.tmp")
-    try:
-        out.parent.mkdir(parents=True, exist_ok=True)
-        with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as archive:
-            archive.writestr("SystemStructure.ssd", xml)
-            for fmu in dict.fromkeys(c.fmu for c in sc.components):
-                archive.write(fmu, f"resources/{fmu.name}")
-            for name, values in applied.items():
-                if values:
-                    archive.writestr(parameter_file(name), ssv_bytes(
-                        values, PARAMETER_SET, f"parameters of {name} as applied"))
-        tmp.replace(out)
-    except OSError as exc:
-        with contextlib.suppress(OSError):  # a read-only folder, say: nothing was made
-            tmp.unlink(missing_ok=True)
-        raise InputError(f"cannot write {out}: {exc.strerror or exc}") from None
-    return out
-
-
-def _require_fmus(sc: Scenario) -> None:
-    missing = [str(c.fmu) for c in sc.components if not c.fmu.is_file()]
-    if missing:
-        raise InputError(f"FMU {missing[0]} not found: run python build.py")
-
-
-def export_osp(scenario, out: Path, **options) -> Path:
-    """Write folder ``out`` with the FMUs and an ``OspSystemStructure.xml``."""
-    with _prepared(scenario, options) as sc:
-        out = Path(out)
-        if out.exists() and not out.is_dir():
-            raise InputError(f"output {out} is a file, not a folder")
-        xml = ET.tostring(_osp_structure(sc, applied_parameters(sc)), encoding="UTF-8",
-                          xml_declaration=True)
-        files = {fmu.name: fmu for fmu in dict.fromkeys(c.fmu for c in sc.components)}
-        _write_folder(out, files, {"OspSystemStructure.xml": xml})
-        return out / "OspSystemStructure.xml"
-
-
-def _write_folder(out: Path, copies: dict[str, Path], texts: dict[str, bytes]) -> None:
-    """Put files into folder ``out`` whole or not at all: each is written beside its target
-    first, and renamed into place only when all are written."""
-    out_made = not out.exists()
-    written: list[tuple[Path, Path]] = []
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        for name, source in copies.items():
-            tmp = out / f".{name}.tmp"
-            written.append((tmp, out / name))
-            shutil.copyfile(source, tmp)
-        for name, data in texts.items():
-            tmp = out / f".{name}.tmp"
-            written.append((tmp, out / name))
-            tmp.write_bytes(data)
-        for tmp, target in written:
-            tmp.replace(target)
-    except OSError as exc:
-        for tmp, _ in written:
-            with contextlib.suppress(OSError):
-                tmp.unlink(missing_ok=True)
-        if out_made:
-            shutil.rmtree(out, ignore_errors=True)
-        raise InputError(f"cannot write {out}: {exc.strerror or exc}") from None
-
-
-def _osp_structure(sc: Scenario, applied: dict[str, dict[str, ParameterValue]]) -> ET.Element:
-    root = ET.Element("OspSystemStructure", {
-        "xmlns": "http://opensimulationplatform.com/MSMI/OSPSystemStructure",
-        "version": "0.1"})
-    ET.SubElement(root, "StartTime").text = repr(sc.start_time)
-    ET.SubElement(root, "BaseStepSize").text = repr(sc.step_size)
-    ET.SubElement(root, "Algorithm").text = "fixedStep"
-    simulators = ET.SubElement(root, "Simulators")
-    for comp in sc.components:
-        sim = ET.SubElement(simulators, "Simulator", name=comp.name, source=comp.fmu.name,
-                            stepSize=repr(sc.step_size))
-        if applied[comp.name]:
-            values = ET.SubElement(sim, "InitialValues")
-            for name, value in applied[comp.name].items():
-                kind, text = typed_text(value)
-                init = ET.SubElement(values, "InitialValue", variable=name)
-                ET.SubElement(init, kind, value=text)
-    connections = ET.SubElement(root, "Connections")
-    for c in sc.connections:
-        conn = ET.SubElement(connections, "VariableConnection")
-        ET.SubElement(conn, "Variable", simulator=c.source, name=c.source_var)
-        ET.SubElement(conn, "Variable", simulator=c.target, name=c.target_var)
-    ET.indent(root)
-    return root
 
 
 def load_ssp(path: Path, workdir: Path | None = None) -> Scenario:

@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from . import api, progress, results
+from . import api, plugins, progress, results
 from .campaign import Campaign, RunSpec
 from .errors import CosimError, InputError
 from .executor import Executor, Job
@@ -35,7 +35,7 @@ def check(campaign: Campaign) -> None:
     scenario and the parameter sets give is of the right type; fail before any run."""
     for controller in (campaign.controller, *campaign.baseline.values()):
         sc = api.prepare(campaign.scenario, controller=controller, stop=campaign.stop_time,
-                         parameter_sets=campaign.parameter_sets, plant=campaign.plant)
+                         parameter_sets=campaign.parameter_sets, replace=campaign.replace)
         try:
             check_parameters(sc)
             if controller == campaign.controller:
@@ -61,7 +61,7 @@ def job(campaign: Campaign, spec: RunSpec) -> Job:
     """The run of ``spec``: the campaign's scenario, its samples as the top layer."""
     return Job(spec.run_id, campaign.scenario, spec.controller or campaign.controller,
                campaign.stop_time, campaign.parameter_sets, spec.inputs, "campaign",
-               plant=campaign.plant)
+               replace=campaign.replace)
 
 
 def row_of(campaign: Campaign, spec: RunSpec, ran: dict) -> dict:
@@ -178,17 +178,19 @@ def _plain(value):
 
 
 def plot(table: pd.DataFrame, path: Path) -> Path:
-    """Histograms of the main metrics, and RMS error against peak thrust (Pareto view)."""
-    from .figures import plt, save_figure
+    """Histograms of the registered headline metrics, and the registered (error, cost) pair
+    against each other with its Pareto front (:class:`cosim.plugins.MetricSet`)."""
+    from .plots import plt, save_figure
 
+    registry = plugins.registry()
+    units = registry.metric_units()
     runs = table[table.label == "run"]
-    keys = [k for k in ("rms_position_error_after", "peak_thrust", "final_position_error",
-                        "fraction_over_limit") if k in table]
+    keys = [k for s in registry.metric_sets for k in s.histograms if k in table]
+    pair = next((s.pareto for s in registry.metric_sets
+                 if s.pareto and all(k in table for k in s.pareto)), None)
     fig, axes = plt.subplots(1, len(keys) + 1, figsize=(4 * (len(keys) + 1), 3.6),
                              squeeze=False)
     axes = list(axes[0])
-    units = {"rms_position_error_after": "m", "final_position_error": "m",
-             "peak_thrust": "1", "fraction_over_limit": "1"}
     for ax, key in zip(axes, keys):
         values = pd.to_numeric(runs[key], errors="coerce")
         values = values[np.isfinite(values)]
@@ -201,35 +203,32 @@ def plot(table: pd.DataFrame, path: Path) -> Path:
         ax.ticklabel_format(axis="x", useOffset=False)
         ax.locator_params(axis="x", nbins=4)
         ax.tick_params(axis="x", labelrotation=20)
-        ax.set_xlabel(f"{key} [{units[key]}]")
+        ax.set_xlabel(f"{key} [{units.get(key, '1')}]")
         ax.set_ylabel("runs")
     ax = axes[-1]
-    if "peak_thrust" in table and "rms_position_error_after" in table:
+    if pair is not None:
+        x, y = pair
         ok = runs.passed.astype(bool)
-        ax.scatter(runs.rms_position_error_after[ok], runs.peak_thrust[ok], s=12,
-                   color="tab:red", label="passed")
-        ax.scatter(runs.rms_position_error_after[~ok], runs.peak_thrust[~ok], s=12,
-                   color="gray", label="failed")
-        front = pareto(runs)
-        ax.plot(front.rms_position_error_after, front.peak_thrust, color="black",
-                linewidth=1, label="Pareto front")
+        ax.scatter(runs[x][ok], runs[y][ok], s=12, color="tab:red", label="passed")
+        ax.scatter(runs[x][~ok], runs[y][~ok], s=12, color="gray", label="failed")
+        front = pareto(runs, x, y)
+        ax.plot(front[x], front[y], color="black", linewidth=1, label="Pareto front")
         for _, base in table[table.label != "run"].iterrows():
-            ax.scatter([base.rms_position_error_after], [base.peak_thrust], marker="*", s=120,
-                       color="tab:blue", label=base.label)
-        ax.set_xlabel("RMS position error after 20 s [m]")
-        ax.set_ylabel("peak demanded |T| [1]")
+            ax.scatter([base[x]], [base[y]], marker="*", s=120, color="tab:blue",
+                       label=base.label)
+        ax.set_xlabel(f"{x} [{units.get(x, '1')}]")
+        ax.set_ylabel(f"{y} [{units.get(y, '1')}]")
         ax.legend(fontsize="small")
     fig.tight_layout()
     return save_figure(fig, path)
 
 
-def pareto(runs: pd.DataFrame) -> pd.DataFrame:
-    """Runs not dominated in (RMS error, peak thrust), both minimized, sorted by error."""
-    data = runs.dropna(subset=["rms_position_error_after", "peak_thrust"]).sort_values(
-        ["rms_position_error_after", "peak_thrust"])
+def pareto(runs: pd.DataFrame, x: str, y: str) -> pd.DataFrame:
+    """Runs not dominated in (``x``, ``y``), both minimized, sorted by ``x``."""
+    data = runs.dropna(subset=[x, y]).sort_values([x, y])
     keep, best = [], math.inf
     for i, row in data.iterrows():
-        if row.peak_thrust < best:
+        if row[y] < best:
             keep.append(i)
-            best = row.peak_thrust
+            best = row[y]
     return data.loc[keep]

@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from . import api, progress, results
+from . import api, plugins, progress, results
 from .errors import CosimError, InputError
 from .executor import Executor, Job
 from .master import INTERRUPT, check_parameters, coerce_value, model_variables
@@ -524,9 +524,9 @@ def plot(frame: pd.DataFrame, spec: TuneSpec, path: Path) -> Path:
     the best one starred, the Pareto front (both minimized; the objective negated when
     maximized) drawn. Without constraints: against the trial number, with the best so far
     (the front of that pair)."""
-    from auv.metrics import UNITS
+    from .plots import plt, save_figure
 
-    from .figures import plt, save_figure
+    units = plugins.registry().metric_units()
 
     fig, ax = plt.subplots(figsize=(6.4, 4.4))
     objective = f"objective:{spec.objective.metric}"
@@ -559,7 +559,7 @@ def plot(frame: pd.DataFrame, spec: TuneSpec, path: Path) -> Path:
     ax.set_xlabel("worst constraint violation, relative to its bound [1] (<= 0: met)"
                   if constrained else "trial")
     ax.set_ylabel(f"{spec.objective.aggregate} {spec.objective.metric} "
-                  f"[{UNITS.get(spec.objective.metric, '1')}]")
+                  f"[{units.get(spec.objective.metric, '1')}]")
     ax.legend(fontsize="small")
     fig.tight_layout()
     return save_figure(fig, path)

@@ -42,6 +42,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from . import plugins
 from .campaign import read_toml, scenario_reference
 from .errors import InputError
 from .parameters import (
@@ -240,13 +241,7 @@ def _fixed(data, where: str) -> dict[str, ParameterValue]:
 
 
 def _metric(name, where: str) -> str:
-    from auv.metrics import KEYS
-
-    known = (*KEYS, "peak_thrust")
-    if name not in known:
-        raise InputError(f"{where}: unknown metric {name!r} (docs/metrics.md lists them, "
-                         "and peak_thrust)")
-    return name
+    return plugins.check_metric(name, where)
 
 
 def _bounds(metric: str, bounds, where: str, controller: str | None = None,

@@ -13,8 +13,8 @@ from __future__ import annotations
 from pythonfmu.enums import Fmi2Status
 
 from auv.components import Plant
-from auv.fmi import Var
-from auv.plant_fmu import PLANT_VARIABLES, SATURATION, PlantSlave
+from auv_fmu.plant import PLANT_VARIABLES, SATURATION, PlantSlave
+from auv_fmu.slave import Var
 
 FAULTS = ("none", "raise", "discard", "nan", "log_error")
 

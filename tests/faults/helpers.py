@@ -12,6 +12,7 @@ from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
+from conftest import helix_text
 from fmpy import calloc, extract, free, read_model_description
 from fmpy.fmi2 import (
     FMU2Slave,
@@ -24,6 +25,7 @@ from fmpy.logging import addLoggerProxy
 from fmpy.model_description import ModelDescription
 
 ROOT = Path(__file__).resolve().parents[2]
+__all__ = ["helix_text"]
 SCENARIOS = ROOT / "scenarios"
 
 
@@ -36,7 +38,7 @@ def cosim(*args: str, cwd: Path | None = None, timeout: float = 600,
 
 def scenario_with(tmp_path: Path, replace: dict[str, str], name: str = "faulty.toml") -> Path:
     """A copy of the helix scenario in ``tmp_path`` with text replaced (each must occur)."""
-    text = (SCENARIOS / "helix.toml").read_text()
+    text = helix_text()
     for old, new in replace.items():
         assert old in text, old
         text = text.replace(old, new)

@@ -7,7 +7,7 @@ import zipfile
 
 import pytest
 
-from faults.helpers import SCENARIOS, cosim, scenario_with
+from faults.helpers import cosim, helix_text, scenario_with
 
 
 def _evil_fmu(fmu_dir, tmp_path, entry: zipfile.ZipInfo | str, data: bytes = b"x"):
@@ -51,12 +51,12 @@ def test_a_scenario_cannot_point_outside_its_folder_and_the_build_folder(tmp_pat
 
 def test_a_campaign_cannot_point_outside_its_folder_and_the_scenarios(tmp_path):
     (tmp_path / "camp").mkdir()
-    (tmp_path / "elsewhere.toml").write_text((SCENARIOS / "helix.toml").read_text())
+    (tmp_path / "elsewhere.toml").write_text(helix_text())
     campaign = tmp_path / "camp" / "c.toml"
     campaign.write_text('scenario = "../elsewhere.toml"\nruns = 1\n')
     proc = cosim("sweep", str(campaign), "--out", str(tmp_path / "out"))
     assert proc.returncode == 2
-    assert "outside the campaign's folder and the scenarios folder" in proc.stderr
+    assert "outside the campaign's folder and the scenario folders" in proc.stderr
     assert not (tmp_path / "out").exists()
 
 

@@ -21,7 +21,7 @@ from hypothesis import strategies as st
 from cosim import scenario as scenarios
 from cosim.api import simulate
 from cosim.errors import CosimError, InputError
-from faults.helpers import SCENARIOS, logged_instance
+from faults.helpers import SCENARIOS, helix_text, logged_instance
 
 KEYS = sorted({"name", "description", "start_time", "stop_time", "step_size", "algorithm",
                "order", "record", "components", "connections", "controllers",
@@ -81,7 +81,7 @@ def test_random_text_loads_or_fails_with_input_error(text):
         _load(text, Path(folder))
 
 
-HELIX = tomllib.loads((SCENARIOS / "helix.toml").read_text())
+HELIX = tomllib.loads(helix_text())
 LEAF_PATHS = [(k,) for k, v in HELIX.items() if not isinstance(v, dict | list)] + [
     ("components", c, "parameters", p) for c, spec in HELIX["components"].items()
     for p in spec.get("parameters", {})]

@@ -1,6 +1,6 @@
 """Tracking metrics computed from a result table (the CSV columns of ``python -m cosim run``).
 
-Usage: ``python -m auv.metrics RESULT.csv [...]`` prints one line per file.
+Usage: ``python -m auv_study.metrics RESULT.csv [...]`` prints one line per file.
 """
 
 from __future__ import annotations
@@ -48,6 +48,9 @@ UNITS: dict[str, str] = {
     "settling_time": "s", "chattering_index": "1/s", "control_effort": "s",
 }
 KEYS = tuple(UNITS)
+#: The keyword arguments of :func:`metrics` a scenario's ``[metrics]`` table may set.
+OPTIONS: dict[str, str] = {"after": "finite", "start": "finite", "tol": "positive",
+                           "last": "positive"}
 
 
 def settling_time(time: np.ndarray, err: np.ndarray, tol: float = 0.1) -> float:

@@ -14,10 +14,11 @@ from operator import attrgetter
 
 import numpy as np
 
-from . import parameters as P
-from .fmi import ModelSlave, Var, inputs, nonnegative
-from .parameters import ThrusterParameters, VehicleParameters
-from .variants import Current, CurrentPlant
+from auv import parameters as P
+from auv.parameters import ThrusterParameters, VehicleParameters
+from auv.variants import Current, CurrentPlant
+
+from .slave import ModelSlave, Var, inputs, nonnegative
 
 POSE = ("x0", "y0", "z0", "psi0")
 VELOCITY = ("u0", "w0", "r0")

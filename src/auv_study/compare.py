@@ -3,16 +3,17 @@
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
 
 import pandas as pd
 
-from auv.metrics import metrics
+from cosim import api, results
+from cosim.errors import CosimError, InputError, SimulationError
+from cosim.master import Interrupted, check_parameters
+from cosim.plugins import plain
 
-from . import api, figures, results
-from .errors import CosimError, InputError, SimulationError
-from .master import Interrupted, check_parameters
+from . import figures
+from .metrics import metrics
 
 PAPER = ("backstepping", "hybrid")  # the paper's comparison: only the neuron stage differs
 SMC = ("hybrid", "switching")  # adaptive term (26)-(27) against the sign law (25)
@@ -56,17 +57,13 @@ def run_all(scenario: str | Path, controllers: tuple[str, ...], out: Path,
                         **options)
 
 
-def _clean(value: float):
-    return None if isinstance(value, float) and math.isnan(value) else value
-
-
 def summarize(scenario: str | Path, runs: dict[str, pd.DataFrame],
               out: Path) -> dict[str, dict[str, float]]:
     """Metrics of each run into ``out/metrics.json``, and the four figures."""
     options = api.metric_options(scenario)
     table = {label: metrics(df, **options) for label, df in runs.items()}
     results.write_text(Path(out) / "metrics.json", json.dumps(
-        {c: {k: _clean(v) for k, v in m.items()} for c, m in table.items()}, indent=2) + "\n")
+        {c: plain(m) for c, m in table.items()}, indent=2) + "\n")
     figures.all_figures(runs, out, title=api.scenario_name(scenario))
     return table
 
@@ -84,7 +81,7 @@ def compare_plants(scenario: str | Path, plants: list[Path], out: Path, progress
     labels = [Path(p).stem for p in plants]
     if len(set(labels)) != len(labels):
         raise InputError("compare-plants: give plant FMUs with different file names")
-    variants = {label: {"plant": Path(p)} for label, p in zip(labels, plants)}
+    variants = {label: {"replace": {"plant": Path(p)}} for label, p in zip(labels, plants)}
     return summarize(scenario, run_variants(scenario, variants, Path(out), progress, **options),
                      out)
 

@@ -7,18 +7,12 @@ Backstepping is drawn blue dotted and the hybrid red solid, as in the paper.
 from __future__ import annotations
 
 import math
-import os
-import tempfile
 from pathlib import Path
 
-import matplotlib
+import numpy as np
+import pandas as pd
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import pandas as pd  # noqa: E402
-
-from .errors import InputError  # noqa: E402
+from cosim.plots import plt, save_figure
 
 STYLES = {"backstepping": dict(color="tab:blue", linestyle=":", linewidth=1.6),
           "hybrid": dict(color="tab:red", linestyle="-", linewidth=1.3)}
@@ -29,26 +23,6 @@ def style(label: str, index: int) -> dict:
     """Line style of a controller: the paper's for its two, distinct colours otherwise."""
     return STYLES.get(label, dict(color=OTHERS[index % len(OTHERS)], linestyle="-",
                                   linewidth=1.1))
-
-
-def save_figure(fig, path: Path) -> Path:
-    """Write ``fig`` to ``path`` as PNG atomically, then close it."""
-    path = Path(path)
-    tmp = None
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".png")
-        os.close(fd)
-        fig.savefig(tmp, dpi=110, bbox_inches="tight", format="png")
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except OSError as exc:  # a full disk, a folder in the way: nothing half-written stays
-        raise InputError(f"cannot write {path}: {exc.strerror or exc}") from None
-    finally:
-        plt.close(fig)
-        if tmp is not None:
-            Path(tmp).unlink(missing_ok=True)
-    return path
 
 
 def trajectory(runs: dict[str, pd.DataFrame], path: Path, title: str = "") -> Path:

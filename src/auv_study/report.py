@@ -19,13 +19,14 @@ from pathlib import Path
 
 import pandas as pd
 
-from auv.metrics import metrics
+from cosim import __version__, api
+from cosim.errors import CosimError
+from cosim.master import Interrupted
+from cosim.results import sidecar_path, write_text
 
-from . import __version__, api, claims, figures
+from . import claims, figures
 from .compare import PAPER
-from .errors import CosimError
-from .master import Interrupted
-from .results import sidecar_path, write_text
+from .metrics import metrics
 
 ROBUST = ("backstepping", "hybrid", "hybrid-gamma0", "hybrid-no-integral",
           "hybrid-no-integral-gamma0", "hybrid-saturated", "hybrid-saturated-antiwindup")

@@ -1,6 +1,6 @@
 """The numeric claims of Section 5 of the paper, and how each is judged from our metrics.
 
-Each claim names a metric of :func:`auv.metrics.metrics` on one scenario and the paper's
+Each claim names a metric of :func:`auv_study.metrics.metrics` on one scenario and the paper's
 bounds for plain backstepping and for the hybrid. The mark is computed, never chosen:
 
 * *reproduced*: both of our values meet the paper's bounds;
@@ -11,8 +11,11 @@ bounds for plain backstepping and for the hybrid. The mark is computed, never ch
 
 from __future__ import annotations
 
+import argparse
+import sys
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 
 REPRODUCED, DIRECTION, NOT_REPRODUCED = "reproduced", "direction only", "not reproduced"
 TABLE_START = "<!-- claims-table:start -->"
@@ -115,11 +118,8 @@ def measure(out, progress=None, parameter_sets=()) -> dict[str, dict[str, dict[s
     """Run backstepping and hybrid on both paper scenarios into ``out``; their metrics.
 
     ``parameter_sets`` go on top of the scenarios' values (``--parameters``)."""
-    from pathlib import Path
-
-    from auv.metrics import metrics
-
     from .compare import PAPER, run_all
+    from .metrics import metrics
 
     found = {}
     for scenario in sorted({c.scenario for c in CLAIMS}):
@@ -158,19 +158,17 @@ REAL_KEYS = ("max_position_error_last", "max_position_error_after", "final_posit
 def real_thrusters(out, progress=None) -> list[dict]:
     """Backstepping and hybrid with real thrusters: the paper's plant with its thrust clipped
     to [-1, 1], and the realistic plant; one row per scenario, plant and controller."""
-    from pathlib import Path
+    from cosim import api
+    from cosim.parameters import ParameterSet
+    from cosim.paths import fmu_dir
 
-    from auv.metrics import metrics
-
-    from . import api
     from .compare import PAPER, run_variants
-    from .parameters import ParameterSet
-    from .paths import fmu_dir
+    from .metrics import metrics
 
     plants = {  # label: (folder, run options)
         REAL_PLANTS[0]: ("saturating", {"parameter_sets": (ParameterSet(
             {"plant.thrust_saturation": True}, "real thrusters"),)}),
-        REAL_PLANTS[1]: ("realistic", {"plant": fmu_dir() / "AUVPlantRealistic.fmu"}),
+        REAL_PLANTS[1]: ("realistic", {"replace": {"plant": fmu_dir() / "AUVPlantRealistic.fmu"}}),
     }
     rows = []
     for scenario in REAL_SCENARIOS:
@@ -199,17 +197,8 @@ def real_markdown(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
-def main(argv: list[str] | None = None) -> int:
-    """``python -m cosim.claims [--write DOC] [--out DIR] [--parameters F.ssv --table NAME]
-    [--real-thrusters]``: measure and print a table (and write it between its markers)."""
-    import argparse
-    import tempfile
-    from pathlib import Path
-
-    from .parameters import read_ssv
-    from .results import write_text
-
-    parser = argparse.ArgumentParser(prog="python -m cosim.claims", description=main.__doc__)
+def configure(parser: argparse.ArgumentParser) -> None:
+    """The arguments of ``claims``: which table, and where to write it."""
     parser.add_argument("--write", type=Path, help="replace the table between the markers")
     parser.add_argument("--out", type=Path, help="keep the runs' CSVs here")
     parser.add_argument("--parameters", type=Path, help="an SSP parameter set on top")
@@ -219,7 +208,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--price", type=Path, metavar="OTHER.ssv",
                         help="the price table: the defaults against OTHER.ssv (markers "
                              "price-table)")
-    args = parser.parse_args(argv)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Measure and print the table ``args`` asks for (and write it between its markers)."""
+    import tempfile
+
+    from cosim.errors import InputError
+    from cosim.parameters import read_ssv
+    from cosim.results import write_text
+
     name = "real-thrusters" if args.real_thrusters else "price" if args.price else args.table
     sets = (read_ssv(args.parameters, layer=f"--parameters {args.parameters}"),) \
         if args.parameters else ()
@@ -238,9 +236,19 @@ def main(argv: list[str] | None = None) -> int:
         try:
             write_text(args.write, replace_table(args.write.read_text(), table, name))
         except ValueError as exc:
-            raise SystemExit(f"{args.write}: {exc}") from None
+            raise InputError(f"{args.write}: {exc}") from None
     return 0
 
 
+def main(argv: list[str] | None = None) -> int:
+    """``python -m auv_study.claims [--write DOC] [--out DIR] [--parameters F.ssv --table NAME]
+    [--real-thrusters]`` (= ``python -m cosim claims ...``)."""
+    from cosim.cli import main as cosim_main
+
+    return cosim_main(["claims", *(sys.argv[1:] if argv is None else argv)])
+
+
 if __name__ == "__main__":
-    raise SystemExit(main())
+    from cosim.cli import exit_with
+
+    exit_with(["claims", *sys.argv[1:]])
