@@ -22,9 +22,25 @@ from fmpy.fmi2 import FMU2Slave
 FMU_DIR = Path(__file__).resolve().parents[1] / "build" / "fmus"
 
 
+def _merged(base: dict, over: dict) -> dict:
+    out = dict(base)
+    for key, value in over.items():
+        both = isinstance(value, dict) and isinstance(out.get(key), dict)
+        out[key] = _merged(out[key], value) if both else value
+    return out
+
+
+def read(scenario: Path) -> dict:
+    """The scenario file's data, on top of the ``base`` it names (same folder)."""
+    spec = tomllib.loads(scenario.read_text())
+    if "base" in spec:
+        spec = _merged(read(scenario.parent / spec.pop("base")), spec)
+    return spec
+
+
 def run(scenario: Path, fmu_dir: Path = FMU_DIR) -> np.ndarray:
     """Run ``scenario`` (a TOML file of ``scenarios/``); return the recorded outputs."""
-    spec = tomllib.loads(scenario.read_text())
+    spec = read(scenario)
     controller = spec.get("controllers", {}).get(spec.get("default_controller", ""), {})
     h, stop = float(spec["step_size"]), float(spec["stop_time"])
     n = int(round(stop / h))

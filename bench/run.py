@@ -1,6 +1,6 @@
 """Benchmarks of the co-simulation, each a ratio measured side by side in this one run.
 
-    python bench/run.py [--quick]
+    python bench/run.py [--quick] [--only master_vs_raw_ctypes]
 
 Prints ``name: value`` lines. The machines are shared and noisy: a ratio is the median of
 the ratios of several adjacent pairs of runs (the order alternating), a time the best of
@@ -230,8 +230,12 @@ def tune_overhead(trials: int) -> tuple[float, float]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="fewer repeats and runs")
+    parser.add_argument("--only", choices=("master_vs_raw_ctypes",),
+                        help="measure only this figure (with step_us)")
+    parser.add_argument("--repeats", type=int, help="pairs per ratio (default 9, --quick 3)")
     args = parser.parse_args()
     repeats, runs = (3, 6) if args.quick else (9, 24)
+    repeats = args.repeats or repeats
 
     def line(name: str, value: float, digits: int = 3) -> None:
         print(f"{name}: {value:.{digits}g}", flush=True)
@@ -243,6 +247,10 @@ def main() -> None:
         raw_loop.run(HELIX)
 
     vs_raw, master_s, _ = paired(master, raw, repeats)
+    if args.only == "master_vs_raw_ctypes":
+        line("master_vs_raw_ctypes", vs_raw)
+        line("step_us", master_s / prepare(HELIX).n_steps * 1e6)
+        return
     vs_compose, master_2, compose_s = paired(master, compose_helix, repeats)
     vs_libcosim, master_3, _ = paired(master, libcosim_helix, max(3, repeats // 2))
     master_s = min(master_s, master_2, master_3)

@@ -8,6 +8,7 @@ from auv import parameters as P
 from auv.components import AdaptiveSMC as SMCModel
 from auv.parameters import ThrusterParameters, VehicleParameters
 from auv.smc import SMCParameters
+from auv_fmu.rows import VEHICLE, thruster_parameters, vehicle_parameters
 from auv_fmu.slave import ModelSlave, Var
 
 AXES = ("u", "w", "r")
@@ -60,15 +61,7 @@ class AdaptiveSMC(ModelSlave):
         *(Var(f"e_int_{a}", "output", POSITION_UNIT[a],
               f"integral of the {a}-axis velocity error in the surface, eq 18") for a in AXES),
         *(v for a in AXES for v in _gain_vars(a)),
-        Var("m11_hat", "parameter", "kg", "model estimate of m11", P.M11),
-        Var("m22_hat", "parameter", "kg", "model estimate of m22", P.M22),
-        Var("m33_hat", "parameter", "kg.m2", "model estimate of m33", P.M33),
-        Var("d11_hat", "parameter", "kg/s", "model estimate of d11", P.D11),
-        Var("d22_hat", "parameter", "kg/s", "model estimate of d22", P.D22),
-        Var("d33_hat", "parameter", "N.m.s", "model estimate of d33", P.D33),
-        Var("d11q_hat", "parameter", "kg/m", "model estimate of d11q", P.D11Q),
-        Var("d22q_hat", "parameter", "kg/m", "model estimate of d22q", P.D22Q),
-        Var("d33q_hat", "parameter", "kg.m2", "model estimate of d33q", P.D33Q),
+        *vehicle_parameters(estimate=True),
         Var("switching_law", "parameter", "",
             "true: conventional law (25), tau_eq + k_sw sgn(s); false: adaptive law (28)",
             False, fixed=True),
@@ -83,15 +76,11 @@ class AdaptiveSMC(ModelSlave):
         Var("anti_windup", "parameter", "",
             "true: stop integrating while the allocated demand exceeds |T| = 1 (conditional "
             "integration); false: the paper's literal law", True, fixed=True),
-        Var("K", "parameter", "1", "thruster force factor K of eq 7 (for anti-windup)",
-            P.K_THRUST),
-        Var("R", "parameter", "m", "yaw moment arm R of eq 7 (for anti-windup)", P.R_ARM),
-        Var("Tm", "parameter", "N", "maximum force of one thruster (for anti-windup)", P.T_MAX),
+        *thruster_parameters("for anti-windup"),
     )
 
     def configure(self) -> None:
-        model = VehicleParameters(*(getattr(self, f"{n}_hat") for n in (
-            "m11", "m22", "m33", "d11", "d22", "d33", "d11q", "d22q", "d33q")))
+        model = VehicleParameters(*(getattr(self, f"{n}_hat") for n in VEHICLE))
         params = SMCParameters(
             lam=tuple(getattr(self, f"lambda_{a}") for a in AXES),
             k_s=tuple(getattr(self, f"k_s_{a}") for a in AXES),

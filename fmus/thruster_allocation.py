@@ -4,10 +4,10 @@ from __future__ import annotations
 
 from operator import attrgetter
 
-from auv import parameters as P
 from auv.components import ThrusterAllocation as AllocationModel
 from auv.parameters import ThrusterParameters
-from auv_fmu.slave import ModelSlave, Var, nonnegative
+from auv_fmu.rows import thruster_parameters
+from auv_fmu.slave import ModelSlave, Var
 
 TAU = ("tau_X", "tau_Z", "tau_N")
 COMMANDS = ("T1", "T2", "T3", "T4")
@@ -23,10 +23,7 @@ class ThrusterAllocation(ModelSlave):
         Var("tau_N", "input", "N.m", "yaw moment demand"),
         *(Var(n, "output", "1", f"demanded normalized command of thruster {n[1]}, T/Tm, "
               "never clipped") for n in COMMANDS),
-        nonnegative("K", "1", "thruster force factor K of eq 7", P.K_THRUST),
-        nonnegative("R", "m", "yaw moment arm R of the horizontal thrusters, eq 7",
-            P.R_ARM),
-        nonnegative("Tm", "N", "maximum force of one thruster", P.T_MAX),
+        *thruster_parameters(),
     )
 
     def configure(self) -> None:

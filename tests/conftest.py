@@ -2,9 +2,13 @@
 
 from __future__ import annotations
 
+import contextlib
+import io
 import os
 import subprocess
 import sys
+import tempfile
+from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
@@ -34,6 +38,17 @@ def helix_text() -> str:
             .replace(plant, plant + "parameters = { x0 = -0.5, y0 = 0.5, z0 = 0.0, psi0 = 0.0 }\n"))
 
 
+@pytest.fixture(autouse=True)
+def own_tmpdir(tmp_path_factory, monkeypatch) -> Path:
+    """Every test gets its own ``TMPDIR`` (this process's ``tempfile`` and its
+    subprocesses'): what a test leaves in the temporary folder is its own, and runs beside
+    it (another test session, a campaign) never show up in its counts."""
+    folder = tmp_path_factory.mktemp("tmpdir")
+    monkeypatch.setenv("TMPDIR", str(folder))
+    monkeypatch.setattr(tempfile, "tempdir", None)  # gettempdir() reads TMPDIR again
+    return folder
+
+
 @pytest.fixture(scope="session")
 def fmu_dir(tmp_path_factory) -> Path:
     """Folder with the FMUs, built by ``build.py`` for this session.
@@ -47,23 +62,65 @@ def fmu_dir(tmp_path_factory) -> Path:
     return out
 
 
-def run_cli(*args: str, cwd: Path | None = None,
-            tmpdir: Path | None = None) -> subprocess.CompletedProcess:
-    """Run ``python -m cosim ARGS`` and capture its output.
+@dataclass
+class Ran:
+    """What a command printed and returned (the fields of ``subprocess.CompletedProcess``)."""
+
+    args: list[str]
+    returncode: int
+    stdout: str
+    stderr: str
+
+
+def run_cli(*args: str, cwd: Path | None = None, tmpdir: Path | None = None,
+            process: bool = False) -> Ran | subprocess.CompletedProcess:
+    """Run ``python -m cosim ARGS`` and capture its output: in this process through
+    :func:`cosim.cli.main` (the fast way), or with ``process=True`` in a new one (the real
+    entry point: signals, exit status, interpreter start).
 
     With ``tmpdir`` the command gets that folder (created) as its own ``TMPDIR``, and the
     folder must be empty again when it ends: nothing temporary is left behind.
     """
-    env = os.environ.copy()
     if tmpdir is not None:
         tmpdir.mkdir(parents=True, exist_ok=True)
-        env["TMPDIR"] = str(tmpdir)
-    done = subprocess.run([sys.executable, "-m", "cosim", *args], capture_output=True,
-                          text=True, cwd=cwd, env=env, timeout=600)
+    if process:
+        env = os.environ.copy()
+        if tmpdir is not None:
+            env["TMPDIR"] = str(tmpdir)
+        done = subprocess.run([sys.executable, "-m", "cosim", *args], capture_output=True,
+                              text=True, cwd=cwd, env=env, timeout=600)
+    else:
+        done = _in_process(list(args), cwd, tmpdir)
     if tmpdir is not None:
         left = sorted(p.name for p in tmpdir.iterdir())
         assert not left, f"temporary files left behind: {left}"
     return done
+
+
+def _in_process(args: list[str], cwd: Path | None, tmpdir: Path | None) -> Ran:
+    from cosim import cli
+
+    out, err = io.StringIO(), io.StringIO()
+    here, saved = os.getcwd(), (os.environ.get("TMPDIR"), tempfile.tempdir)
+    try:
+        if cwd is not None:
+            os.chdir(cwd)
+        if tmpdir is not None:
+            os.environ["TMPDIR"] = str(tmpdir)
+            tempfile.tempdir = None
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            try:
+                code = cli.main(args)
+            except SystemExit as exc:  # argparse: --help, usage errors
+                code = exc.code if isinstance(exc.code, int) else 1
+    finally:
+        os.chdir(here)
+        if saved[0] is None:
+            os.environ.pop("TMPDIR", None)
+        else:
+            os.environ["TMPDIR"] = saved[0]
+        tempfile.tempdir = saved[1]
+    return Ran(["cosim", *args], code, out.getvalue(), err.getvalue())
 
 
 def pytest_addoption(parser):

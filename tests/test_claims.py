@@ -93,6 +93,7 @@ def test_differencing_q_c_makes_the_corner_spike_an_order_of_magnitude_larger(me
     assert differenced > 10 * analytic
 
 
+@pytest.mark.slow
 def test_saturation_winds_up_and_anti_windup_cures_it(fmu_dir):
     """With the rule-based set, whose demand exceeds the limit 2-6x, the literal law winds
     up on clipped thrusters; the shipped set's hybrid stays close to it even so."""
@@ -119,6 +120,7 @@ def test_the_generated_tables_have_their_markers(name):
     assert claims.table_in(doc, name).startswith("| ")
 
 
+@pytest.mark.slow
 def test_the_rule_based_claims_table_is_what_we_measure(fmu_dir, tmp_path):
     rule = read_ssv(ROOT / "scenarios" / "parameters" / "rule-based.ssv")
     rows = claims.evaluate(claims.measure(tmp_path, parameter_sets=(rule,)))

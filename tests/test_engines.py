@@ -26,6 +26,7 @@ def jacobi(fmu_dir, tmp_path_factory):
     return path, recorded(result)
 
 
+@pytest.mark.slow
 def test_libcosim_reproduces_the_master_to_1e_9(jacobi):
     path, ours = jacobi
     theirs = run_libcosim(path, stop=STOP)
@@ -36,6 +37,7 @@ def test_libcosim_reproduces_the_master_to_1e_9(jacobi):
     assert deviation < 1e-9
 
 
+@pytest.mark.slow
 def test_ecos_reproduces_the_trajectory_to_1e_9(jacobi):
     path, ours = jacobi
     theirs = run_ecos(path, stop=STOP)

@@ -424,3 +424,15 @@ def test_plant_step_is_rk4_on_the_derivatives():
         state, tau = tuple(rng.normal(size=7)), tuple(50 * rng.normal(size=3))
         generic = plant.rk4(lambda s, tau=tau: plant.derivatives(s, tau, p), state, 0.01)
         assert plant.rk4_step(state, tau, p, 0.01) == generic
+
+
+def test_one_angle_convention_for_scalars_and_arrays():
+    """auv.angles: (-pi, pi], the controller's; the array form equals the scalar bit for bit."""
+    from auv.angles import wrap_angle, wrap_angles
+
+    values = [-3 * math.pi, -math.pi, -0.5, 0.0, math.pi, 2.5 * math.pi, 7.0, -1e9, 1e-300]
+    wrapped = wrap_angles(values)
+    assert wrapped.tolist() == [wrap_angle(v) for v in values]
+    assert all(-math.pi < w <= math.pi for w in wrapped)
+    assert wrap_angle(-math.pi) == math.pi and wrap_angle(math.pi) == math.pi
+    assert kinematic.wrap_angle is wrap_angle

@@ -10,7 +10,8 @@ from conftest import SCENARIOS
 
 from cosim.api import prepare
 from cosim.errors import SimulationError
-from cosim.master import InstancePool, Master
+from cosim.master import Master
+from cosim.pool import InstancePool
 
 
 def _with(sc, component: str, **parameters):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import shutil
 import subprocess
 
@@ -12,6 +13,9 @@ from matplotlib.image import imread
 
 from auv_study import report
 
+#: A whole report (every paper and robustness run) and a browser: seconds to a minute.
+pytestmark = pytest.mark.slow
+
 CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
                   "--no-first-run", "--disable-background-networking",
                   "--disable-component-update", "--disable-sync"]
@@ -19,7 +23,10 @@ CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic
 
 def chromium(*args: str, profile) -> subprocess.CompletedProcess:
     exe = shutil.which("chromium")
-    assert exe, "chromium is not installed (.ci/run installs Debian's chromium package)"
+    if exe is None:
+        # .ci/run installs Debian's chromium when it can (root, or sudo) and then requires it
+        assert not os.environ.get("COSIM_REQUIRE_BROWSER"), "chromium went missing"
+        pytest.skip("chromium is not installed (.ci/run installs it as root): not rendered")
     return subprocess.run([exe, *CHROMIUM_FLAGS, f"--user-data-dir={profile}", *args],
                           capture_output=True, text=True, timeout=180)
 

@@ -66,6 +66,7 @@ def test_our_master_runs_the_archive_like_the_scenario(exported, tmp_path):
     assert np.array_equal(from_ssp[direct.columns].to_numpy(), direct.to_numpy())
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("which", ["ssd", "osp"])
 def test_libcosim_runs_the_exported_structure(exported, which):
     _, osp, extracted, sc, ours = exported
@@ -75,6 +76,7 @@ def test_libcosim_runs_the_exported_structure(exported, which):
     assert np.abs(theirs[cols].to_numpy()[1:] - ours[cols].to_numpy()[1:]).max() < 1e-9
 
 
+@pytest.mark.slow
 def test_ecos_runs_the_exported_archive(exported):
     ssp, _, _, sc, ours = exported
     theirs = run_ecos_ssp(ssp, sc)
@@ -168,3 +170,31 @@ def test_export_without_built_fmus_says_build(tmp_path, monkeypatch):
     for command in ("export-ssp", "export-osp"):
         done = run_cli(command, "helix", "--out", str(tmp_path / f"x-{command}"))
         assert done.returncode == 2 and "run python build.py" in done.stderr, done.stderr
+
+
+@pytest.mark.parametrize(("old", "new", "needle"), [
+    (b"<ssd:Elements>", b'<ssd:Elements><ssd:System name="inner" />',
+     "nested system 'inner' is not supported"),
+    (b'<ssd:ParameterBinding source="resources/parameters/reference.ssv" />',
+     b'<ssd:ParameterBinding prefix="reference." '
+     b'source="resources/parameters/reference.ssv" />',
+     "parameter binding prefix 'reference.' is not supported"),
+    (b'<ssd:ParameterBinding source="resources/parameters/reference.ssv" />',
+     b'<ssd:ParameterBinding type="application/x-other" '
+     b'source="resources/parameters/reference.ssv" />',
+     "parameter binding of type 'application/x-other' is not supported"),
+    (b'type="application/x-fmu-sharedlibrary" source="resources/ReferenceTrajectory.fmu"',
+     b'type="application/x-ssp-package" source="resources/ReferenceTrajectory.fmu"',
+     "of type 'application/x-ssp-package' is not supported"),
+])
+def test_what_load_ssp_does_not_support_is_refused_not_dropped(exported, tmp_path, old, new,
+                                                                needle):
+    from cosim import cli
+
+    ssp, *_ = exported
+    bad = tmp_path / "bad.ssp"
+    _rewrite(ssp, bad, old, new)
+    with pytest.raises(InputError, match=needle):
+        load_ssp(bad, workdir=tmp_path / "x")
+    assert cli.main([str(bad), "--out", str(tmp_path / "x.csv")]) == 2
+    assert not (tmp_path / "x.csv").exists()

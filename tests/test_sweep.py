@@ -28,6 +28,7 @@ def monte_carlo(fmu_dir, tmp_path_factory):
     return root
 
 
+@pytest.mark.slow
 def test_pool_serial_and_dask_give_identical_tables(monte_carlo):
     pool, serial = _table(monte_carlo / "2"), _table(monte_carlo / "1")
     assert len(pool) == 20
@@ -36,6 +37,7 @@ def test_pool_serial_and_dask_give_identical_tables(monte_carlo):
     assert pool.run_id.is_unique
 
 
+@pytest.mark.slow
 def test_unreachable_scheduler_fails_before_any_run(fmu_dir, tmp_path):
     out = tmp_path / "o"
     done = run_cli("sweep", str(MC), "--out", str(out), "--scheduler", "tcp://127.0.0.1:9")
@@ -43,6 +45,7 @@ def test_unreachable_scheduler_fails_before_any_run(fmu_dir, tmp_path):
     assert not (out / "runs.jsonl").exists()
 
 
+@pytest.mark.slow
 def test_table_summary_and_plot(monte_carlo):
     table = _table(monte_carlo / "2")
     for column in ("plant.x0", "plant.m11", "rms_position_error_after", "peak_thrust",

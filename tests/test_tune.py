@@ -147,6 +147,7 @@ def test_best_ssv_runs_back_through_run_and_export_ssp(small):
                           pd.read_csv(root / "ssp.csv")[direct.columns].to_numpy())
 
 
+@pytest.mark.slow
 def test_same_seed_same_trials_and_another_seed_others(small):
     root, spec, _ = small
     again = _tune(spec, root / "again", cwd=root)
@@ -263,12 +264,13 @@ def test_two_tunes_into_one_folder_the_second_is_refused(fmu_dir, tmp_path):
 
 def test_another_spec_or_seed_into_a_used_folder_is_refused(small):
     root, spec, _ = small
+    before = _trials(root / "out")
     changed = _spec(root, SMALL.replace("max = 0.6", "max = 0.8"), "changed.toml")
     for args in ([str(changed)], [str(spec), "--seed", "5"], [str(spec), "--set",
                                                               "plant.x0=-0.4"]):
         done = run_cli("tune", *args, "--out", str(root / "out"), "--quiet", cwd=root)
         assert done.returncode == 2 and "another spec" in done.stderr, done.stderr
-    assert _trials(root / "out").equals(_trials(root / "again"))  # untouched
+    assert _trials(root / "out").equals(before)  # untouched
 
 
 def _limit_file_size():
@@ -419,6 +421,7 @@ os._exit(code)
 """
 
 
+@pytest.mark.slow
 def test_a_storage_that_cannot_be_written_stops_with_one_line(small):
     root, spec, _ = small
     out = root / "storage"
@@ -463,6 +466,7 @@ def test_without_constraints_every_trial_is_feasible(fmu_dir, tmp_path):
     assert f"best feasible trial {best.trial}" in done.stdout
 
 
+@pytest.mark.slow
 def test_resume_after_a_kill_between_batches_with_parallel_trials(fmu_dir, tmp_path):
     text = SMALL.replace("seed = 3", "seed = 3\nparallel_trials = 2")
     spec = _spec(tmp_path, text)
@@ -516,6 +520,7 @@ def test_outputs_in_the_way_and_lock_links_are_refused_before_any_run(fmu_dir, t
     assert precious.read_text() == "keep me"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("address", ["notanaddress", "tcp://127.0.0.1:9"])
 def test_a_bad_scheduler_is_refused_before_anything_is_written(fmu_dir, tmp_path, address):
     done = _tune(_spec(tmp_path), tmp_path / "out", "--scheduler", address, cwd=tmp_path)

@@ -12,17 +12,14 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
+from .angles import wrap_angle
 from .parameters import KinematicGains
+
+__all__ = ["wrap_angle"]  # with the laws below; defined in auv.angles
 
 Floats = Sequence[float]
 Vector3 = tuple[float, float, float]
 Vector4 = tuple[float, float, float, float]
-
-
-def wrap_angle(angle: float) -> float:
-    """Wrap an angle difference [rad] to (-pi, pi]."""
-    wrapped = math.remainder(angle, 2.0 * math.pi)
-    return math.pi if wrapped == -math.pi else wrapped
 
 
 def mean_heading(psi: float, psi_d: float) -> float:

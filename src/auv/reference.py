@@ -16,6 +16,8 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import NDArray
 
+from .angles import wrap_angle
+
 REFERENCE_COLUMNS = ("x_d", "y_d", "z_d", "psi_d", "u_d", "w_d", "r_d")
 
 
@@ -73,7 +75,7 @@ class Waypoints:
         for vx, vy, _ in self.velocity:
             if math.hypot(vx, vy) > 1e-12:
                 raw = math.atan2(vy, vx)
-                previous = previous + math.remainder(raw - previous, 2.0 * math.pi)
+                previous = previous + wrap_angle(raw - previous)
             headings.append(previous)
         self.heading = np.array(headings)
         # per segment, as plain floats: start time, start point, velocity, heading, speed

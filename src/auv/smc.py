@@ -122,13 +122,16 @@ def advance(
     communication points). ``frozen`` (anti-windup) keeps both. The switching law has no
     adaptive estimate. Returns the new ``(integral, tau_est)``.
     """
-    integral, tau_est = tuple(integral), tuple(tau_est)
+    new_integral: Vector3 = (integral[0], integral[1], integral[2])
+    new_tau_est: Vector3 = (tau_est[0], tau_est[1], tau_est[2])
     if frozen:
-        return integral, tau_est
+        return new_integral, new_tau_est
     e = (q_c[0] - q[0], q_c[1] - q[1], q_c[2] - q[2])
-    s = sliding_variable(e, integral, p)
+    s = sliding_variable(e, new_integral, p)
     if p.surface_integral:
-        integral = tuple([i + h * ei for i, ei in zip(integral, e)])
+        new_integral = (integral[0] + h * e[0], integral[1] + h * e[1], integral[2] + h * e[2])
     if not p.switching_law:
-        tau_est = tuple([t + h * g * si for t, g, si in zip(tau_est, p.gamma, s)])
-    return integral, tau_est
+        g = p.gamma
+        new_tau_est = (tau_est[0] + h * g[0] * s[0], tau_est[1] + h * g[1] * s[1],
+                       tau_est[2] + h * g[2] * s[2])
+    return new_integral, new_tau_est

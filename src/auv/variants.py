@@ -10,7 +10,9 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -23,7 +25,7 @@ Vector = NDArray[np.float64]
 
 
 def _rk4(f, state: Vector, h: float) -> Vector:
-    return np.array(plant.rk4(f, state, h))
+    return np.array(plant.rk4(f, cast(Sequence[float], state), h), dtype=np.float64)
 
 
 @dataclass(frozen=True)
@@ -147,7 +149,8 @@ class CoupledPlant:
         t_bar = np.asarray(t_bar, dtype=float)
         if self.thrust_saturation:
             t_bar = np.clip(t_bar, -1.0, 1.0)
-        tau = np.asarray(allocation.generalized_force(t_bar, self.thrusters)) + tau_ext
+        force = allocation.generalized_force(cast(Sequence[float], t_bar), self.thrusters)
+        tau = np.asarray(force, dtype=np.float64) + tau_ext
         self.state = _rk4(lambda s: self.derivatives(s, tau), self.state, h)
 
     def kinetic_energy(self) -> float:

@@ -14,16 +14,15 @@ from operator import attrgetter
 
 import numpy as np
 
-from auv import parameters as P
 from auv.parameters import ThrusterParameters, VehicleParameters
 from auv.variants import Current, CurrentPlant
 
+from .rows import VEHICLE, thruster_parameters, vehicle_parameters
 from .slave import ModelSlave, Var, inputs, nonnegative
 
 POSE = ("x0", "y0", "z0", "psi0")
 VELOCITY = ("u0", "w0", "r0")
 OUTPUTS = ("x", "y", "z", "psi", "u", "w", "r")
-VEHICLE = ("m11", "m22", "m33", "d11", "d22", "d33", "d11q", "d22q", "d33q")
 thruster_commands = attrgetter("T1", "T2", "T3", "T4")
 disturbance = attrgetter("X_ext", "Z_ext", "N_ext")
 
@@ -47,19 +46,8 @@ PLANT_VARIABLES = (
         Var("u0", "parameter", "m/s", "initial surge speed", 0.0, fixed=True),
         Var("w0", "parameter", "m/s", "initial heave speed", 0.0, fixed=True),
         Var("r0", "parameter", "rad/s", "initial yaw rate", 0.0, fixed=True),
-        nonnegative("m11", "kg", "surge inertia incl. added mass (Table 1)", P.M11),
-        nonnegative("m22", "kg", "heave inertia incl. added mass (Table 1, v row)", P.M22),
-        nonnegative("m33", "kg.m2", "yaw inertia incl. added inertia (Table 1)", P.M33),
-        nonnegative("d11", "kg/s", "linear surge drag magnitude (Table 1)", P.D11),
-        nonnegative("d22", "kg/s", "linear heave drag magnitude (Table 1, v row)", P.D22),
-        nonnegative("d33", "N.m.s", "linear yaw drag magnitude (Table 1)", P.D33),
-        nonnegative("d11q", "kg/m", "quadratic surge drag magnitude", P.D11Q),
-        nonnegative("d22q", "kg/m", "quadratic heave drag magnitude", P.D22Q),
-        nonnegative("d33q", "kg.m2", "quadratic yaw drag magnitude", P.D33Q),
-        nonnegative("K", "1", "thruster force factor K of eq 7", P.K_THRUST),
-        nonnegative("R", "m", "yaw moment arm R of the horizontal thrusters, eq 7",
-            P.R_ARM),
-        nonnegative("Tm", "N", "maximum force of one thruster", P.T_MAX),
+        *vehicle_parameters(),
+        *thruster_parameters(),
 )
 
 
@@ -134,7 +122,7 @@ def current_variables(speed: float) -> tuple[Var, ...]:
 
 def scaled(variables: tuple[Var, ...], factors: dict[str, float], why: str) -> tuple[Var, ...]:
     """``variables`` with the start values of ``factors`` multiplied, ``why`` in the text."""
-    return tuple(replace(v, start=v.start * factors[v.name],
+    return tuple(replace(v, start=float(v.start) * factors[v.name],
                          description=f"{v.description}, {why}") if v.name in factors else v
                  for v in variables)
 

@@ -132,7 +132,7 @@ class ModelSlave(Fmi2Slave):
 
     def __init__(self, **kwargs) -> None:
         super().__init__(**kwargs)
-        self.description = self.__class__.__doc__.strip().splitlines()[0]
+        self.description = (self.__class__.__doc__ or type(self).__name__).strip().splitlines()[0]
         for var in self.VARIABLES:
             setattr(self, var.name, var.start)
             self.register_variable(var.to_pythonfmu())

@@ -16,6 +16,7 @@ import sys
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 REPRODUCED, DIRECTION, NOT_REPRODUCED = "reproduced", "direction only", "not reproduced"
 TABLE_START = "<!-- claims-table:start -->"
@@ -114,7 +115,8 @@ def replace_table(text: str, table: str, name: str | None = None) -> str:
     return f"{head}{begin}\n{table}\n{end}{rest.split(end, 1)[1]}"
 
 
-def measure(out, progress=None, parameter_sets=()) -> dict[str, dict[str, dict[str, float]]]:
+def measure(out, progress=None, parameter_sets=(),
+            stop_token=None) -> dict[str, dict[str, dict[str, float]]]:
     """Run backstepping and hybrid on both paper scenarios into ``out``; their metrics.
 
     ``parameter_sets`` go on top of the scenarios' values (``--parameters``)."""
@@ -155,7 +157,7 @@ REAL_KEYS = ("max_position_error_last", "max_position_error_after", "final_posit
              "fraction_over_limit")
 
 
-def real_thrusters(out, progress=None) -> list[dict]:
+def real_thrusters(out, progress=None, stop_token=None) -> list[dict]:
     """Backstepping and hybrid with real thrusters: the paper's plant with its thrust clipped
     to [-1, 1], and the realistic plant; one row per scenario, plant and controller."""
     from cosim import api
@@ -165,17 +167,19 @@ def real_thrusters(out, progress=None) -> list[dict]:
     from .compare import PAPER, run_variants
     from .metrics import metrics
 
-    plants = {  # label: (folder, run options)
+    plants: dict[str, tuple[str, dict[str, Any]]] = {  # label: (folder, run options)
         REAL_PLANTS[0]: ("saturating", {"parameter_sets": (ParameterSet(
             {"plant.thrust_saturation": True}, "real thrusters"),)}),
-        REAL_PLANTS[1]: ("realistic", {"replace": {"plant": fmu_dir() / "AUVPlantRealistic.fmu"}}),
+        REAL_PLANTS[1]: ("realistic",
+                         {"replace": {"plant": fmu_dir() / "AUVPlantRealistic.fmu"}}),
     }
     rows = []
     for scenario in REAL_SCENARIOS:
         options = api.metric_options(scenario)
         for plant, (folder, extra) in plants.items():
             variants = {ctrl: {"controller": ctrl, **extra} for ctrl in PAPER}
-            runs = run_variants(scenario, variants, Path(out) / scenario / folder, progress)
+            runs = run_variants(scenario, variants, Path(out) / scenario / folder, progress,
+                                stop_token=stop_token)
             for ctrl, df in runs.items():
                 found = metrics(df, **options)
                 rows.append(dict(scenario=scenario, plant=plant, controller=ctrl,
@@ -224,13 +228,15 @@ def run(args: argparse.Namespace) -> int:
     with tempfile.TemporaryDirectory() as tmp:
         out = args.out or Path(tmp)
         if args.real_thrusters:
-            table = real_markdown(real_thrusters(out))
+            table = real_markdown(real_thrusters(out, stop_token=args.stop_token))
         elif args.price:
             other = read_ssv(args.price, layer=f"--price {args.price}")
-            table = price_markdown({"shipped": measure(out / "shipped"),
-                                    args.price.stem: measure(out / "other", None, (other,))})
+            table = price_markdown({
+                "shipped": measure(out / "shipped", stop_token=args.stop_token),
+                args.price.stem: measure(out / "other", None, (other,), args.stop_token)})
         else:
-            table = markdown(evaluate(measure(out, parameter_sets=sets)))
+            table = markdown(evaluate(measure(out, parameter_sets=sets,
+                                              stop_token=args.stop_token)))
     print(table)
     if args.write:
         try:

@@ -9,8 +9,10 @@ import pandas as pd
 
 from cosim import api, results
 from cosim.errors import CosimError, InputError, SimulationError
-from cosim.master import Interrupted, check_parameters
+from cosim.parameter_types import check_parameters
 from cosim.plugins import plain
+from cosim.results import Interrupted
+from cosim.stop import StopToken
 
 from . import figures
 from .metrics import metrics
@@ -20,10 +22,12 @@ SMC = ("hybrid", "switching")  # adaptive term (26)-(27) against the sign law (2
 
 
 def run_variants(scenario: str | Path, variants: dict[str, dict], out: Path,
-                 progress=None, **options) -> dict[str, pd.DataFrame]:
+                 progress=None, stop_token: StopToken | None = None,
+                 **options) -> dict[str, pd.DataFrame]:
     """Run the scenario once per ``{label: run options}`` into ``out/<scenario>-<label>.csv``.
 
     A failure names the scenario and the label; the tables are returned in order.
+    ``stop_token`` ends the run under way at its next step (:class:`Interrupted`).
     """
     runs = {}
     name = api.scenario_name(scenario)
@@ -40,7 +44,7 @@ def run_variants(scenario: str | Path, variants: dict[str, dict], out: Path,
         try:
             path, _ = api.run_to_csv(scenario, out / f"{name}-{label}.csv",
                                      progress=progress(label) if progress else None,
-                                     **options, **extra)
+                                     stop_token=stop_token, **options, **extra)
         except Interrupted:
             raise
         except CosimError as exc:

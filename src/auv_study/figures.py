@@ -6,12 +6,11 @@ Backstepping is drawn blue dotted and the hybrid red solid, as in the paper.
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
-import numpy as np
 import pandas as pd
 
+from auv.angles import wrap_angles
 from cosim.plots import plt, save_figure
 
 STYLES = {"backstepping": dict(color="tab:blue", linestyle=":", linewidth=1.6),
@@ -51,7 +50,7 @@ def errors(runs: dict[str, pd.DataFrame], path: Path, title: str = "") -> Path:
         for ax, (a, b, name) in zip(axes, labels):
             diff = (df[a] - df[b]).to_numpy()
             if a == "psi":
-                diff = np.remainder(diff + math.pi, 2 * math.pi) - math.pi
+                diff = wrap_angles(diff)
             ax.plot(df.time, diff, label=label, **style(label, i))
             ax.set_ylabel(name)
     axes[0].set_title(title or "tracking errors")

@@ -11,6 +11,8 @@ import sys
 import numpy as np
 import pandas as pd
 
+from auv.angles import wrap_angles
+
 
 def position_error(df: pd.DataFrame) -> np.ndarray:
     """3-D Euclidean norm of (x, y, z) - (x_d, y_d, z_d) [m], per row."""
@@ -18,8 +20,8 @@ def position_error(df: pd.DataFrame) -> np.ndarray:
 
 
 def heading_error(df: pd.DataFrame) -> np.ndarray:
-    """psi - psi_d wrapped to [-pi, pi) [rad], per row."""
-    return np.remainder((df.psi - df.psi_d).to_numpy() + math.pi, 2 * math.pi) - math.pi
+    """psi - psi_d wrapped to (-pi, pi] [rad] (:func:`auv.angles.wrap_angles`), per row."""
+    return wrap_angles((df.psi - df.psi_d).to_numpy())
 
 
 def tracking_summary(df: pd.DataFrame, last: float = 10.0) -> dict[str, float]:

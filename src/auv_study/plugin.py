@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
+from typing import Any
 
 from cosim import cli
 from cosim.paths import results_dir
@@ -37,7 +38,7 @@ def scenario_folder() -> Path:
     return packaged if packaged.is_dir() else Path(__file__).resolve().parents[2] / "scenarios"
 
 
-def _metrics(table, **options: float) -> dict[str, float]:
+def _metrics(table, **options: Any) -> dict[str, float]:
     from .claims import peak_thrust
     from .metrics import metrics
 
@@ -85,7 +86,7 @@ def _compare(args: argparse.Namespace) -> int:
     progress = None if args.quiet else (lambda ctrl: cli.progress_bar(f"{label} {ctrl}"))
     table = compare.compare(args.scenario, out, controllers, progress=progress,
                             step=args.step, stop=args.stop,
-                            parameter_sets=cli.parameter_sets(args))
+                            parameter_sets=cli.parameter_sets(args), stop_token=args.stop_token)
     print(compare.format_table(table))
     print(out)
     return 0
@@ -104,7 +105,7 @@ def _report(args: argparse.Namespace) -> int:
         sys.stderr.write(f"report {text}\n")
         sys.stderr.flush()
 
-    print(report.build(args.out, log=None if args.quiet else log))
+    print(report.build(args.out, log=None if args.quiet else log, stop_token=args.stop_token))
     return 0
 
 
@@ -129,7 +130,8 @@ def _compare_plants(args: argparse.Namespace) -> int:
     progress = None if args.quiet else (lambda label: cli.progress_bar(f"{name} {label}"))
     table = compare.compare_plants(args.scenario, args.plant, out, progress=progress,
                                    controller=args.controller, stop=args.stop,
-                                   parameter_sets=cli.parameter_sets(args))
+                                   parameter_sets=cli.parameter_sets(args),
+                                   stop_token=args.stop_token)
     print(compare.format_table(table, compare.PLANT_KEYS))
     print(out)
     return 0

@@ -5,13 +5,17 @@ from __future__ import annotations
 import shutil
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 from . import results
 from . import scenario as scenarios
-from .master import Master, Progress, Result, RunFailed
+from .master import Master
+from .observers import Progress
 from .parameters import ParameterSet
 from .paths import results_dir
+from .results import Result, RunFailed
 from .ssp import load_ssp
+from .stop import StopToken
 
 
 def prepare(
@@ -45,8 +49,9 @@ def prepare(
     return sc
 
 
-def metric_options(scenario: str | Path | scenarios.Scenario) -> dict[str, float]:
-    """The scenario's ``[metrics]`` table (the windows its metrics are taken over)."""
+def metric_options(scenario: str | Path | scenarios.Scenario) -> dict[str, Any]:
+    """The scenario's ``[metrics]`` table (the windows its metrics are taken over: numbers,
+    keyword arguments of the registered metric functions)."""
     if isinstance(scenario, scenarios.Scenario):
         return dict(scenario.metric_options)
     if str(scenario).endswith(".ssp"):
@@ -61,13 +66,15 @@ def cleanup(sc: scenarios.Scenario) -> None:
 
 
 def simulate(
-    scenario: str | Path | scenarios.Scenario, progress: Progress | None = None, **options
+    scenario: str | Path | scenarios.Scenario, progress: Progress | None = None,
+    stop_token: StopToken | None = None, **options,
 ) -> tuple[Result, list[str]]:
-    """Run a scenario; return the result and any warnings. Options as :func:`prepare`."""
+    """Run a scenario; return the result and any warnings. Options as :func:`prepare`;
+    ``stop_token`` ends the run at the next step boundary once set."""
     sc = prepare(scenario, **options)
     try:
         master = Master(sc)
-        return master.run(progress), master.warnings
+        return master.run(progress, stop_token=stop_token), master.warnings
     finally:
         if not isinstance(scenario, scenarios.Scenario):
             cleanup(sc)
@@ -100,7 +107,7 @@ def default_output(sc: scenarios.Scenario) -> Path:
 
 def run_to_csv(
     scenario: str | Path, out: Path | None = None, *, progress: Progress | None = None,
-    **options,
+    stop_token: StopToken | None = None, **options,
 ) -> tuple[Path, list[str]]:
     """Run and write the CSV and sidecar; if the run fails write ``<name>.incomplete.csv``.
 
@@ -114,7 +121,7 @@ def run_to_csv(
         stream = results.CsvStream(out)
         master = Master(sc)
         try:
-            result = master.run(progress, sink=lambda rows: stream.write(master.headers, rows))
+            result = master.run(progress, sink=stream.write, stop_token=stop_token)
         except RunFailed as exc:  # diverged, an FMU failed, or interrupted: the rows done
             partial = stream.finish(exc.result, results.incomplete_path(out))
             exc.partial = partial

@@ -19,12 +19,14 @@ import contextlib
 import os
 import signal
 import sys
+from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
 from . import __version__, api, plugins, progress
 from . import scenario as scenarios
 from .errors import CosimError, InputError
+from .stop import StopToken
 
 #: The engine's own subcommands (plugins add theirs: :func:`commands`).
 ENGINE_COMMANDS = ("run", "list", "check", "export-ssp", "export-osp", "sweep", "tune")
@@ -176,7 +178,7 @@ def _run(args: argparse.Namespace) -> int:
     path, warnings = api.run_to_csv(
         args.scenario, args.out, controller=args.controller, replace=replacements(args),
         step=args.step, stop=args.stop, progress=None if args.quiet else progress_bar(label),
-        parameter_sets=parameter_sets(args),
+        parameter_sets=parameter_sets(args), stop_token=args.stop_token,
     )
     for line in warnings:
         sys.stderr.write(line + "\n")
@@ -206,7 +208,8 @@ def _sweep(args: argparse.Namespace) -> int:
     if args.workers < 1:
         raise InputError("--workers must be at least 1")
     table = sweep.run(plan, args.out, workers=args.workers, quiet=args.quiet, dask=args.dask,
-                      scheduler=args.scheduler, parameter_sets=parameter_sets(args))
+                      scheduler=args.scheduler, parameter_sets=parameter_sets(args),
+                      stop_token=args.stop_token)
     info = sweep.summary(table)
     print(f"{info['passed']}/{info['runs']} runs passed ({info['pass_rate']:.1%}), "
           f"{info['failed_with_error']} with an error")
@@ -223,7 +226,7 @@ def _tune(args: argparse.Namespace) -> int:
     spec = tune_spec.load(args.spec, trials=args.trials, seed=args.seed,
                           parameter_sets=parameter_sets(args))
     outcome = tune.run(spec, args.out, workers=args.workers, quiet=args.quiet, dask=args.dask,
-                       scheduler=args.scheduler)
+                       scheduler=args.scheduler, stop_token=args.stop_token)
     if not outcome.feasible:  # results written; best.ssv holds the least-violating trial
         sys.stderr.write(f"cosim: error: {_one_line(outcome.line)}\n")
         return 1
@@ -257,47 +260,45 @@ def _list() -> int:
 
 
 @contextmanager
-def _interruptible():
-    """SIGINT/SIGTERM only record their number (:data:`cosim.master.INTERRUPT`): the FMUs
-    share this interpreter, and an exception raised inside their code would become
-    fmi2Fatal. The step loop and the campaign engines stop at the next boundary."""
-    from .master import INTERRUPT
+def _interruptible() -> Iterator[StopToken]:
+    """SIGINT/SIGTERM only request a stop of the token this yields: the FMUs share this
+    interpreter, and an exception raised inside their code would become fmi2Fatal. The step
+    loop and the campaign engines stop at the next boundary; a second signal ends now."""
+
+    token = StopToken()
 
     def handler(signum, frame):
-        if INTERRUPT:  # the second one: the user insists
+        if token:  # the second one: the user insists
             progress.end_line()
             sys.stderr.write("cosim: interrupted again: stopping now\n")
             sys.stderr.flush()
             os._exit(128 + signum)
-        INTERRUPT.append(signum)
+        token.request(signum)
 
-    INTERRUPT.clear()
     old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
-        yield
+        yield token
     finally:
         for s, h in old.items():
             signal.signal(s, h)
-        INTERRUPT.clear()
 
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point; returns the exit status."""
-    from .master import INTERRUPT
-
-    with _interruptible():
-        code = _main(argv)
-        if INTERRUPT and code != 2:  # a command without a step loop finished anyway
-            return 128 + INTERRUPT[0]
+    with _interruptible() as stop:
+        code = _main(argv, stop)
+        if stop and code != 2:  # a command without a step loop finished anyway
+            return 128 + (stop.signum or 2)
         return code
 
 
-def _main(argv: list[str] | None) -> int:
+def _main(argv: list[str] | None, stop: StopToken) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     try:
         if argv and not argv[0].startswith("-") and argv[0] not in commands():
             argv.insert(0, "run")
         args = _parser().parse_args(argv)
+        args.stop_token = stop  # for the commands: ends their runs at a step boundary
         for option in plugins.registry().options:
             if option.command == args.command:
                 option.apply(args)
@@ -319,13 +320,11 @@ def _main(argv: list[str] | None) -> int:
         _parser().print_help()
         return 2
     except CosimError as exc:
-        from .master import INTERRUPT
-
         progress.end_line()
         message = _one_line(str(exc))
-        if INTERRUPT:
+        if stop:
             sys.stderr.write(f"cosim: {message}\n")
-            return 128 + INTERRUPT[0]
+            return 128 + (stop.signum or 2)
         sys.stderr.write(f"cosim: error: {message}\n")
         return exc.exit_code
     except KeyboardInterrupt:

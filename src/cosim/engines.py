@@ -26,7 +26,7 @@ import pandas as pd
 from .api import prepare
 from .errors import SimulationError
 from .fmu_files import model_description
-from .master import Result
+from .results import Result
 from .scenario import Scenario
 
 

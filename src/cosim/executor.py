@@ -5,7 +5,7 @@ inputs) in, a row of metrics out (:func:`evaluate`). A failing or diverging run 
 with its message, never an exception.
 
 Every process that runs jobs (this one, each pool worker, each Dask worker) keeps one
-:class:`~cosim.master.InstancePool` per thread: the FMUs are extracted and instantiated
+:class:`~cosim.pool.InstancePool` per thread: the FMUs are extracted and instantiated
 once and reset (``fmi2Reset``) between runs. The extraction folders live below one
 temporary folder of this process, removed when the executor closes, also when the pool's
 workers are terminated.
@@ -23,15 +23,18 @@ import stat
 import tempfile
 import threading
 import time
-from collections.abc import Generator, Sequence
+from collections.abc import Generator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from . import api, plugins
 from .errors import CosimError, InputError, ResourceError
-from .master import INTERRUPT, InstancePool, Interrupted, Master
+from .master import Master
 from .parameters import ParameterSet, ParameterValue
+from .pool import InstancePool
+from .results import Interrupted
+from .stop import StopToken
 
 _LOCAL = threading.local()  # one pool per thread: a Dask worker may run several threads
 
@@ -46,7 +49,7 @@ class Job:
     controller: str | None = None
     stop_time: float | None = None
     parameter_sets: tuple[ParameterSet, ...] = ()
-    inputs: dict[str, ParameterValue] = field(default_factory=dict)
+    inputs: Mapping[str, ParameterValue] = field(default_factory=dict)
     layer: str = "sample"
     replace: dict[str, Path] = field(default_factory=dict)  # role -> FMU (--replace)
 
@@ -79,7 +82,7 @@ def _close_pool() -> None:
         pool.close()
 
 
-def evaluate(job: Job, root: str | None = None) -> dict:
+def evaluate(job: Job, root: str | None = None, stop_token: StopToken | None = None) -> dict:
     """Run ``job``; return ``run_id``, its metrics (every registered one,
     :mod:`cosim.plugins`), ``error`` (empty when it ran), ``error_kind`` and ``wall_time``
     [s]. NaN metrics are None.
@@ -96,7 +99,7 @@ def evaluate(job: Job, root: str | None = None) -> dict:
     sc = None
     try:
         sc = job.prepare()
-        table = Master(sc, _pool(root)).run().to_dataframe()
+        table = Master(sc, _pool(root)).run(stop_token=stop_token).to_dataframe()
         row.update(plugins.registry().metrics(table, sc.metric_options))
         row["error"] = row["error_kind"] = ""
     except Interrupted:
@@ -178,12 +181,14 @@ class Executor:
     """Runs jobs serially (``workers == 1``), on a local spawn pool of ``workers`` processes,
     or on Dask (``dask="local"``: a LocalCluster of ``workers`` processes; ``scheduler``: an
     existing cluster). Use it as a context manager; :meth:`map` may be called many times
-    and the workers (and their FMU instances) stay up in between.
+    and the workers (and their FMU instances) stay up in between. Once ``stop_token`` is set,
+    :meth:`map` stops at the next finished run (a serial run at its next step).
     """
 
     def __init__(self, workers: int = 1, dask: str | None = None,
-                 scheduler: str | None = None) -> None:
+                 scheduler: str | None = None, stop_token: StopToken | None = None) -> None:
         self.workers, self.dask, self.scheduler = workers, dask, scheduler
+        self.stop = stop_token if stop_token is not None else StopToken()
         self.client: Any = None
         self.cluster: Any = None
         self.pool: Any = None  # multiprocessing.pool.Pool, made at the first map
@@ -234,13 +239,13 @@ class Executor:
                                       pure=False)
             for future in as_completed(futures):
                 yield future.result()
-                if INTERRUPT:
+                if self.stop:
                     self.client.cancel(futures)
                     return
         elif self.workers <= 1:
             for job in jobs:
-                yield evaluate(job, self.root)
-                if INTERRUPT:
+                yield evaluate(job, self.root, self.stop)
+                if self.stop:
                     return
         else:
             if self.pool is None:
@@ -249,9 +254,9 @@ class Executor:
             rows = self.pool.imap_unordered(_worker, [(j, self.root) for j in jobs])
             for row in rows:
                 yield row
-                if INTERRUPT:
+                if self.stop:
                     break
-            if INTERRUPT:  # the pool's other runs go on: stop it, nothing more is recorded
+            if self.stop:  # the pool's other runs go on: stop it, nothing more is recorded
                 del rows  # it holds the pool, whose semaphores must go before os._exit
                 self._stop_pool()
 

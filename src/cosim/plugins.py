@@ -146,8 +146,10 @@ def _targets() -> list[tuple[str, str]]:
     listed = os.environ.get("COSIM_PLUGINS")
     if listed is not None:
         return [(t.strip(), t.strip()) for t in listed.split(",") if t.strip()]
-    found = entry_points(group=GROUP)
-    return sorted(((ep.name, ep.value) for ep in found), key=lambda pair: pair[0])
+    found: dict[str, str] = {}
+    for ep in entry_points(group=GROUP):  # the first of a name on sys.path wins
+        found.setdefault(ep.name, ep.value)
+    return sorted(found.items())
 
 
 def _load(name: str, target: str) -> Callable[[Registry], None]:

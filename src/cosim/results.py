@@ -1,16 +1,59 @@
-"""Writing results: CSV at full precision plus a JSON sidecar, both atomically."""
+"""What a run produced (:class:`Result`, or a :class:`RunFailed` holding the rows done),
+and writing it: CSV at full precision plus a JSON sidecar, both atomically."""
 
 from __future__ import annotations
 
 import json
 import os
 import tempfile
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any, TextIO
 
 import numpy as np
 
-from .errors import InputError
-from .master import Result
+from .errors import InputError, SimulationError
+
+
+@dataclass
+class Result:
+    """Recorded signals: ``data[:, 0]`` is time, ``columns`` names every column.
+
+    Signals are every Real output of every FMU (other output types are not recorded).
+    """
+
+    columns: list[str]
+    data: np.ndarray
+    units: dict[str, str]
+    metadata: dict
+    complete: bool = True
+    signals: list[tuple[str, str]] = field(default_factory=list)  # (component, output)
+
+    def to_dataframe(self) -> Any:
+        """The result as a pandas DataFrame (one column per signal, ``time`` first)."""
+        import pandas as pd
+
+        return pd.DataFrame(self.data, columns=self.columns)
+
+
+class RunFailed(SimulationError):
+    """The run stopped early (an FMU failed); ``result`` holds the rows completed."""
+
+    def __init__(self, message: str, result: Result) -> None:
+        super().__init__(message)
+        self.result = result
+        self.partial: Path | None = None  # where those rows were written, if they were
+
+
+class Divergence(RunFailed):
+    """A recorded signal became non-finite; ``result`` holds the rows up to that point."""
+
+
+class Interrupted(RunFailed):
+    """A stop was requested (:class:`~cosim.stop.StopToken`); the run stopped at a step
+    boundary."""
+
+    exit_code = 130
 
 _UMASK = os.umask(0)
 os.umask(_UMASK)
@@ -66,23 +109,24 @@ class CsvStream:
     def __init__(self, path: Path) -> None:
         self.path = Path(path)
         check_writable(self.path)  # now; the file itself comes with the first rows
-        self.handle = None
+        self.handle: TextIO | None = None
         self.rows = 0
 
-    def _open(self, columns: list[str]) -> None:
+    def _open(self, columns: list[str]) -> TextIO:
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             fd, self.tmp = tempfile.mkstemp(dir=self.path.parent, prefix=f".{self.path.name}.",
                                             suffix=".tmp")
         except OSError as exc:
             raise InputError(f"cannot write {self.path}: {exc.strerror or exc}") from None
-        self.handle = os.fdopen(fd, "w", encoding="utf-8", newline="\n")
-        self.handle.write(",".join(columns) + "\n")
+        handle = os.fdopen(fd, "w", encoding="utf-8", newline="\n")
+        handle.write(",".join(columns) + "\n")
+        return handle
 
     def write(self, columns: list[str], rows: np.ndarray) -> None:
         """Append ``rows`` (the file and its header come with the first call)."""
         if self.handle is None:
-            self._open(columns)
+            self.handle = self._open(columns)
         try:
             self.handle.write(csv_rows(rows))
         except OSError as exc:
@@ -94,7 +138,7 @@ class CsvStream:
         """Close, rename to ``target`` (default: the path given) and write the sidecar."""
         target = Path(target) if target is not None else self.path
         if self.handle is None:
-            self._open(result.columns)
+            self.handle = self._open(result.columns)
         try:
             self.handle.flush()
             os.fsync(self.handle.fileno())

@@ -140,7 +140,7 @@ class Scenario:
     def replaced(self, name: str, fmu: Path) -> Scenario:
         """The components playing the role ``name`` (or, if none does, the component called
         ``name``) run ``fmu`` instead; the scenario's values for parameters it lacks are
-        dropped with a warning (:func:`cosim.master.typed_parameters`)."""
+        dropped with a warning (:func:`cosim.parameter_types.typed_parameters`)."""
         chosen = [c for c in self.components if c.role == name] or [
             c for c in self.components if c.name == name]
         if not chosen:

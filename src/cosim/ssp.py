@@ -28,7 +28,7 @@ from xml.etree import ElementTree as ET
 
 from .archives import safe_extract
 from .errors import InputError
-from .master import model_variables, typed_parameters
+from .parameter_types import model_variables, typed_parameters
 from .parameters import (
     ParameterValue,
     finite,
@@ -120,7 +120,7 @@ def load_ssp(path: Path, workdir: Path | None = None) -> Scenario:
     if not path.is_file():
         raise InputError(f"SSP archive {path} not found")
     owned = workdir is None
-    target = Path(tempfile.mkdtemp(prefix="cosim-ssp-")) if owned else Path(workdir)
+    target = Path(workdir) if workdir is not None else Path(tempfile.mkdtemp(prefix="cosim-ssp-"))
     try:
         safe_extract(path, target)
         sc = _parse(path, target)
@@ -133,10 +133,16 @@ def load_ssp(path: Path, workdir: Path | None = None) -> Scenario:
 
 def _bound(element, path: Path, target: Path, where: str) -> dict[str, ParameterValue]:
     """The values an element's ``ssd:ParameterBindings`` bind, in order (a later one wins):
-    inline ``ssd:ParameterValues`` or an ``.ssv`` file of the archive (``source``); a
-    ``prefix`` selects the names that start with it, and is removed from them."""
+    inline ``ssd:ParameterValues`` or an ``.ssv`` file of the archive (``source``). A
+    ``prefix``, another binding type or a parameter mapping is refused: not applied here."""
     values: dict[str, ParameterValue] = {}
     for binding in element.findall("ssd:ParameterBindings/ssd:ParameterBinding", NS):
+        kind = binding.get("type", SSV_TYPE)
+        if kind != SSV_TYPE:
+            raise InputError(f"{where}: parameter binding of type {kind!r} is not supported "
+                             f"(only {SSV_TYPE})")
+        if binding.find("ssd:ParameterMapping", NS) is not None:
+            raise InputError(f"{where}: parameter mappings are not supported")
         source = binding.get("source")
         if source:
             file = (target / source).resolve()
@@ -148,12 +154,37 @@ def _bound(element, path: Path, target: Path, where: str) -> dict[str, Parameter
             sets = binding.findall("ssd:ParameterValues/ssv:ParameterSet", NS)
         if not sets:
             raise InputError(f"{where}: a parameter binding has no ssv:ParameterSet")
-        prefix = binding.get("prefix", "")
+        if binding.get("prefix"):
+            raise InputError(f"{where}: parameter binding prefix {binding.get('prefix')!r} is "
+                             "not supported (give the names in full)")
         for pset in sets:
-            for name, value in parameters_of(pset, where).items():
-                if name.startswith(prefix):
-                    values[name[len(prefix):]] = value
+            values.update(parameters_of(pset, where))
     return values
+
+
+SSV_TYPE = "application/x-ssp-parameter-set"
+FMU_TYPE = "application/x-fmu-sharedlibrary"
+
+
+def _refuse_unsupported(system: ET.Element, path: Path) -> None:
+    """One line for what this master cannot run as written, instead of dropping it: nested
+    systems, elements other than FMU components, model exchange, signal dictionaries."""
+    for element in system.findall("ssd:Elements/*", NS):
+        tag = element.tag.rpartition("}")[2]
+        name = element.get("name", "?")
+        if tag == "System":
+            raise InputError(f"{path}: nested system {name!r} is not supported (flatten it)")
+        if tag != "Component":
+            raise InputError(f"{path}: element {tag} {name!r} is not supported "
+                             "(only FMU components)")
+        kind = element.get("type", FMU_TYPE)
+        if kind != FMU_TYPE:
+            raise InputError(f"{path}: component {name!r} of type {kind!r} is not supported "
+                             "(only FMUs)")
+        if element.get("implementation", "CoSimulation") not in ("CoSimulation", "any"):
+            raise InputError(f"{path}: component {name!r}: only co-simulation is supported")
+    if system.find("ssd:SignalDictionaries", NS) is not None:
+        raise InputError(f"{path}: signal dictionaries are not supported")
 
 
 def _parse(path: Path, target: Path) -> Scenario:
@@ -174,6 +205,7 @@ def _parse_ssd(path: Path, target: Path) -> Scenario:
     system = root.find("ssd:System", NS)
     if system is None:
         raise InputError(f"{path}: SystemStructure.ssd has no System")
+    _refuse_unsupported(system, path)
     components = []
     for element in system.findall("ssd:Elements/ssd:Component", NS):
         fmu = (target / element.get("source", "")).resolve()
@@ -194,15 +226,18 @@ def _parse_ssd(path: Path, target: Path) -> Scenario:
                       for c in components]
     connections = []
     for c in system.findall("ssd:Connections/ssd:Connection", NS):
-        conn = Connection(c.get("startElement"), c.get("startConnector"), c.get("endElement"),
-                          c.get("endConnector"))
+        if len(c):
+            raise InputError(f"{path}: connection {c.get('startElement')}."
+                             f"{c.get('startConnector')}: transformations are not supported")
+        conn = Connection(c.get("startElement") or "", c.get("startConnector") or "",
+                          c.get("endElement") or "", c.get("endConnector") or "")
         if conn.source not in names or conn.target not in names:
             raise InputError(f"{path}: connection {conn} names an unknown component")
         connections.append(conn)
     experiment = root.find("ssd:DefaultExperiment", NS)
     start = float(experiment.get("startTime", 0.0)) if experiment is not None else 0.0
-    stop = float(experiment.get("stopTime")) if experiment is not None and experiment.get(
-        "stopTime") else None
+    stop_text = experiment.get("stopTime") if experiment is not None else None
+    stop = float(stop_text) if stop_text else None
     step = root.find(".//osp:FixedStepAlgorithm", NS)
     if stop is None or step is None:
         raise InputError(f"{path}: needs a DefaultExperiment stopTime and an OSP "

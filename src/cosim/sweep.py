@@ -26,8 +26,9 @@ from . import api, plugins, progress, results
 from .campaign import Campaign, RunSpec
 from .errors import CosimError, InputError
 from .executor import Executor, Job
-from .master import INTERRUPT, check_parameters, model_variables
+from .parameter_types import check_parameters, model_variables
 from .parameters import ParameterSet
+from .stop import StopToken
 
 
 def check(campaign: Campaign) -> None:
@@ -101,12 +102,15 @@ def _progress(total: int):
 
 def run(campaign: Campaign, out: Path, workers: int = 1, quiet: bool = False,
         dask: str | None = None, scheduler: str | None = None,
-        parameter_sets: Sequence[ParameterSet] = ()) -> pd.DataFrame:
+        parameter_sets: Sequence[ParameterSet] = (),
+        stop_token: StopToken | None = None) -> pd.DataFrame:
     """Run (or resume) the campaign into ``out``; return the table, one row per run.
 
     Engines: serial (``workers == 1``), a local process pool (``workers > 1``), or Dask
     (``dask="local"`` for a LocalCluster of ``workers`` processes, or ``scheduler``).
     ``parameter_sets`` (``--parameters``, ``--set``) apply to every run, under the samples.
+    Once ``stop_token`` is set the campaign ends after the runs under way, keeping every finished
+    one.
     """
     if parameter_sets:
         campaign = replace(campaign, parameter_sets=(*campaign.parameter_sets, *parameter_sets))
@@ -128,7 +132,7 @@ def run(campaign: Campaign, out: Path, workers: int = 1, quiet: bool = False,
     show = (lambda *a: None) if quiet else _progress(len(specs))
     failed = sum(1 for r in done.values() if not r["passed"])
     count = len(specs) - len(todo)
-    with Executor(workers, dask, scheduler) as executor, \
+    with Executor(workers, dask, scheduler, stop_token) as executor, \
             open(log, "a", encoding="utf-8") as handle, \
             contextlib.closing(executor.map([job(campaign, s) for s in todo.values()])) as runs:
         for ran in runs:
@@ -140,7 +144,7 @@ def run(campaign: Campaign, out: Path, workers: int = 1, quiet: bool = False,
             failed += 0 if row["passed"] else 1
             count += 1
             show(count, failed, len(specs) - len(todo))
-    if INTERRUPT:
+    if executor.stop:
         raise CosimError(f"campaign interrupted: {count} of {len(specs)} runs are in {log}; "
                          "run it again into the same folder to resume")
     rows = [dict(done[s.run_id]) for s in specs]
@@ -190,8 +194,8 @@ def plot(table: pd.DataFrame, path: Path) -> Path:
                  if s.pareto and all(k in table for k in s.pareto)), None)
     fig, axes = plt.subplots(1, len(keys) + 1, figsize=(4 * (len(keys) + 1), 3.6),
                              squeeze=False)
-    axes = list(axes[0])
-    for ax, key in zip(axes, keys):
+    panels = list(axes[0])
+    for ax, key in zip(panels, keys):
         values = pd.to_numeric(runs[key], errors="coerce")
         values = values[np.isfinite(values)]
         try:
@@ -205,7 +209,7 @@ def plot(table: pd.DataFrame, path: Path) -> Path:
         ax.tick_params(axis="x", labelrotation=20)
         ax.set_xlabel(f"{key} [{units.get(key, '1')}]")
         ax.set_ylabel("runs")
-    ax = axes[-1]
+    ax = panels[-1]
     if pair is not None:
         x, y = pair
         ok = runs.passed.astype(bool)

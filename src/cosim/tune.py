@@ -36,8 +36,9 @@ import pandas as pd
 from . import api, plugins, progress, results
 from .errors import CosimError, InputError
 from .executor import Executor, Job
-from .master import INTERRUPT, check_parameters, coerce_value, model_variables
+from .parameter_types import check_parameters, coerce_value, model_variables
 from .parameters import ParameterValue, printable, ssv_bytes
+from .stop import StopToken
 from .tune_spec import TuneSpec, scenario_label
 
 STUDY = "tune"
@@ -327,8 +328,10 @@ def _best(spec: TuneSpec, trials: list):
 
 
 def run(spec: TuneSpec, out: Path, workers: int = 1, quiet: bool = False,
-        dask: str | None = None, scheduler: str | None = None) -> Outcome:
-    """Run (or resume) the tune into ``out``; write its results; say how it ended."""
+        dask: str | None = None, scheduler: str | None = None,
+        stop_token: StopToken | None = None) -> Outcome:
+    """Run (or resume) the tune into ``out``; write its results; say how it ended. Once
+    ``stop_token`` is set it ends after the trials under way, keeping every finished one."""
     digests, types = check(spec)
     identity = spec.sha256(digests)
     out = Path(out)
@@ -337,7 +340,7 @@ def run(spec: TuneSpec, out: Path, workers: int = 1, quiet: bool = False,
     db = out / "tune.db"
     for name in OUTPUTS:
         results.check_writable(out / name)
-    with Executor(workers, dask, scheduler) as executor:  # an unreachable cluster: exit 2 now
+    with Executor(workers, dask, scheduler, stop_token) as executor:  # unreachable cluster: exit 2
         try:
             out.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
@@ -349,7 +352,7 @@ def run(spec: TuneSpec, out: Path, workers: int = 1, quiet: bool = False,
                 distributions = _distributions(spec)
                 _requeue_running(study, len(distributions))
                 _search(spec, study, distributions, executor, quiet, out)
-                if INTERRUPT:
+                if executor.stop:
                     raise CosimError(f"tune interrupted: {len(_finished(study))} of "
                                      f"{spec.trials} trials are in {db}; run it again into "
                                      "the same folder to resume")
@@ -366,7 +369,7 @@ def _search(spec: TuneSpec, study, distributions: dict, executor: Executor, quie
     finished = _finished(study)
     show = _progress(spec, quiet, finished)
     ran = 0
-    while not INTERRUPT and len(finished) < spec.trials:
+    while not executor.stop and len(finished) < spec.trials:
         # trials asked again after a kill come first in the batch (Optuna pops them)
         size = min(spec.parallel_trials, spec.trials - len(finished))
         trials: dict[int, Any] = {}

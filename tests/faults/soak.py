@@ -27,7 +27,8 @@ from pathlib import Path
 from fmpy.fmi2 import FMU2Slave
 
 from cosim.api import prepare
-from cosim.master import InstancePool, Master
+from cosim.master import Master
+from cosim.pool import InstancePool
 
 SCENARIO = Path(__file__).resolve().parents[2] / "scenarios" / "helix.toml"
 

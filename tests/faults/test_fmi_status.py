@@ -156,11 +156,21 @@ def test_a_failed_run_in_compare_is_one_line_too(tmp_path, faulty_plant):
     assert "scenario helix, hybrid: plant: fmi2DoStep failed with status 2" in proc.stderr
 
 
-def test_a_stale_interrupt_flag_does_not_stop_the_next_command(fmu_dir, tmp_path):
-    from cosim import cli
-    from cosim.master import INTERRUPT
+def test_a_stop_token_ends_the_run_at_the_next_step_and_stays_its_own(fmu_dir, tmp_path):
+    """A stop requested before the first step ends the run after it (the rows of t0 and t1
+    kept as the incomplete result); the token is the run's own: the next command runs."""
+    import pandas as pd
 
-    INTERRUPT.append(15)  # as a signal handled in an earlier command of this process
+    from cosim import api, cli
+    from cosim.results import Interrupted
+    from cosim.stop import StopToken
+
+    token = StopToken()
+    token.request(15)
+    with pytest.raises(Interrupted, match=r"interrupted at t = 0\.01"):
+        api.run_to_csv("helix", tmp_path / "a.csv", stop=1.0, stop_token=token)
+    partial = pd.read_csv(tmp_path / "a.incomplete.csv")
+    assert list(partial.time) == [0.0, 0.01] and not (tmp_path / "a.csv").exists()
     assert cli.main(["run", "helix", "--stop", "0.05", "--out", str(tmp_path / "a.csv"),
                      "--quiet"]) == 0
-    assert not INTERRUPT and (tmp_path / "a.csv").exists()
+    assert (tmp_path / "a.csv").exists() and not (tmp_path / "a.incomplete.csv").exists()

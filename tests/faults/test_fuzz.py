@@ -66,6 +66,7 @@ def _load(text: str, folder: Path):
         return None
 
 
+@pytest.mark.slow
 @settings(max_examples=500, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(tree=st.dictionaries(keys, trees, max_size=8))
 def test_random_scenario_trees_load_or_fail_with_input_error(tree):
@@ -112,6 +113,7 @@ def test_one_changed_value_in_the_helix_loads_or_fails_with_input_error(where, v
 PLANT_PARAMETERS = ["m11", "m33", "d11", "d33q", "x0", "psi0", "Tm", "X_ext", "N_ext"]
 
 
+@pytest.mark.slow
 @settings(max_examples=40, deadline=None)
 @given(name=st.sampled_from(PLANT_PARAMETERS),
        value=st.floats(allow_nan=False, allow_infinity=False) | st.sampled_from(

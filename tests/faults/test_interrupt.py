@@ -64,6 +64,7 @@ def _campaign(tmp_path: Path, runs: int) -> Path:
     return path
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("workers", ["1", "2"])
 def test_ctrl_c_in_a_campaign_keeps_the_finished_rows_and_resumes(fmu_dir, tmp_path, workers):
     campaign = _campaign(tmp_path, runs=12)

@@ -1,0 +1,113 @@
+"""One FMU instance of a run: its model description, its exchange buffers and its calls.
+
+Each FMU gets one ``fmi2SetReal`` (all its inputs), one ``fmi2DoStep`` and one
+``fmi2GetReal`` (all its outputs) per macro step, called through the typed ctypes function
+pointers (each status checked) with preallocated arrays: an FMU's ``fmi2GetReal`` writes
+straight into its slice of the one output buffer, its inputs are gathered from that buffer
+with one ``numpy.take``. Nothing here allocates per step.
+"""
+
+from __future__ import annotations
+
+import ctypes
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import FMU2Slave, fmi2Real, fmi2ValueReference
+from fmpy.model_description import ModelDescription, ScalarVariable
+
+from .errors import SimulationError
+from .scenario import Component
+
+
+def _real_buffers(n: int, vrs: list[int]) -> tuple[Any, Any, np.ndarray]:
+    vr = (fmi2ValueReference * n)(*vrs)
+    values = (fmi2Real * n)()
+    view = np.ctypeslib.as_array(values) if n else np.zeros(0)
+    return vr, values, view
+
+
+@dataclass
+class Instance:
+    """One FMU instance and its preallocated exchange buffers.
+
+    ``outputs`` are the Real outputs the master exchanges and records (every other output
+    type is recorded by no one: results hold Real signals only).
+    """
+
+    component: Component
+    md: ModelDescription
+    unzipdir: str
+    variables: dict[str, ScalarVariable]
+    outputs: list[ScalarVariable]
+    slave: FMU2Slave | None = None
+    log: list[str] = field(default_factory=list)
+    errors: list[str] = field(default_factory=list)  # messages logged with status >= error
+    fatal: bool = False  # the FMU returned fmi2Fatal: no further call on its instances
+
+    @property
+    def name(self) -> str:
+        return self.component.name
+
+    def bind(self, inputs: list[int], sources: list[int], out_start: int) -> None:
+        """Preallocate the set/get arrays: ``inputs`` vrs fed from buffer ``sources``."""
+        self.in_src = np.array(sources, dtype=np.intp)
+        self.in_vr, self.in_values, self.in_view = _real_buffers(len(inputs), inputs)
+        vrs = [v.valueReference for v in self.outputs]
+        self.out_vr = (fmi2ValueReference * len(vrs))(*vrs)
+        self.n_in, self.n_out = len(inputs), len(vrs)
+        self.out_start = out_start
+
+    def attach(self, buffer: ctypes.Array) -> None:
+        """Point the outputs at their slice of ``buffer``; take the typed FMI functions."""
+        self.out_ptr = ctypes.cast(ctypes.byref(buffer, 8 * self.out_start),
+                                   ctypes.POINTER(fmi2Real))
+        assert self.slave is not None
+        dll = self.slave.dll
+        self.handle = self.slave.component
+        self.c_set, self.c_step, self.c_get = (
+            dll.fmi2SetReal, dll.fmi2DoStep, dll.fmi2GetReal)
+
+    def set_inputs(self, view: np.ndarray) -> None:
+        """Gather the inputs from the output buffer ``view`` and set them (one call)."""
+        if self.n_in:
+            np.take(view, self.in_src, out=self.in_view)
+            status = self.c_set(self.handle, self.in_vr, self.n_in, self.in_values)
+            if status > 1:
+                raise FMICallException("fmi2SetReal", status)
+
+    def get_outputs(self) -> None:
+        """Read every output into its slice of the buffer (one call)."""
+        if self.n_out:
+            status = self.c_get(self.handle, self.out_vr, self.n_out, self.out_ptr)
+            if status > 1:
+                raise FMICallException("fmi2GetReal", status)
+
+    def step(self, t: float, h: float) -> None:
+        """``fmi2DoStep`` from ``t`` over ``h``."""
+        status = self.c_step(self.handle, t, h, 1)
+        if status > 1:
+            raise FMICallException("fmi2DoStep", status)
+
+
+class StepFailed(Exception):
+    """An FMI call of ``instance`` failed during a step."""
+
+    def __init__(self, instance: Instance, error: FMICallException) -> None:
+        super().__init__(str(error))
+        self.instance, self.error = instance, error
+
+
+def last_log(inst: Instance) -> str:
+    """The instance's last log message, on one line."""
+    if not inst.log:
+        return ""
+    return ": " + " ".join(inst.log[-1].split())
+
+
+def fmi_error(inst: Instance, exc: FMICallException, t: float) -> SimulationError:
+    """The one-line error of a failed FMI call: instance, call, time, its last message."""
+    call = str(exc).rstrip(".")
+    return SimulationError(f"{inst.name}: {call} at t = {t!r}{last_log(inst)}")

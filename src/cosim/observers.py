@@ -1,0 +1,148 @@
+"""What watches the step loop, and may act on it: observers.
+
+An :class:`Observer` is told when the run starts (the :class:`~cosim.system.System` is
+initialized: headers, units, the output buffer and the instances are known), before each
+step (``before_step(k, t)``: the place to set an input or a parameter at a time, or to
+override a connection's value in ``system.view``), after each step (``after_step(k, t)``
+with ``k`` steps done at time ``t``: the place to record, check, report and pace against the
+wall clock), and when it ends. An observer stops the run by raising :class:`Stop`. The
+master calls only the hooks an observer defines.
+
+The master's own: :class:`Recorder` (rows in memory, or handed to a sink in blocks as the
+run goes), :class:`DivergenceCheck`, :class:`StopCheck` (a :class:`~cosim.stop.StopToken`)
+and :class:`ProgressReport`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+import numpy as np
+
+from .errors import InputError
+from .results import Divergence, Interrupted, Result, RunFailed
+from .stop import StopToken
+from .system import System
+
+Progress = Callable[[int, int], None]
+#: A sink takes the headers and a block of rows (time first), as the run produces them.
+Sink = Callable[[list[str], np.ndarray], None]
+MAX_RECORD_BYTES = 4 * 2**30
+
+
+class Stop(Exception):
+    """Raised by an observer to end the run now, as a ``kind`` of :class:`RunFailed`."""
+
+    def __init__(self, message: str, kind: type[RunFailed] = RunFailed) -> None:
+        super().__init__(message)
+        self.kind = kind
+
+
+class Observer:
+    """Base class: every hook does nothing (and is not called unless overridden)."""
+
+    def start(self, system: System, n_steps: int) -> None:
+        """The system is initialized; ``n_steps`` macro steps follow."""
+
+    def before_step(self, k: int, t: float) -> None:
+        """Step ``k`` (from ``t``) is about to be taken."""
+
+    def after_step(self, k: int, t: float) -> None:
+        """``k`` steps are done; the outputs in ``system.view`` are those at ``t``."""
+
+    def finish(self, complete: bool) -> None:
+        """The run ended (``complete``: every step done and the FMUs terminated)."""
+
+
+def hooks(observers: list[Observer], name: str) -> list[Callable[..., None]]:
+    """The bound ``name`` methods of the observers that override it."""
+    return [getattr(o, name) for o in observers
+            if getattr(type(o), name) is not getattr(Observer, name)]
+
+
+class Recorder(Observer):
+    """Every recorded column at every communication point, from t0 on.
+
+    Without a sink all rows stay in memory (refused beyond :data:`MAX_RECORD_BYTES`); with
+    one, a block of ``block`` rows goes to the sink when full, and at the end the rows left.
+    """
+
+    def __init__(self, sink: Sink | None = None, block: int = 4096) -> None:
+        self.sink, self.block = sink, block
+        self.filled = 0
+
+    def start(self, system: System, n_steps: int) -> None:
+        self.headers, self.units, self.metadata = system.headers, system.units, system.metadata
+        self.columns = system.columns
+        width = len(self.headers)
+        size = (n_steps + 1) * width * 8
+        if self.sink is None and size > MAX_RECORD_BYTES:
+            raise InputError(f"recording {n_steps} steps of {width} columns needs "
+                             f"{size / 2**30:.1f} GiB: use a larger step or an earlier stop")
+        rows = min(n_steps + 1, self.block) if self.sink is not None else n_steps + 1
+        self.data = np.empty((rows, width))
+        self.cap = len(self.data)
+        self.view, self.index = system.view, system.record_index
+        self.after_step(0, system.scenario.start_time)
+
+    def after_step(self, k: int, t: float) -> None:
+        if self.filled == self.cap:  # only when streaming
+            assert self.sink is not None
+            self.sink(self.headers, self.data)
+            self.filled = 0
+        row = self.data[self.filled]
+        row[0] = t
+        np.take(self.view, self.index, out=row[1:])
+        self.filled += 1
+
+    def result(self, complete: bool) -> Result:
+        """The rows recorded (none if they went to the sink), as a :class:`Result`."""
+        done = self.data[: self.filled] if hasattr(self, "data") else np.empty((0, 0))
+        if self.sink is not None and hasattr(self, "data"):
+            self.sink(self.headers, done)
+            done = done[:0]
+        self.filled = 0
+        data = done if complete and self.sink is None else done.copy()
+        return Result(getattr(self, "headers", []), data, getattr(self, "units", {}),
+                      getattr(self, "metadata", {}), complete=complete,
+                      signals=getattr(self, "columns", []))
+
+
+class DivergenceCheck(Observer):
+    """Stops the run when an output becomes non-finite (at t0 too)."""
+
+    def start(self, system: System, n_steps: int) -> None:
+        self.system, self.view = system, system.view
+        if not np.isfinite(self.view).all():
+            raise Stop(system.divergence(system.scenario.start_time), Divergence)
+
+    def after_step(self, k: int, t: float) -> None:
+        # one sum finds inf or NaN (inf - inf is NaN); finite values can overflow it
+        if not math.isfinite(self.view.sum()) and not np.isfinite(self.view).all():
+            raise Stop(self.system.divergence(t), Divergence)
+
+
+class StopCheck(Observer):
+    """Stops the run at the step boundary after ``token`` was set."""
+
+    def __init__(self, token: StopToken) -> None:
+        self.token = token
+
+    def after_step(self, k: int, t: float) -> None:
+        if self.token:
+            raise Stop(f"interrupted at t = {t!r}", Interrupted)
+
+
+class ProgressReport(Observer):
+    """Calls ``progress(done, total)`` about every 1 % of the steps."""
+
+    def __init__(self, progress: Progress) -> None:
+        self.progress = progress
+
+    def start(self, system: System, n_steps: int) -> None:
+        self.n, self.every = n_steps, max(1, n_steps // 100)
+
+    def after_step(self, k: int, t: float) -> None:
+        if k % self.every == 0:
+            self.progress(k, self.n)

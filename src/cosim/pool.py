@@ -1,0 +1,165 @@
+"""FMU archives extracted once and instances kept across the runs of one process, and the
+logger callbacks every instance calls.
+
+An FMU keeps the callback pointer it was instantiated with, so the callbacks of an instance
+must outlive it; after ``fmi2Fatal`` an instance is never called again, not even freed
+(FMI 2.0, 2.1.3), and its callbacks are kept for the life of the process
+(:func:`keep_forever`): the FMU may still call its logger.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import shutil
+import tempfile
+from pathlib import Path
+from typing import Any
+
+from fmpy import calloc, free
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import (
+    FMU2Slave,
+    fmi2CallbackAllocateMemoryTYPE,
+    fmi2CallbackFreeMemoryTYPE,
+    fmi2CallbackFunctions,
+    fmi2CallbackLoggerTYPE,
+)
+from fmpy.logging import addLoggerProxy
+from fmpy.model_description import ModelDescription
+
+from . import paths
+from .archives import safe_extract
+from .errors import ResourceError
+from .fmu_files import model_description
+from .instance import Instance
+from .pythonfmu_guards import forget_resources
+from .scenario import Component
+
+#: What abandoned FMUs may still call: kept alive until the process ends, on purpose.
+_KEPT: list[Any] = []
+
+
+def keep_forever(thing: Any) -> None:
+    """Keep ``thing`` (callbacks, instances of an FMU that returned fmi2Fatal) alive."""
+    _KEPT.append(thing)
+
+
+class Callbacks:
+    """fmi2CallbackFunctions whose logger keeps each instance's messages.
+
+    ``instances`` (instance name to :class:`Instance`) may be replaced between runs: an
+    FMU keeps the callback pointer it was instantiated with, so pooled instances share one.
+    """
+
+    def __init__(self, instances: dict[str, Instance]) -> None:
+        self.instances = instances
+
+        def logger(env, name, status, category, message):
+            inst = self.instances.get(name.decode(errors="replace") if name else "")
+            if inst is not None:
+                text = message.decode(errors="replace") if message else ""
+                inst.log.append(text)
+                if status >= 3:  # fmi2Error, fmi2Fatal
+                    inst.errors.append(text)
+
+        self.functions = fmi2CallbackFunctions()
+        self.functions.logger = fmi2CallbackLoggerTYPE(logger)
+        self.functions.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        self.functions.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        addLoggerProxy(ctypes.byref(self.functions))
+
+
+def component_description(component: Component) -> ModelDescription:
+    """The model description of the component's FMU; a missing FMU of the build folder is
+    a :class:`ResourceError` that says to build it."""
+    path = component.fmu
+    if not path.is_file():
+        built_here = path.parent.resolve() == paths.fmu_dir().resolve()
+        hint = ": run python build.py" if built_here else ""
+        raise ResourceError(f"FMU {path} of component {component.name!r} not found{hint}")
+    return model_description(path)
+
+
+def extract(component: Component, root: Path | None) -> tuple[ModelDescription, str]:
+    """The FMU's model description and a new folder below ``root`` it is extracted into."""
+    md = component_description(component)
+    unzipdir = tempfile.mkdtemp(prefix=f"cosim-{component.name}-", dir=root)
+    try:
+        safe_extract(component.fmu, Path(unzipdir))  # refuses entries outside it first
+    except BaseException:
+        shutil.rmtree(unzipdir, ignore_errors=True)
+        raise
+    return md, unzipdir
+
+
+class InstancePool:
+    """FMU archives extracted once and instances kept across the runs of one process.
+
+    A run takes an idle instance of the same FMU file and instance name if there is one and
+    calls ``fmi2Reset`` on it (pythonfmu builds a new Python slave object on reset, so no
+    state survives: a test checks runs are identical to fresh ones); otherwise it
+    instantiates. A run that fails frees its instances instead of returning them.
+    :meth:`close` frees every idle instance and removes the extracted archives.
+    """
+
+    def __init__(self, root: Path | None = None, reuse: bool = True) -> None:
+        self.root = Path(tempfile.mkdtemp(prefix="cosim-pool-", dir=root))
+        self.reuse = reuse  # False: archives extracted once, instances made and freed per run
+        self.callbacks = Callbacks({})
+        self._archives: dict[tuple, tuple[ModelDescription, str]] = {}
+        self._idle: dict[tuple, list[FMU2Slave]] = {}
+        self.instantiated = 0
+        self.reused = 0
+
+    @staticmethod
+    def _file_key(path: Path) -> tuple:
+        stat = path.stat()
+        return (str(path.resolve()), stat.st_mtime_ns, stat.st_size)
+
+    def archive(self, component: Component) -> tuple[ModelDescription, str]:
+        """The FMU's model description and its extraction folder (extracted once)."""
+        key = self._file_key(component.fmu)
+        if key not in self._archives:
+            self._archives[key] = extract(component, self.root)
+        return self._archives[key]
+
+    def take(self, inst: Instance) -> FMU2Slave | None:
+        """An idle instance for ``inst``, already reset, or None."""
+        idle = self._idle.get(self._key(inst))
+        if not idle:
+            return None
+        slave = idle.pop()
+        try:
+            slave.reset()
+        except FMICallException as exc:
+            if exc.status < 4:  # after fmi2Fatal: no call at all, not even a free
+                slave.fmi2FreeInstance(slave.component)
+            return None
+        self.reused += 1
+        return slave
+
+    def give_back(self, inst: Instance, slave: FMU2Slave) -> None:
+        """Keep ``slave`` (terminated) for the next run (free it if not reusing)."""
+        if self.reuse:
+            self._idle.setdefault(self._key(inst), []).append(slave)
+        else:
+            slave.fmi2FreeInstance(slave.component)
+
+    def _key(self, inst: Instance) -> tuple:
+        return (inst.unzipdir, inst.name)
+
+    def abandon(self, unzipdir: str) -> None:
+        """Forget (never call again) the idle instances of an FMU that returned fmi2Fatal."""
+        for key in [k for k in self._idle if k[0] == unzipdir]:
+            keep_forever(self._idle.pop(key))
+
+    def close(self) -> None:
+        """Free every idle instance; remove the extracted archives."""
+        for idle in self._idle.values():
+            for slave in idle:
+                slave.fmi2FreeInstance(slave.component)
+        self._idle.clear()
+        for _, unzipdir in self._archives.values():
+            forget_resources(unzipdir)
+        self._archives.clear()
+        shutil.rmtree(self.root, ignore_errors=True)

@@ -1,0 +1,288 @@
+"""The system of one run: its FMUs opened, wired, instantiated, initialized and freed.
+
+A :class:`System` knows everything about the run before the first step: the instances in
+stepping order, the one output buffer (``view``: every Real output, each instance's
+contiguous), the recorded ``columns`` and their ``headers`` and ``units``, and the run's
+``metadata``. The step loop (:mod:`cosim.algorithms`) and what watches it
+(:mod:`cosim.observers`) only read it.
+"""
+
+from __future__ import annotations
+
+import shutil
+import sys
+from contextlib import ExitStack
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import FMU2Slave, fmi2Real
+from fmpy.model_description import ScalarVariable
+
+from . import pythonfmu_guards as guards
+from .errors import InputError, ResourceError, SimulationError
+from .instance import Instance, fmi_error, last_log
+from .parameter_types import typed_parameters
+from .parameters import ParameterValue
+from .pool import Callbacks, InstancePool, extract, keep_forever
+from .scenario import Component, Scenario
+
+MAX_INIT_PASSES = 20
+#: The binaries this master loads, by platform (FMI 2.0 platform folder names).
+PLATFORMS = {"linux": "linux64", "win32": "win64", "darwin": "darwin64"}
+PLATFORM = PLATFORMS.get(sys.platform, "linux64")
+
+
+class System:
+    """The FMUs of ``scenario``, opened on :meth:`open` and freed when ``stack`` closes.
+
+    With an :class:`InstancePool` the archives are extracted and the instances made once per
+    process and reset between runs; without one every run extracts and frees its own.
+    """
+
+    def __init__(self, scenario: Scenario, pool: InstancePool | None, stack: ExitStack,
+                 warnings: list[str]) -> None:
+        self.scenario, self.pool, self.stack, self.warnings = scenario, pool, stack, warnings
+        self.instances: list[Instance] = []
+        self.ok = False  # set once the run ended well: pooled instances go back then
+
+    # ------------------------------------------------------------------------- opening --
+    def open(self) -> None:
+        """Extract and read every FMU, check the wiring and parameters, bind the buffers."""
+        self.instances = [self._open(c) for c in self.scenario.components]
+        self.columns, self.record_index, self.index = self._wire()
+        names = [c[1] for c in self.columns]
+        self.headers = ["time"] + [v if names.count(v) == 1 else f"{c}.{v}"
+                                   for c, v in self.columns]
+        by_name = self.by_name = {i.name: i for i in self.instances}
+        self.units = {"time": "s"} | {
+            header: by_name[comp].variables[var].unit or ""
+            for header, (comp, var) in zip(self.headers[1:], self.columns)}
+        self.parameters = {i.name: typed_parameters(i.component, i.variables, self.warnings)
+                           for i in self.instances}
+        self.metadata = self._metadata()
+        self.buffer = (fmi2Real * max(len(self.index), 1))()
+        self.view = np.ctypeslib.as_array(self.buffer)[: len(self.index)]
+
+    def _open(self, component: Component) -> Instance:
+        if self.pool is not None:
+            md, unzipdir = self.pool.archive(component)
+        else:
+            md, unzipdir = extract(component, None)
+            self.stack.callback(shutil.rmtree, unzipdir, True)
+            self.stack.callback(guards.forget_resources, unzipdir)
+        binary = Path(unzipdir) / "binaries" / PLATFORM / f"{md.coSimulation.modelIdentifier}.so"
+        if not binary.is_file():
+            found = sorted(p.name for p in (Path(unzipdir) / "binaries").glob("*")) or ["none"]
+            raise ResourceError(f"FMU {component.fmu} has no binary for {PLATFORM} (it has: "
+                                f"{', '.join(found)})")
+        variables = {v.name: v for v in md.modelVariables}
+        outputs = [v for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
+        return Instance(component, md, unzipdir, variables, outputs)
+
+    def _wire(self) -> tuple[list[tuple[str, str]], np.ndarray, dict[tuple[str, str], int]]:
+        """Check the connections; bind each instance's buffers; return the recorded columns,
+        their indices in the output buffer and the index of every output."""
+        by_name = {i.name: i for i in self.instances}
+        index: dict[tuple[str, str], int] = {}
+        starts: dict[str, int] = {}  # each instance's outputs are contiguous in the buffer
+        for inst in self.instances:
+            starts[inst.name] = len(index)
+            for var in inst.outputs:
+                index[(inst.name, var.name)] = len(index)
+        sources: dict[str, list[tuple[int, int]]] = {i.name: [] for i in self.instances}
+        for conn in self.scenario.connections:
+            src, dst = by_name[conn.source], by_name[conn.target]
+            out = src.variables.get(conn.source_var)
+            if out is None or out.causality != "output" or out.type != "Real":
+                raise InputError(f"connection {conn}: {conn.source} ({src.component.fmu.name}) "
+                                 f"has no Real output {conn.source_var!r}")
+            inp = dst.variables.get(conn.target_var)
+            if inp is None or inp.causality != "input" or inp.type != "Real":
+                raise InputError(f"connection {conn}: {conn.target} ({dst.component.fmu.name}) "
+                                 f"has no Real input {conn.target_var!r}")
+            sources[dst.name].append((inp.valueReference, index[(src.name, out.name)]))
+        for inst in self.instances:
+            pairs = sources[inst.name]
+            inst.bind([vr for vr, _ in pairs], [s for _, s in pairs], starts[inst.name])
+        columns = self._columns(by_name, index)
+        return columns, np.array([index[c] for c in columns], dtype=np.intp), index
+
+    def _columns(self, by_name: dict[str, Instance], index: dict) -> list[tuple[str, str]]:
+        chosen: list[tuple[str, str]] = []
+        for item in self.scenario.record:
+            comp, _, var = item.partition(".")
+            if var == "*":
+                chosen += [(comp, v.name) for v in by_name[comp].outputs]
+            elif (comp, var) in index:
+                chosen.append((comp, var))
+            else:
+                raise InputError(f"record entry {item!r}: {comp} "
+                                 f"({by_name[comp].component.fmu.name}) has no Real output {var!r}")
+        seen: set[tuple[str, str]] = set()
+        unique = [c for c in chosen if not (c in seen or seen.add(c))]  # type: ignore[func-returns-value]
+        return unique + [key for key in index if key not in seen]
+
+    def _metadata(self) -> dict[str, Any]:
+        sc = self.scenario
+        return {
+            "scenario": sc.name,
+            "scenario_file": str(sc.path),
+            "scenario_sha256": sc.sha256,
+            "controller": sc.controller,
+            "algorithm": sc.algorithm,
+            "start_time": sc.start_time,
+            "stop_time": sc.stop_time,
+            "step_size": sc.step_size,
+            "fmus": {
+                i.name: {
+                    "file": str(i.component.fmu),
+                    "modelIdentifier": i.md.coSimulation.modelIdentifier,
+                    "guid": i.md.guid,
+                    "version": i.md.version,
+                    "generationTool": i.md.generationTool,
+                    "parameters": dict(i.component.parameters),
+                    "set_by": {p: i.component.set_by(p) for p in i.component.parameters},
+                }
+                for i in self.instances
+            },
+        }
+
+    # ------------------------------------------------------------------- instantiation --
+    def instantiate(self) -> None:
+        """Instantiate (or take from the pool) every FMU, set up the experiment, set the
+        parameters, and attach the instances to the output buffer."""
+        by_instance = {i.name: i for i in self.instances}
+        if self.pool is None:
+            callbacks = self.callbacks = Callbacks(by_instance)  # alive until freed
+        else:
+            callbacks = self.callbacks = self.pool.callbacks
+            callbacks.instances = by_instance
+        for inst in self.instances:
+            self._instantiate(inst, callbacks)
+            for var, value in self.parameters[inst.name]:
+                self.set(inst, var, value)
+        for inst in self.instances:
+            inst.attach(self.buffer)
+
+    def _instantiate(self, inst: Instance, callbacks: Callbacks) -> None:
+        slave = self.pool.take(inst) if self.pool is not None else None
+        if slave is None:
+            conflict = guards.python_conflict(inst.unzipdir, self.warnings)
+            if conflict:
+                raise ResourceError(
+                    f"FMU {inst.component.fmu} ({inst.name}): {conflict}; pythonfmu FMUs share "
+                    "one interpreter, so it would run that code: rebuild one of them with unique "
+                    "module names (build.py does) or run them in separate processes")
+            cs = inst.md.coSimulation
+            slave = FMU2Slave(guid=inst.md.guid, unzipDirectory=inst.unzipdir,
+                              modelIdentifier=cs.modelIdentifier, instanceName=inst.name)
+            try:
+                slave.instantiate(callbacks=callbacks.functions, loggingOn=True)
+            except Exception as exc:
+                raise SimulationError(f"{inst.name}: fmi2Instantiate failed: {exc}") from None
+            if self.pool is not None:
+                self.pool.instantiated += 1
+            guards.mark_loaded(inst.unzipdir)
+            guards.dedupe_resources(inst.unzipdir)
+        inst.slave = slave
+        self.stack.callback(self._release, inst, slave)
+        try:
+            slave.setupExperiment(startTime=self.scenario.start_time,
+                                  stopTime=self.scenario.stop_time)
+        except FMICallException as exc:
+            self.failed(inst, exc)
+            raise fmi_error(inst, exc, self.scenario.start_time) from None
+
+    def set(self, inst: Instance, var: ScalarVariable, value: ParameterValue) -> None:
+        """Set one variable of one instance (any type); a failure names both."""
+        assert inst.slave is not None
+        setter = {"Real": inst.slave.setReal, "Boolean": inst.slave.setBoolean,
+                  "String": inst.slave.setString}.get(var.type, inst.slave.setInteger)
+        try:
+            setter([var.valueReference], [value])
+        except FMICallException as exc:
+            self.failed(inst, exc)
+            raise SimulationError(f"{inst.name}: setting {var.name} = {value!r} failed: "
+                                  f"{str(exc).rstrip('.')}{last_log(inst)}") from None
+
+    def initialize(self) -> None:
+        """Enter initialization, propagate outputs to a fixed point in stepping order, exit.
+
+        An error an FMU logs here (our FMUs log bad parameters instead of failing the call)
+        stops the run, naming the call.
+        """
+        t = self.scenario.start_time
+        view, instances = self.view, self.instances
+        inst = instances[0]
+
+        def each(call: str, action) -> None:
+            nonlocal inst
+            for inst in instances:
+                action(inst)
+                if inst.errors:
+                    raise SimulationError(f"{inst.name}: {call} at t = {t!r} logged an error: "
+                                          f"{' '.join(inst.errors[0].split())}")
+
+        try:
+            each("fmi2EnterInitializationMode", lambda i: i.slave.enterInitializationMode())
+            each("fmi2GetReal", Instance.get_outputs)
+            for _ in range(MAX_INIT_PASSES):
+                before = view.copy()
+                each("fmi2SetReal/fmi2GetReal",
+                     lambda i: (i.set_inputs(view), i.get_outputs()))
+                if np.array_equal(before, view, equal_nan=True):
+                    break
+            else:
+                raise SimulationError(
+                    f"initial outputs did not settle in {MAX_INIT_PASSES} passes "
+                    "(algebraic loop?)")
+            each("fmi2ExitInitializationMode", lambda i: i.slave.exitInitializationMode())
+            each("fmi2GetReal", Instance.get_outputs)
+        except FMICallException as exc:
+            self.failed(inst, exc)
+            raise fmi_error(inst, exc, t) from None
+
+    def terminate(self, t: float) -> None:
+        """``fmi2Terminate`` every instance; the run ended well."""
+        inst = self.instances[0]
+        try:
+            for inst in self.instances:
+                assert inst.slave is not None
+                inst.slave.terminate()
+        except FMICallException as exc:
+            self.failed(inst, exc)
+            raise fmi_error(inst, exc, t) from None
+        self.ok = True
+
+    # --------------------------------------------------------------------- failures --
+    def failed(self, inst: Instance, exc: FMICallException) -> None:
+        """After fmi2Fatal no function of that FMU may be called (FMI 2.0, 2.1.3)."""
+        if exc.status >= 4:
+            for other in self.instances:  # inst among them
+                if other.md.guid == inst.md.guid:
+                    other.fatal = True
+            if self.pool is not None:
+                self.pool.abandon(inst.unzipdir)
+            keep_forever(self.callbacks)
+
+    def divergence(self, t: float) -> str:
+        """Why the outputs at ``t`` are not finite: the first such column, and what the
+        FMUs logged last."""
+        row = self.view[self.record_index]  # in column order, as the CSV shows them
+        bad = int(np.flatnonzero(~np.isfinite(row))[0])
+        said = [f"{i.name} logged{last_log(i)}" for i in self.instances if i.log]
+        return (f"simulation diverged at t = {t!r}: {self.headers[1 + bad]} = "
+                f"{float(row[bad])!r}"
+                + (f" ({'; '.join(said)})" if said else ""))
+
+    def _release(self, inst: Instance, slave: FMU2Slave) -> None:
+        # fmi2FreeInstance only: unloading a pythonfmu library while the shared interpreter
+        # still holds objects it made corrupted the heap at exit (about 1 run in 100).
+        if inst.fatal:
+            return  # abandoned: the standard allows no call, not even fmi2FreeInstance
+        if self.pool is not None and self.ok:
+            self.pool.give_back(inst, slave)
+        else:
+            slave.fmi2FreeInstance(slave.component)
