@@ -10,7 +10,6 @@ import pandas as pd
 from cosim import api, results
 from cosim.errors import CosimError, InputError, SimulationError
 from cosim.parameter_types import check_parameters
-from cosim.plugins import plain
 from cosim.results import Interrupted
 from cosim.stop import StopToken
 
@@ -67,7 +66,7 @@ def summarize(scenario: str | Path, runs: dict[str, pd.DataFrame],
     options = api.metric_options(scenario)
     table = {label: metrics(df, **options) for label, df in runs.items()}
     results.write_text(Path(out) / "metrics.json", json.dumps(
-        {c: plain(m) for c, m in table.items()}, indent=2) + "\n")
+        {c: results.json_safe_items(m) for c, m in table.items()}, indent=2) + "\n")
     figures.all_figures(runs, out, title=api.scenario_name(scenario))
     return table
 

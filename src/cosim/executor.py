@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from . import api, plugins
+from . import api, plugins, results
 from .errors import CosimError, InputError, ResourceError
 from .master import Master
 from .parameters import ParameterSet, ParameterValue
@@ -114,7 +114,7 @@ def evaluate(job: Job, root: str | None = None, stop_token: StopToken | None = N
         if sc is not None:
             api.cleanup(sc)
     row["wall_time"] = time.perf_counter() - start
-    return plugins.plain(row)
+    return results.json_safe_items(row)
 
 
 def _worker(args: tuple[Job, str]) -> dict:

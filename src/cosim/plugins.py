@@ -21,7 +21,6 @@ points (a plugin not installed as a package, or none at all: ``COSIM_PLUGINS=``)
 from __future__ import annotations
 
 import argparse
-import math
 import os
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
@@ -175,8 +174,3 @@ def check_metric(name: Any, where: str) -> str:
                          "docs/metrics.md lists them)")
     return str(name)
 
-
-def plain(metrics: Mapping[str, float]) -> dict[str, float | None]:
-    """Metrics with NaN as None (JSON has no NaN)."""
-    return {k: (None if isinstance(v, float) and math.isnan(v) else v)
-            for k, v in metrics.items()}

@@ -4,8 +4,10 @@ and writing it: CSV at full precision plus a JSON sidecar, both atomically."""
 from __future__ import annotations
 
 import json
+import math
 import os
 import tempfile
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
@@ -57,6 +59,17 @@ class Interrupted(RunFailed):
 
 _UMASK = os.umask(0)
 os.umask(_UMASK)
+
+
+def json_safe(value: Any) -> Any:
+    """``value`` as strict JSON can hold it: a float that is not finite becomes None (JSON
+    has no NaN or infinity); anything else is returned as it is."""
+    return None if isinstance(value, float) and not math.isfinite(value) else value
+
+
+def json_safe_items(mapping: Mapping[str, Any]) -> dict[str, Any]:
+    """:func:`json_safe` of every value."""
+    return {k: json_safe(v) for k, v in mapping.items()}
 
 
 def check_writable(path: Path) -> None:

@@ -176,9 +176,8 @@ def summary(table: pd.DataFrame) -> dict:
     }
 
 
-def _plain(value):
-    return None if value is None or (isinstance(value, float) and math.isnan(value)) else float(
-        value)
+def _plain(value) -> float | None:
+    return None if value is None else results.json_safe(float(value))
 
 
 def plot(table: pd.DataFrame, path: Path) -> Path:

@@ -29,9 +29,10 @@ from .pool import Callbacks, InstancePool, extract, keep_forever
 from .scenario import Component, Scenario
 
 MAX_INIT_PASSES = 20
-#: The binaries this master loads, by platform (FMI 2.0 platform folder names).
-PLATFORMS = {"linux": "linux64", "win32": "win64", "darwin": "darwin64"}
-PLATFORM = PLATFORMS.get(sys.platform, "linux64")
+#: The binaries this master loads, by platform: FMI 2.0 folder name and library suffix.
+PLATFORMS = {"linux": ("linux64", ".so"), "win32": ("win64", ".dll"),
+             "darwin": ("darwin64", ".dylib")}
+PLATFORM, LIBRARY_SUFFIX = PLATFORMS.get(sys.platform, PLATFORMS["linux"])
 
 
 class System:
@@ -72,7 +73,8 @@ class System:
             md, unzipdir = extract(component, None)
             self.stack.callback(shutil.rmtree, unzipdir, True)
             self.stack.callback(guards.forget_resources, unzipdir)
-        binary = Path(unzipdir) / "binaries" / PLATFORM / f"{md.coSimulation.modelIdentifier}.so"
+        library = f"{md.coSimulation.modelIdentifier}{LIBRARY_SUFFIX}"
+        binary = Path(unzipdir) / "binaries" / PLATFORM / library
         if not binary.is_file():
             found = sorted(p.name for p in (Path(unzipdir) / "binaries").glob("*")) or ["none"]
             raise ResourceError(f"FMU {component.fmu} has no binary for {PLATFORM} (it has: "

@@ -271,7 +271,7 @@ def _tell(study, trial, spec: TuneSpec, rows: list[dict]):
     for key, value in violations.items():
         trial.set_constraint(key, value)
     trial.set_user_attr(RESULT, {  # one attribute: one storage transaction
-        "worst": {k: None if math.isnan(v) else v for k, v in worst.items()},
+        "worst": results.json_safe_items(worst),
         "where": where, "error": error, "wall_time": sum(r["wall_time"] for r in rows)})
     return study.tell(trial, objective)
 
@@ -518,8 +518,8 @@ def _no_value(metric: str) -> str:
     return f"{metric} is NaN in these runs"
 
 
-def _plain(value: float) -> float | None:
-    return None if value is None or not math.isfinite(value) else float(value)
+def _plain(value: float | None) -> float | None:
+    return None if value is None else results.json_safe(float(value))
 
 
 def plot(frame: pd.DataFrame, spec: TuneSpec, path: Path) -> Path:
