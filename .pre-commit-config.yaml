@@ -8,11 +8,10 @@ repos:
         language: system
         types: [python]
       - id: ruff-format
-        name: ruff format (new and changed files only)
+        name: ruff format
         entry: ruff format
         language: system
         types: [python]
-        stages: [manual]
       - id: mypy
         name: mypy (src/)
         entry: mypy

@@ -53,14 +53,16 @@ def run(scenario: Path, fmu_dir: Path = FMU_DIR) -> np.ndarray:
             md = read_model_description(str(path), validate=False)
             unzipdir = extract(str(path), tempfile.mkdtemp(prefix="bench-raw-"))
             dirs.append(unzipdir)
-            slave = FMU2Slave(guid=md.guid, unzipDirectory=unzipdir,
-                              modelIdentifier=md.coSimulation.modelIdentifier,
-                              instanceName=name)
+            slave = FMU2Slave(
+                guid=md.guid,
+                unzipDirectory=unzipdir,
+                modelIdentifier=md.coSimulation.modelIdentifier,
+                instanceName=name,
+            )
             slave.instantiate()
             slave.setupExperiment(startTime=0.0)
             by_name = {v.name: v for v in md.modelVariables}
-            params = {**spec["components"][name].get("parameters", {}),
-                      **controller.get(name, {})}
+            params = {**spec["components"][name].get("parameters", {}), **controller.get(name, {})}
             for key, value in params.items():
                 vr = [by_name[key].valueReference]
                 if isinstance(value, bool):
@@ -90,12 +92,23 @@ def run(scenario: Path, fmu_dir: Path = FMU_DIR) -> np.ndarray:
             in_vr = (ctypes.c_uint * len(vrs))(*vrs)
             in_val = (ctypes.c_double * len(vrs))()
             out_vr = (ctypes.c_uint * len(outs))(*(v.valueReference for v in outs))
-            out_ptr = ctypes.cast(ctypes.byref(buffer, 8 * start),
-                                  ctypes.POINTER(ctypes.c_double))
-            plan.append((slave.component, np.array(src, dtype=np.intp),
-                         np.ctypeslib.as_array(in_val), in_vr, len(vrs), in_val,
-                         out_vr, len(outs), out_ptr,
-                         slave.dll.fmi2SetReal, slave.dll.fmi2DoStep, slave.dll.fmi2GetReal))
+            out_ptr = ctypes.cast(ctypes.byref(buffer, 8 * start), ctypes.POINTER(ctypes.c_double))
+            plan.append(
+                (
+                    slave.component,
+                    np.array(src, dtype=np.intp),
+                    np.ctypeslib.as_array(in_val),
+                    in_vr,
+                    len(vrs),
+                    in_val,
+                    out_vr,
+                    len(outs),
+                    out_ptr,
+                    slave.dll.fmi2SetReal,
+                    slave.dll.fmi2DoStep,
+                    slave.dll.fmi2GetReal,
+                )
+            )
 
         for name in names:
             slaves[name].enterInitializationMode()

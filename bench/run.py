@@ -47,12 +47,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import raw_loop  # noqa: E402  (the benchmark's own loop, next to this file)
 
 from auv import composition  # noqa: E402
-from auv.components import (  # noqa: E402
-    AdaptiveSMC,
-    Plant,
-    ThrusterAllocation,
-    VelocityController,
-)
+from auv.components import AdaptiveSMC, Plant, ThrusterAllocation, VelocityController  # noqa: E402
 from auv.reference import Helix  # noqa: E402
 from cosim import campaign as campaigns  # noqa: E402
 from cosim import sweep  # noqa: E402
@@ -77,7 +72,7 @@ def paired(a, b, repeats: int) -> tuple[float, float, float]:
     ratios, times_a, times_b = [], [], []
     for i in range(repeats):
         pair = {}
-        for name, fn in ((("a", a), ("b", b)) if i % 2 == 0 else (("b", b), ("a", a))):
+        for name, fn in (("a", a), ("b", b)) if i % 2 == 0 else (("b", b), ("a", a)):
             start = time.perf_counter()
             fn()
             pair[name] = time.perf_counter() - start
@@ -93,8 +88,16 @@ def compose_helix() -> None:
     p = sc.component("plant").parameters
     plant = Plant()
     plant.reset([p["x0"], p["y0"], p["z0"], p["psi0"]])
-    composition.compose(Helix(), plant, VelocityController(), AdaptiveSMC(),
-                        ThrusterAllocation(), sc.start_time, sc.step_size, sc.n_steps)
+    composition.compose(
+        Helix(),
+        plant,
+        VelocityController(),
+        AdaptiveSMC(),
+        ThrusterAllocation(),
+        sc.start_time,
+        sc.step_size,
+        sc.n_steps,
+    )
 
 
 def libcosim_helix() -> None:
@@ -113,8 +116,7 @@ def fmu_python_us(repeats: int) -> float:
     from thruster_allocation import ThrusterAllocation as AllocationSlave
 
     plan = []
-    for cls in (ReferenceTrajectory, NeuroVelocityController, SMCSlave, AllocationSlave,
-                AUVPlant):
+    for cls in (ReferenceTrajectory, NeuroVelocityController, SMCSlave, AllocationSlave, AUVPlant):
         slave = cls(instance_name=cls.__name__, resources=tempfile.gettempdir())
         slave.setup_experiment(0.0, None, None)
         slave.enter_initialization_mode()
@@ -145,8 +147,12 @@ def call_floor_us(repeats: int) -> float:
     path = ROOT / "build" / "fmus" / "ThrusterAllocation.fmu"
     md = read_model_description(str(path), validate=False)
     unzipdir = extract(str(path), tempfile.mkdtemp(prefix="bench-floor-"))
-    slave = FMU2Slave(guid=md.guid, unzipDirectory=unzipdir,
-                      modelIdentifier=md.coSimulation.modelIdentifier, instanceName="floor")
+    slave = FMU2Slave(
+        guid=md.guid,
+        unzipDirectory=unzipdir,
+        modelIdentifier=md.coSimulation.modelIdentifier,
+        instanceName="floor",
+    )
     slave.instantiate()
     slave.setupExperiment(startTime=0.0)
     slave.enterInitializationMode()
@@ -180,9 +186,12 @@ def instantiate_and_reset_ms(repeats: int) -> tuple[float, float]:
         for i in range(repeats):
             start = time.perf_counter()
             unzipdir = extract(str(comp.fmu), tempfile.mkdtemp(prefix="bench-inst-"))
-            slave = FMU2Slave(guid=md.guid, unzipDirectory=unzipdir,
-                              modelIdentifier=md.coSimulation.modelIdentifier,
-                              instanceName=f"{comp.name}{i}")
+            slave = FMU2Slave(
+                guid=md.guid,
+                unzipDirectory=unzipdir,
+                modelIdentifier=md.coSimulation.modelIdentifier,
+                instanceName=f"{comp.name}{i}",
+            )
             slave.instantiate()
             made.append(time.perf_counter() - start)
             start = time.perf_counter()
@@ -230,8 +239,9 @@ def tune_overhead(trials: int) -> tuple[float, float]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="fewer repeats and runs")
-    parser.add_argument("--only", choices=("master_vs_raw_ctypes",),
-                        help="measure only this figure (with step_us)")
+    parser.add_argument(
+        "--only", choices=("master_vs_raw_ctypes",), help="measure only this figure (with step_us)"
+    )
     parser.add_argument("--repeats", type=int, help="pairs per ratio (default 9, --quick 3)")
     args = parser.parse_args()
     repeats, runs = (3, 6) if args.quick else (9, 24)

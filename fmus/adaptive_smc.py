@@ -29,12 +29,27 @@ E_INT = tuple(f"e_int_{a}" for a in AXES)
 def _gain_vars(axis: str) -> tuple[Var, ...]:
     i = AXES.index(axis)
     return (
-        Var(f"lambda_{axis}", "parameter", "1/s",
-            f"surface bandwidth Lambda of the {axis} axis, eq 18", P.SMC_LAMBDA[i]),
-        Var(f"k_s_{axis}", "parameter", GAIN_UNIT[axis],
-            f"sliding gain K_s of the {axis} axis, eq 28", P.SMC_K_S[i]),
-        Var(f"gamma_{axis}", "parameter", RATE_UNIT[axis],
-            f"adaptation rate Gamma of the {axis} axis, eq 27", P.SMC_GAMMA[i]),
+        Var(
+            f"lambda_{axis}",
+            "parameter",
+            "1/s",
+            f"surface bandwidth Lambda of the {axis} axis, eq 18",
+            P.SMC_LAMBDA[i],
+        ),
+        Var(
+            f"k_s_{axis}",
+            "parameter",
+            GAIN_UNIT[axis],
+            f"sliding gain K_s of the {axis} axis, eq 28",
+            P.SMC_K_S[i],
+        ),
+        Var(
+            f"gamma_{axis}",
+            "parameter",
+            RATE_UNIT[axis],
+            f"adaptation rate Gamma of the {axis} axis, eq 27",
+            P.SMC_GAMMA[i],
+        ),
     )
 
 
@@ -54,28 +69,73 @@ class AdaptiveSMC(ModelSlave):
         Var("tau_X", "output", "N", "surge force demand, eq 28"),
         Var("tau_Z", "output", "N", "heave force demand, eq 28"),
         Var("tau_N", "output", "N.m", "yaw moment demand, eq 28"),
-        *(Var(f"s_{a}", "output", SPEED_UNIT[a], f"sliding variable of the {a} axis")
-          for a in AXES),
-        *(Var(f"tau_est_{a}", "output", FORCE_UNIT[a],
-              f"adaptive estimate of the unknown {a}-axis force, eq 27") for a in AXES),
-        *(Var(f"e_int_{a}", "output", POSITION_UNIT[a],
-              f"integral of the {a}-axis velocity error in the surface, eq 18") for a in AXES),
+        *(
+            Var(f"s_{a}", "output", SPEED_UNIT[a], f"sliding variable of the {a} axis")
+            for a in AXES
+        ),
+        *(
+            Var(
+                f"tau_est_{a}",
+                "output",
+                FORCE_UNIT[a],
+                f"adaptive estimate of the unknown {a}-axis force, eq 27",
+            )
+            for a in AXES
+        ),
+        *(
+            Var(
+                f"e_int_{a}",
+                "output",
+                POSITION_UNIT[a],
+                f"integral of the {a}-axis velocity error in the surface, eq 18",
+            )
+            for a in AXES
+        ),
         *(v for a in AXES for v in _gain_vars(a)),
         *vehicle_parameters(estimate=True),
-        Var("switching_law", "parameter", "",
+        Var(
+            "switching_law",
+            "parameter",
+            "",
             "true: conventional law (25), tau_eq + k_sw sgn(s); false: adaptive law (28)",
-            False, fixed=True),
-        *(Var(f"k_sw_{a}", "parameter", FORCE_UNIT[a],
-              f"switching gain of the {a} axis for law (25)", float(k))
-          for a, k in zip(AXES, P.SWITCHING_GAIN)),
-        Var("surface_integral", "parameter", "",
-            "true: s = e + Lambda*integral(e); false: s = e", True, fixed=True),
-        Var("differentiate_command", "parameter", "",
+            False,
+            fixed=True,
+        ),
+        *(
+            Var(
+                f"k_sw_{a}",
+                "parameter",
+                FORCE_UNIT[a],
+                f"switching gain of the {a} axis for law (25)",
+                float(k),
+            )
+            for a, k in zip(AXES, P.SWITCHING_GAIN)
+        ),
+        Var(
+            "surface_integral",
+            "parameter",
+            "",
+            "true: s = e + Lambda*integral(e); false: s = e",
+            True,
+            fixed=True,
+        ),
+        Var(
+            "differentiate_command",
+            "parameter",
+            "",
             "true: use the backward difference of q_c over one step, not the q_c_dot inputs",
-            False, fixed=True),
-        Var("anti_windup", "parameter", "",
+            False,
+            fixed=True,
+        ),
+        Var(
+            "anti_windup",
+            "parameter",
+            "",
             "true: stop integrating while the allocated demand exceeds |T| = 1 (conditional "
-            "integration); false: the paper's literal law", True, fixed=True),
+            "integration); false: the paper's literal law",
+            True,
+            fixed=True,
+        ),
         *thruster_parameters("for anti-windup"),
     )
 
@@ -115,8 +175,12 @@ class AdaptiveSMC(ModelSlave):
             return None if v is None else list(v)
 
         m = self.smc
-        return {"integral": listed(m.integral), "tau_est": listed(m.tau_est),
-                "previous_q_c": listed(m.previous_q_c), "q_c_rate": listed(m.q_c_rate)}
+        return {
+            "integral": listed(m.integral),
+            "tau_est": listed(m.tau_est),
+            "previous_q_c": listed(m.previous_q_c),
+            "q_c_rate": listed(m.q_c_rate),
+        }
 
     def restore_state(self, state: dict) -> None:
         for name, value in state.items():

@@ -23,5 +23,8 @@ from auv_fmu.plant import (
 class AUVPlantRealistic(CurrentSlave):
     """AUV with hard thrust limits, 0.2 s thruster lag, heavier and draggier, in a current."""
 
-    VARIABLES = (*scaled(PLANT_VARIABLES, REALISTIC_FACTORS, REALISTIC_WHY),
-                 replace(SATURATION, start=True), *current_variables(0.1))
+    VARIABLES = (
+        *scaled(PLANT_VARIABLES, REALISTIC_FACTORS, REALISTIC_WHY),
+        replace(SATURATION, start=True),
+        *current_variables(0.1),
+    )

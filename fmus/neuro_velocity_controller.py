@@ -44,20 +44,32 @@ class NeuroVelocityController(ModelSlave):
         Var("e_x", "output", "m", "tracking error x_d - x"),
         Var("e_y", "output", "m", "tracking error y_d - y"),
         Var("e_z", "output", "m", "tracking error z_d - z"),
-        Var("e_psi", "output", "rad", "heading error psi_d - psi, wrapped to (-pi, pi]",
-            min=-math.pi, max=math.pi),
-        *(Var(n, "output", "1", f"shunting neuron activity {n}, eq 16 (0 without neurons)")
-          for n in ACTIVITIES),
-        Var("neurodynamics", "parameter", "",
-            "true: hybrid law (17) with neurons; false: plain backstepping (13)", True,
-            fixed=True),
+        Var(
+            "e_psi",
+            "output",
+            "rad",
+            "heading error psi_d - psi, wrapped to (-pi, pi]",
+            min=-math.pi,
+            max=math.pi,
+        ),
+        *(
+            Var(n, "output", "1", f"shunting neuron activity {n}, eq 16 (0 without neurons)")
+            for n in ACTIVITIES
+        ),
+        Var(
+            "neurodynamics",
+            "parameter",
+            "",
+            "true: hybrid law (17) with neurons; false: plain backstepping (13)",
+            True,
+            fixed=True,
+        ),
         Var("k_v", "parameter", "1/s", "along-track gain k_v", P.K_V),
         Var("k_z", "parameter", "1/s", "depth gain k_z", P.K_Z),
         Var("k_psi", "parameter", "rad/s", "heading gain k_psi", P.K_PSI),
         nonnegative("A", "1/s", "neuron passive decay rate A (> 0)", P.NEURON_A),
         nonnegative("B", "1", "neuron upper activity bound B", P.NEURON_B),
-        nonnegative("D", "1", "neuron lower activity bound D (activity >= -D)",
-            P.NEURON_D),
+        nonnegative("D", "1", "neuron lower activity bound D (activity >= -D)", P.NEURON_D),
     )
 
     def configure(self) -> None:

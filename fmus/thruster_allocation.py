@@ -21,8 +21,15 @@ class ThrusterAllocation(ModelSlave):
         Var("tau_X", "input", "N", "surge force demand"),
         Var("tau_Z", "input", "N", "heave force demand"),
         Var("tau_N", "input", "N.m", "yaw moment demand"),
-        *(Var(n, "output", "1", f"demanded normalized command of thruster {n[1]}, T/Tm, "
-              "never clipped") for n in COMMANDS),
+        *(
+            Var(
+                n,
+                "output",
+                "1",
+                f"demanded normalized command of thruster {n[1]}, T/Tm, never clipped",
+            )
+            for n in COMMANDS
+        ),
         *thruster_parameters(),
     )
 

@@ -16,8 +16,14 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = ROOT / "scenarios"
 MODEL_IDS = (
-    "ReferenceTrajectory", "NeuroVelocityController", "AdaptiveSMC", "ThrusterAllocation",
-    "AUVPlant", "AUVPlantCurrent", "AUVPlantCoupled", "AUVPlantRealistic",
+    "ReferenceTrajectory",
+    "NeuroVelocityController",
+    "AdaptiveSMC",
+    "ThrusterAllocation",
+    "AUVPlant",
+    "AUVPlantCurrent",
+    "AUVPlantCoupled",
+    "AUVPlantRealistic",
 )
 PLANTS = ("AUVPlant", "AUVPlantCurrent", "AUVPlantCoupled", "AUVPlantRealistic")
 
@@ -30,12 +36,16 @@ def helix_text() -> str:
     reference = 'role = "reference"\n'
     plant = 'role = "plant"\n'
     assert reference in base and plant in base
-    return ('name = "helix"\n'
-            'description = "Section 5.2: helix x=sin(0.5t), y=-cos(0.5t), z=0.2t, psi=0.5t; '
-            '60 s"\nstop_time = 60.0\n' + base
-            .replace(reference, reference + 'parameters = { path = "helix", helix_radius = 1.0, '
-                     'helix_omega = 0.5, helix_climb = 0.2 }\n')
-            .replace(plant, plant + "parameters = { x0 = -0.5, y0 = 0.5, z0 = 0.0, psi0 = 0.0 }\n"))
+    return (
+        'name = "helix"\n'
+        'description = "Section 5.2: helix x=sin(0.5t), y=-cos(0.5t), z=0.2t, psi=0.5t; '
+        '60 s"\nstop_time = 60.0\n'
+        + base.replace(
+            reference,
+            reference + 'parameters = { path = "helix", helix_radius = 1.0, '
+            "helix_omega = 0.5, helix_climb = 0.2 }\n",
+        ).replace(plant, plant + "parameters = { x0 = -0.5, y0 = 0.5, z0 = 0.0, psi0 = 0.0 }\n")
+    )
 
 
 @pytest.fixture(autouse=True)
@@ -56,8 +66,9 @@ def fmu_dir(tmp_path_factory) -> Path:
     ``COSIM_FMU_DIR`` points the master (in this process and in subprocesses) at it.
     """
     out = tmp_path_factory.mktemp("fmus")
-    subprocess.run([sys.executable, str(ROOT / "build.py"), "--out", str(out)], check=True,
-                   capture_output=True)
+    subprocess.run(
+        [sys.executable, str(ROOT / "build.py"), "--out", str(out)], check=True, capture_output=True
+    )
     os.environ["COSIM_FMU_DIR"] = str(out)
     return out
 
@@ -72,8 +83,9 @@ class Ran:
     stderr: str
 
 
-def run_cli(*args: str, cwd: Path | None = None, tmpdir: Path | None = None,
-            process: bool = False) -> Ran | subprocess.CompletedProcess:
+def run_cli(
+    *args: str, cwd: Path | None = None, tmpdir: Path | None = None, process: bool = False
+) -> Ran | subprocess.CompletedProcess:
     """Run ``python -m cosim ARGS`` and capture its output: in this process through
     :func:`cosim.cli.main` (the fast way), or with ``process=True`` in a new one (the real
     entry point: signals, exit status, interpreter start).
@@ -87,8 +99,14 @@ def run_cli(*args: str, cwd: Path | None = None, tmpdir: Path | None = None,
         env = os.environ.copy()
         if tmpdir is not None:
             env["TMPDIR"] = str(tmpdir)
-        done = subprocess.run([sys.executable, "-m", "cosim", *args], capture_output=True,
-                              text=True, cwd=cwd, env=env, timeout=600)
+        done = subprocess.run(
+            [sys.executable, "-m", "cosim", *args],
+            capture_output=True,
+            text=True,
+            cwd=cwd,
+            env=env,
+            timeout=600,
+        )
     else:
         done = _in_process(list(args), cwd, tmpdir)
     if tmpdir is not None:
@@ -124,8 +142,11 @@ def _in_process(args: list[str], cwd: Path | None, tmpdir: Path | None) -> Ran:
 
 
 def pytest_addoption(parser):
-    parser.addoption("--bless", action="store_true",
-                     help="rewrite tests/goldens from this code's runs (test_goldens.py)")
+    parser.addoption(
+        "--bless",
+        action="store_true",
+        help="rewrite tests/goldens from this code's runs (test_goldens.py)",
+    )
 
 
 _EXIT_STATUS = [0]

@@ -15,8 +15,10 @@ import pytest
 from conftest import SCENARIOS, helix_text, run_cli
 
 HELIX = SCENARIOS / "helix.toml"
-HEADER = ("time,x,y,z,psi,u,w,r,x_d,y_d,z_d,psi_d,u_c,w_c,r_c,tau_X,tau_Z,tau_N,"
-          "e_int_u,e_int_w,e_int_r,tau_est_u,tau_est_w,tau_est_r,T1,T2,T3,T4").split(",")
+HEADER = (
+    "time,x,y,z,psi,u,w,r,x_d,y_d,z_d,psi_d,u_c,w_c,r_c,tau_X,tau_Z,tau_N,"
+    "e_int_u,e_int_w,e_int_r,tau_est_u,tau_est_w,tau_est_r,T1,T2,T3,T4"
+).split(",")
 SMC = 'fmu = "AdaptiveSMC"'
 
 
@@ -65,26 +67,37 @@ def test_malformed_toml(tmp_path):
 
 
 # -- 3. unknown keys --------------------------------------------------------------------------
-@pytest.mark.parametrize(("old", "new", "key"), [
-    ("stop_time = 60.0", "stop_time = 60.0\nbogus_top = 1", "bogus_top"),
-    (SMC, f"{SMC}\nbogus_component = 1", "bogus_component"),
-    ('from = "smc"', 'from = "smc"\nbogus_connection = 1', "bogus_connection"),
-    ("stop_time = 60.0", "stop_time = 60.0\nmetrics = { after = 5.0, windows = 2 }",
-     "windows"),
-], ids=["top-level", "component", "connection", "metrics"])
+@pytest.mark.parametrize(
+    ("old", "new", "key"),
+    [
+        ("stop_time = 60.0", "stop_time = 60.0\nbogus_top = 1", "bogus_top"),
+        (SMC, f"{SMC}\nbogus_component = 1", "bogus_component"),
+        ('from = "smc"', 'from = "smc"\nbogus_connection = 1', "bogus_connection"),
+        ("stop_time = 60.0", "stop_time = 60.0\nmetrics = { after = 5.0, windows = 2 }", "windows"),
+    ],
+    ids=["top-level", "component", "connection", "metrics"],
+)
 def test_unknown_key_is_named(tmp_path, fmu_dir, old, new, key):
     path = _helix_variant(tmp_path, old, new)
     _bad_input(run_cli(str(path), cwd=tmp_path), tmp_path, repr(key))
 
 
-@pytest.mark.parametrize(("value", "key"), [
-    ('after = "late"', "metrics.after"), ("last = -5.0", "metrics.last must be positive"),
-    ("tol = 0.0", "metrics.tol must be positive"), ("last = nan", "metrics.last")])
+@pytest.mark.parametrize(
+    ("value", "key"),
+    [
+        ('after = "late"', "metrics.after"),
+        ("last = -5.0", "metrics.last must be positive"),
+        ("tol = 0.0", "metrics.tol must be positive"),
+        ("last = nan", "metrics.last"),
+    ],
+)
 def test_a_metrics_window_must_be_a_usable_number(tmp_path, fmu_dir, value, key):
-    path = _helix_variant(tmp_path, "stop_time = 60.0",
-                          f"stop_time = 60.0\nmetrics = {{ {value} }}")
-    _bad_input(run_cli("compare", str(path), "--out", str(tmp_path / "c"), cwd=tmp_path),
-               tmp_path, key)
+    path = _helix_variant(
+        tmp_path, "stop_time = 60.0", f"stop_time = 60.0\nmetrics = {{ {value} }}"
+    )
+    _bad_input(
+        run_cli("compare", str(path), "--out", str(tmp_path / "c"), cwd=tmp_path), tmp_path, key
+    )
 
 
 # -- 4. missing FMU ---------------------------------------------------------------------------
@@ -105,44 +118,61 @@ def test_missing_fmu_says_run_build(tmp_path, fmu_dir, monkeypatch, case):
 
 
 # -- 5. wiring names a variable the FMU lacks -------------------------------------------------
-@pytest.mark.parametrize(("old", "new"), [
-    ('variables = ["tau_X", "tau_Z", "tau_N"]', 'variables = ["tau_X", "tau_Z", "x_nope"]'),
-    ('variables = ["T1", "T2", "T3", "T4"]',
-     'variables = ["T1", "T2", "T3", "T4"]\nto_variables = ["T1", "T2", "T3", "x_nope"]'),
-    ('"plant.x",', '"plant.x_nope",'),
-], ids=["output", "input", "record"])
+@pytest.mark.parametrize(
+    ("old", "new"),
+    [
+        ('variables = ["tau_X", "tau_Z", "tau_N"]', 'variables = ["tau_X", "tau_Z", "x_nope"]'),
+        (
+            'variables = ["T1", "T2", "T3", "T4"]',
+            'variables = ["T1", "T2", "T3", "T4"]\nto_variables = ["T1", "T2", "T3", "x_nope"]',
+        ),
+        ('"plant.x",', '"plant.x_nope",'),
+    ],
+    ids=["output", "input", "record"],
+)
 def test_unknown_variable_is_named(tmp_path, fmu_dir, old, new):
     path = _helix_variant(tmp_path, old, new)
     _bad_input(run_cli(str(path), "--stop", "1", cwd=tmp_path), tmp_path, "x_nope")
 
 
 # -- 6. step and stop options -----------------------------------------------------------------
-@pytest.mark.parametrize(("options", "needle"), [
-    (["--step", "0"], "--step"),
-    (["--step", "-0.01"], "--step"),
-    (["--step", "nan"], "--step"),
-    (["--step", "inf"], "--step"),
-    (["--stop", "nan"], "--stop"),
-    (["--stop", "inf"], "--stop"),
-    (["--stop", "0"], "stop_time"),
-    (["--stop", "-1"], "stop_time"),
-    (["--step", "0.01", "--stop", "1.005"], "whole number of steps"),
-    (["--step", "abc"], "--step"),
-    (["--stop", "abc"], "--stop"),
-], ids=lambda v: " ".join(v) if isinstance(v, list) else "-")
+@pytest.mark.parametrize(
+    ("options", "needle"),
+    [
+        (["--step", "0"], "--step"),
+        (["--step", "-0.01"], "--step"),
+        (["--step", "nan"], "--step"),
+        (["--step", "inf"], "--step"),
+        (["--stop", "nan"], "--stop"),
+        (["--stop", "inf"], "--stop"),
+        (["--stop", "0"], "stop_time"),
+        (["--stop", "-1"], "stop_time"),
+        (["--step", "0.01", "--stop", "1.005"], "whole number of steps"),
+        (["--step", "abc"], "--step"),
+        (["--stop", "abc"], "--stop"),
+    ],
+    ids=lambda v: " ".join(v) if isinstance(v, list) else "-",
+)
 def test_bad_step_or_stop(tmp_path, fmu_dir, options, needle):
     _bad_input(run_cli("helix", *options, cwd=tmp_path), tmp_path, needle)
 
 
 # -- 7. parameters ----------------------------------------------------------------------------
-@pytest.mark.parametrize(("old", "new", "needle"), [
-    (SMC, f"{SMC}\nparameters = {{ nonexistent = 1.0 }}", "nonexistent"),
-    ("[controllers.hybrid]\nvelocity = { neurodynamics = true }",
-     "[controllers.hybrid]\nvelocity = { neurodynamics = 3.0 }", "neurodynamics"),  # Boolean
-    ("x0 = -0.5", "x0 = true", "x0"),  # Real
-    ("x0 = -0.5", 'x0 = "far"', "x0"),  # Real
-    ('path = "helix"', "path = 3.0", "path"),  # String
-], ids=["unknown", "boolean", "real-bool", "real-string", "string"])
+@pytest.mark.parametrize(
+    ("old", "new", "needle"),
+    [
+        (SMC, f"{SMC}\nparameters = {{ nonexistent = 1.0 }}", "nonexistent"),
+        (
+            "[controllers.hybrid]\nvelocity = { neurodynamics = true }",
+            "[controllers.hybrid]\nvelocity = { neurodynamics = 3.0 }",
+            "neurodynamics",
+        ),  # Boolean
+        ("x0 = -0.5", "x0 = true", "x0"),  # Real
+        ("x0 = -0.5", 'x0 = "far"', "x0"),  # Real
+        ('path = "helix"', "path = 3.0", "path"),  # String
+    ],
+    ids=["unknown", "boolean", "real-bool", "real-string", "string"],
+)
 def test_bad_parameter_is_named(tmp_path, fmu_dir, old, new, needle):
     path = _helix_variant(tmp_path, old, new)
     _bad_input(run_cli(str(path), "--stop", "1", cwd=tmp_path), tmp_path, needle)
@@ -195,7 +225,7 @@ def test_helix_one_second(tmp_path, fmu_dir):
     rows = (tmp_path / "out.csv").read_text().splitlines()
     assert len(rows) == 1 + 101
     columns = rows[0].split(",")
-    assert columns[:len(HEADER)] == HEADER
+    assert columns[: len(HEADER)] == HEADER
     units = json.loads((tmp_path / "out.json").read_text())["units"]
     assert set(columns) <= set(units)
 

@@ -30,8 +30,9 @@ def libpython() -> Path:
 
 def test_c_host_reproduces_the_controller_outputs(fmu_dir, tmp_path):
     exe = tmp_path / "fmi2_host"
-    subprocess.run(["gcc", "-O2", "-o", str(exe), str(ROOT / "tests/c_host/fmi2_host.c"),
-                    "-ldl"], check=True)
+    subprocess.run(
+        ["gcc", "-O2", "-o", str(exe), str(ROOT / "tests/c_host/fmi2_host.c"), "-ldl"], check=True
+    )
     df = run_scenario("helix", stop=1.0)  # 100 steps, Gauss-Seidel
     fmu = fmu_dir / "NeuroVelocityController.fmu"
     md = read_model_description(str(fmu))
@@ -40,16 +41,30 @@ def test_c_host_reproduces_the_controller_outputs(fmu_dir, tmp_path):
     # GS: at step k the controller sees the plant at t_{k-1} and the reference at t_k
     lines = [" ".join(repr(float(df[c].iloc[0])) for c in INPUTS)]
     for k in range(1, len(df)):
-        lines.append(" ".join(repr(float(df[c].iloc[k - 1 if c in PLANT_SIDE else k]))
-                              for c in INPUTS))
+        lines.append(
+            " ".join(repr(float(df[c].iloc[k - 1 if c in PLANT_SIDE else k])) for c in INPUTS)
+        )
     env = {**os.environ, "LD_PRELOAD": str(libpython()), "PYTHONHOME": sys.base_prefix}
     env.pop("PYTHONPATH", None)
     done = subprocess.run(
-        [str(exe), str(Path(unzip).resolve()), "NeuroVelocityController", md.guid, "0.01",
-         str(len(INPUTS)), str(len(OUTPUTS)), ",".join(str(vr[n]) for n in INPUTS),
-         ",".join(str(vr[n]) for n in OUTPUTS)],
-        input="\n".join(lines) + "\n", capture_output=True, text=True, env=env, timeout=120,
-        cwd=tmp_path)
+        [
+            str(exe),
+            str(Path(unzip).resolve()),
+            "NeuroVelocityController",
+            md.guid,
+            "0.01",
+            str(len(INPUTS)),
+            str(len(OUTPUTS)),
+            ",".join(str(vr[n]) for n in INPUTS),
+            ",".join(str(vr[n]) for n in OUTPUTS),
+        ],
+        input="\n".join(lines) + "\n",
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=120,
+        cwd=tmp_path,
+    )
     assert done.returncode == 0, done.stderr
     got = np.array([[float(v) for v in line.split(",")] for line in done.stdout.split()])
     assert got.shape == (101, len(OUTPUTS))

@@ -29,8 +29,7 @@ def measured(fmu_dir, tmp_path_factory):
     out = tmp_path_factory.mktemp("claims")
     found, tables = {}, {}
     for scenario, ctrls in CONTROLLERS.items():
-        done = run_cli("compare", scenario, "--controllers", ctrls, "--out",
-                       str(out / scenario))
+        done = run_cli("compare", scenario, "--controllers", ctrls, "--out", str(out / scenario))
         assert done.returncode == 0, done.stderr
         for ctrl in ctrls.split(","):
             df = pd.read_csv(out / scenario / f"{scenario}-{ctrl}.csv")
@@ -44,7 +43,8 @@ def test_claims_table_in_the_docs_is_what_we_measure(measured):
     rows = claims.evaluate(found)
     doc = (ROOT / "docs" / "paper-claims.md").read_text()
     assert claims.table_in(doc) == claims.markdown(rows), (
-        "docs/paper-claims.md is stale: python -m auv_study.claims --write docs/paper-claims.md")
+        "docs/paper-claims.md is stale: python -m auv_study.claims --write docs/paper-claims.md"
+    )
 
 
 def test_the_marked_claims_hold(measured):
@@ -75,7 +75,8 @@ def test_hybrid_starts_without_a_speed_jump(measured):
     df = tables[("broken-line", "hybrid")]
     assert df.u_c.iloc[0] == pytest.approx(0.3 * np.sqrt(2), abs=1e-12)
     assert tables[("broken-line", "backstepping")].u_c.iloc[0] == pytest.approx(
-        0.3 * np.sqrt(2) - K_V * 3.0, abs=1e-12)
+        0.3 * np.sqrt(2) - K_V * 3.0, abs=1e-12
+    )
 
 
 @pytest.mark.parametrize("scenario", ["broken-line", "helix"])
@@ -109,7 +110,8 @@ def test_saturation_winds_up_and_anti_windup_cures_it(fmu_dir):
     assert final["hybrid-saturated-antiwindup"] < 0.01
     for ctrl in ("hybrid-saturated", "hybrid", "hybrid-no-integral-gamma0"):  # shipped set
         final[ctrl] = tracking_summary(run_scenario("helix-robust", controller=ctrl))[
-            "final_position_error"]
+            "final_position_error"
+        ]
     assert final["hybrid-saturated"] < 0.3 and final["hybrid"] < 0.15  # slowly rejected
     assert final["hybrid-no-integral-gamma0"] > 1.0  # without any integrator: lost
 
@@ -133,4 +135,5 @@ def test_the_rule_based_claims_table_is_what_we_measure(fmu_dir, tmp_path):
 def test_the_real_thrusters_table_is_what_we_measure(fmu_dir, tmp_path):
     doc = (ROOT / "docs" / "paper-claims.md").read_text()
     assert claims.table_in(doc, "real-thrusters") == claims.real_markdown(
-        claims.real_thrusters(tmp_path))
+        claims.real_thrusters(tmp_path)
+    )

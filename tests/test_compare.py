@@ -43,8 +43,16 @@ def test_compare_writes_csvs_metrics_and_figures(compared):
 
 
 def test_compare_names_scenario_and_controller_on_failure(fmu_dir, tmp_path):
-    done = run_cli("compare", "helix", "--controllers", "hybrid,nosuch", "--stop", "1",
-                   "--out", str(tmp_path / "c"))
+    done = run_cli(
+        "compare",
+        "helix",
+        "--controllers",
+        "hybrid,nosuch",
+        "--stop",
+        "1",
+        "--out",
+        str(tmp_path / "c"),
+    )
     assert done.returncode == 2
     line = done.stderr.strip()
     assert "nosuch" in line and "helix" in line and len(line.splitlines()) == 1
@@ -53,14 +61,26 @@ def test_compare_names_scenario_and_controller_on_failure(fmu_dir, tmp_path):
 def test_compare_plants_runs_one_controller_against_each_plant(fmu_dir, tmp_path):
     plants = [str(fmu_dir / f"{p}.fmu") for p in ("AUVPlant", "AUVPlantCoupled")]
     out = tmp_path / "plants"
-    done = run_cli("compare-plants", "helix", "--plant", plants[0], "--plant", plants[1],
-                   "--stop", "20", "--out", str(out))
+    done = run_cli(
+        "compare-plants",
+        "helix",
+        "--plant",
+        plants[0],
+        "--plant",
+        plants[1],
+        "--stop",
+        "20",
+        "--out",
+        str(out),
+    )
     assert done.returncode == 0, done.stderr
     table = json.loads((out / "metrics.json").read_text())
     assert set(table) == {"AUVPlant", "AUVPlantCoupled"}
     # the unmodelled sway of the coupled plant costs tracking accuracy
-    assert table["AUVPlantCoupled"]["final_position_error"] > \
-        10 * table["AUVPlant"]["final_position_error"]
+    assert (
+        table["AUVPlantCoupled"]["final_position_error"]
+        > 10 * table["AUVPlant"]["final_position_error"]
+    )
     for name in FIGURES:
         assert (out / name).is_file()
     assert "fraction_over_limit" in done.stdout

@@ -37,12 +37,26 @@ def compose(name: str, controller: str, jacobi: bool = False, stop: float | None
     reference = broken_line() if ref_p["path"] == "broken_line" else Helix()
     plant = Plant()
     plant.reset([plant_p[k] for k in ("x0", "y0", "z0", "psi0")])
-    velocity = VelocityController(KinematicGains(),
-                                  sc.component("velocity").parameters["neurodynamics"])
-    smc = AdaptiveSMC(replace(SMCParameters.default(), anti_windup=sc.component("smc").parameters
-                              .get("anti_windup", True)))  # backstepping: the literal law
-    return composition.compose(reference, plant, velocity, smc, ThrusterAllocation(),
-                               sc.start_time, sc.step_size, sc.n_steps, jacobi)
+    velocity = VelocityController(
+        KinematicGains(), sc.component("velocity").parameters["neurodynamics"]
+    )
+    smc = AdaptiveSMC(
+        replace(
+            SMCParameters.default(),
+            anti_windup=sc.component("smc").parameters.get("anti_windup", True),
+        )
+    )  # backstepping: the literal law
+    return composition.compose(
+        reference,
+        plant,
+        velocity,
+        smc,
+        ThrusterAllocation(),
+        sc.start_time,
+        sc.step_size,
+        sc.n_steps,
+        jacobi,
+    )
 
 
 @pytest.mark.parametrize("controller", ["hybrid", "backstepping"])
@@ -57,13 +71,16 @@ def test_cosimulation_equals_in_process_composition(fmu_dir, name, controller):
 
 
 def test_jacobi_coupling_sees_outputs_at_t_k(fmu_dir, tmp_path):
-    text = helix_text().replace(
-        'algorithm = "gauss-seidel"', 'algorithm = "jacobi"')
+    text = helix_text().replace('algorithm = "gauss-seidel"', 'algorithm = "jacobi"')
     path = tmp_path / "helix-jacobi.toml"
     path.write_text(text)
     df = run_scenario(path, stop=10.0)
-    assert_allclose(df[SIGNALS].to_numpy(), compose("helix", "hybrid", jacobi=True, stop=10.0),
-                    rtol=0, atol=1e-9)
+    assert_allclose(
+        df[SIGNALS].to_numpy(),
+        compose("helix", "hybrid", jacobi=True, stop=10.0),
+        rtol=0,
+        atol=1e-9,
+    )
     # and it differs from Gauss-Seidel: the coupling is really what the option says
     gs = compose("helix", "hybrid", stop=10.0)
     assert np.max(np.abs(df[SIGNALS].to_numpy() - gs)) > 1e-3
@@ -119,13 +136,25 @@ class AUVPlant(PlantSlave):
     script = tmp_path / "variant_plant.py"
     script.write_text(variant)
     # build in a fresh process: FMUs run here put their bundled pythonfmu on sys.path
-    subprocess.run([sys.executable, str(ROOT / "build.py"), "--script", str(script),
-                    "--model-id", "AUVPlant", "--out", str(tmp_path)], check=True,
-                   capture_output=True)
+    subprocess.run(
+        [
+            sys.executable,
+            str(ROOT / "build.py"),
+            "--script",
+            str(script),
+            "--model-id",
+            "AUVPlant",
+            "--out",
+            str(tmp_path),
+        ],
+        check=True,
+        capture_output=True,
+    )
     fmu = tmp_path / "AUVPlant.fmu"
     # the controller sets the plant's thrust_saturation, which the variant lacks
-    result, warnings = simulate("helix-robust", controller="hybrid-saturated",
-                                replace={"plant": fmu}, stop=2.0)
+    result, warnings = simulate(
+        "helix-robust", controller="hybrid-saturated", replace={"plant": fmu}, stop=2.0
+    )
     assert len(warnings) == 1 and "thrust_saturation" in warnings[0]
     swapped = result.to_dataframe()
     nominal = run_scenario("helix-robust", controller="hybrid-saturated", stop=2.0)

@@ -18,8 +18,7 @@ STOP = 60.0
 
 @pytest.fixture(scope="module")
 def jacobi(fmu_dir, tmp_path_factory):
-    text = helix_text().replace(
-        'algorithm = "gauss-seidel"', 'algorithm = "jacobi"')
+    text = helix_text().replace('algorithm = "gauss-seidel"', 'algorithm = "jacobi"')
     path = tmp_path_factory.mktemp("engines") / "helix-jacobi.toml"
     path.write_text(text)
     result, _ = simulate(path, stop=STOP)

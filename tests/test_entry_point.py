@@ -8,8 +8,9 @@ from conftest import helix_text, run_cli
 
 def test_a_run_prints_the_csv_path_and_exits_0(fmu_dir, tmp_path):
     out = tmp_path / "h.csv"
-    done = run_cli("helix", "--stop", "0.1", "--out", str(out), process=True,
-                   tmpdir=tmp_path / "tmp")
+    done = run_cli(
+        "helix", "--stop", "0.1", "--out", str(out), process=True, tmpdir=tmp_path / "tmp"
+    )
     assert done.returncode == 0, done.stderr
     assert done.stdout.strip().splitlines()[-1] == str(out) and out.is_file()
 
@@ -28,8 +29,9 @@ def test_the_study_registers_its_commands_in_a_fresh_process():
         assert command in done.stdout
 
 
-def test_without_plugins_the_engine_alone_runs_and_names_no_study_command(fmu_dir, tmp_path,
-                                                                          monkeypatch):
+def test_without_plugins_the_engine_alone_runs_and_names_no_study_command(
+    fmu_dir, tmp_path, monkeypatch
+):
     """COSIM_PLUGINS= (empty) loads none: the engine's commands work, the study's are gone."""
     monkeypatch.setenv("COSIM_PLUGINS", "")
     listed = run_cli("--help", process=True)

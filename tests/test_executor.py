@@ -31,10 +31,19 @@ def test_only_folders_whose_lock_is_free_are_removed(tmp_path, monkeypatch):
     (tmp_path / "cosim-runs-link").symlink_to(target)
     try:
         # the lock is per open file: a child process tries it, as the next executor would
-        code = subprocess.run([sys.executable, "-c", (
-            "import tempfile, sys; tempfile.gettempdir = lambda: sys.argv[1]; "
-            "from cosim import executor; executor._remove_abandoned()"), str(tmp_path)],
-            capture_output=True, text=True)
+        code = subprocess.run(
+            [
+                sys.executable,
+                "-c",
+                (
+                    "import tempfile, sys; tempfile.gettempdir = lambda: sys.argv[1]; "
+                    "from cosim import executor; executor._remove_abandoned()"
+                ),
+                str(tmp_path),
+            ],
+            capture_output=True,
+            text=True,
+        )
         assert code.returncode == 0, code.stderr
     finally:
         os.close(held)

@@ -29,9 +29,12 @@ class Host:
             md = read_model_description(str(path))
             unzip = extract(str(path), tempfile.mkdtemp())
             self.dirs.append(unzip)
-            slave = FMU2Slave(guid=md.guid, unzipDirectory=unzip,
-                              modelIdentifier=md.coSimulation.modelIdentifier,
-                              instanceName=comp.name)
+            slave = FMU2Slave(
+                guid=md.guid,
+                unzipDirectory=unzip,
+                modelIdentifier=md.coSimulation.modelIdentifier,
+                instanceName=comp.name,
+            )
             slave.instantiate()
             slave.setupExperiment(startTime=0.0)
             variables = {v.name: v for v in md.modelVariables}
@@ -60,12 +63,14 @@ class Host:
         if conns:
             self.slaves[name].setReal(
                 [self.vrs[name][c.target_var] for c in conns],
-                [self.values.get((c.source, c.source_var), 0.0) for c in conns])
+                [self.values.get((c.source, c.source_var), 0.0) for c in conns],
+            )
 
     def _get_outputs(self, name):
         wanted = sorted({c.source_var for c in self.sc.connections if c.source == name})
-        for var, value in zip(wanted, self.slaves[name].getReal(
-                [self.vrs[name][v] for v in wanted])):
+        for var, value in zip(
+            wanted, self.slaves[name].getReal([self.vrs[name][v] for v in wanted])
+        ):
             self.values[(name, var)] = value
 
     def run_to(self, t_end):
@@ -81,8 +86,7 @@ class Host:
         return np.array(rows)
 
     def snapshot(self):
-        return ({n: s.getFMUstate() for n, s in self.slaves.items()}, self.k,
-                dict(self.values))
+        return ({n: s.getFMUstate() for n, s in self.slaves.items()}, self.k, dict(self.values))
 
     def restore(self, snap):
         states, self.k, values = snap

@@ -14,10 +14,16 @@ from fmpy.validation import validate_fmu
 
 from cosim import cli, contracts
 
-ROLE = {"AUVPlant": "plant", "AUVPlantCurrent": "plant", "AUVPlantCoupled": "plant",
-        "AUVPlantRealistic": "plant",
-        "NeuroVelocityController": "velocity", "AdaptiveSMC": "smc",
-        "ThrusterAllocation": "allocation", "ReferenceTrajectory": "reference"}
+ROLE = {
+    "AUVPlant": "plant",
+    "AUVPlantCurrent": "plant",
+    "AUVPlantCoupled": "plant",
+    "AUVPlantRealistic": "plant",
+    "NeuroVelocityController": "velocity",
+    "AdaptiveSMC": "smc",
+    "ThrusterAllocation": "allocation",
+    "ReferenceTrajectory": "reference",
+}
 
 
 def _build_module():
@@ -38,14 +44,21 @@ def test_fmu_passes_fmpy_validate(fmu_dir, model_id):
 
 @pytest.mark.parametrize("model_id", MODEL_IDS)
 def test_fmu_passes_fmutool_check(fmu_dir, model_id):
-    done = subprocess.run(["fmutool", "-input", str(fmu_dir / f"{model_id}.fmu"), "-check"],
-                          capture_output=True, text=True, timeout=120)
+    done = subprocess.run(
+        ["fmutool", "-input", str(fmu_dir / f"{model_id}.fmu"), "-check"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     log = done.stdout + done.stderr
     assert done.returncode == 0, log
     assert "seems to be compliant with FMI-2.0" in log
     assert "No semantic error" in log
-    assert not [line for line in log.splitlines()
-                if line.split("|")[0].strip() in ("WARNING", "ERROR", "CRITICAL")], log
+    assert not [
+        line
+        for line in log.splitlines()
+        if line.split("|")[0].strip() in ("WARNING", "ERROR", "CRITICAL")
+    ], log
 
 
 @pytest.mark.parametrize("model_id", MODEL_IDS)
@@ -88,8 +101,11 @@ def test_every_fmu_bundles_uniquely_named_modules(fmu_dir):
     for model_id in MODEL_IDS:
         with zipfile.ZipFile(fmu_dir / f"{model_id}.fmu") as archive:
             modules.add(archive.read("resources/slavemodule.txt").decode().strip())
-            packages |= {n.split("/")[1] for n in archive.namelist()
-                         if n.startswith("resources/auv_") and n.count("/") >= 2}
+            packages |= {
+                n.split("/")[1]
+                for n in archive.namelist()
+                if n.startswith("resources/auv_") and n.count("/") >= 2
+            }
             assert f"binaries/linux64/{model_id}.so" in archive.namelist()
     assert len(modules) == len(MODEL_IDS)
     assert len(packages) == len(MODEL_IDS)
@@ -108,8 +124,9 @@ for model_id in {list(MODEL_IDS)!r}:
     assert len(result) == 11, model_id
 print('ok')
 """
-    done = subprocess.run([sys.executable, "-c", script], cwd=tmp_path, capture_output=True,
-                          text=True, timeout=300)
+    done = subprocess.run(
+        [sys.executable, "-c", script], cwd=tmp_path, capture_output=True, text=True, timeout=300
+    )
     assert done.returncode == 0, done.stderr
     assert done.stdout.strip().endswith("ok")
 
@@ -138,8 +155,9 @@ for i in range(30):
 assert counts == sorted(counts), counts
 print('ok', counts[0], counts[-1])
 """
-    done = subprocess.run([sys.executable, "-c", script], cwd=tmp_path, capture_output=True,
-                          text=True, timeout=300)
+    done = subprocess.run(
+        [sys.executable, "-c", script], cwd=tmp_path, capture_output=True, text=True, timeout=300
+    )
     assert done.returncode == 0, done.stderr
     assert done.stdout.startswith("ok")
 
@@ -150,11 +168,14 @@ def test_interface_doc_and_readme_table_are_generated_from_the_contract(fmu_dir)
     build = _build_module()
     document = build.contract()
     assert json.loads((fmu_dir / "contracts.json").read_text()) == json.loads(
-        json.dumps(document)), "contracts.json differs from the Var rows"
+        json.dumps(document)
+    ), "contracts.json differs from the Var rows"
     assert (ROOT / "docs" / "interface.md").read_text() == build.interface_markdown(document), (
-        "docs/interface.md is stale: run python build.py --interface docs/interface.md")
+        "docs/interface.md is stale: run python build.py --interface docs/interface.md"
+    )
     assert build.readme_table(document) in (ROOT / "README.md").read_text(), (
-        "the README's roles table is stale: run python build.py --interface docs/interface.md")
+        "the README's roles table is stale: run python build.py --interface docs/interface.md"
+    )
 
 
 @pytest.mark.parametrize("model_id", MODEL_IDS)
@@ -183,15 +204,15 @@ def test_check_names_every_missing_or_mistyped_variable(fmu_dir, capsys):
 
 def test_an_fmu_lacking_only_optional_inputs_honours_the_role(fmu_dir):
     role = contracts.load().role("plant")
-    lenient = contracts.RoleContract("plant", role.model, role.required,
-                                     {**role.optional, "current_u": ("input", "Real")})
+    lenient = contracts.RoleContract(
+        "plant", role.model, role.required, {**role.optional, "current_u": ("input", "Real")}
+    )
     found, optional = contracts.problems(fmu_dir / "AUVPlant.fmu", lenient)
     assert found == []
     assert optional == ["no input current_u (Real): left unconnected"]
 
 
-def test_check_without_a_contract_file_says_how_to_make_one(tmp_path, monkeypatch, capsys,
-                                                            fmu_dir):
+def test_check_without_a_contract_file_says_how_to_make_one(tmp_path, monkeypatch, capsys, fmu_dir):
     monkeypatch.setenv("COSIM_FMU_DIR", str(tmp_path))
     assert cli.main(["check", str(fmu_dir / "AUVPlant.fmu"), "--role", "plant"]) == 2
     assert "contracts.json not found: run python build.py" in capsys.readouterr().err

@@ -30,10 +30,11 @@ def _departure(written: pd.DataFrame, golden: pd.DataFrame) -> str:
         new, old = written.iloc[i], golden.iloc[i]
         changed = [c for c in golden.columns if new[c] != old[c]]
         if changed:
-            return (f"first departs at t = {float(old['time'])!r} in "
-                    f"{', '.join(changed[:5])}: "
-                    + ", ".join(f"{c} {float(old[c])!r} -> {float(new[c])!r}"
-                                for c in changed[:3]))
+            return (
+                f"first departs at t = {float(old['time'])!r} in "
+                f"{', '.join(changed[:5])}: "
+                + ", ".join(f"{c} {float(old[c])!r} -> {float(new[c])!r}" for c in changed[:3])
+            )
     return f"{len(written)} kept rows against {len(golden)}: the decimated copies agree"
 
 
@@ -52,7 +53,8 @@ def test_the_paper_runs_are_their_goldens(fmu_dir, tmp_path, request, scenario, 
     assert digest == golden, (
         f"{name}.csv changed: "
         f"{_departure(kept.reset_index(drop=True), pd.read_csv(GOLDENS / f'{name}.csv'))}; "
-        "if meant, python -m pytest tests/test_goldens.py --bless")
+        "if meant, python -m pytest tests/test_goldens.py --bless"
+    )
 
 
 def test_a_departure_is_named_by_its_first_time_and_columns():
@@ -75,9 +77,20 @@ def test_the_flat_helix_of_the_tests_is_the_helix(tmp_path):
     flat = tmp_path / "helix.toml"
     flat.write_text(helix_text())
     a, b = scenarios.load(flat), scenarios.load("helix")
-    for field in ("name", "description", "start_time", "stop_time", "step_size", "algorithm",
-                  "connections", "record", "controllers", "default_controller",
-                  "metric_options"):
+    for field in (
+        "name",
+        "description",
+        "start_time",
+        "stop_time",
+        "step_size",
+        "algorithm",
+        "connections",
+        "record",
+        "controllers",
+        "default_controller",
+        "metric_options",
+    ):
         assert getattr(a, field) == getattr(b, field), field
     assert [(c.name, c.fmu, c.parameters, c.role) for c in a.components] == [
-        (c.name, c.fmu, c.parameters, c.role) for c in b.components]
+        (c.name, c.fmu, c.parameters, c.role) for c in b.components
+    ]

@@ -22,7 +22,9 @@ finite = st.floats(min_value=-1e6, max_value=1e6, allow_nan=False)
 @settings(max_examples=300, deadline=None)
 @given(
     inputs=st.lists(finite, min_size=1, max_size=60),
-    a=st.floats(0.01, 100.0), b=st.floats(0.01, 10.0), d=st.floats(0.01, 10.0),
+    a=st.floats(0.01, 100.0),
+    b=st.floats(0.01, 10.0),
+    d=st.floats(0.01, 10.0),
     h=st.floats(1e-4, 10.0),
 )
 def test_neuron_activity_stays_in_bounds_for_any_input_sequence(inputs, a, b, d, h):
@@ -58,8 +60,12 @@ def test_neuron_steady_state_is_the_shunted_error():
 
 # -- allocation (eqs 7-11) ---------------------------------------------------------------------
 @settings(max_examples=200, deadline=None)
-@given(tau=st.lists(finite, min_size=3, max_size=3), k=st.floats(0.1, 2.0),
-       r=st.floats(0.05, 2.0), tm=st.floats(1.0, 1000.0))
+@given(
+    tau=st.lists(finite, min_size=3, max_size=3),
+    k=st.floats(0.1, 2.0),
+    r=st.floats(0.05, 2.0),
+    tm=st.floats(1.0, 1000.0),
+)
 def test_allocation_reproduces_tau(tau, k, r, tm):
     p = ThrusterParameters(k, r, tm)
     t_bar = allocation.allocate(np.array(tau), p)
@@ -68,8 +74,12 @@ def test_allocation_reproduces_tau(tau, k, r, tm):
     assert_allclose(allocation.B_BAR @ t_bar, tau_bar, rtol=0, atol=1e-14 * scale)
     # the written-out product is the minimum-norm (pseudo-inverse) solution
     assert_allclose(t_bar, allocation.B_BAR_PINV @ tau_bar, rtol=0, atol=1e-14 * scale)
-    assert_allclose(allocation.generalized_force(t_bar, p), tau, rtol=0,
-                    atol=1e-14 * max(1.0, float(np.max(np.abs(tau)))))
+    assert_allclose(
+        allocation.generalized_force(t_bar, p),
+        tau,
+        rtol=0,
+        atol=1e-14 * max(1.0, float(np.max(np.abs(tau)))),
+    )
 
 
 def test_allocation_of_pure_surge_heave_yaw():
@@ -113,8 +123,9 @@ def test_plant_rk4_matches_analytic_linear_surge_decay():
 
 def test_saturation_clips_commands():
     pl = Plant(thrust_saturation=True)
-    assert_allclose(pl.generalized_force(np.array([5.0, 5.0, -3.0, -3.0]), np.zeros(3)),
-                    [240.0, -240.0, 0.0])
+    assert_allclose(
+        pl.generalized_force(np.array([5.0, 5.0, -3.0, -3.0]), np.zeros(3)), [240.0, -240.0, 0.0]
+    )
 
 
 # -- kinematic law (eq 13) -----------------------------------------------------------------
@@ -175,12 +186,15 @@ def test_command_rate_is_the_derivative_of_the_command():
         rate = kinematic.velocity_command_rate(e, e_dot, eta[3], eta_d[3], q, q_d, gains)
         dt = 1e-6
         eta2 = eta + dt * np.array(plant.kinematics(eta[3], *q))
-        ref_rate = np.array([q_d[0] * math.cos(eta_d[3]), q_d[0] * math.sin(eta_d[3]),
-                             q_d[1], q_d[2]])
+        ref_rate = np.array(
+            [q_d[0] * math.cos(eta_d[3]), q_d[0] * math.sin(eta_d[3]), q_d[1], q_d[2]]
+        )
         eta_d2 = eta_d + dt * ref_rate
         e2 = kinematic.tracking_error(eta2, eta_d2)
-        numeric = (np.array(kinematic.velocity_command(e2, eta2[3], eta_d2[3], q_d, gains))
-                   - kinematic.velocity_command(e, eta[3], eta_d[3], q_d, gains)) / dt
+        numeric = (
+            np.array(kinematic.velocity_command(e2, eta2[3], eta_d2[3], q_d, gains))
+            - kinematic.velocity_command(e, eta[3], eta_d[3], q_d, gains)
+        ) / dt
         assert_allclose(rate, numeric, rtol=1e-4, atol=1e-4)
 
 
@@ -192,13 +206,16 @@ def test_law_is_invariant_to_whole_turns_of_the_headings():
             eta_t = eta_d + np.array([0, 0, 0, 2 * math.pi * turns])
             e_t = kinematic.tracking_error(eta, eta_t)
             assert_allclose(e_t, e, atol=1e-12)
-            assert_allclose(kinematic.velocity_command(e_t, eta[3], eta_t[3], q_d, gains),
-                            kinematic.velocity_command(e, eta[3], eta_d[3], q_d, gains),
-                            atol=1e-12)
+            assert_allclose(
+                kinematic.velocity_command(e_t, eta[3], eta_t[3], q_d, gains),
+                kinematic.velocity_command(e, eta[3], eta_d[3], q_d, gains),
+                atol=1e-12,
+            )
             assert_allclose(
                 kinematic.velocity_command_rate(e_t, e_dot, eta[3], eta_t[3], q, q_d, gains),
                 kinematic.velocity_command_rate(e, e_dot, eta[3], eta_d[3], q, q_d, gains),
-                atol=1e-12)
+                atol=1e-12,
+            )
 
 
 def test_wrap_angle():
@@ -265,8 +282,11 @@ def test_broken_line_matches_section_5_1():
     for t in (10.0, 15.0, 19.99):
         assert_allclose(ref(t)[:4], [0.3 * (t - 10) + 6, 3, 3, 0.0], atol=1e-12)
     for t in (20.0, 30.0, 39.0):
-        assert_allclose(ref(t)[:4], [0.3 * (t - 20) + 9, 0.3 * (t - 20) + 3,
-                                     0.3 * (t - 20) + 3, math.pi / 4], atol=1e-12)
+        assert_allclose(
+            ref(t)[:4],
+            [0.3 * (t - 20) + 9, 0.3 * (t - 20) + 3, 0.3 * (t - 20) + 3, math.pi / 4],
+            atol=1e-12,
+        )
     assert_allclose(ref(5.0)[4:], [0.3 * math.sqrt(2), 0.3, 0.0])
     assert_allclose(ref(15.0)[4:], [0.3, 0.0, 0.0])
 
@@ -274,8 +294,9 @@ def test_broken_line_matches_section_5_1():
 def test_helix_matches_section_5_2_and_is_consistent():
     ref = Helix()
     t = 7.3
-    assert_allclose(ref(t), [math.sin(0.5 * t), -math.cos(0.5 * t), 0.2 * t, 0.5 * t,
-                             0.5, 0.2, 0.5])
+    assert_allclose(
+        ref(t), [math.sin(0.5 * t), -math.cos(0.5 * t), 0.2 * t, 0.5 * t, 0.5, 0.2, 0.5]
+    )
     dt = 1e-6
     vel = (np.array(ref(t + dt)[:3]) - ref(t)[:3]) / dt
     u_d, w_d, psi_d = ref(t)[4], ref(t)[5], ref(t)[3]
@@ -324,8 +345,7 @@ def _velocity_loop_taus(p: smc.SMCParameters, steps: int = 2000):
 
 def test_switching_law_rejects_the_disturbance_it_was_sized_for_and_chatters():
     base = smc.SMCParameters.rule_based()
-    switching = smc.SMCParameters(base.lam, base.k_s, base.gamma, base.model,
-                                  switching_law=True)
+    switching = smc.SMCParameters(base.lam, base.k_s, base.gamma, base.model, switching_law=True)
     e_sw, tau_sw, ctrl = _velocity_loop_taus(switching)
     e_ad, tau_ad, _ = _velocity_loop_taus(base)
     assert np.max(np.abs(e_sw)) < 0.01 and np.max(np.abs(e_ad)) < 1e-4
@@ -340,8 +360,9 @@ def test_anti_windup_stops_integration_while_saturating():
     base = smc.SMCParameters.rule_based()
     weak = ThrusterParameters(1.0, 0.3, 1.0)  # 1 N thrusters: every demand saturates
     for anti_windup, moves in ((True, False), (False, True)):
-        p = smc.SMCParameters(base.lam, base.k_s, base.gamma, base.model,
-                              anti_windup=anti_windup, thrusters=weak)
+        p = smc.SMCParameters(
+            base.lam, base.k_s, base.gamma, base.model, anti_windup=anti_windup, thrusters=weak
+        )
         ctrl = AdaptiveSMC(p)
         for _ in range(10):
             ctrl.advance(np.array([1.0, 0.0, 0.0]), np.zeros(3), np.zeros(3), 0.01)
@@ -402,8 +423,10 @@ def test_current_speed_varies_slowly():
 def test_coupled_plant_coriolis_does_no_work_and_turning_makes_sway():
     from auv.variants import CoupledPlant, SwayParameters
 
-    free = CoupledPlant(VehicleParameters(d11=0, d22=0, d33=0, d11q=0, d22q=0, d33q=0),
-                        SwayParameters(d_v=0.0, d_vq=0.0))
+    free = CoupledPlant(
+        VehicleParameters(d11=0, d22=0, d33=0, d11q=0, d22q=0, d33q=0),
+        SwayParameters(d_v=0.0, d_vq=0.0),
+    )
     free.state = np.array([0, 0, 0, 0, 1.0, 0.2, 0.1, 0.3])
     energy = free.kinetic_energy()
     for _ in range(1000):

@@ -15,8 +15,23 @@ def table(n: int = 2001, h: float = 0.01) -> pd.DataFrame:
     t = np.arange(n) * h
     zero = np.zeros(n)
     df = pd.DataFrame({"time": t})
-    for c in ("x", "y", "z", "psi", "x_d", "y_d", "z_d", "psi_d", "u_c", "w_c", "r_c",
-              "T1", "T2", "T3", "T4"):
+    for c in (
+        "x",
+        "y",
+        "z",
+        "psi",
+        "x_d",
+        "y_d",
+        "z_d",
+        "psi_d",
+        "u_c",
+        "w_c",
+        "r_c",
+        "T1",
+        "T2",
+        "T3",
+        "T4",
+    ):
         df[c] = zero
     return df
 

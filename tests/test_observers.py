@@ -57,8 +57,14 @@ def test_hooks_are_called_in_order_with_the_grid_times(fmu_dir):
     seen = Counting()
     result = _run([seen], stop=0.03)
     assert seen.calls[0] == ("start", 3, ("time", "x", "y"))
-    assert seen.calls[1:-1] == [("before", 0, 0.0), ("after", 1, 0.01), ("before", 1, 0.01),
-                                ("after", 2, 0.02), ("before", 2, 0.02), ("after", 3, 0.03)]
+    assert seen.calls[1:-1] == [
+        ("before", 0, 0.0),
+        ("after", 1, 0.01),
+        ("before", 1, 0.01),
+        ("after", 2, 0.02),
+        ("before", 2, 0.02),
+        ("after", 3, 0.03),
+    ]
     assert seen.calls[-1] == ("finish", True)
     assert result.complete and list(result.data[:, 0]) == [0.0, 0.01, 0.02, 0.03]
 

@@ -16,19 +16,43 @@ from cosim import scenario as scenarios
 def test_a_non_editable_install_runs_helix_from_another_folder(fmu_dir, tmp_path):
     target, elsewhere = tmp_path / "site", tmp_path / "elsewhere"
     elsewhere.mkdir()
-    done = subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--no-deps",
-                           "--target", str(target), str(ROOT)], capture_output=True,
-                          text=True, timeout=600)
+    done = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "install",
+            "-q",
+            "--no-deps",
+            "--target",
+            str(target),
+            str(ROOT),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert done.returncode == 0, done.stderr
     assert (target / "auv_study" / "scenarios" / "helix.toml").is_file()
     env = {**os.environ, "PYTHONPATH": str(target), "COSIM_FMU_DIR": str(fmu_dir)}
 
     def cosim(*args: str) -> subprocess.CompletedProcess:
-        return subprocess.run([sys.executable, "-m", "cosim", *args], capture_output=True,
-                              text=True, cwd=elsewhere, env=env, timeout=300)
+        return subprocess.run(
+            [sys.executable, "-m", "cosim", *args],
+            capture_output=True,
+            text=True,
+            cwd=elsewhere,
+            env=env,
+            timeout=300,
+        )
 
-    where = subprocess.run([sys.executable, "-c", "import cosim; print(cosim.__file__)"],
-                           capture_output=True, text=True, cwd=elsewhere, env=env)
+    where = subprocess.run(
+        [sys.executable, "-c", "import cosim; print(cosim.__file__)"],
+        capture_output=True,
+        text=True,
+        cwd=elsewhere,
+        env=env,
+    )
     assert where.stdout.strip().startswith(str(target)), where.stdout  # not the checkout
     listed = cosim("list")
     assert listed.returncode == 0 and "helix " in listed.stdout, listed.stderr
@@ -42,7 +66,8 @@ def test_a_user_scenario_extends_the_shipped_helix_from_its_own_folder(fmu_dir, 
     mine.mkdir()
     (mine / "slow-helix.toml").write_text(
         'base = "helix.toml"\nname = "slow-helix"\nstop_time = 2.0\n'
-        "[components.reference]\nparameters = { helix_omega = 0.25 }\n")
+        "[components.reference]\nparameters = { helix_omega = 0.25 }\n"
+    )
     sc = scenarios.load(mine / "slow-helix.toml")
     shipped = scenarios.load("helix")
     assert sc.stop_time == 2.0 and sc.connections == shipped.connections
@@ -51,8 +76,7 @@ def test_a_user_scenario_extends_the_shipped_helix_from_its_own_folder(fmu_dir, 
     assert [c.role for c in sc.components] == [c.role for c in shipped.components]
 
 
-def test_a_user_file_of_the_same_name_extends_the_shipped_one_not_itself(tmp_path,
-                                                                          monkeypatch):
+def test_a_user_file_of_the_same_name_extends_the_shipped_one_not_itself(tmp_path, monkeypatch):
     mine = tmp_path / "mine"
     mine.mkdir()
     (mine / "helix.toml").write_text('base = "helix.toml"\nstop_time = 3.0\n')

@@ -15,15 +15,23 @@ from cosim.pool import InstancePool
 
 
 def _with(sc, component: str, **parameters):
-    return replace(sc, components=tuple(
-        replace(c, parameters={**c.parameters, **parameters}) if c.name == component else c
-        for c in sc.components))
+    return replace(
+        sc,
+        components=tuple(
+            replace(c, parameters={**c.parameters, **parameters}) if c.name == component else c
+            for c in sc.components
+        ),
+    )
 
 
 def test_reset_instances_give_the_results_of_fresh_ones(fmu_dir):
     a = prepare(SCENARIOS / "helix.toml", stop=5.0)
-    b = _with(prepare(SCENARIOS / "helix.toml", controller="backstepping", stop=5.0),
-              "plant", x0=1.0, m11=100.0)
+    b = _with(
+        prepare(SCENARIOS / "helix.toml", controller="backstepping", stop=5.0),
+        "plant",
+        x0=1.0,
+        m11=100.0,
+    )
     fresh_a, fresh_b = Master(a).run().data, Master(b).run().data
     pool = InstancePool()
     try:
@@ -42,9 +50,12 @@ def test_a_failed_run_frees_its_instances_and_the_next_run_makes_new_ones(fmu_di
     bad = _with(good, "plant", m11=0.0)  # division by zero in the plant: step refused
     pool = InstancePool()
     try:
-        with pytest.raises(SimulationError, match=r"plant: fmi2DoStep failed with status 2 "
-                           r"\(discard\) at t = 0.0: step from t = 0.0 over 0.01 failed: "
-                           "ZeroDivisionError"):
+        with pytest.raises(
+            SimulationError,
+            match=r"plant: fmi2DoStep failed with status 2 "
+            r"\(discard\) at t = 0.0: step from t = 0.0 over 0.01 failed: "
+            "ZeroDivisionError",
+        ):
             Master(bad, pool).run()
         assert pool.instantiated == 5 and pool.reused == 0
         Master(good, pool).run()

@@ -27,13 +27,14 @@ SHIPPED = SCENARIOS / "parameters" / "paper.ssv"
 def realistic(fmu_dir):
     """The hybrid's run of each scenario with the realistic plant swapped in (--plant)."""
     plant = fmu_dir / "AUVPlantRealistic.fmu"
-    return {s: run_scenario(s, controller="hybrid", replace={"plant": plant})
-            for s in (*PAPER_SCENARIOS, "survey")}
+    return {
+        s: run_scenario(s, controller="hybrid", replace={"plant": plant})
+        for s in (*PAPER_SCENARIOS, "survey")
+    }
 
 
 @pytest.mark.parametrize("scenario", PAPER_SCENARIOS)
-def test_b1_the_hybrid_keeps_the_vehicle_within_a_metre_on_the_realistic_plant(
-        realistic, scenario):
+def test_b1_the_hybrid_keeps_the_vehicle_within_a_metre_on_the_realistic_plant(realistic, scenario):
     assert metrics(realistic[scenario])["max_position_error_last"] <= 1.0
 
 
@@ -52,7 +53,8 @@ def test_b3_b4_no_windup_on_the_realistic_plant(realistic, scenario):
 
 
 def test_the_realistic_plant_limits_its_thrust_and_no_paper_scenario_lifts_the_limit(
-        fmu_dir, realistic):
+    fmu_dir, realistic
+):
     # the demand exceeds 1 at times, the plant clips it: the vehicle is slower than asked
     assert np.abs(realistic["survey"][["T1", "T2", "T3", "T4"]].to_numpy()).max() > 1.0
     names = _model_variables(fmu_dir / "AUVPlantRealistic.fmu")
@@ -66,18 +68,23 @@ def test_the_realistic_plant_limits_its_thrust_and_no_paper_scenario_lifts_the_l
 
 
 def test_plain_backstepping_with_the_literal_law_loses_the_survey_on_real_thrusters(fmu_dir):
-    df = run_scenario("survey", controller="backstepping",
-                      replace={"plant": fmu_dir / "AUVPlantRealistic.fmu"})
+    df = run_scenario(
+        "survey", controller="backstepping", replace={"plant": fmu_dir / "AUVPlantRealistic.fmu"}
+    )
     assert metrics(df, **api.metric_options("survey"))["max_position_error_after"] > 10.0
-    assert max(np.abs(df[f"e_int_{a}"]).max() / b
-               for a, b in zip("uwr", INTEGRAL_BOUND)) > 1.0  # it winds up
+    assert (
+        max(np.abs(df[f"e_int_{a}"]).max() / b for a, b in zip("uwr", INTEGRAL_BOUND)) > 1.0
+    )  # it winds up
 
 
 @pytest.mark.parametrize("scenario", PAPER_SCENARIOS)
 def test_anti_windup_never_acts_where_the_demand_stays_within_1(fmu_dir, scenario):
     on = run_scenario(scenario, controller="hybrid")
-    off = run_scenario(scenario, controller="hybrid", parameter_sets=(
-        ParameterSet({"smc.anti_windup": False}, "test"),))
+    off = run_scenario(
+        scenario,
+        controller="hybrid",
+        parameter_sets=(ParameterSet({"smc.anti_windup": False}, "test"),),
+    )
     assert np.abs(on[["T1", "T2", "T3", "T4"]].to_numpy()).max() <= 1.0
     pd.testing.assert_frame_equal(on, off, check_exact=True)
 
@@ -105,8 +112,9 @@ def test_the_shipped_parameter_set_is_what_the_paper_scenarios_use(fmu_dir):
 
 def test_the_shipped_set_reruns_the_paper_scenarios_unchanged(fmu_dir):
     default = run_scenario("helix", controller="hybrid", stop=5.0)
-    shipped = run_scenario("helix", controller="hybrid", stop=5.0,
-                           parameter_sets=(read_ssv(SHIPPED),))
+    shipped = run_scenario(
+        "helix", controller="hybrid", stop=5.0, parameter_sets=(read_ssv(SHIPPED),)
+    )
     pd.testing.assert_frame_equal(default, shipped, check_exact=True)
 
 
@@ -124,8 +132,12 @@ def test_the_rule_based_file_is_the_rule_based_math():
 
 
 def test_the_rule_based_set_is_still_available_and_differs(fmu_dir):
-    rule = run_scenario("helix", controller="hybrid", stop=5.0,
-                        parameter_sets=(read_ssv(SCENARIOS / "parameters" / "rule-based.ssv"),))
+    rule = run_scenario(
+        "helix",
+        controller="hybrid",
+        stop=5.0,
+        parameter_sets=(read_ssv(SCENARIOS / "parameters" / "rule-based.ssv"),),
+    )
     assert np.abs(rule[["T1", "T2"]].to_numpy()).max() > 1.0  # what issue 11 set out to fix
 
 
@@ -133,8 +145,15 @@ def test_the_rule_based_set_is_still_available_and_differs(fmu_dir):
 @pytest.mark.parametrize("scenario", ("helix", "broken-line", "survey"))
 def test_the_bounds_hold_under_20_percent_mass_and_drag(fmu_dir, tmp_path, scenario):
     out = tmp_path / "out"
-    done = run_cli("sweep", str(SCENARIOS / "campaigns" / f"realistic-{scenario}.toml"),
-                   "--out", str(out), "--workers", "2", tmpdir=tmp_path / "tmp")
+    done = run_cli(
+        "sweep",
+        str(SCENARIOS / "campaigns" / f"realistic-{scenario}.toml"),
+        "--out",
+        str(out),
+        "--workers",
+        "2",
+        tmpdir=tmp_path / "tmp",
+    )
     assert done.returncode == 0, done.stdout + done.stderr
     table = pd.read_csv(out / "table.csv")
     assert len(table) == 8 and table["passed"].all()
@@ -143,8 +162,17 @@ def test_the_bounds_hold_under_20_percent_mass_and_drag(fmu_dir, tmp_path, scena
 @pytest.mark.slow
 def test_a_reduced_paper_tune_runs_every_scenario_and_writes_a_set(fmu_dir, tmp_path):
     out = tmp_path / "tune"
-    done = run_cli("tune", str(SCENARIOS / "tunes" / "paper.toml"), "--trials", "2",
-                   "--out", str(out), "--workers", "2", tmpdir=tmp_path / "tmp")
+    done = run_cli(
+        "tune",
+        str(SCENARIOS / "tunes" / "paper.toml"),
+        "--trials",
+        "2",
+        "--out",
+        str(out),
+        "--workers",
+        "2",
+        tmpdir=tmp_path / "tmp",
+    )
     assert done.returncode in (0, 1), done.stderr  # 1: no feasible trial in two
     summary = json.loads((out / "summary.json").read_text())
     assert summary["trials"] == 2 and len(summary["constraints"]) == 8
@@ -168,5 +196,3 @@ def _number(text) -> bool:
     except (TypeError, ValueError):
         return False
     return True
-
-

@@ -16,9 +16,16 @@ from auv_study import report
 #: A whole report (every paper and robustness run) and a browser: seconds to a minute.
 pytestmark = pytest.mark.slow
 
-CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
-                  "--no-first-run", "--disable-background-networking",
-                  "--disable-component-update", "--disable-sync"]
+CHROMIUM_FLAGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+]
 
 
 def chromium(*args: str, profile) -> subprocess.CompletedProcess:
@@ -27,8 +34,12 @@ def chromium(*args: str, profile) -> subprocess.CompletedProcess:
         # .ci/run installs Debian's chromium when it can (root, or sudo) and then requires it
         assert not os.environ.get("COSIM_REQUIRE_BROWSER"), "chromium went missing"
         pytest.skip("chromium is not installed (.ci/run installs it as root): not rendered")
-    return subprocess.run([exe, *CHROMIUM_FLAGS, f"--user-data-dir={profile}", *args],
-                          capture_output=True, text=True, timeout=180)
+    return subprocess.run(
+        [exe, *CHROMIUM_FLAGS, f"--user-data-dir={profile}", *args],
+        capture_output=True,
+        text=True,
+        timeout=180,
+    )
 
 
 @pytest.fixture(scope="module")
@@ -47,7 +58,7 @@ def test_report_runs_everything_and_prints_its_path(built):
     assert not [p for p in out.parent.iterdir() if p.name.startswith(".report")]
     page = (out / "index.html").read_text()
     assert "<h2>Real thrusters</h2>" in page and "not measured" not in page
-    assert page.count("<td class=\"text\">AUVPlantRealistic</td>") == 6  # 3 scenarios x 2
+    assert page.count('<td class="text">AUVPlantRealistic</td>') == 6  # 3 scenarios x 2
 
 
 def test_report_renders_in_chromium_with_the_claims_table(built, tmp_path):
@@ -60,8 +71,7 @@ def test_report_renders_in_chromium_with_the_claims_table(built, tmp_path):
         assert f"<td>{claim}</td>" in dom.stdout
     assert dom.stdout.count("data:image/png;base64,") >= 4 * len(report.SETS)
     shot = tmp_path / "shot.png"
-    done = chromium("--window-size=1280,1600", f"--screenshot={shot}", url,
-                    profile=tmp_path / "p2")
+    done = chromium("--window-size=1280,1600", f"--screenshot={shot}", url, profile=tmp_path / "p2")
     assert done.returncode == 0 and shot.is_file(), done.stderr
     pixels = imread(shot)[..., :3]
     colours = np.unique((pixels * 255).astype(np.uint8).reshape(-1, 3), axis=0)

@@ -35,8 +35,13 @@ def test_archive_is_self_contained(exported):
     ssp, *_ = exported
     names = zipfile.ZipFile(ssp).namelist()
     assert "SystemStructure.ssd" in names
-    for model in ("ReferenceTrajectory", "NeuroVelocityController", "AdaptiveSMC",
-                  "ThrusterAllocation", "AUVPlant"):
+    for model in (
+        "ReferenceTrajectory",
+        "NeuroVelocityController",
+        "AdaptiveSMC",
+        "ThrusterAllocation",
+        "AUVPlant",
+    ):
         assert f"resources/{model}.fmu" in names
 
 
@@ -125,13 +130,16 @@ def test_corrupt_archive_is_bad_input(tmp_path):
 
 def test_fmu_without_a_linux_binary_is_bad_input(fmu_dir, tmp_path):
     windows_only = tmp_path / "AUVPlant.fmu"
-    with zipfile.ZipFile(fmu_dir / "AUVPlant.fmu") as src, \
-            zipfile.ZipFile(windows_only, "w") as dst:
+    with (
+        zipfile.ZipFile(fmu_dir / "AUVPlant.fmu") as src,
+        zipfile.ZipFile(windows_only, "w") as dst,
+    ):
         for name in src.namelist():
             if not name.startswith("binaries/linux64/"):
                 dst.writestr(name, src.read(name))
-    done = run_cli("helix", "--plant", str(windows_only), "--out", str(tmp_path / "x.csv"),
-                   cwd=tmp_path)
+    done = run_cli(
+        "helix", "--plant", str(windows_only), "--out", str(tmp_path / "x.csv"), cwd=tmp_path
+    )
     assert done.returncode == 2
     assert "no binary for linux64" in done.stderr and "win64" in done.stderr
     assert len(done.stderr.strip().splitlines()) == 1
@@ -143,17 +151,16 @@ def test_zip_slip_fmu_is_refused(fmu_dir, tmp_path):
         for name in src.namelist():
             dst.writestr(name, src.read(name))
         dst.writestr("../../escaped.txt", "owned")
-    done = run_cli("helix", "--plant", str(evil), "--out", str(tmp_path / "x.csv"),
-                   cwd=tmp_path)
+    done = run_cli("helix", "--plant", str(evil), "--out", str(tmp_path / "x.csv"), cwd=tmp_path)
     assert done.returncode == 2 and "refused" in done.stderr
     # the master extracts under the temporary folder: ../../ from there is the root
     assert not Path("/escaped.txt").exists() and not (tmp_path.parent / "escaped.txt").exists()
 
 
-@pytest.mark.parametrize(("old", "new"), [
-    (b'stopTime="60.0"', b'stopTime="abc"'),
-    (b'baseStepSize="0.01"', b'stepSize="0.01"'),
-])
+@pytest.mark.parametrize(
+    ("old", "new"),
+    [(b'stopTime="60.0"', b'stopTime="abc"'), (b'baseStepSize="0.01"', b'stepSize="0.01"')],
+)
 def test_malformed_ssd_is_one_line_bad_input(exported, tmp_path, old, new):
     ssp, *_ = exported
     bad = tmp_path / "bad.ssp"
@@ -172,23 +179,36 @@ def test_export_without_built_fmus_says_build(tmp_path, monkeypatch):
         assert done.returncode == 2 and "run python build.py" in done.stderr, done.stderr
 
 
-@pytest.mark.parametrize(("old", "new", "needle"), [
-    (b"<ssd:Elements>", b'<ssd:Elements><ssd:System name="inner" />',
-     "nested system 'inner' is not supported"),
-    (b'<ssd:ParameterBinding source="resources/parameters/reference.ssv" />',
-     b'<ssd:ParameterBinding prefix="reference." '
-     b'source="resources/parameters/reference.ssv" />',
-     "parameter binding prefix 'reference.' is not supported"),
-    (b'<ssd:ParameterBinding source="resources/parameters/reference.ssv" />',
-     b'<ssd:ParameterBinding type="application/x-other" '
-     b'source="resources/parameters/reference.ssv" />',
-     "parameter binding of type 'application/x-other' is not supported"),
-    (b'type="application/x-fmu-sharedlibrary" source="resources/ReferenceTrajectory.fmu"',
-     b'type="application/x-ssp-package" source="resources/ReferenceTrajectory.fmu"',
-     "of type 'application/x-ssp-package' is not supported"),
-])
-def test_what_load_ssp_does_not_support_is_refused_not_dropped(exported, tmp_path, old, new,
-                                                                needle):
+@pytest.mark.parametrize(
+    ("old", "new", "needle"),
+    [
+        (
+            b"<ssd:Elements>",
+            b'<ssd:Elements><ssd:System name="inner" />',
+            "nested system 'inner' is not supported",
+        ),
+        (
+            b'<ssd:ParameterBinding source="resources/parameters/reference.ssv" />',
+            b'<ssd:ParameterBinding prefix="reference." '
+            b'source="resources/parameters/reference.ssv" />',
+            "parameter binding prefix 'reference.' is not supported",
+        ),
+        (
+            b'<ssd:ParameterBinding source="resources/parameters/reference.ssv" />',
+            b'<ssd:ParameterBinding type="application/x-other" '
+            b'source="resources/parameters/reference.ssv" />',
+            "parameter binding of type 'application/x-other' is not supported",
+        ),
+        (
+            b'type="application/x-fmu-sharedlibrary" source="resources/ReferenceTrajectory.fmu"',
+            b'type="application/x-ssp-package" source="resources/ReferenceTrajectory.fmu"',
+            "of type 'application/x-ssp-package' is not supported",
+        ),
+    ],
+)
+def test_what_load_ssp_does_not_support_is_refused_not_dropped(
+    exported, tmp_path, old, new, needle
+):
     from cosim import cli
 
     ssp, *_ = exported

@@ -21,8 +21,11 @@ def _table(folder):
 def monte_carlo(fmu_dir, tmp_path_factory):
     """The shipped Monte Carlo, 20 runs, on 2 workers and serially."""
     root = tmp_path_factory.mktemp("mc")
-    for name, extra in (("2", ["--workers", "2"]), ("1", []),
-                        ("dask", ["--workers", "2", "--dask", "local"])):
+    for name, extra in (
+        ("2", ["--workers", "2"]),
+        ("1", []),
+        ("dask", ["--workers", "2", "--dask", "local"]),
+    ):
         done = run_cli("sweep", str(MC), "--out", str(root / name), "--runs", "20", *extra)
         assert done.returncode == 0, done.stderr
     return root
@@ -48,8 +51,14 @@ def test_unreachable_scheduler_fails_before_any_run(fmu_dir, tmp_path):
 @pytest.mark.slow
 def test_table_summary_and_plot(monte_carlo):
     table = _table(monte_carlo / "2")
-    for column in ("plant.x0", "plant.m11", "rms_position_error_after", "peak_thrust",
-                   "passed", "error"):
+    for column in (
+        "plant.x0",
+        "plant.m11",
+        "rms_position_error_after",
+        "peak_thrust",
+        "passed",
+        "error",
+    ):
         assert column in table
     summary = json.loads((monte_carlo / "2" / "summary.json").read_text())
     assert summary["runs"] == 20 and summary["passed"] == int(table.passed.sum())
@@ -59,8 +68,9 @@ def test_table_summary_and_plot(monte_carlo):
 
 
 def test_resume_runs_only_what_is_missing(fmu_dir, tmp_path):
-    text = MC.read_text().replace('scenario = "../helix.toml"',
-                                  f'scenario = "{SCENARIOS / "helix.toml"}"')
+    text = MC.read_text().replace(
+        'scenario = "../helix.toml"', f'scenario = "{SCENARIOS / "helix.toml"}"'
+    )
     path = tmp_path / "mc.toml"
     path.write_text("stop_time = 5.0\n" + text)
     out = tmp_path / "out"
@@ -76,9 +86,12 @@ def test_resume_runs_only_what_is_missing(fmu_dir, tmp_path):
 
 def test_a_diverging_run_is_recorded_and_the_others_go_on(fmu_dir, tmp_path):
     path = tmp_path / "c.toml"
-    path.write_text(f'scenario = "{SCENARIOS / "helix.toml"}"\nstop_time = 2.0\n'
-                    '[vary]\n"smc.k_s_u" = {{ values = [320.0, 1e150, 330.0] }}\n'.replace(
-                        "{{", "{").replace("}}", "}"))
+    path.write_text(
+        f'scenario = "{SCENARIOS / "helix.toml"}"\nstop_time = 2.0\n'
+        '[vary]\n"smc.k_s_u" = {{ values = [320.0, 1e150, 330.0] }}\n'.replace("{{", "{").replace(
+            "}}", "}"
+        )
+    )
     done = run_cli("sweep", str(path), "--out", str(tmp_path / "o"))
     assert done.returncode == 0, done.stderr
     table = pd.read_csv(tmp_path / "o" / "table.csv")
@@ -87,19 +100,21 @@ def test_a_diverging_run_is_recorded_and_the_others_go_on(fmu_dir, tmp_path):
     assert table.passed.tolist() == [True, False, True]
 
 
-@pytest.mark.parametrize(("vary", "needle"), [
-    ('"plant.nope" = { values = [1.0] }', "nope"),
-    ('"nocomp.x0" = { values = [1.0] }', "nocomp"),
-    ('"plant.x0" = { range = [1.0, 2.0, 0] }', "count"),
-    ('"plant.x0" = { uniform = [2.0, 1.0] }', "low <= high"),
-    ('"plant.x0" = { normal = [0.0, -1.0] }', "deviation"),
-    ('"plant.x0" = { gamma = [1.0] }', "gamma"),
-    ('"plant.x0" = { same_as = "plant.y0" }', "same_as"),
-    ('"plant.x0" = { same_as = ["plant.y0"] }\n"plant.y0" = { values = [1.0] }', "same_as"),
-    ('"plant.x0" = { same_as = "plant.y0" }\n"plant.y0" = { same_as = "plant.x0" }',
-     "same_as"),
-    ('"plant.x0" = { values = [1.0] }\n[criteria.x]\n', "criteria.x"),
-])
+@pytest.mark.parametrize(
+    ("vary", "needle"),
+    [
+        ('"plant.nope" = { values = [1.0] }', "nope"),
+        ('"nocomp.x0" = { values = [1.0] }', "nocomp"),
+        ('"plant.x0" = { range = [1.0, 2.0, 0] }', "count"),
+        ('"plant.x0" = { uniform = [2.0, 1.0] }', "low <= high"),
+        ('"plant.x0" = { normal = [0.0, -1.0] }', "deviation"),
+        ('"plant.x0" = { gamma = [1.0] }', "gamma"),
+        ('"plant.x0" = { same_as = "plant.y0" }', "same_as"),
+        ('"plant.x0" = { same_as = ["plant.y0"] }\n"plant.y0" = { values = [1.0] }', "same_as"),
+        ('"plant.x0" = { same_as = "plant.y0" }\n"plant.y0" = { same_as = "plant.x0" }', "same_as"),
+        ('"plant.x0" = { values = [1.0] }\n[criteria.x]\n', "criteria.x"),
+    ],
+)
 def test_bad_campaigns_fail_before_any_run(fmu_dir, tmp_path, vary, needle):
     path = tmp_path / "bad.toml"
     path.write_text(f'scenario = "{SCENARIOS / "helix.toml"}"\n[vary]\n{vary}\n')
@@ -119,8 +134,10 @@ def test_repeated_grid_points_are_distinct_runs(tmp_path):
 
 def test_a_campaign_whose_runs_all_fail_still_gives_its_table(fmu_dir, tmp_path):
     path = tmp_path / "c.toml"
-    path.write_text(f'scenario = "{SCENARIOS / "helix.toml"}"\nstop_time = 1.0\n[vary]\n'
-                    '"smc.k_s_u" = { values = [1e150] }\n')
+    path.write_text(
+        f'scenario = "{SCENARIOS / "helix.toml"}"\nstop_time = 1.0\n[vary]\n'
+        '"smc.k_s_u" = { values = [1e150] }\n'
+    )
     done = run_cli("sweep", str(path), "--out", str(tmp_path / "o"))
     assert done.returncode == 0, done.stderr
     assert "0/1 runs passed" in done.stdout
@@ -131,21 +148,30 @@ def test_a_huge_but_finite_metric_still_gives_the_figure(fmu_dir, tmp_path):
     """A gain of 1e12 sends the vehicle 1e39 m away in 2 s without overflowing: the
     histogram of one such value has no 20 finite bins, and the figure must not fail."""
     path = tmp_path / "c.toml"
-    path.write_text(f'scenario = "{SCENARIOS / "helix.toml"}"\nstop_time = 2.0\n[vary]\n'
-                    '"smc.k_s_u" = { values = [1e12] }\n')
+    path.write_text(
+        f'scenario = "{SCENARIOS / "helix.toml"}"\nstop_time = 2.0\n[vary]\n'
+        '"smc.k_s_u" = { values = [1e12] }\n'
+    )
     done = run_cli("sweep", str(path), "--out", str(tmp_path / "o"))
     assert done.returncode == 0, done.stderr
     assert pd.read_csv(tmp_path / "o" / "table.csv").final_position_error[0] > 1e30
     assert (tmp_path / "o" / "metrics.png").is_file()
 
 
-@pytest.mark.parametrize(("plant", "needle"), [
-    ('"NoSuchPlant"', "not found"), ("3", "replace.plant must be an FMU name or path"),
-    ('"x.fmu", nobody = "y.fmu"', "no component plays the role or is called 'nobody'")])
+@pytest.mark.parametrize(
+    ("plant", "needle"),
+    [
+        ('"NoSuchPlant"', "not found"),
+        ("3", "replace.plant must be an FMU name or path"),
+        ('"x.fmu", nobody = "y.fmu"', "no component plays the role or is called 'nobody'"),
+    ],
+)
 def test_a_bad_campaign_plant_is_one_line_before_any_run(fmu_dir, tmp_path, plant, needle):
     path = tmp_path / "c.toml"
-    path.write_text(f'scenario = "{SCENARIOS / "helix.toml"}"\nstop_time = 1.0\n'
-                    f'replace = {{ plant = {plant} }}\n[vary]\n"plant.x0" = {{ values = [0.0] }}\n')
+    path.write_text(
+        f'scenario = "{SCENARIOS / "helix.toml"}"\nstop_time = 1.0\n'
+        f'replace = {{ plant = {plant} }}\n[vary]\n"plant.x0" = {{ values = [0.0] }}\n'
+    )
     done = run_cli("sweep", str(path), "--out", str(tmp_path / "o"))
     assert done.returncode == 2 and needle in done.stderr, done.stderr
     assert len(done.stderr.strip().splitlines()) == 1 and not (tmp_path / "o").exists()

@@ -81,15 +81,19 @@ def _start_long_tune(folder):
     """A 400-trial tune into ``folder/out``, started in the background."""
     spec = _spec(folder, SMALL.replace("trials = 12", "trials = 400"))
     out = folder / "out"
-    proc = subprocess.Popen([sys.executable, "-m", "cosim", "tune", str(spec), "--out",
-                             str(out), "--quiet"], stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL, env=_env(folder))
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "cosim", "tune", str(spec), "--out", str(out), "--quiet"],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        env=_env(folder),
+    )
     return spec, out, proc
 
 
 def _tune(spec, out, *extra, cwd):
-    return run_cli("tune", str(spec), "--out", str(out), "--quiet", *extra, cwd=cwd,
-                   tmpdir=cwd / "tmp")
+    return run_cli(
+        "tune", str(spec), "--out", str(out), "--quiet", *extra, cwd=cwd, tmpdir=cwd / "tmp"
+    )
 
 
 @pytest.fixture(scope="module")
@@ -125,8 +129,19 @@ def test_best_ssv_runs_back_through_run_and_export_ssp(small):
     best = json.loads((root / "out" / "summary.json").read_text())["best"]
     ssv = root / "out" / "best.ssv"
     assert "feasible" in ssv.read_text() and "INFEASIBLE" not in ssv.read_text()
-    done = run_cli("run", "helix", "--stop", "5", "--parameters", str(ssv), "--quiet",
-                   "--out", str(root / "best.csv"), cwd=root, tmpdir=root / "tmp")
+    done = run_cli(
+        "run",
+        "helix",
+        "--stop",
+        "5",
+        "--parameters",
+        str(ssv),
+        "--quiet",
+        "--out",
+        str(root / "best.csv"),
+        cwd=root,
+        tmpdir=root / "tmp",
+    )
     assert done.returncode == 0, done.stderr
     velocity = json.loads((root / "best.json").read_text())["fmus"]["velocity"]
     assert velocity["parameters"]["k_v"] == best["parameters"]["velocity.k_v"]  # every bit
@@ -137,14 +152,27 @@ def test_best_ssv_runs_back_through_run_and_export_ssp(small):
     assert found["final_position_error"] == best["objective"]  # the trial, reproduced
     assert found["peak_u_c"] == best["worst"]["peak_u_c<=0.6"]
     ssp = root / "best.ssp"
-    assert run_cli("export-ssp", "helix", "--parameters", str(ssv), "--out", str(ssp),
-                   cwd=root).returncode == 0
-    done = run_cli(str(ssp), "--stop", "5", "--quiet", "--out", str(root / "ssp.csv"),
-                   cwd=root, tmpdir=root / "tmp")
+    assert (
+        run_cli(
+            "export-ssp", "helix", "--parameters", str(ssv), "--out", str(ssp), cwd=root
+        ).returncode
+        == 0
+    )
+    done = run_cli(
+        str(ssp),
+        "--stop",
+        "5",
+        "--quiet",
+        "--out",
+        str(root / "ssp.csv"),
+        cwd=root,
+        tmpdir=root / "tmp",
+    )
     assert done.returncode == 0, done.stderr
     direct = pd.read_csv(root / "best.csv")
-    assert np.array_equal(direct.to_numpy(),
-                          pd.read_csv(root / "ssp.csv")[direct.columns].to_numpy())
+    assert np.array_equal(
+        direct.to_numpy(), pd.read_csv(root / "ssp.csv")[direct.columns].to_numpy()
+    )
 
 
 @pytest.mark.slow
@@ -155,8 +183,9 @@ def test_same_seed_same_trials_and_another_seed_others(small):
     assert _trials(root / "again").equals(_trials(root / "out"))
     other = _tune(spec, root / "other", "--seed", "4", cwd=root)
     assert other.returncode == 0, other.stderr
-    assert not np.allclose(_trials(root / "other")["velocity.k_v"],
-                           _trials(root / "out")["velocity.k_v"])
+    assert not np.allclose(
+        _trials(root / "other")["velocity.k_v"], _trials(root / "out")["velocity.k_v"]
+    )
 
 
 def test_resume_repeats_no_finished_trial_and_asks_a_killed_one_again(small):
@@ -176,8 +205,12 @@ def test_resume_repeats_no_finished_trial_and_asks_a_killed_one_again(small):
     assert killed.number not in set(resumed.trial)
     assert resumed.trial.iloc[5] == killed.number + 1  # its parameters, asked again first
     assert resumed["velocity.k_v"].iloc[5] == killed.params["velocity.k_v"]
-    states = [t.state for t in optuna.load_study(
-        study_name=tune.STUDY, storage=f"sqlite:///{out / 'tune.db'}").trials]
+    states = [
+        t.state
+        for t in optuna.load_study(
+            study_name=tune.STUDY, storage=f"sqlite:///{out / 'tune.db'}"
+        ).trials
+    ]
     assert states.count(optuna.trial.TrialState.FAIL) == 1
     assert states.count(optuna.trial.TrialState.COMPLETE) == 12
     # and the trials are those of the uninterrupted tune, in order
@@ -197,13 +230,24 @@ def test_a_real_kill_loses_no_finished_trial(fmu_dir, tmp_path):
         proc.send_signal(signal.SIGKILL)
     finally:
         proc.wait(timeout=30)
-    before = {t.number: t.params for t in optuna.load_study(
-        study_name=tune.STUDY, storage=storage).trials
-        if t.state == optuna.trial.TrialState.COMPLETE}
+    before = {
+        t.number: t.params
+        for t in optuna.load_study(study_name=tune.STUDY, storage=storage).trials
+        if t.state == optuna.trial.TrialState.COMPLETE
+    }
     assert len(before) >= 4
     assert list((tmp_path / "tmp-killed").glob("cosim-runs-*"))  # what the kill left
-    done = run_cli("tune", str(spec), "--out", str(out), "--quiet", "--trials",
-                   str(len(before) + 3), cwd=tmp_path, tmpdir=tmp_path / "tmp-killed")
+    done = run_cli(
+        "tune",
+        str(spec),
+        "--out",
+        str(out),
+        "--quiet",
+        "--trials",
+        str(len(before) + 3),
+        cwd=tmp_path,
+        tmpdir=tmp_path / "tmp-killed",
+    )
     assert done.returncode == 0, done.stderr  # and the resume removed it (tmpdir is empty)
     after = optuna.load_study(study_name=tune.STUDY, storage=storage).trials
     assert not [t for t in after if t.state == optuna.trial.TrialState.RUNNING]
@@ -232,14 +276,17 @@ def test_no_feasible_trial_exits_1_naming_the_least_violating(fmu_dir, tmp_path)
 @pytest.mark.slow
 def test_engines_give_the_serial_trials(fmu_dir, tmp_path):
     text = SMALL.replace('controllers = ["hybrid"]', 'controllers = ["hybrid", "backstepping"]')
-    text = text.replace("trials = 12", "trials = 6").replace("stop_time = 5.0",
-                                                             "stop_time = 2.0")
+    text = text.replace("trials = 12", "trials = 6").replace("stop_time = 5.0", "stop_time = 2.0")
     spec = _spec(tmp_path, text)
     tables = {}
-    for name, extra in (("serial", []), ("pool", ["--workers", "2"]),
-                        ("dask", ["--workers", "2", "--dask", "local"])):
-        done = run_cli("tune", str(spec), "--out", str(tmp_path / name), "--quiet", *extra,
-                       cwd=tmp_path)
+    for name, extra in (
+        ("serial", []),
+        ("pool", ["--workers", "2"]),
+        ("dask", ["--workers", "2", "--dask", "local"]),
+    ):
+        done = run_cli(
+            "tune", str(spec), "--out", str(tmp_path / name), "--quiet", *extra, cwd=tmp_path
+        )
         assert done.returncode in (0, 1), done.stderr
         tables[name] = _trials(tmp_path / name)
     assert len(tables["serial"]) == 6
@@ -266,8 +313,7 @@ def test_another_spec_or_seed_into_a_used_folder_is_refused(small):
     root, spec, _ = small
     before = _trials(root / "out")
     changed = _spec(root, SMALL.replace("max = 0.6", "max = 0.8"), "changed.toml")
-    for args in ([str(changed)], [str(spec), "--seed", "5"], [str(spec), "--set",
-                                                              "plant.x0=-0.4"]):
+    for args in ([str(changed)], [str(spec), "--seed", "5"], [str(spec), "--set", "plant.x0=-0.4"]):
         done = run_cli("tune", *args, "--out", str(root / "out"), "--quiet", cwd=root)
         assert done.returncode == 2 and "another spec" in done.stderr, done.stderr
     assert _trials(root / "out").equals(before)  # untouched
@@ -283,17 +329,21 @@ def test_a_full_disk_stops_the_tune_and_costs_no_trial(small):
     root, spec, _ = small
     out = root / "full"
     env = {**os.environ, "TMPDIR": str(root / "tmp")}
-    done = subprocess.run([sys.executable, "-m", "cosim", "tune", str(spec), "--out", str(out),
-                           "--quiet"], capture_output=True, text=True, env=env,
-                          preexec_fn=_limit_file_size, timeout=300)
+    done = subprocess.run(
+        [sys.executable, "-m", "cosim", "tune", str(spec), "--out", str(out), "--quiet"],
+        capture_output=True,
+        text=True,
+        env=env,
+        preexec_fn=_limit_file_size,
+        timeout=300,
+    )
     assert done.returncode == 1, done.stderr
     (line,) = done.stderr.strip().splitlines()
     assert "could not run here" in line and "File too large" in line
     assert not (out / "trials.csv").exists()
     resumed = _tune(spec, out, cwd=root)
     assert resumed.returncode == 0, resumed.stderr
-    assert _trials(out).drop(columns="trial").equals(
-        _trials(root / "out").drop(columns="trial"))
+    assert _trials(out).drop(columns="trial").equals(_trials(root / "out").drop(columns="trial"))
 
 
 SEARCHED = '"velocity.k_v" = { log_uniform = [0.05, 5.0] }'
@@ -317,22 +367,37 @@ BAD = [  # (text of SMALL, replaced by, what the one line names)
     (SEARCHED, '"velocity.neurodynamics" = { uniform = [0.0, 1.0] }', "is Boolean"),
     ("{ log_uniform = [0.05, 5.0] }", '{ values = ["fast"] }', "is Real"),
     ("{ log_uniform = [0.05, 5.0] }", '{ values = [1.0, "fast"] }', "k_v = 'fast'"),
-    (SEARCHED, '"velocity.k_v" = { values = [1.0] }\n"velocity.neurodynamics" = '
-     '{ same_as = "velocity.k_v" }', "is Boolean"),
+    (
+        SEARCHED,
+        '"velocity.k_v" = { values = [1.0] }\n"velocity.neurodynamics" = '
+        '{ same_as = "velocity.k_v" }',
+        "is Boolean",
+    ),
     (SEARCHED, '"velocity.A" = { same_as = "velocity.B" }', "same_as"),
     ('metric = "final_position_error"', 'metric = "nope"', "unknown metric 'nope'"),
-    ('metric = "final_position_error"', 'metric = "final_position_error"\naggregate = "median"',
-     "aggregate"),
-    ('metric = "final_position_error"',
-     'metric = "final_position_error"\ncontrollers = ["backstepping"]',
-     "not one of the spec's controllers"),
+    (
+        'metric = "final_position_error"',
+        'metric = "final_position_error"\naggregate = "median"',
+        "aggregate",
+    ),
+    (
+        'metric = "final_position_error"',
+        'metric = "final_position_error"\ncontrollers = ["backstepping"]',
+        "not one of the spec's controllers",
+    ),
     ("{ max = 0.6 }", "{ below = 1.0 }", "max = x"),
     ("peak_u_c = { max = 0.6 }", "nope = { max = 1.0 }", "unknown metric 'nope'"),
     ("[constraints]\npeak_u_c", "[constraints.backstepping]\npeak_u_c", "not one of the spec's"),
-    ("[constraints]\npeak_u_c", '[constraints."helix/nosuch"]\npeak_u_c',
-     "must be 'scenario/controller'"),
-    ('scenarios = ["helix"]', f'scenarios = ["helix", "{ROOT / "scenarios" / "helix.toml"}"]',
-     "distinct"),
+    (
+        "[constraints]\npeak_u_c",
+        '[constraints."helix/nosuch"]\npeak_u_c',
+        "must be 'scenario/controller'",
+    ),
+    (
+        'scenarios = ["helix"]',
+        f'scenarios = ["helix", "{ROOT / "scenarios" / "helix.toml"}"]',
+        "distinct",
+    ),
     ("[objective]", '[fixed]\n"velocity.k_v" = 1.0\n[objective]', "also searched"),
     ("[objective]", '[fixed]\n"plant.x0" = "far"\n[objective]', "is Real"),
     ("[objective]", "[objective]\n[objective]", "not valid TOML"),
@@ -341,15 +406,26 @@ BAD = [  # (text of SMALL, replaced by, what the one line names)
     ("{ log_uniform = [0.05, 5.0] }", "{ uniform = [-1.7e308, 1.7e308] }", "largest float"),
     ('"velocity.k_v" =', '"velocity.k\\nv" =', "control character"),
     ("stop_time = 5.0", "stop_time = 1e-300", "less than one step"),
-    ("[objective]", '[scenario_controllers]\nnosuch = ["hybrid"]\n[objective]',
-     "'nosuch' is not one of the spec's scenarios"),
-    ("[objective]", '[scenario_controllers]\nhelix = ["backstepping"]\n[objective]',
-     "'backstepping' is not one of the spec's controllers"),
-    ("[objective]", '[scenario_controllers]\nhelix = "hybrid"\n[objective]',
-     "scenario_controllers.helix"),
-    ('metric = "final_position_error"',
-     'metric = "final_position_error"\nscenarios = ["broken-line"]',
-     "objective.scenarios: 'broken-line' is not one of"),
+    (
+        "[objective]",
+        '[scenario_controllers]\nnosuch = ["hybrid"]\n[objective]',
+        "'nosuch' is not one of the spec's scenarios",
+    ),
+    (
+        "[objective]",
+        '[scenario_controllers]\nhelix = ["backstepping"]\n[objective]',
+        "'backstepping' is not one of the spec's controllers",
+    ),
+    (
+        "[objective]",
+        '[scenario_controllers]\nhelix = "hybrid"\n[objective]',
+        "scenario_controllers.helix",
+    ),
+    (
+        'metric = "final_position_error"',
+        'metric = "final_position_error"\nscenarios = ["broken-line"]',
+        "objective.scenarios: 'broken-line' is not one of",
+    ),
 ]
 
 
@@ -372,12 +448,14 @@ def test_constraint_violation_is_relative_and_failed_runs_are_worst():
     assert low.applies("backstepping") and not low.applies("hybrid") and con.applies("x")
     scoped = tune_spec.Constraint("peak_u_c_start", "min", 5.0, "backstepping", "broken-line")
     assert scoped.applies("backstepping", "broken-line")
-    assert not scoped.applies("backstepping", "helix") and not scoped.applies("hybrid",
-                                                                             "broken-line")
+    assert not scoped.applies("backstepping", "helix") and not scoped.applies(
+        "hybrid", "broken-line"
+    )
     assert scoped.id == "broken-line/backstepping:peak_u_c_start>=5"
     objective = tune_spec.Objective("rms_position_error_after", "mean", "maximize")
-    assert objective.value([1.0, 2.0]) == 1.5 and objective.value([1.0, float("nan")]) == \
-        -float("inf")
+    assert objective.value([1.0, 2.0]) == 1.5 and objective.value([1.0, float("nan")]) == -float(
+        "inf"
+    )
 
 
 @pytest.mark.slow
@@ -385,10 +463,24 @@ def test_constraint_violation_is_relative_and_failed_runs_are_worst():
 def test_ctrl_c_keeps_the_finished_trials_and_resumes(fmu_dir, tmp_path, workers):
     spec = _spec(tmp_path, SMALL.replace("trials = 12", "trials = 400"))
     out = tmp_path / "out"
-    proc = subprocess.Popen([sys.executable, "-m", "cosim", "tune", str(spec), "--out",
-                             str(out), "--quiet", "--workers", workers],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            env=_env(tmp_path, "tmp"))
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "cosim",
+            "tune",
+            str(spec),
+            "--out",
+            str(out),
+            "--quiet",
+            "--workers",
+            workers,
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=_env(tmp_path, "tmp"),
+    )
     storage = f"sqlite:///{out / 'tune.db'}"
     _wait_for_trials(out, 3)
     proc.send_signal(signal.SIGINT)
@@ -426,32 +518,60 @@ def test_a_storage_that_cannot_be_written_stops_with_one_line(small):
     root, spec, _ = small
     out = root / "storage"
     env = {**os.environ, "TMPDIR": str(root / "tmp")}
-    done = subprocess.run([sys.executable, "-c", FILL_DISK_AT_TRIAL_4, "tune", str(spec),
-                           "--out", str(out), "--quiet"], capture_output=True, text=True,
-                          env=env, timeout=300)
+    done = subprocess.run(
+        [
+            sys.executable,
+            "-c",
+            FILL_DISK_AT_TRIAL_4,
+            "tune",
+            str(spec),
+            "--out",
+            str(out),
+            "--quiet",
+        ],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=300,
+    )
     assert done.returncode == 1, done.stderr
     (line,) = done.stderr.strip().splitlines()
     assert f"cannot write {out / 'tune.db'}" in line and "kept" in line, line
-    assert len(tune._finished(optuna.load_study(
-        study_name=tune.STUDY, storage=f"sqlite:///{out / 'tune.db'}"))) == 3
+    assert (
+        len(
+            tune._finished(
+                optuna.load_study(study_name=tune.STUDY, storage=f"sqlite:///{out / 'tune.db'}")
+            )
+        )
+        == 3
+    )
     resumed = _tune(spec, out, cwd=root)
     assert resumed.returncode == 0, resumed.stderr
-    assert _trials(out).drop(columns="trial").equals(
-        _trials(root / "out").drop(columns="trial"))
+    assert _trials(out).drop(columns="trial").equals(_trials(root / "out").drop(columns="trial"))
 
 
 def test_the_documented_spec_is_a_valid_spec(fmu_dir, tmp_path):
     text = (ROOT / "docs" / "tuning.md").read_text()
     block = text.split("```toml\n", 1)[1].split("```", 1)[0]
     spec = tune_spec.load(_spec(tmp_path, block.replace('"../helix.toml"', '"helix"')))
-    assert set(spec.search) == {"velocity.k_v", "velocity.A", "velocity.D", "velocity.B",
-                                "smc.switching_law"}
+    assert set(spec.search) == {
+        "velocity.k_v",
+        "velocity.A",
+        "velocity.D",
+        "velocity.B",
+        "smc.switching_law",
+    }
     assert len(spec.constraints) == 2 and spec.objective.controllers == ("hybrid",)
     digests, types = tune.check(spec)  # every name exists in its FMU, with its type
     assert digests == [api.prepare("helix").sha256]
-    assert types == {"velocity.k_v": "Real", "velocity.A": "Real", "velocity.D": "Real",
-                     "velocity.B": "Real", "smc.switching_law": "Boolean",
-                     "plant.thrust_saturation": "Boolean"}
+    assert types == {
+        "velocity.k_v": "Real",
+        "velocity.A": "Real",
+        "velocity.D": "Real",
+        "velocity.B": "Real",
+        "smc.switching_law": "Boolean",
+        "plant.thrust_saturation": "Boolean",
+    }
     shipped = tune_spec.load(ROOT / "scenarios" / "tunes" / "helix-gains.toml")
     assert set(tune.check(shipped)[1]) == set(shipped.inputs({k: 1.0 for k in shipped.search}))
 
@@ -480,8 +600,11 @@ def test_resume_after_a_kill_between_batches_with_parallel_trials(fmu_dir, tmp_p
         study.sampler = tune._sampler(plan, k)
         study.ask(tune._distributions(plan))
     assert _tune(spec, out, cwd=tmp_path).returncode == 0
-    assert _trials(out).drop(columns="trial").equals(
-        _trials(tmp_path / "through").drop(columns="trial"))
+    assert (
+        _trials(out)
+        .drop(columns="trial")
+        .equals(_trials(tmp_path / "through").drop(columns="trial"))
+    )
 
 
 def test_a_trial_killed_while_being_asked_is_asked_afresh(small):
@@ -491,13 +614,13 @@ def test_a_trial_killed_while_being_asked_is_asked_afresh(small):
     study = optuna.load_study(study_name=tune.STUDY, storage=f"sqlite:///{out / 'tune.db'}")
     study._storage.create_new_trial(study._study_id)  # RUNNING, no parameters stored yet
     assert _tune(spec, out, cwd=root).returncode == 0
-    assert _trials(out).drop(columns="trial").equals(
-        _trials(root / "out").drop(columns="trial"))
+    assert _trials(out).drop(columns="trial").equals(_trials(root / "out").drop(columns="trial"))
 
 
 def test_an_objective_no_run_gives_a_value_exits_1(fmu_dir, tmp_path):
-    text = SMALL.replace('metric = "final_position_error"',
-                         'metric = "rms_position_error_after"')  # needs t >= 20 s: 5 s runs
+    text = SMALL.replace(
+        'metric = "final_position_error"', 'metric = "rms_position_error_after"'
+    )  # needs t >= 20 s: 5 s runs
     done = _tune(_spec(tmp_path, text), tmp_path / "out", "--trials", "2", cwd=tmp_path)
     assert done.returncode == 1, done.stderr
     (line,) = done.stderr.strip().splitlines()
@@ -531,8 +654,11 @@ def test_a_bad_scheduler_is_refused_before_anything_is_written(fmu_dir, tmp_path
 def test_a_foreign_study_in_tune_db_is_refused(fmu_dir, tmp_path):
     out = tmp_path / "out"
     out.mkdir()
-    optuna.create_study(storage=f"sqlite:///{out / 'tune.db'}", study_name=tune.STUDY,
-                        directions=["minimize", "minimize"])
+    optuna.create_study(
+        storage=f"sqlite:///{out / 'tune.db'}",
+        study_name=tune.STUDY,
+        directions=["minimize", "minimize"],
+    )
     done = _tune(_spec(tmp_path), out, cwd=tmp_path)
     assert done.returncode == 2 and "not a tune's storage" in done.stderr, done.stderr
     assert len(done.stderr.strip().splitlines()) == 1
@@ -541,10 +667,11 @@ def test_a_foreign_study_in_tune_db_is_refused(fmu_dir, tmp_path):
 def test_constraints_scoped_to_a_scenario_and_controller(fmu_dir, tmp_path):
     text = SMALL.replace('scenarios = ["helix"]', 'scenarios = ["helix", "broken-line"]')
     text = text.replace('controllers = ["hybrid"]', 'controllers = ["hybrid", "backstepping"]')
-    text = text.replace("[constraints]\npeak_u_c = { max = 0.6 }",
-                        '[constraints."broken-line/backstepping"]\npeak_u_c = { max = 0.6 }')
-    text = text.replace("trials = 12", "trials = 3").replace("stop_time = 5.0",
-                                                             "stop_time = 1.0")
+    text = text.replace(
+        "[constraints]\npeak_u_c = { max = 0.6 }",
+        '[constraints."broken-line/backstepping"]\npeak_u_c = { max = 0.6 }',
+    )
+    text = text.replace("trials = 12", "trials = 3").replace("stop_time = 5.0", "stop_time = 1.0")
     done = _tune(_spec(tmp_path, text), tmp_path / "out", cwd=tmp_path)
     assert done.returncode in (0, 1), done.stderr
     trials = _trials(tmp_path / "out")
@@ -553,9 +680,20 @@ def test_constraints_scoped_to_a_scenario_and_controller(fmu_dir, tmp_path):
     # its worst value is that one run's peak, not the worst of all four runs
     best = json.loads((tmp_path / "out" / "summary.json").read_text())["best"]
     trial = trials.set_index("trial").loc[best["trial"]]
-    done = run_cli("run", "broken-line", "--controller", "backstepping", "--stop", "1",
-                   "--set", f"velocity.k_v={float(trial['velocity.k_v'])!r}", "--quiet",
-                   "--out", str(tmp_path / "bl.csv"), cwd=tmp_path)
+    done = run_cli(
+        "run",
+        "broken-line",
+        "--controller",
+        "backstepping",
+        "--stop",
+        "1",
+        "--set",
+        f"velocity.k_v={float(trial['velocity.k_v'])!r}",
+        "--quiet",
+        "--out",
+        str(tmp_path / "bl.csv"),
+        cwd=tmp_path,
+    )
     assert done.returncode == 0, done.stderr
     from auv_study.metrics import metrics
 
@@ -565,12 +703,13 @@ def test_constraints_scoped_to_a_scenario_and_controller(fmu_dir, tmp_path):
 def test_scenario_controllers_and_objective_scenarios_choose_the_runs(fmu_dir, tmp_path):
     text = SMALL.replace('scenarios = ["helix"]', 'scenarios = ["helix", "broken-line"]')
     text = text.replace('controllers = ["hybrid"]', 'controllers = ["hybrid", "backstepping"]')
-    text = text.replace("trials = 12", "trials = 2").replace("stop_time = 5.0",
-                                                             "stop_time = 1.0")
-    text = text.replace('metric = "final_position_error"',
-                        'metric = "final_position_error"\nscenarios = ["helix"]')
-    text = text.replace("[objective]", '[scenario_controllers]\n"broken-line" = ["hybrid"]'
-                                       "\n\n[objective]")
+    text = text.replace("trials = 12", "trials = 2").replace("stop_time = 5.0", "stop_time = 1.0")
+    text = text.replace(
+        'metric = "final_position_error"', 'metric = "final_position_error"\nscenarios = ["helix"]'
+    )
+    text = text.replace(
+        "[objective]", '[scenario_controllers]\n"broken-line" = ["hybrid"]\n\n[objective]'
+    )
     spec = tune_spec.load(_spec(tmp_path, text))
     runs = [(tune_spec.scenario_label(s), c) for _, s, _, c in spec.runs()]
     assert runs == [("helix", "hybrid"), ("helix", "backstepping"), ("broken-line", "hybrid")]
@@ -583,8 +722,20 @@ def test_scenario_controllers_and_objective_scenarios_choose_the_runs(fmu_dir, t
     finals = []
     for controller in ("hybrid", "backstepping"):  # the objective: the helix runs only
         out = tmp_path / f"{controller}.csv"
-        done = run_cli("run", "helix", "--controller", controller, "--stop", "1", "--quiet",
-                       "--set", f"velocity.k_v={k_v!r}", "--out", str(out), cwd=tmp_path)
+        done = run_cli(
+            "run",
+            "helix",
+            "--controller",
+            controller,
+            "--stop",
+            "1",
+            "--quiet",
+            "--set",
+            f"velocity.k_v={k_v!r}",
+            "--out",
+            str(out),
+            cwd=tmp_path,
+        )
         assert done.returncode == 0, done.stderr
         from auv_study.metrics import metrics
 

@@ -18,13 +18,7 @@ import numpy as np
 from .parameters import ThrusterParameters
 
 #: Normalized configuration matrix B_bar of eq (11): tau_bar = B_bar @ T_bar.
-B_BAR = np.array(
-    [
-        [0.5, 0.5, 0.0, 0.0],
-        [0.0, 0.0, 0.5, 0.5],
-        [0.5, -0.5, 0.0, 0.0],
-    ]
-)
+B_BAR = np.array([[0.5, 0.5, 0.0, 0.0], [0.0, 0.0, 0.5, 0.5], [0.5, -0.5, 0.0, 0.0]])
 
 #: Minimum-norm right inverse of B_bar (its Moore-Penrose pseudo-inverse, = 2 B_bar^T).
 B_BAR_PINV = np.linalg.pinv(B_BAR)

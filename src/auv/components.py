@@ -21,8 +21,9 @@ Vector = tuple[float, ...]
 
 def clip_unit(values: Floats) -> Vector:
     """Each value clipped to [-1, 1] (NaN stays NaN)."""
-    return tuple([v if -1.0 <= v <= 1.0 else 1.0 if v > 1.0 else -1.0 if v < -1.0 else v
-                  for v in values])
+    return tuple(
+        [v if -1.0 <= v <= 1.0 else 1.0 if v > 1.0 else -1.0 if v < -1.0 else v for v in values]
+    )
 
 
 @dataclass
@@ -68,8 +69,9 @@ class VelocityController:
         """Neurons at rest (V = 0)."""
         self.activity = (0.0,) * 4
 
-    def outputs(self, eta: Floats, q: Floats, eta_d: Floats, q_d: Floats
-                ) -> tuple[Vector, Vector, Vector]:
+    def outputs(
+        self, eta: Floats, q: Floats, eta_d: Floats, q_d: Floats
+    ) -> tuple[Vector, Vector, Vector]:
         """``(q_c, q_c_dot, e)``: command [m/s, m/s, rad/s], its rate, and the error."""
         e = kinematic.tracking_error(eta, eta_d)
         if self.neurodynamics:
@@ -120,8 +122,9 @@ class AdaptiveSMC:
 
     def outputs(self, q_c: Floats, q_c_dot: Floats, q: Floats) -> tuple[Vector, Vector]:
         """``(tau, s)``: force/torque [N, N, N m] and the sliding variable."""
-        return smc.control_law(q_c, self._rate(q_c_dot), q, self.integral, self.tau_est,
-                               self.params)
+        return smc.control_law(
+            q_c, self._rate(q_c_dot), q, self.integral, self.tau_est, self.params
+        )
 
     def saturating(self, q_c: Floats, q_c_dot: Floats, q: Floats) -> bool:
         """Whether the present demand allocates to a thruster command beyond [-1, 1]."""

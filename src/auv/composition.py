@@ -15,13 +15,41 @@ from .components import AdaptiveSMC, Plant, ThrusterAllocation, VelocityControll
 from .reference import Trajectory
 
 #: The recorded signals, one column each, in this order.
-SIGNALS = ("x", "y", "z", "psi", "u", "w", "r", "x_d", "y_d", "z_d", "psi_d", "u_c", "w_c",
-           "r_c", "tau_X", "tau_Z", "tau_N", "T1", "T2", "T3", "T4")
+SIGNALS = (
+    "x",
+    "y",
+    "z",
+    "psi",
+    "u",
+    "w",
+    "r",
+    "x_d",
+    "y_d",
+    "z_d",
+    "psi_d",
+    "u_c",
+    "w_c",
+    "r_c",
+    "tau_X",
+    "tau_Z",
+    "tau_N",
+    "T1",
+    "T2",
+    "T3",
+    "T4",
+)
 
 
 def compose(
-    reference: Trajectory, plant: Plant, velocity: VelocityController, smc: AdaptiveSMC,
-    allocation: ThrusterAllocation, t0: float, h: float, n: int, jacobi: bool = False,
+    reference: Trajectory,
+    plant: Plant,
+    velocity: VelocityController,
+    smc: AdaptiveSMC,
+    allocation: ThrusterAllocation,
+    t0: float,
+    h: float,
+    n: int,
+    jacobi: bool = False,
 ) -> np.ndarray:
     """Run ``n`` steps of ``h`` [s] from ``t0``; return the :data:`SIGNALS` at each t_k."""
     no_disturbance = (0.0, 0.0, 0.0)

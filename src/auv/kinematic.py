@@ -33,8 +33,7 @@ def mean_heading(psi: float, psi_d: float) -> float:
 
 def tracking_error(eta: Floats, eta_d: Floats) -> Vector4:
     """Earth-frame tracking error ``e = eta_d - eta`` [m, m, m, rad], heading wrapped."""
-    return (eta_d[0] - eta[0], eta_d[1] - eta[1], eta_d[2] - eta[2],
-            wrap_angle(eta_d[3] - eta[3]))
+    return (eta_d[0] - eta[0], eta_d[1] - eta[1], eta_d[2] - eta[2], wrap_angle(eta_d[3] - eta[3]))
 
 
 def tracking_error_rate(eta: Floats, q: Floats, eta_d: Floats, q_d: Floats) -> Vector4:
@@ -75,7 +74,12 @@ def velocity_command(
 
 
 def velocity_command_rate(
-    s: Floats, s_dot: Floats, psi: float, psi_d: float, q: Floats, q_d: Floats,
+    s: Floats,
+    s_dot: Floats,
+    psi: float,
+    psi_d: float,
+    q: Floats,
+    q_d: Floats,
     gains: KinematicGains,
 ) -> Vector3:
     """Analytic time derivative of :func:`velocity_command` [m/s^2, m/s^2, rad/s^2].
@@ -92,9 +96,8 @@ def velocity_command_rate(
     mean_dot = 0.5 * (r_d + r)
     cm, sm = math.cos(mean), math.sin(mean)
     u_c_dot = gains.k_v * (d1 * c + d2 * sn + (s2 * c - s1 * sn) * r)
-    r_c_dot = (
-        0.5 * gains.k_psi * math.cos(0.5 * s4) * d4
-        + 2.0 * u_d * (d2 * cm - d1 * sm - (s2 * sm + s1 * cm) * mean_dot)
+    r_c_dot = 0.5 * gains.k_psi * math.cos(0.5 * s4) * d4 + 2.0 * u_d * (
+        d2 * cm - d1 * sm - (s2 * sm + s1 * cm) * mean_dot
     )
     w_c_dot = gains.k_z * d3
     return (u_c_dot, w_c_dot, r_c_dot)

@@ -18,8 +18,12 @@ def shunting_rate(
 ) -> tuple[float, ...]:
     """Right-hand side of eq (16) for activities ``v`` driven by errors ``e``."""
     # f = max(e, 0), g = max(-e, 0), NaN passing through as numpy.maximum would pass it
-    return tuple([-a * vi + (b - vi) * (0.0 if ei < 0.0 else ei)
-                  - (d + vi) * (0.0 if ei > 0.0 else -ei) for vi, ei in zip(v, e)])
+    return tuple(
+        [
+            -a * vi + (b - vi) * (0.0 if ei < 0.0 else ei) - (d + vi) * (0.0 if ei > 0.0 else -ei)
+            for vi, ei in zip(v, e)
+        ]
+    )
 
 
 def shunting_step(

@@ -56,7 +56,7 @@ class ThrusterParameters:
 # The controllers' constants (the paper gives none): chosen against the thrust limit by
 # ``python -m cosim tune scenarios/tunes/paper.toml`` (docs/paper-notes.md section 7) and
 # shipped as scenarios/parameters/paper.ssv; a test checks these literals are that file.
-#@tuned-begin
+# @tuned-begin
 # (seed 2014, 300 trials: best feasible trial 281)
 K_V = 1.9991017359415197  # 1/s, along-track gain
 K_Z = 0.12019669716209606  # 1/s, depth gain
@@ -65,12 +65,10 @@ NEURON_A = 0.3075421067118902  # 1/s, passive decay rate
 NEURON_B = 0.15455742312995258  # upper bound of the activity (m or rad), = D
 NEURON_D = 0.15455742312995258  # lower bound of the activity (m or rad)
 #: SMC per axis (u, w, r): surface bandwidth Lambda [1/s], sliding gain K_s, rate Gamma.
-SMC_LAMBDA = (0.5060613156197755, 0.5019838835223966,
-              0.591737307905135)
+SMC_LAMBDA = (0.5060613156197755, 0.5019838835223966, 0.591737307905135)
 SMC_K_S = (66.71954148270666, 155.6993925456164, 78.48979197976811)
-SMC_GAMMA = (27.700906395470955, 52.49228806465938,
-             0.060669978920690336)
-#@tuned-end
+SMC_GAMMA = (27.700906395470955, 52.49228806465938, 0.060669978920690336)
+# @tuned-end
 # The rate rules that gave the constants before (scenarios/parameters/rule-based.ssv):
 # kinematic rate 0.5 1/s, neurons A = B = D = 2, SMC poles at -2 1/s (pole_placement).
 RULE_LAMBDA = 2.0  # 1/s

@@ -47,12 +47,20 @@ def derivatives(
     return _rates(state[3], state[4], state[5], state[6], tau, p)
 
 
-def _rates(psi: float, u: float, w: float, r: float, tau: Sequence[float],
-           p: VehicleParameters) -> tuple[float, ...]:
+def _rates(
+    psi: float, u: float, w: float, r: float, tau: Sequence[float], p: VehicleParameters
+) -> tuple[float, ...]:
     # the rates depend on heading and velocity only, not on the position
     d_u, d_w, d_r = damping((u, w, r), p)
-    return (u * math.cos(psi), u * math.sin(psi), w, r,
-            (tau[0] - d_u) / p.m11, (tau[1] - d_w) / p.m22, (tau[2] - d_r) / p.m33)
+    return (
+        u * math.cos(psi),
+        u * math.sin(psi),
+        w,
+        r,
+        (tau[0] - d_u) / p.m11,
+        (tau[1] - d_w) / p.m22,
+        (tau[2] - d_r) / p.m33,
+    )
 
 
 def rk4(f, state: Sequence[float], h: float) -> tuple[float, ...]:
@@ -67,8 +75,9 @@ def rk4(f, state: Sequence[float], h: float) -> tuple[float, ...]:
 
 def _combine(state, k1, k2, k3, k4, h: float) -> tuple[float, ...]:
     sixth = h / 6.0
-    return tuple([s + sixth * (a + 2.0 * b + 2.0 * c + d)
-                  for s, a, b, c, d in zip(state, k1, k2, k3, k4)])
+    return tuple(
+        [s + sixth * (a + 2.0 * b + 2.0 * c + d) for s, a, b, c, d in zip(state, k1, k2, k3, k4)]
+    )
 
 
 def rk4_step(

@@ -82,8 +82,9 @@ class Waypoints:
         self._times = pts[:, 0].tolist()
         self._segments = [
             (t0, x0, y0, z0, vx, vy, vz, psi, math.hypot(vx, vy))
-            for (t0, x0, y0, z0), (vx, vy, vz), psi
-            in zip(pts[:-1].tolist(), self.velocity.tolist(), headings)
+            for (t0, x0, y0, z0), (vx, vy, vz), psi in zip(
+                pts[:-1].tolist(), self.velocity.tolist(), headings
+            )
         ]
 
     def __call__(self, t: float) -> tuple[float, ...]:
@@ -97,12 +98,7 @@ class Waypoints:
 
 #: Section 5.1: the broken line, as timed waypoints (0.3 m/s per axis, corners at 10 s, 20 s).
 BROKEN_LINE_POINTS = np.array(
-    [
-        [0.0, 3.0, 0.0, 0.0],
-        [10.0, 6.0, 3.0, 3.0],
-        [20.0, 9.0, 3.0, 3.0],
-        [30.0, 12.0, 6.0, 6.0],
-    ]
+    [[0.0, 3.0, 0.0, 0.0], [10.0, 6.0, 3.0, 3.0], [20.0, 9.0, 3.0, 3.0], [30.0, 12.0, 6.0, 6.0]]
 )
 
 

@@ -67,16 +67,19 @@ class SMCParameters:
     @classmethod
     def default(cls, model: VehicleParameters | None = None) -> SMCParameters:
         """The shipped gains (:mod:`auv.parameters`) with the given model estimates."""
-        return cls(lam=SMC_LAMBDA, k_s=SMC_K_S, gamma=SMC_GAMMA,
-                   model=model or VehicleParameters())
+        return cls(lam=SMC_LAMBDA, k_s=SMC_K_S, gamma=SMC_GAMMA, model=model or VehicleParameters())
 
     @classmethod
     def rule_based(cls, model: VehicleParameters | None = None) -> SMCParameters:
         """Pole placement at ``-RULE_LAMBDA`` on each axis for the given model estimates."""
         model = model or VehicleParameters()
         gains = [pole_placement(m) for m in inertia(model)]
-        return cls(lam=tuple(g.lam for g in gains), k_s=tuple(g.k_s for g in gains),
-                   gamma=tuple(g.gamma for g in gains), model=model)
+        return cls(
+            lam=tuple(g.lam for g in gains),
+            k_s=tuple(g.k_s for g in gains),
+            gamma=tuple(g.gamma for g in gains),
+            model=model,
+        )
 
 
 def sliding_variable(e: Floats, integral: Floats, p: SMCParameters) -> Vector3:
@@ -84,13 +87,11 @@ def sliding_variable(e: Floats, integral: Floats, p: SMCParameters) -> Vector3:
     if not p.surface_integral:
         return (e[0], e[1], e[2])
     lam = p.lam
-    return (e[0] + lam[0] * integral[0], e[1] + lam[1] * integral[1],
-            e[2] + lam[2] * integral[2])
+    return (e[0] + lam[0] * integral[0], e[1] + lam[1] * integral[1], e[2] + lam[2] * integral[2])
 
 
 def control_law(
-    q_c: Floats, q_c_dot: Floats, q: Floats, integral: Floats, tau_est: Floats,
-    p: SMCParameters,
+    q_c: Floats, q_c_dot: Floats, q: Floats, integral: Floats, tau_est: Floats, p: SMCParameters
 ) -> tuple[Vector3, Vector3]:
     """Force/torque ``tau = [tau_X, tau_Z, tau_N]`` [N, N, N m] of eq (28) or (25), and ``s``.
 
@@ -113,7 +114,12 @@ def control_law(
 
 
 def advance(
-    q_c: Floats, q: Floats, integral: Floats, tau_est: Floats, p: SMCParameters, h: float,
+    q_c: Floats,
+    q: Floats,
+    integral: Floats,
+    tau_est: Floats,
+    p: SMCParameters,
+    h: float,
     frozen: bool = False,
 ) -> tuple[Vector3, Vector3]:
     """Integrate ``integral(e)`` and the adaptive estimate (eq 27) over ``h`` [s].
@@ -132,6 +138,9 @@ def advance(
         new_integral = (integral[0] + h * e[0], integral[1] + h * e[1], integral[2] + h * e[2])
     if not p.switching_law:
         g = p.gamma
-        new_tau_est = (tau_est[0] + h * g[0] * s[0], tau_est[1] + h * g[1] * s[1],
-                       tau_est[2] + h * g[2] * s[2])
+        new_tau_est = (
+            tau_est[0] + h * g[0] * s[0],
+            tau_est[1] + h * g[1] * s[1],
+            tau_est[2] + h * g[2] * s[2],
+        )
     return new_integral, new_tau_est

@@ -91,13 +91,18 @@ def _force(thrust, ext, thrusters: ThrusterParameters) -> tuple[float, float, fl
     return (tau[0] + ext[0], tau[1] + ext[1], tau[2] + ext[2])
 
 
-def _lagged_rates(s, command, rate: float, current, ext, thrusters: ThrusterParameters,
-                  vehicle: VehicleParameters) -> tuple[float, ...]:
+def _lagged_rates(
+    s, command, rate: float, current, ext, thrusters: ThrusterParameters, vehicle: VehicleParameters
+) -> tuple[float, ...]:
     """Rates of the state ``[x..r, F1..F4]``: eqs (1), (4)-(6) with the delivered thrust F,
     the current added to the kinematics, F following the command at ``rate`` [1/s]."""
     d = plant.derivatives(s[:7], _force(s[7:11], ext, thrusters), vehicle)
-    return (d[0] + current[0], d[1] + current[1], *d[2:],
-            *[(c - f) * rate for c, f in zip(command, s[7:11])])
+    return (
+        d[0] + current[0],
+        d[1] + current[1],
+        *d[2:],
+        *[(c - f) * rate for c, f in zip(command, s[7:11])],
+    )
 
 
 @dataclass(frozen=True)

@@ -27,27 +27,28 @@ thruster_commands = attrgetter("T1", "T2", "T3", "T4")
 disturbance = attrgetter("X_ext", "Z_ext", "N_ext")
 
 PLANT_VARIABLES = (
-        *inputs("T1", "T2", "T3", "T4", unit="1",
-                description="normalized command of thruster {name}, T/Tm"),
-        Var("X_ext", "input", "N", "external surge force, body frame"),
-        Var("Z_ext", "input", "N", "external heave force, body frame"),
-        Var("N_ext", "input", "N.m", "external yaw moment, body frame"),
-        Var("x", "output", "m", "earth-frame north position"),
-        Var("y", "output", "m", "earth-frame east position"),
-        Var("z", "output", "m", "earth-frame depth"),
-        Var("psi", "output", "rad", "heading, continuous (never wrapped)"),
-        Var("u", "output", "m/s", "body-frame surge speed"),
-        Var("w", "output", "m/s", "body-frame heave speed"),
-        Var("r", "output", "rad/s", "body-frame yaw rate"),
-        Var("x0", "parameter", "m", "initial north position", 0.0, fixed=True),
-        Var("y0", "parameter", "m", "initial east position", 0.0, fixed=True),
-        Var("z0", "parameter", "m", "initial depth", 0.0, fixed=True),
-        Var("psi0", "parameter", "rad", "initial heading", 0.0, fixed=True),
-        Var("u0", "parameter", "m/s", "initial surge speed", 0.0, fixed=True),
-        Var("w0", "parameter", "m/s", "initial heave speed", 0.0, fixed=True),
-        Var("r0", "parameter", "rad/s", "initial yaw rate", 0.0, fixed=True),
-        *vehicle_parameters(),
-        *thruster_parameters(),
+    *inputs(
+        "T1", "T2", "T3", "T4", unit="1", description="normalized command of thruster {name}, T/Tm"
+    ),
+    Var("X_ext", "input", "N", "external surge force, body frame"),
+    Var("Z_ext", "input", "N", "external heave force, body frame"),
+    Var("N_ext", "input", "N.m", "external yaw moment, body frame"),
+    Var("x", "output", "m", "earth-frame north position"),
+    Var("y", "output", "m", "earth-frame east position"),
+    Var("z", "output", "m", "earth-frame depth"),
+    Var("psi", "output", "rad", "heading, continuous (never wrapped)"),
+    Var("u", "output", "m/s", "body-frame surge speed"),
+    Var("w", "output", "m/s", "body-frame heave speed"),
+    Var("r", "output", "rad/s", "body-frame yaw rate"),
+    Var("x0", "parameter", "m", "initial north position", 0.0, fixed=True),
+    Var("y0", "parameter", "m", "initial east position", 0.0, fixed=True),
+    Var("z0", "parameter", "m", "initial depth", 0.0, fixed=True),
+    Var("psi0", "parameter", "rad", "initial heading", 0.0, fixed=True),
+    Var("u0", "parameter", "m/s", "initial surge speed", 0.0, fixed=True),
+    Var("w0", "parameter", "m/s", "initial heave speed", 0.0, fixed=True),
+    Var("r0", "parameter", "rad/s", "initial yaw rate", 0.0, fixed=True),
+    *vehicle_parameters(),
+    *thruster_parameters(),
 )
 
 
@@ -96,13 +97,20 @@ class PlantSlave(ModelSlave):
         self.model.state = np.array(saved) if numeric else tuple(saved)
 
 
-SATURATION = Var("thrust_saturation", "parameter", "",
-                 "clip each thruster command to [-1, 1] before applying it", False)
+SATURATION = Var(
+    "thrust_saturation",
+    "parameter",
+    "",
+    "clip each thruster command to [-1, 1] before applying it",
+    False,
+)
 
 
 #: The realistic plant: +30 % mass and inertia, +50 % drag (linear and quadratic).
-REALISTIC_FACTORS = {**{n: 1.3 for n in ("m11", "m22", "m33")},
-                     **{n: 1.5 for n in ("d11", "d22", "d33", "d11q", "d22q", "d33q")}}
+REALISTIC_FACTORS = {
+    **{n: 1.3 for n in ("m11", "m22", "m33")},
+    **{n: 1.5 for n in ("d11", "d22", "d33", "d11q", "d22q", "d33q")},
+}
 REALISTIC_WHY = "realistic plant: mass x1.3, drag x1.5"
 
 
@@ -110,21 +118,37 @@ def current_variables(speed: float) -> tuple[Var, ...]:
     """The variables of a plant in a current with first-order thrusters (``speed`` [m/s])."""
     return (
         nonnegative("current_speed", "m/s", "current speed over ground", speed),
-        Var("current_direction", "parameter", "rad",
-            "direction the current flows towards, earth frame", 1.5707963267948966),
-        nonnegative("current_variation", "1",
-                    "relative amplitude of the sinusoidal variation of the current speed", 0.0),
+        Var(
+            "current_direction",
+            "parameter",
+            "rad",
+            "direction the current flows towards, earth frame",
+            1.5707963267948966,
+        ),
+        nonnegative(
+            "current_variation",
+            "1",
+            "relative amplitude of the sinusoidal variation of the current speed",
+            0.0,
+        ),
         nonnegative("current_period", "s", "period of that variation", 100.0),
-        nonnegative("tau_thruster", "s",
-                    "time constant of the thrusters' first-order response (0: ideal)", 0.2),
+        nonnegative(
+            "tau_thruster",
+            "s",
+            "time constant of the thrusters' first-order response (0: ideal)",
+            0.2,
+        ),
     )
 
 
 def scaled(variables: tuple[Var, ...], factors: dict[str, float], why: str) -> tuple[Var, ...]:
     """``variables`` with the start values of ``factors`` multiplied, ``why`` in the text."""
-    return tuple(replace(v, start=float(v.start) * factors[v.name],
-                         description=f"{v.description}, {why}") if v.name in factors else v
-                 for v in variables)
+    return tuple(
+        replace(v, start=float(v.start) * factors[v.name], description=f"{v.description}, {why}")
+        if v.name in factors
+        else v
+        for v in variables
+    )
 
 
 class CurrentSlave(PlantSlave):
@@ -135,8 +159,12 @@ class CurrentSlave(PlantSlave):
 
     def configure_model(self, model: CurrentPlant) -> None:
         super().configure_model(model)
-        model.current = Current(self.current_speed, self.current_direction,
-                                self.current_variation, max(self.current_period, 1e-9))
+        model.current = Current(
+            self.current_speed,
+            self.current_direction,
+            self.current_variation,
+            max(self.current_period, 1e-9),
+        )
         model.tau_thruster = float(self.tau_thruster)
 
     def advance(self, h: float) -> None:

@@ -27,15 +27,32 @@ def _names(*groups: str) -> tuple[str, ...]:
 
 
 ROLES: tuple[Role, ...] = (
-    Role("plant", "AUVPlant",
-         _names("T1 T2 T3 T4", "x y z psi u w r", "x0 y0 z0 psi0",
-                "m11 m22 m33 d11 d22 d33 d11q d22q d33q", "K R Tm thrust_saturation"),
-         optional=_names("X_ext Z_ext N_ext")),
-    Role("velocity", "NeuroVelocityController",
-         _names("x y z psi u w r x_d y_d z_d psi_d u_d w_d r_d",
-                "u_c w_c r_c u_c_dot w_c_dot r_c_dot", "k_v k_psi k_z A B D neurodynamics")),
-    Role("smc", "AdaptiveSMC",
-         _names("u_c w_c r_c u_c_dot w_c_dot r_c_dot u w r", "tau_X tau_Z tau_N")),
+    Role(
+        "plant",
+        "AUVPlant",
+        _names(
+            "T1 T2 T3 T4",
+            "x y z psi u w r",
+            "x0 y0 z0 psi0",
+            "m11 m22 m33 d11 d22 d33 d11q d22q d33q",
+            "K R Tm thrust_saturation",
+        ),
+        optional=_names("X_ext Z_ext N_ext"),
+    ),
+    Role(
+        "velocity",
+        "NeuroVelocityController",
+        _names(
+            "x y z psi u w r x_d y_d z_d psi_d u_d w_d r_d",
+            "u_c w_c r_c u_c_dot w_c_dot r_c_dot",
+            "k_v k_psi k_z A B D neurodynamics",
+        ),
+    ),
+    Role(
+        "smc",
+        "AdaptiveSMC",
+        _names("u_c w_c r_c u_c_dot w_c_dot r_c_dot u w r", "tau_X tau_Z tau_N"),
+    ),
     Role("allocation", "ThrusterAllocation", _names("tau_X tau_Z tau_N", "T1 T2 T3 T4", "K R Tm")),
     Role("reference", "ReferenceTrajectory", _names("x_d y_d z_d psi_d u_d w_d r_d")),
 )

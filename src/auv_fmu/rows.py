@@ -27,8 +27,10 @@ def vehicle_parameters(estimate: bool = False) -> tuple[Var, ...]:
     """The vehicle's parameters (``m11`` .. ``d33q``), or a controller's model estimates of
     them (``m11_hat`` .. ``d33q_hat``); all physically >= 0."""
     if estimate:
-        return tuple(nonnegative(f"{n}_hat", unit, f"model estimate of {n}", start)
-                     for n, unit, _, start in VEHICLE_TABLE)
+        return tuple(
+            nonnegative(f"{n}_hat", unit, f"model estimate of {n}", start)
+            for n, unit, _, start in VEHICLE_TABLE
+        )
     return tuple(nonnegative(n, unit, text, start) for n, unit, text, start in VEHICLE_TABLE)
 
 
@@ -37,7 +39,6 @@ def thruster_parameters(purpose: str = "") -> tuple[Var, ...]:
     tail = f" ({purpose})" if purpose else ""
     return (
         nonnegative("K", "1", f"thruster force factor K of eq 7{tail}", P.K_THRUST),
-        nonnegative("R", "m", f"yaw moment arm R of the horizontal thrusters, eq 7{tail}",
-                    P.R_ARM),
+        nonnegative("R", "m", f"yaw moment arm R of the horizontal thrusters, eq 7{tail}", P.R_ARM),
         nonnegative("Tm", "N", f"maximum force of one thruster{tail}", P.T_MAX),
     )

@@ -89,9 +89,7 @@ class Var:
         causality = Fmi2Causality[self.causality]
         kwargs: dict = {"causality": causality, "description": self.described()}
         if self.causality == "parameter":
-            kwargs["variability"] = (
-                Fmi2Variability.fixed if self.fixed else Fmi2Variability.tunable
-            )
+            kwargs["variability"] = Fmi2Variability.fixed if self.fixed else Fmi2Variability.tunable
         else:
             discrete = self.type_name != "Real"
             kwargs["variability"] = (
@@ -170,8 +168,11 @@ class ModelSlave(Fmi2Slave):
     # -- FMU state (canGetAndSetFMUstate, canSerializeFMUstate) -----------------------------
     def _get_fmu_state(self) -> dict:
         state = super()._get_fmu_state()  # every variable's value, by name
-        state[_INTERNAL] = {"time": self.time, "initializing": self._initializing,
-                            "model": self.save_state()}
+        state[_INTERNAL] = {
+            "time": self.time,
+            "initializing": self._initializing,
+            "model": self.save_state(),
+        }
         return state
 
     def _set_fmu_state(self, state: dict) -> None:
@@ -227,8 +228,9 @@ class ModelSlave(Fmi2Slave):
             self.compute_outputs()
         except Exception as exc:  # bad data must not become fmi2Fatal (module docstring)
             self._nan_outputs()
-            self._defer(f"computing the outputs at t = {self.time!r}: {_reason(exc)}; "
-                        "outputs set to NaN")
+            self._defer(
+                f"computing the outputs at t = {self.time!r}: {_reason(exc)}; outputs set to NaN"
+            )
         self._outputs_dirty = False
 
     def _mark(self, vrs) -> None:
@@ -248,11 +250,14 @@ class ModelSlave(Fmi2Slave):
             reason, self._refused = self._refused, None
             return self._refuse(f"step from t = {current_time!r} refused: {reason}")
         if not (step_size > 0.0 and isfinite(step_size)):
-            return self._refuse(f"step size {step_size!r} at t = {current_time!r}: it must be "
-                                "a positive number")
+            return self._refuse(
+                f"step size {step_size!r} at t = {current_time!r}: it must be a positive number"
+            )
         if not abs(current_time - self.time) <= TIME_TOLERANCE * max(1.0, abs(self.time)):
-            return self._refuse(f"communication point t = {current_time!r} does not match "
-                                f"this FMU's time {self.time!r}")
+            return self._refuse(
+                f"communication point t = {current_time!r} does not match "
+                f"this FMU's time {self.time!r}"
+            )
         try:
             if self._params_dirty:
                 self.configure()
@@ -263,8 +268,9 @@ class ModelSlave(Fmi2Slave):
         except Exception as exc:  # bad data must not become fmi2Fatal (module docstring)
             self.time = current_time
             self._outputs_dirty = True
-            return self._refuse(f"step from t = {current_time!r} over {step_size!r} failed: "
-                                f"{_reason(exc)}")
+            return self._refuse(
+                f"step from t = {current_time!r} over {step_size!r} failed: {_reason(exc)}"
+            )
         self.time = current_time + step_size
         self._outputs_dirty = False
         return True

@@ -20,9 +20,14 @@ PAPER = ("backstepping", "hybrid")  # the paper's comparison: only the neuron st
 SMC = ("hybrid", "switching")  # adaptive term (26)-(27) against the sign law (25)
 
 
-def run_variants(scenario: str | Path, variants: dict[str, dict], out: Path,
-                 progress=None, stop_token: StopToken | None = None,
-                 **options) -> dict[str, pd.DataFrame]:
+def run_variants(
+    scenario: str | Path,
+    variants: dict[str, dict],
+    out: Path,
+    progress=None,
+    stop_token: StopToken | None = None,
+    **options,
+) -> dict[str, pd.DataFrame]:
     """Run the scenario once per ``{label: run options}`` into ``out/<scenario>-<label>.csv``.
 
     A failure names the scenario and the label; the tables are returned in order.
@@ -41,9 +46,14 @@ def run_variants(scenario: str | Path, variants: dict[str, dict], out: Path,
             raise InputError(f"scenario {name}, {label}: {exc}") from None
     for label, extra in variants.items():
         try:
-            path, _ = api.run_to_csv(scenario, out / f"{name}-{label}.csv",
-                                     progress=progress(label) if progress else None,
-                                     stop_token=stop_token, **options, **extra)
+            path, _ = api.run_to_csv(
+                scenario,
+                out / f"{name}-{label}.csv",
+                progress=progress(label) if progress else None,
+                stop_token=stop_token,
+                **options,
+                **extra,
+            )
         except Interrupted:
             raise
         except CosimError as exc:
@@ -53,44 +63,59 @@ def run_variants(scenario: str | Path, variants: dict[str, dict], out: Path,
     return runs
 
 
-def run_all(scenario: str | Path, controllers: tuple[str, ...], out: Path,
-            progress=None, **options) -> dict[str, pd.DataFrame]:
+def run_all(
+    scenario: str | Path, controllers: tuple[str, ...], out: Path, progress=None, **options
+) -> dict[str, pd.DataFrame]:
     """Run each controller into ``out/<scenario>-<controller>.csv``; return the tables."""
-    return run_variants(scenario, {c: {"controller": c} for c in controllers}, out, progress,
-                        **options)
+    return run_variants(
+        scenario, {c: {"controller": c} for c in controllers}, out, progress, **options
+    )
 
 
-def summarize(scenario: str | Path, runs: dict[str, pd.DataFrame],
-              out: Path) -> dict[str, dict[str, float]]:
+def summarize(
+    scenario: str | Path, runs: dict[str, pd.DataFrame], out: Path
+) -> dict[str, dict[str, float]]:
     """Metrics of each run into ``out/metrics.json``, and the four figures."""
     options = api.metric_options(scenario)
     table = {label: metrics(df, **options) for label, df in runs.items()}
-    results.write_text(Path(out) / "metrics.json", json.dumps(
-        {c: results.json_safe_items(m) for c, m in table.items()}, indent=2) + "\n")
+    results.write_text(
+        Path(out) / "metrics.json",
+        json.dumps({c: results.json_safe_items(m) for c, m in table.items()}, indent=2) + "\n",
+    )
     figures.all_figures(runs, out, title=api.scenario_name(scenario))
     return table
 
 
-def compare(scenario: str | Path, out: Path, controllers: tuple[str, ...] = PAPER,
-            progress=None, **options) -> dict[str, dict[str, float]]:
+def compare(
+    scenario: str | Path, out: Path, controllers: tuple[str, ...] = PAPER, progress=None, **options
+) -> dict[str, dict[str, float]]:
     """Run, then write ``metrics.json`` and the four PNG figures into ``out``."""
-    return summarize(scenario, run_all(scenario, controllers, Path(out), progress, **options),
-                     out)
+    return summarize(scenario, run_all(scenario, controllers, Path(out), progress, **options), out)
 
 
-def compare_plants(scenario: str | Path, plants: list[Path], out: Path, progress=None,
-                   **options) -> dict[str, dict[str, float]]:
+def compare_plants(
+    scenario: str | Path, plants: list[Path], out: Path, progress=None, **options
+) -> dict[str, dict[str, float]]:
     """One controller against each plant FMU (labels: the FMU file names)."""
     labels = [Path(p).stem for p in plants]
     if len(set(labels)) != len(labels):
         raise InputError("compare-plants: give plant FMUs with different file names")
     variants = {label: {"replace": {"plant": Path(p)}} for label, p in zip(labels, plants)}
-    return summarize(scenario, run_variants(scenario, variants, Path(out), progress, **options),
-                     out)
+    return summarize(
+        scenario, run_variants(scenario, variants, Path(out), progress, **options), out
+    )
 
 
-PLANT_KEYS = ("final_position_error", "rms_position_error_after", "max_position_error_after",
-              "peak_T1", "peak_T2", "peak_T3", "peak_T4", "fraction_over_limit")
+PLANT_KEYS = (
+    "final_position_error",
+    "rms_position_error_after",
+    "max_position_error_after",
+    "peak_T1",
+    "peak_T2",
+    "peak_T3",
+    "peak_T4",
+    "fraction_over_limit",
+)
 
 
 def format_table(table: dict[str, dict[str, float]], keys=None) -> str:

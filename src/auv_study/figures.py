@@ -13,15 +13,16 @@ import pandas as pd
 from auv.angles import wrap_angles
 from cosim.plots import plt, save_figure
 
-STYLES = {"backstepping": dict(color="tab:blue", linestyle=":", linewidth=1.6),
-          "hybrid": dict(color="tab:red", linestyle="-", linewidth=1.3)}
+STYLES = {
+    "backstepping": dict(color="tab:blue", linestyle=":", linewidth=1.6),
+    "hybrid": dict(color="tab:red", linestyle="-", linewidth=1.3),
+}
 OTHERS = ["tab:green", "tab:purple", "tab:orange", "tab:brown", "tab:gray"]
 
 
 def style(label: str, index: int) -> dict:
     """Line style of a controller: the paper's for its two, distinct colours otherwise."""
-    return STYLES.get(label, dict(color=OTHERS[index % len(OTHERS)], linestyle="-",
-                                  linewidth=1.1))
+    return STYLES.get(label, dict(color=OTHERS[index % len(OTHERS)], linestyle="-", linewidth=1.1))
 
 
 def trajectory(runs: dict[str, pd.DataFrame], path: Path, title: str = "") -> Path:
@@ -29,8 +30,15 @@ def trajectory(runs: dict[str, pd.DataFrame], path: Path, title: str = "") -> Pa
     fig = plt.figure(figsize=(7, 6))
     ax = fig.add_subplot(projection="3d")
     first = next(iter(runs.values()))
-    ax.plot(first.x_d, first.y_d, first.z_d, color="black", linestyle="--", linewidth=1.0,
-            label="reference")
+    ax.plot(
+        first.x_d,
+        first.y_d,
+        first.z_d,
+        color="black",
+        linestyle="--",
+        linewidth=1.0,
+        label="reference",
+    )
     for i, (label, df) in enumerate(runs.items()):
         ax.plot(df.x, df.y, df.z, label=label, **style(label, i))
     ax.set_xlabel("x [m]")
@@ -44,8 +52,12 @@ def trajectory(runs: dict[str, pd.DataFrame], path: Path, title: str = "") -> Pa
 def errors(runs: dict[str, pd.DataFrame], path: Path, title: str = "") -> Path:
     """Tracking errors x - x_d, y - y_d, z - z_d, wrapped psi - psi_d (Figs 6 and 10)."""
     fig, axes = plt.subplots(4, 1, figsize=(8, 8), sharex=True)
-    labels = [("x", "x_d", "e_x [m]"), ("y", "y_d", "e_y [m]"), ("z", "z_d", "e_z [m]"),
-              ("psi", "psi_d", "e_psi [rad]")]
+    labels = [
+        ("x", "x_d", "e_x [m]"),
+        ("y", "y_d", "e_y [m]"),
+        ("z", "z_d", "e_z [m]"),
+        ("psi", "psi_d", "e_psi [rad]"),
+    ]
     for i, (label, df) in enumerate(runs.items()):
         for ax, (a, b, name) in zip(axes, labels):
             diff = (df[a] - df[b]).to_numpy()
@@ -69,8 +81,14 @@ def velocities(runs: dict[str, pd.DataFrame], path: Path, title: str = "") -> Pa
         st = style(label, i)
         for ax, (cmd, actual, name) in zip(axes, rows):
             ax.plot(df.time, df[cmd], label=f"{label} commanded", **st)
-            ax.plot(df.time, df[actual], color=st["color"], linewidth=0.7, alpha=0.6,
-                    label=f"{label} actual")
+            ax.plot(
+                df.time,
+                df[actual],
+                color=st["color"],
+                linewidth=0.7,
+                alpha=0.6,
+                label=f"{label} actual",
+            )
             ax.set_ylabel(name)
     axes[0].set_title(title or "velocities")
     axes[0].legend(fontsize="small", ncol=2)
@@ -97,8 +115,12 @@ def thrusters(runs: dict[str, pd.DataFrame], path: Path, title: str = "") -> Pat
     return save_figure(fig, path)
 
 
-FIGURES = {"trajectory.png": trajectory, "errors.png": errors, "velocities.png": velocities,
-           "thrusters.png": thrusters}
+FIGURES = {
+    "trajectory.png": trajectory,
+    "errors.png": errors,
+    "velocities.png": velocities,
+    "thrusters.png": thrusters,
+}
 
 
 def all_figures(runs: dict[str, pd.DataFrame], folder: Path, title: str = "") -> list[Path]:

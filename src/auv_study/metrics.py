@@ -41,18 +41,30 @@ COMMANDS = ("u_c", "w_c", "r_c")
 _COMMAND_UNITS = {"u_c": "m/s", "w_c": "m/s", "r_c": "rad/s"}
 #: Every key :func:`metrics` returns, in order, with its unit (docs/metrics.md explains each).
 UNITS: dict[str, str] = {
-    **{key: unit for name, u in _COMMAND_UNITS.items()
-       for key, unit in ((f"peak_{name}", u), (f"t_peak_{name}", "s"), (f"peak_{name}_start", u))},
+    **{
+        key: unit
+        for name, u in _COMMAND_UNITS.items()
+        for key, unit in ((f"peak_{name}", u), (f"t_peak_{name}", "s"), (f"peak_{name}_start", u))
+    },
     **{f"peak_{name}{end}": "1" for name in THRUSTERS for end in ("", "_start", "_window")},
-    "fraction_over_limit": "1", "rms_position_error_after": "m",
-    "max_position_error_after": "m", "max_position_error_last": "m",
-    "final_position_error": "m", "final_heading_error": "rad",
-    "settling_time": "s", "chattering_index": "1/s", "control_effort": "s",
+    "fraction_over_limit": "1",
+    "rms_position_error_after": "m",
+    "max_position_error_after": "m",
+    "max_position_error_last": "m",
+    "final_position_error": "m",
+    "final_heading_error": "rad",
+    "settling_time": "s",
+    "chattering_index": "1/s",
+    "control_effort": "s",
 }
 KEYS = tuple(UNITS)
 #: The keyword arguments of :func:`metrics` a scenario's ``[metrics]`` table may set.
-OPTIONS: dict[str, str] = {"after": "finite", "start": "finite", "tol": "positive",
-                           "last": "positive"}
+OPTIONS: dict[str, str] = {
+    "after": "finite",
+    "start": "finite",
+    "tol": "positive",
+    "last": "positive",
+}
 
 
 def settling_time(time: np.ndarray, err: np.ndarray, tol: float = 0.1) -> float:
@@ -65,9 +77,14 @@ def settling_time(time: np.ndarray, err: np.ndarray, tol: float = 0.1) -> float:
     return float(time[above[-1] + 1])
 
 
-def metrics(df: pd.DataFrame, after: float = 20.0, start: float = 1.0,
-            window: tuple[float, float] = (9.5, 11.0), tol: float = 0.1,
-            last: float = 10.0) -> dict[str, float]:
+def metrics(
+    df: pd.DataFrame,
+    after: float = 20.0,
+    start: float = 1.0,
+    window: tuple[float, float] = (9.5, 11.0),
+    tol: float = 0.1,
+    last: float = 10.0,
+) -> dict[str, float]:
     """The comparison metrics of one run, from its result table.
 
     ``after`` [s]: RMS and max position error are taken over t >= after; ``start`` [s]: the
@@ -91,8 +108,9 @@ def metrics(df: pd.DataFrame, after: float = 20.0, start: float = 1.0,
     for i, name in enumerate(THRUSTERS):
         out[f"peak_{name}"] = float(thrust[:, i].max())
         out[f"peak_{name}_start"] = float(thrust[early, i].max())
-        out[f"peak_{name}_window"] = float(thrust[in_window, i].max()) if in_window.any() \
-            else math.nan
+        out[f"peak_{name}_window"] = (
+            float(thrust[in_window, i].max()) if in_window.any() else math.nan
+        )
     over = (thrust > 1.0).any(axis=1)
     duration = float(t[-1] - t[0])
     out["fraction_over_limit"] = float(np.mean(over))
@@ -116,8 +134,10 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{'file':40s} {'final [m]':>10s} {'RMS [m]':>10s} {'max last 10 s [m]':>18s}")
     for name in files:
         s = tracking_summary(pd.read_csv(name))
-        print(f"{name:40s} {s['final_position_error']:10.4f} {s['rms_position_error']:10.4f} "
-              f"{s['max_position_error_last']:18.4f}")
+        print(
+            f"{name:40s} {s['final_position_error']:10.4f} {s['rms_position_error']:10.4f} "
+            f"{s['max_position_error_last']:18.4f}"
+        )
     return 0
 
 

@@ -21,11 +21,21 @@ def register(registry: Registry) -> None:
     """Add this study's metrics, subcommands and options to ``registry``."""
     from .metrics import OPTIONS, UNITS
 
-    registry.add_metrics(MetricSet(
-        "auv", _metrics, {**UNITS, "peak_thrust": "1"}, OPTIONS,
-        histograms=("rms_position_error_after", "peak_thrust", "final_position_error",
-                    "fraction_over_limit"),
-        pareto=("rms_position_error_after", "peak_thrust")))
+    registry.add_metrics(
+        MetricSet(
+            "auv",
+            _metrics,
+            {**UNITS, "peak_thrust": "1"},
+            OPTIONS,
+            histograms=(
+                "rms_position_error_after",
+                "peak_thrust",
+                "final_position_error",
+                "fraction_over_limit",
+            ),
+            pareto=("rms_position_error_after", "peak_thrust"),
+        )
+    )
     for command in COMMANDS:
         registry.add_command(command)
     registry.add_option(Option("run", _plant_option, _plant_to_replace))
@@ -48,8 +58,9 @@ def _metrics(table, **options: Any) -> dict[str, float]:
 
 
 def _plant_option(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--plant", type=Path,
-                        help="plant FMU to swap in (AUVPlant contract) = --replace plant=FMU")
+    parser.add_argument(
+        "--plant", type=Path, help="plant FMU to swap in (AUVPlant contract) = --replace plant=FMU"
+    )
 
 
 def _plant_to_replace(args: argparse.Namespace) -> None:
@@ -62,8 +73,11 @@ def _compare_arguments(cmp: argparse.ArgumentParser) -> None:
     cmp.add_argument("scenario", help="scenario name or path")
     cmp.add_argument("--out", type=Path, help="folder (default results/<scenario>-compare/)")
     group = cmp.add_mutually_exclusive_group()
-    group.add_argument("--smc", action="store_true",
-                       help="compare the adaptive SMC (hybrid) with the switching law")
+    group.add_argument(
+        "--smc",
+        action="store_true",
+        help="compare the adaptive SMC (hybrid) with the switching law",
+    )
     group.add_argument("--controllers", help="comma-separated controller names")
     cmp.add_argument("--step", type=float, help="communication step size [s]")
     cmp.add_argument("--stop", type=float, help="stop time [s]")
@@ -84,17 +98,28 @@ def _compare(args: argparse.Namespace) -> int:
     out = args.out or results_dir() / f"{name}-compare"
     label = Path(str(args.scenario)).stem
     progress = None if args.quiet else (lambda ctrl: cli.progress_bar(f"{label} {ctrl}"))
-    table = compare.compare(args.scenario, out, controllers, progress=progress,
-                            step=args.step, stop=args.stop,
-                            parameter_sets=cli.parameter_sets(args), stop_token=args.stop_token)
+    table = compare.compare(
+        args.scenario,
+        out,
+        controllers,
+        progress=progress,
+        step=args.step,
+        stop=args.stop,
+        parameter_sets=cli.parameter_sets(args),
+        stop_token=args.stop_token,
+    )
     print(compare.format_table(table))
     print(out)
     return 0
 
 
 def _report_arguments(rep: argparse.ArgumentParser) -> None:
-    rep.add_argument("--out", type=Path, default=Path("results") / "report",
-                     help="folder (default results/report)")
+    rep.add_argument(
+        "--out",
+        type=Path,
+        default=Path("results") / "report",
+        help="folder (default results/report)",
+    )
     rep.add_argument("--quiet", action="store_true", help="no progress lines")
 
 
@@ -111,8 +136,9 @@ def _report(args: argparse.Namespace) -> int:
 
 def _plants_arguments(cpl: argparse.ArgumentParser) -> None:
     cpl.add_argument("scenario", help="scenario name or path")
-    cpl.add_argument("--plant", type=Path, action="append", required=True,
-                     help="plant FMU (repeat)")
+    cpl.add_argument(
+        "--plant", type=Path, action="append", required=True, help="plant FMU (repeat)"
+    )
     cpl.add_argument("--controller", help="controller variant (default: the scenario's)")
     cpl.add_argument("--out", type=Path, help="folder (default results/<scenario>-plants/)")
     cpl.add_argument("--stop", type=float, help="stop time [s]")
@@ -128,10 +154,16 @@ def _compare_plants(args: argparse.Namespace) -> int:
     name = api.scenario_name(args.scenario)
     out = args.out or results_dir() / f"{name}-plants"
     progress = None if args.quiet else (lambda label: cli.progress_bar(f"{name} {label}"))
-    table = compare.compare_plants(args.scenario, args.plant, out, progress=progress,
-                                   controller=args.controller, stop=args.stop,
-                                   parameter_sets=cli.parameter_sets(args),
-                                   stop_token=args.stop_token)
+    table = compare.compare_plants(
+        args.scenario,
+        args.plant,
+        out,
+        progress=progress,
+        controller=args.controller,
+        stop=args.stop,
+        parameter_sets=cli.parameter_sets(args),
+        stop_token=args.stop_token,
+    )
     print(compare.format_table(table, compare.PLANT_KEYS))
     print(out)
     return 0
@@ -150,21 +182,39 @@ def _claims(args: argparse.Namespace) -> int:
 
 
 COMMANDS = (
-    Command("compare", "run a scenario with several controllers; metrics and figures",
-            "Run SCENARIO with backstepping and hybrid (or --smc: the adaptive and the "
-            "switching SMC, or --controllers), write the CSVs, metrics.json and "
-            "trajectory/errors/velocities/thrusters.png into DIR.",
-            _compare_arguments, _compare),
-    Command("report", "run the paper's and the robustness scenarios; write index.html",
-            "Run the paper's scenarios and the robustness set and write a self-contained "
-            "DIR/index.html with the claims table, metrics, figures and the parameters and "
-            "FMU versions used.", _report_arguments, _report),
-    Command("compare-plants", "run one controller against several plant FMUs",
-            "Run SCENARIO with each --plant FMU (AUVPlant contract) and write the CSVs, "
-            "metrics.json and overlaid figures into DIR; print final and RMS error, peak |T| "
-            "and time over the thrust limit.", _plants_arguments, _compare_plants),
-    Command("claims", "measure the claims of the paper's Section 5 (a Markdown table)",
-            "Run the paper's scenarios and print the claims table (or, with --price, "
-            "--real-thrusters, another); --write DOC replaces it between its markers.",
-            _claims_arguments, _claims),
+    Command(
+        "compare",
+        "run a scenario with several controllers; metrics and figures",
+        "Run SCENARIO with backstepping and hybrid (or --smc: the adaptive and the "
+        "switching SMC, or --controllers), write the CSVs, metrics.json and "
+        "trajectory/errors/velocities/thrusters.png into DIR.",
+        _compare_arguments,
+        _compare,
+    ),
+    Command(
+        "report",
+        "run the paper's and the robustness scenarios; write index.html",
+        "Run the paper's scenarios and the robustness set and write a self-contained "
+        "DIR/index.html with the claims table, metrics, figures and the parameters and "
+        "FMU versions used.",
+        _report_arguments,
+        _report,
+    ),
+    Command(
+        "compare-plants",
+        "run one controller against several plant FMUs",
+        "Run SCENARIO with each --plant FMU (AUVPlant contract) and write the CSVs, "
+        "metrics.json and overlaid figures into DIR; print final and RMS error, peak |T| "
+        "and time over the thrust limit.",
+        _plants_arguments,
+        _compare_plants,
+    ),
+    Command(
+        "claims",
+        "measure the claims of the paper's Section 5 (a Markdown table)",
+        "Run the paper's scenarios and print the claims table (or, with --price, "
+        "--real-thrusters, another); --write DOC replaces it between its markers.",
+        _claims_arguments,
+        _claims,
+    ),
 )

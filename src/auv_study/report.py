@@ -27,13 +27,34 @@ from . import claims, figures
 from .compare import PAPER
 from .metrics import metrics
 
-ROBUST = ("backstepping", "hybrid", "hybrid-gamma0", "hybrid-no-integral",
-          "hybrid-no-integral-gamma0", "hybrid-saturated", "hybrid-saturated-antiwindup")
-SETS = (("broken-line", PAPER), ("helix", PAPER), ("helix", ("switching",)),
-        ("broken-line-robust", ROBUST), ("helix-robust", ROBUST))
-SHOWN = ("peak_u_c_start", "peak_w_c_start", "peak_T1_window", "peak_T3_start",
-         "fraction_over_limit", "rms_position_error_after", "final_position_error",
-         "settling_time", "chattering_index", "control_effort")
+ROBUST = (
+    "backstepping",
+    "hybrid",
+    "hybrid-gamma0",
+    "hybrid-no-integral",
+    "hybrid-no-integral-gamma0",
+    "hybrid-saturated",
+    "hybrid-saturated-antiwindup",
+)
+SETS = (
+    ("broken-line", PAPER),
+    ("helix", PAPER),
+    ("helix", ("switching",)),
+    ("broken-line-robust", ROBUST),
+    ("helix-robust", ROBUST),
+)
+SHOWN = (
+    "peak_u_c_start",
+    "peak_w_c_start",
+    "peak_T1_window",
+    "peak_T3_start",
+    "fraction_over_limit",
+    "rms_position_error_after",
+    "final_position_error",
+    "settling_time",
+    "chattering_index",
+    "control_effort",
+)
 
 CSS = """
 body { font-family: sans-serif; margin: 2em auto; max-width: 70em; color: #222; }
@@ -46,14 +67,16 @@ img { max-width: 48%; margin: 0.3em; border: 1px solid #ddd; }
 """
 
 
-def _run_set(scenario: str, controllers: tuple[str, ...], folder: Path, log,
-             stop_token=None) -> tuple:
+def _run_set(
+    scenario: str, controllers: tuple[str, ...], folder: Path, log, stop_token=None
+) -> tuple:
     runs, failures, meta = {}, {}, {}
     for ctrl in controllers:
         log(f"{scenario} {ctrl}")
         try:
-            path, _ = api.run_to_csv(scenario, folder / f"{scenario}-{ctrl}.csv",
-                                     controller=ctrl, stop_token=stop_token)
+            path, _ = api.run_to_csv(
+                scenario, folder / f"{scenario}-{ctrl}.csv", controller=ctrl, stop_token=stop_token
+            )
         except Interrupted:
             raise  # stop the report, not one cell of it
         except CosimError as exc:
@@ -65,17 +88,21 @@ def _run_set(scenario: str, controllers: tuple[str, ...], folder: Path, log,
 
 
 def _real_table(rows: list[dict]) -> str:
-    head = ("<tr><th>scenario</th><th>plant</th><th>controller</th><th>max error, last 10 s "
-            "[m]</th><th>max error after t_a [m]</th><th>final error [m]</th>"
-            "<th>time with demanded |T| &gt; 1</th></tr>")
+    head = (
+        "<tr><th>scenario</th><th>plant</th><th>controller</th><th>max error, last 10 s "
+        "[m]</th><th>max error after t_a [m]</th><th>final error [m]</th>"
+        "<th>time with demanded |T| &gt; 1</th></tr>"
+    )
     body = "".join(
         f'<tr><td class="text">{html.escape(r["scenario"])}</td>'
         f'<td class="text">{html.escape(r["plant"])}</td>'
         f'<td class="text">{html.escape(r["controller"])}</td>'
-        f'<td>{r["max_position_error_last"]:.3g}</td>'
-        f'<td>{r["max_position_error_after"]:.3g} (t_a = {r["after"]:g} s)</td>'
-        f'<td>{r["final_position_error"]:.3g}</td>'
-        f'<td>{100 * r["fraction_over_limit"]:.1f} %</td></tr>' for r in rows)
+        f"<td>{r['max_position_error_last']:.3g}</td>"
+        f"<td>{r['max_position_error_after']:.3g} (t_a = {r['after']:g} s)</td>"
+        f"<td>{r['final_position_error']:.3g}</td>"
+        f"<td>{100 * r['fraction_over_limit']:.1f} %</td></tr>"
+        for r in rows
+    )
     return f"<table>{head}{body}</table>"
 
 
@@ -91,22 +118,31 @@ def _metrics_table(found: dict[str, dict[str, float]], failures: dict[str, str])
         cells = "".join(f"<td>{m[key]:.4g}</td>" for m in found.values())
         cells += "".join('<td class="failed">failed</td>' for _ in failures)
         rows.append(f'<tr><td class="text">{key}</td>{cells}</tr>')
-    fails = "".join(f'<p class="failed">{html.escape(c)} failed: {html.escape(msg)}</p>'
-                    for c, msg in failures.items())
+    fails = "".join(
+        f'<p class="failed">{html.escape(c)} failed: {html.escape(msg)}</p>'
+        for c, msg in failures.items()
+    )
     return f"<table><tr><th>metric</th>{head}</tr>{''.join(rows)}</table>{fails}"
 
 
 def _claims_table(rows: list[dict]) -> str:
-    css = {claims.REPRODUCED: "reproduced", claims.DIRECTION: "direction",
-           claims.NOT_REPRODUCED: "not"}
+    css = {
+        claims.REPRODUCED: "reproduced",
+        claims.DIRECTION: "direction",
+        claims.NOT_REPRODUCED: "not",
+    }
     body = "".join(
         f'<tr><td>{r["id"]}</td><td class="text">{r["scenario"]}</td>'
         f'<td class="text">{html.escape(r["text"])}</td><td>{html.escape(r["paper"])}</td>'
-        f'<td>{r["backstepping"]:.3g}</td><td>{r["hybrid"]:.3g}</td>'
-        f'<td class="{css[r["mark"]]}">{r["mark"]}</td></tr>' for r in rows)
-    return ('<table id="claims"><tr><th>claim</th><th>scenario</th><th>quantity</th>'
-            '<th>paper: backstepping / hybrid</th><th>ours: backstepping</th>'
-            f'<th>ours: hybrid</th><th>mark</th></tr>{body}</table>')
+        f"<td>{r['backstepping']:.3g}</td><td>{r['hybrid']:.3g}</td>"
+        f'<td class="{css[r["mark"]]}">{r["mark"]}</td></tr>'
+        for r in rows
+    )
+    return (
+        '<table id="claims"><tr><th>claim</th><th>scenario</th><th>quantity</th>'
+        "<th>paper: backstepping / hybrid</th><th>ours: backstepping</th>"
+        f"<th>ours: hybrid</th><th>mark</th></tr>{body}</table>"
+    )
 
 
 def _provenance(meta: dict) -> str:
@@ -117,12 +153,15 @@ def _provenance(meta: dict) -> str:
         f'<tr><td class="text">{html.escape(name)}</td><td class="text">'
         f'{html.escape(f["modelIdentifier"])}</td><td class="text">{html.escape(f["guid"])}</td>'
         f'<td class="text">{html.escape(str(f["generationTool"]))}</td><td class="text">'
-        f'{html.escape(json.dumps(f["parameters"]))}</td></tr>'
-        for name, f in first["fmus"].items())
-    return (f'<p>scenario file {html.escape(first["scenario_file"])} (SHA-256 '
-            f'{first["scenario_sha256"][:16]}…), {first["algorithm"]}, h = '
-            f'{first["step_size"]} s</p><table><tr><th>component</th><th>FMU</th><th>GUID</th>'
-            f'<th>generated by</th><th>scenario parameters</th></tr>{rows}</table>')
+        f"{html.escape(json.dumps(f['parameters']))}</td></tr>"
+        for name, f in first["fmus"].items()
+    )
+    return (
+        f"<p>scenario file {html.escape(first['scenario_file'])} (SHA-256 "
+        f"{first['scenario_sha256'][:16]}…), {first['algorithm']}, h = "
+        f"{first['step_size']} s</p><table><tr><th>component</th><th>FMU</th><th>GUID</th>"
+        f"<th>generated by</th><th>scenario parameters</th></tr>{rows}</table>"
+    )
 
 
 def build(out: Path, log=None, sets=SETS, stop_token=None) -> Path:
@@ -157,33 +196,39 @@ def build(out: Path, log=None, sets=SETS, stop_token=None) -> Path:
             if runs:
                 pngs = figures.all_figures(runs, folder / "-".join(ctrls)[:60], title)
                 images = "".join(_png(p) for p in pngs)
-            sections.append(f"<h2>{html.escape(title)}</h2>{_metrics_table(measured, failures)}"
-                            f"{images}{_provenance(meta)}")
+            sections.append(
+                f"<h2>{html.escape(title)}</h2>{_metrics_table(measured, failures)}"
+                f"{images}{_provenance(meta)}"
+            )
         log("real thrusters: 3 scenarios, 2 plants, 2 controllers")
         try:
-            real_html = _real_table(claims.real_thrusters(tmp / "real-thrusters",
-                                                          stop_token=stop_token))
+            real_html = _real_table(
+                claims.real_thrusters(tmp / "real-thrusters", stop_token=stop_token)
+            )
         except Interrupted:
             raise
         except CosimError as exc:
-            real_html = ('<p class="failed">real thrusters not measured: '
-                         f"{html.escape(str(exc))}</p>")
+            real_html = (
+                f'<p class="failed">real thrusters not measured: {html.escape(str(exc))}</p>'
+            )
         needed = {(c.scenario, ctrl) for c in claims.CLAIMS for ctrl in PAPER}
         if all(ctrl in found.get(s, {}) for s, ctrl in needed):
             claims_html = _claims_table(claims.evaluate(found))
         else:
             claims_html = '<p class="failed">claims not evaluated: a paper run failed</p>'
-        page = (f'<!DOCTYPE html><html><head><meta charset="utf-8"><title>auv-cosim report'
-                f'</title><style>{CSS}</style></head><body><h1>auv-cosim validation report</h1>'
-                f"<p>auv-cosim {__version__}; Python {sys.version.split()[0]}. Marks: "
-                "reproduced (both bounds of the paper met), direction only (hybrid at most half "
-                "of backstepping, bounds not met), not reproduced. See docs/paper-claims.md."
-                f"</p><h2>Claims of Section 5</h2>{claims_html}"
-                "<h2>Real thrusters</h2><p>Thrust clipped to [-1, 1] on the paper's plant, and "
-                "the realistic plant (limits, 0.2 s lag, mass x1.3, drag x1.5, 0.1 m/s current); "
-                "bounds in docs/real-thrusters.md.</p>"
-                f"{real_html}{''.join(sections)}"
-                "</body></html>\n")
+        page = (
+            f'<!DOCTYPE html><html><head><meta charset="utf-8"><title>auv-cosim report'
+            f"</title><style>{CSS}</style></head><body><h1>auv-cosim validation report</h1>"
+            f"<p>auv-cosim {__version__}; Python {sys.version.split()[0]}. Marks: "
+            "reproduced (both bounds of the paper met), direction only (hybrid at most half "
+            "of backstepping, bounds not met), not reproduced. See docs/paper-claims.md."
+            f"</p><h2>Claims of Section 5</h2>{claims_html}"
+            "<h2>Real thrusters</h2><p>Thrust clipped to [-1, 1] on the paper's plant, and "
+            "the realistic plant (limits, 0.2 s lag, mass x1.3, drag x1.5, 0.1 m/s current); "
+            "bounds in docs/real-thrusters.md.</p>"
+            f"{real_html}{''.join(sections)}"
+            "</body></html>\n"
+        )
         write_text(tmp / "index.html", page)
         if out.exists():
             old = out.with_name(f".{out.name}-old")

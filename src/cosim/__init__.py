@@ -8,8 +8,13 @@ from importlib import import_module
 
 __version__ = "0.1.0"
 _WHERE = {
-    "CosimError": "errors", "InputError": "errors", "SimulationError": "errors",
-    "Master": "master", "Result": "master", "run_scenario": "api", "simulate": "api",
+    "CosimError": "errors",
+    "InputError": "errors",
+    "SimulationError": "errors",
+    "Master": "master",
+    "Result": "master",
+    "run_scenario": "api",
+    "simulate": "api",
 }
 __all__ = [*sorted(_WHERE), "__version__"]
 

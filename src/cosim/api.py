@@ -19,9 +19,13 @@ from .stop import StopToken
 
 
 def prepare(
-    scenario: str | Path | scenarios.Scenario, *, controller: str | None = None,
-    replace: Mapping[str, str | Path] | None = None, step: float | None = None,
-    stop: float | None = None, parameter_sets: Sequence[ParameterSet] = (),
+    scenario: str | Path | scenarios.Scenario,
+    *,
+    controller: str | None = None,
+    replace: Mapping[str, str | Path] | None = None,
+    step: float | None = None,
+    stop: float | None = None,
+    parameter_sets: Sequence[ParameterSet] = (),
 ) -> scenarios.Scenario:
     """Load a scenario (name, path or loaded) and apply the run options.
 
@@ -37,9 +41,12 @@ def prepare(
     else:
         sc = scenarios.load(scenario)
     try:
-        sc = sc.with_options(controller=controller,
-                             replace={k: Path(v) for k, v in (replace or {}).items()},
-                             step=step, stop=stop)
+        sc = sc.with_options(
+            controller=controller,
+            replace={k: Path(v) for k, v in (replace or {}).items()},
+            step=step,
+            stop=stop,
+        )
         for pset in parameter_sets:
             sc = sc.with_parameters(pset)
     except BaseException:
@@ -66,8 +73,10 @@ def cleanup(sc: scenarios.Scenario) -> None:
 
 
 def simulate(
-    scenario: str | Path | scenarios.Scenario, progress: Progress | None = None,
-    stop_token: StopToken | None = None, **options,
+    scenario: str | Path | scenarios.Scenario,
+    progress: Progress | None = None,
+    stop_token: StopToken | None = None,
+    **options,
 ) -> tuple[Result, list[str]]:
     """Run a scenario; return the result and any warnings. Options as :func:`prepare`;
     ``stop_token`` ends the run at the next step boundary once set."""
@@ -106,8 +115,12 @@ def default_output(sc: scenarios.Scenario) -> Path:
 
 
 def run_to_csv(
-    scenario: str | Path, out: Path | None = None, *, progress: Progress | None = None,
-    stop_token: StopToken | None = None, **options,
+    scenario: str | Path,
+    out: Path | None = None,
+    *,
+    progress: Progress | None = None,
+    stop_token: StopToken | None = None,
+    **options,
 ) -> tuple[Path, list[str]]:
     """Run and write the CSV and sidecar; if the run fails write ``<name>.incomplete.csv``.
 

@@ -19,6 +19,7 @@ def safe_extract(archive: Path, target: Path) -> None:
             name = PurePosixPath(info.filename.replace("\\", "/"))
             is_link = (info.external_attr >> 16) & 0o170000 == 0o120000
             if name.is_absolute() or ".." in name.parts or is_link or ":" in info.filename:
-                raise ResourceError(f"{archive}: entry {info.filename!r} points outside the "
-                                    "archive; refused")
+                raise ResourceError(
+                    f"{archive}: entry {info.filename!r} points outside the archive; refused"
+                )
         zf.extractall(target)

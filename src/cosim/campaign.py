@@ -41,8 +41,17 @@ from . import paths, plugins
 from .errors import InputError
 from .parameters import ParameterSet, finite
 
-_TOP = {"scenario", "controller", "replace", "runs", "seed", "stop_time", "vary", "criteria",
-        "baseline"}
+_TOP = {
+    "scenario",
+    "controller",
+    "replace",
+    "runs",
+    "seed",
+    "stop_time",
+    "vary",
+    "criteria",
+    "baseline",
+}
 DISTRIBUTIONS = ("uniform", "normal")
 GRIDS = ("values", "range")
 
@@ -98,16 +107,17 @@ class Campaign:
             out.append(self._spec(len(out), label, controller, {}, 0))
         return out
 
-    def _spec(self, i: int, label: str, controller: str | None, inputs: dict,
-              repeat: int) -> RunSpec:
+    def _spec(
+        self, i: int, label: str, controller: str | None, inputs: dict, repeat: int
+    ) -> RunSpec:
         # the repeat number keeps repeated grid points (no distribution) distinct runs
-        key = json.dumps([str(self.scenario), controller, self.stop_time, repeat,
-                          sorted(inputs.items())], sort_keys=True)
+        key = json.dumps(
+            [str(self.scenario), controller, self.stop_time, repeat, sorted(inputs.items())],
+            sort_keys=True,
+        )
         if self.parameter_sets:  # (kept out of the key when empty: older run ids stay valid)
-            key += json.dumps([[p.layer, sorted(p.values.items())]
-                               for p in self.parameter_sets])
-        return RunSpec(i, hashlib.sha256(key.encode()).hexdigest()[:16], label, controller,
-                       inputs)
+            key += json.dumps([[p.layer, sorted(p.values.items())] for p in self.parameter_sets])
+        return RunSpec(i, hashlib.sha256(key.encode()).hexdigest()[:16], label, controller, inputs)
 
     def passed(self, metrics: dict[str, float]) -> bool:
         """Whether a run's metrics meet every criterion (NaN fails)."""
@@ -138,8 +148,9 @@ def _check_vary(key: str, spec, where: str, keys: set[str]) -> dict:
     if "." not in key:
         raise InputError(f"{w}: name it 'component.parameter'")
     if not isinstance(spec, dict) or len(spec) != 1:
-        raise InputError(f"{w} must be one of {{ uniform | normal | values | range | "
-                         "same_as = ... }}")
+        raise InputError(
+            f"{w} must be one of {{ uniform | normal | values | range | same_as = ... }}}}"
+        )
     kind, args = next(iter(spec.items()))
     if kind == "same_as":
         if not isinstance(args, str) or args not in keys or args == key:
@@ -167,8 +178,9 @@ def scenario_reference(text: str, spec: Path, where: str, kind: str = "campaign"
     scenario = (spec.parent / text).resolve()
     roots = (spec.parent.resolve(), *(f.resolve() for f in paths.scenario_dirs()))
     if not any(scenario.is_relative_to(root) for root in roots):
-        raise InputError(f"{where}: scenario {text!r} is outside the {kind}'s folder and the "
-                         "scenario folders")
+        raise InputError(
+            f"{where}: scenario {text!r} is outside the {kind}'s folder and the scenario folders"
+        )
     return scenario
 
 
@@ -194,7 +206,7 @@ def load(path: Path) -> Campaign:
     data = read_toml(path, "campaign file", _TOP)
     where = str(path)
     if "scenario" not in data or not isinstance(data["scenario"], str):
-        raise InputError(f"{where}: needs scenario = \"name or path\"")
+        raise InputError(f'{where}: needs scenario = "name or path"')
     scenario = scenario_reference(data["scenario"], path, where)
     runs = data.get("runs", 1)
     if isinstance(runs, bool) or not isinstance(runs, int) or runs < 1:
@@ -209,26 +221,36 @@ def load(path: Path) -> Campaign:
     vary = {k: _check_vary(k, v, where, set(vary_raw)) for k, v in vary_raw.items()}
     for key, spec in vary.items():
         if _kind(spec) == "same_as" and _kind(vary[spec["same_as"]]) == "same_as":
-            raise InputError(f"{where}: vary.{key}: same_as must name a parameter that is "
-                             "itself varied, not tied")
+            raise InputError(
+                f"{where}: vary.{key}: same_as must name a parameter that is "
+                "itself varied, not tied"
+            )
     if not isinstance(data.get("criteria", {}), dict):
         raise InputError(f"{where}: criteria must be a table")
     criteria = {}
     for name, bounds in data.get("criteria", {}).items():
         if not isinstance(bounds, dict) or not bounds or set(bounds) - {"max", "min"}:
-            raise InputError(f"{where}: criteria.{name} must be {{ max = x }} and/or "
-                             "{ min = x }")
+            raise InputError(f"{where}: criteria.{name} must be {{ max = x }} and/or {{ min = x }}")
         plugins.check_metric(name, f"{where}: criteria")
-        criteria[name] = {k: finite(v, f"{where}: criteria.{name}.{k}")
-                          for k, v in bounds.items()}
+        criteria[name] = {k: finite(v, f"{where}: criteria.{name}.{k}") for k, v in bounds.items()}
     baseline = data.get("baseline", {})
     if not isinstance(baseline, dict) or not all(isinstance(v, str) for v in baseline.values()):
         raise InputError(f"{where}: baseline must map labels to controller names")
     controller = data.get("controller")
     if controller is not None and not isinstance(controller, str):
         raise InputError(f"{where}: controller must be a name")
-    return Campaign(path, scenario, controller, runs, seed, stop, vary, criteria, baseline,
-                    replace=_replace(data.get("replace", {}), path, where))
+    return Campaign(
+        path,
+        scenario,
+        controller,
+        runs,
+        seed,
+        stop,
+        vary,
+        criteria,
+        baseline,
+        replace=_replace(data.get("replace", {}), path, where),
+    )
 
 
 def _replace(value, path: Path, where: str) -> dict[str, Path]:

@@ -48,21 +48,36 @@ class _Parser(argparse.ArgumentParser):
 def _engine_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--workers", type=int, default=1, help="local processes (default 1)")
     engine = parser.add_mutually_exclusive_group()
-    engine.add_argument("--dask", choices=("local",),
-                        help="run on a Dask LocalCluster of --workers processes")
-    engine.add_argument("--scheduler", metavar="ADDRESS",
-                        help="run on the Dask cluster at ADDRESS (tcp://host:port)")
+    engine.add_argument(
+        "--dask", choices=("local",), help="run on a Dask LocalCluster of --workers processes"
+    )
+    engine.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="run on the Dask cluster at ADDRESS (tcp://host:port)",
+    )
     parser.add_argument("--quiet", action="store_true", help="no progress")
 
 
 def parameter_options(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--parameters", type=Path, action="append", default=[],
-                        metavar="FILE.ssv", help="SSP parameter set (component.parameter "
-                        "names) on top of the scenario's values; repeatable, later wins")
-    parser.add_argument("--set", action="append", default=[], dest="assignments",
-                        metavar="COMPONENT.PARAMETER=VALUE",
-                        help="set one parameter (TOML value: 0.5, true, \"text\"); "
-                        "repeatable, wins over --parameters")
+    parser.add_argument(
+        "--parameters",
+        type=Path,
+        action="append",
+        default=[],
+        metavar="FILE.ssv",
+        help="SSP parameter set (component.parameter "
+        "names) on top of the scenario's values; repeatable, later wins",
+    )
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        dest="assignments",
+        metavar="COMPONENT.PARAMETER=VALUE",
+        help='set one parameter (TOML value: 0.5, true, "text"); '
+        "repeatable, wins over --parameters",
+    )
 
 
 def parameter_sets(args: argparse.Namespace) -> list:
@@ -77,9 +92,14 @@ def parameter_sets(args: argparse.Namespace) -> list:
 
 def replace_option(parser: argparse.ArgumentParser) -> None:
     """``--replace NAME=FMU`` (repeatable) on ``parser``."""
-    parser.add_argument("--replace", action="append", default=[], metavar="NAME=FMU",
-                        help="swap FMU in for the component NAME, or for the components "
-                        "playing the role NAME; repeatable")
+    parser.add_argument(
+        "--replace",
+        action="append",
+        default=[],
+        metavar="NAME=FMU",
+        help="swap FMU in for the component NAME, or for the components "
+        "playing the role NAME; repeatable",
+    )
 
 
 def replacements(args: argparse.Namespace) -> dict[str, Path]:
@@ -94,55 +114,76 @@ def replacements(args: argparse.Namespace) -> dict[str, Path]:
 
 
 def _parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="python -m cosim", description=__doc__,
-                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = _Parser(
+        prog="python -m cosim",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     parser.add_argument("--version", action="version", version=f"auv-cosim {__version__}")
     sub = parser.add_subparsers(dest="command", parser_class=_Parser)
-    run = sub.add_parser("run", help="run a scenario and write a CSV",
-                         description="Run a scenario (a name in scenarios/ or a .toml path).")
+    run = sub.add_parser(
+        "run",
+        help="run a scenario and write a CSV",
+        description="Run a scenario (a name in scenarios/ or a .toml path).",
+    )
     run.add_argument("scenario", help="scenario name or path")
     run.add_argument("--controller", help="controller variant (hybrid, backstepping)")
     replace_option(run)
-    run.add_argument("--out", type=Path, help="CSV to write (default results/<scenario>-"
-                     "<controller>.csv)")
+    run.add_argument(
+        "--out", type=Path, help="CSV to write (default results/<scenario>-<controller>.csv)"
+    )
     run.add_argument("--step", type=float, help="communication step size [s]")
     run.add_argument("--stop", type=float, help="stop time [s]")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     parameter_options(run)
     sub.add_parser("list", help="list the scenarios in scenarios/")
-    chk = sub.add_parser("check", help="does an FMU honour a role's interface contract?",
-                         description="Name every missing or mistyped variable of FMU for "
-                         "ROLE; exit 0 if it honours the contract, 1 if not.")
+    chk = sub.add_parser(
+        "check",
+        help="does an FMU honour a role's interface contract?",
+        description="Name every missing or mistyped variable of FMU for "
+        "ROLE; exit 0 if it honours the contract, 1 if not.",
+    )
     chk.add_argument("fmu", type=Path, help="FMU file")
     chk.add_argument("--role", required=True, help="a role of the contract file")
-    chk.add_argument("--contract", type=Path,
-                     help="contract file (default: contracts.json in the FMU folder, written "
-                          "by build.py)")
-    for name, what in (("export-ssp", "an SSP 1.0 archive (FILE.ssp)"),
-                       ("export-osp", "a folder with the FMUs and OspSystemStructure.xml")):
-        exp = sub.add_parser(name, help=f"write the scenario as {what}",
-                             description=f"Write SCENARIO, with its FMUs, as {what}.")
+    chk.add_argument(
+        "--contract",
+        type=Path,
+        help="contract file (default: contracts.json in the FMU folder, written by build.py)",
+    )
+    for name, what in (
+        ("export-ssp", "an SSP 1.0 archive (FILE.ssp)"),
+        ("export-osp", "a folder with the FMUs and OspSystemStructure.xml"),
+    ):
+        exp = sub.add_parser(
+            name,
+            help=f"write the scenario as {what}",
+            description=f"Write SCENARIO, with its FMUs, as {what}.",
+        )
         exp.add_argument("scenario", help="scenario name or path")
         exp.add_argument("--out", type=Path, required=True, help="file or folder to write")
         exp.add_argument("--controller", help="controller variant (default: the scenario's)")
         replace_option(exp)
         parameter_options(exp)
     swp = sub.add_parser(
-        "sweep", help="run a validation campaign (resumable)",
+        "sweep",
+        help="run a validation campaign (resumable)",
         description="Run every run of CAMPAIGN.toml into DIR (runs.jsonl as they finish; "
         "table.csv, summary.json, metrics.png at the end). Re-running into the same DIR "
-        "skips the runs already finished.")
+        "skips the runs already finished.",
+    )
     swp.add_argument("campaign", type=Path, help="campaign file")
     swp.add_argument("--out", type=Path, required=True, help="result folder")
     swp.add_argument("--runs", type=int, help="override the campaign's runs per grid point")
     _engine_options(swp)
     parameter_options(swp)
     tun = sub.add_parser(
-        "tune", help="constrained optimization of FMU parameters (resumable)",
+        "tune",
+        help="constrained optimization of FMU parameters (resumable)",
         description="Search the parameters of SPEC.toml on the co-simulation (Optuna TPE, "
         "constrained) into DIR: tune.db as trials finish; trials.csv, best.ssv, "
         "summary.json and tune.png at the end. Re-running into the same DIR resumes. Exit 1 "
-        "if no trial meets every constraint.")
+        "if no trial meets every constraint.",
+    )
     tun.add_argument("spec", type=Path, help="tune spec (TOML)")
     tun.add_argument("--out", type=Path, required=True, help="result folder")
     tun.add_argument("--trials", type=int, help="trials in all (default: the spec's)")
@@ -167,8 +208,10 @@ def progress_bar(label: str):
     def show(done: int, total: int) -> None:
         width = 30
         filled = width * done // total
-        progress.show(f"{label} [{'#' * filled}{' ' * (width - filled)}] "
-                      f"{100 * done // total:3d}%", last=done == total)
+        progress.show(
+            f"{label} [{'#' * filled}{' ' * (width - filled)}] {100 * done // total:3d}%",
+            last=done == total,
+        )
 
     return show
 
@@ -176,9 +219,15 @@ def progress_bar(label: str):
 def _run(args: argparse.Namespace) -> int:
     label = Path(str(args.scenario)).stem
     path, warnings = api.run_to_csv(
-        args.scenario, args.out, controller=args.controller, replace=replacements(args),
-        step=args.step, stop=args.stop, progress=None if args.quiet else progress_bar(label),
-        parameter_sets=parameter_sets(args), stop_token=args.stop_token,
+        args.scenario,
+        args.out,
+        controller=args.controller,
+        replace=replacements(args),
+        step=args.step,
+        stop=args.stop,
+        progress=None if args.quiet else progress_bar(label),
+        parameter_sets=parameter_sets(args),
+        stop_token=args.stop_token,
     )
     for line in warnings:
         sys.stderr.write(line + "\n")
@@ -190,8 +239,15 @@ def _export(args: argparse.Namespace) -> int:
     from . import export as exports
 
     export = exports.export_ssp if args.command == "export-ssp" else exports.export_osp
-    print(export(args.scenario, args.out, controller=args.controller,
-                 replace=replacements(args), parameter_sets=parameter_sets(args)))
+    print(
+        export(
+            args.scenario,
+            args.out,
+            controller=args.controller,
+            replace=replacements(args),
+            parameter_sets=parameter_sets(args),
+        )
+    )
     return 0
 
 
@@ -207,12 +263,21 @@ def _sweep(args: argparse.Namespace) -> int:
         plan = replace(plan, runs=args.runs)
     if args.workers < 1:
         raise InputError("--workers must be at least 1")
-    table = sweep.run(plan, args.out, workers=args.workers, quiet=args.quiet, dask=args.dask,
-                      scheduler=args.scheduler, parameter_sets=parameter_sets(args),
-                      stop_token=args.stop_token)
+    table = sweep.run(
+        plan,
+        args.out,
+        workers=args.workers,
+        quiet=args.quiet,
+        dask=args.dask,
+        scheduler=args.scheduler,
+        parameter_sets=parameter_sets(args),
+        stop_token=args.stop_token,
+    )
     info = sweep.summary(table)
-    print(f"{info['passed']}/{info['runs']} runs passed ({info['pass_rate']:.1%}), "
-          f"{info['failed_with_error']} with an error")
+    print(
+        f"{info['passed']}/{info['runs']} runs passed ({info['pass_rate']:.1%}), "
+        f"{info['failed_with_error']} with an error"
+    )
     print(args.out / "table.csv")
     return 0
 
@@ -223,10 +288,18 @@ def _tune(args: argparse.Namespace) -> int:
     if args.workers < 1:
         raise InputError("--workers must be at least 1")
     # the spec's loader checks --trials and --seed as it checks the spec's own values
-    spec = tune_spec.load(args.spec, trials=args.trials, seed=args.seed,
-                          parameter_sets=parameter_sets(args))
-    outcome = tune.run(spec, args.out, workers=args.workers, quiet=args.quiet, dask=args.dask,
-                       scheduler=args.scheduler, stop_token=args.stop_token)
+    spec = tune_spec.load(
+        args.spec, trials=args.trials, seed=args.seed, parameter_sets=parameter_sets(args)
+    )
+    outcome = tune.run(
+        spec,
+        args.out,
+        workers=args.workers,
+        quiet=args.quiet,
+        dask=args.dask,
+        scheduler=args.scheduler,
+        stop_token=args.stop_token,
+    )
     if not outcome.feasible:  # results written; best.ssv holds the least-violating trial
         sys.stderr.write(f"cosim: error: {_one_line(outcome.line)}\n")
         return 1

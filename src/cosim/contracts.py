@@ -43,8 +43,9 @@ class Contracts:
     def role(self, name: str) -> RoleContract:
         """The contract of role ``name`` (an :class:`InputError` names the known ones)."""
         if name not in self.roles:
-            raise InputError(f"unknown role {name!r} (roles in {self.path}: "
-                             f"{', '.join(self.roles) or 'none'})")
+            raise InputError(
+                f"unknown role {name!r} (roles in {self.path}: {', '.join(self.roles) or 'none'})"
+            )
         return self.roles[name]
 
 
@@ -54,8 +55,9 @@ def load(path: Path | None = None) -> Contracts:
     try:
         data = json.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
-        raise InputError(f"contract file {path} not found: run python build.py "
-                         "(or give --contract FILE)") from None
+        raise InputError(
+            f"contract file {path} not found: run python build.py (or give --contract FILE)"
+        ) from None
     except (OSError, ValueError) as exc:
         raise InputError(f"contract file {path} cannot be read: {exc}") from None
     if not isinstance(data, dict) or data.get("format") != FORMAT:
@@ -63,9 +65,11 @@ def load(path: Path | None = None) -> Contracts:
     roles = {}
     for name, spec in data["roles"].items():
         roles[name] = RoleContract(
-            name, spec["model"],
+            name,
+            spec["model"],
             {v: (c, t) for v, (c, t) in spec["required"].items()},
-            {v: (c, t) for v, (c, t) in spec.get("optional", {}).items()})
+            {v: (c, t) for v, (c, t) in spec.get("optional", {}).items()},
+        )
     return Contracts(path, data["fmus"], roles)
 
 

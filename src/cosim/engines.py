@@ -38,13 +38,18 @@ def recorded(result: Result) -> pd.DataFrame:
 
 
 def _variables(sc: Scenario) -> dict[str, dict]:
-    return {c.name: {v.name: v for v in model_description(c.fmu).modelVariables}
-            for c in sc.components}
+    return {
+        c.name: {v.name: v for v in model_description(c.fmu).modelVariables} for c in sc.components
+    }
 
 
 def _outputs(variables: dict[str, dict]) -> list[tuple[str, str]]:
-    return [(comp, name) for comp, vs in variables.items() for name, v in vs.items()
-            if v.causality == "output" and v.type == "Real"]
+    return [
+        (comp, name)
+        for comp, vs in variables.items()
+        for name, v in vs.items()
+        if v.causality == "output" and v.type == "Real"
+    ]
 
 
 def run_libcosim(scenario, **options) -> pd.DataFrame:
@@ -70,8 +75,11 @@ def run_libcosim(scenario, **options) -> pd.DataFrame:
                 execution.real_initial_value(index[comp.name], vr, float(value))
     for conn in sc.connections:
         execution.connect_real_variables(
-            index[conn.source], variables[conn.source][conn.source_var].valueReference,
-            index[conn.target], variables[conn.target][conn.target_var].valueReference)
+            index[conn.source],
+            variables[conn.source][conn.source_var].valueReference,
+            index[conn.target],
+            variables[conn.target][conn.target_var].valueReference,
+        )
     return _libcosim_record(execution, sc, variables)
 
 
@@ -106,8 +114,10 @@ def _libcosim_record(execution, sc: Scenario, variables: dict[str, dict]) -> pd.
     observer = CosimObserver.create_last_value()
     execution.add_observer(observer)
     outputs = _outputs(variables)
-    groups = {comp: [variables[comp][v].valueReference for c, v in outputs if c == comp]
-              for comp in variables}
+    groups = {
+        comp: [variables[comp][v].valueReference for c, v in outputs if c == comp]
+        for comp in variables
+    }
     rows = [[np.nan] * len(outputs)]  # libcosim initializes in its first step: no t0 values
     for k in range(1, sc.n_steps + 1):
         if not execution.step():
@@ -116,8 +126,9 @@ def _libcosim_record(execution, sc: Scenario, variables: dict[str, dict]) -> pd.
         for comp, vrs in groups.items():
             values += observer.last_real_values(index[comp], vrs)
         rows.append(values)
-    data = np.column_stack([sc.start_time + np.arange(sc.n_steps + 1) * sc.step_size,
-                            np.array(rows)])
+    data = np.column_stack(
+        [sc.start_time + np.arange(sc.n_steps + 1) * sc.step_size, np.array(rows)]
+    )
     return pd.DataFrame(data, columns=["time", *(f"{c}.{v}" for c, v in outputs)])
 
 
@@ -141,11 +152,16 @@ def run_ecos(scenario, **options) -> pd.DataFrame:
         for comp in sc.components:
             ss.add_model(comp.name, str(comp.fmu))
         for conn in sc.connections:
-            ss.make_real_connection(f"{conn.source}::{conn.source_var}",
-                                    f"{conn.target}::{conn.target_var}")
-        params = {f"{c.name}::{k}": (float(v) if isinstance(v, int | float)
-                                     and not isinstance(v, bool) else v)
-                  for c in sc.components for k, v in c.parameters.items()}
+            ss.make_real_connection(
+                f"{conn.source}::{conn.source_var}", f"{conn.target}::{conn.target_var}"
+            )
+        params = {
+            f"{c.name}::{k}": (
+                float(v) if isinstance(v, int | float) and not isinstance(v, bool) else v
+            )
+            for c in sc.components
+            for k, v in c.parameters.items()
+        }
         ss.add_parameter_set("scenario", params)
         with ecospy.EcosSimulation(structure=ss, step_size=sc.step_size) as sim:
             return _ecos_record(sim, sc, "scenario")
@@ -169,6 +185,7 @@ def _ecos_record(sim, sc: Scenario, parameter_set: str) -> pd.DataFrame:
             sim.step()
         rows.append([sim.get_real(f"{c}::{v}") for c, v in outputs])
     sim.terminate()
-    data = np.column_stack([sc.start_time + np.arange(sc.n_steps + 1) * sc.step_size,
-                            np.array(rows)])
+    data = np.column_stack(
+        [sc.start_time + np.arange(sc.n_steps + 1) * sc.step_size, np.array(rows)]
+    )
     return pd.DataFrame(data, columns=["time", *(f"{c}.{v}" for c, v in outputs)])

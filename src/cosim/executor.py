@@ -55,10 +55,13 @@ class Job:
 
     def prepare(self):
         """The scenario of this run, every layer applied (check it before running)."""
-        return api.prepare(self.scenario, controller=self.controller, stop=self.stop_time,
-                           replace=self.replace,
-                           parameter_sets=(*self.parameter_sets,
-                                           ParameterSet(dict(self.inputs), self.layer)))
+        return api.prepare(
+            self.scenario,
+            controller=self.controller,
+            stop=self.stop_time,
+            replace=self.replace,
+            parameter_sets=(*self.parameter_sets, ParameterSet(dict(self.inputs), self.layer)),
+        )
 
 
 def _pool(root: str | None) -> InstancePool:
@@ -129,22 +132,29 @@ def _ignore_sigint() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
-def _dask_client(dask: str | None, scheduler: str | None, workers: int,
-                 local_directory: str | None = None):
+def _dask_client(
+    dask: str | None, scheduler: str | None, workers: int, local_directory: str | None = None
+):
     """A Dask client: a LocalCluster (``dask == "local"``, its scratch space in
     ``local_directory``) or the scheduler at an address."""
     try:
         from distributed import Client, LocalCluster
     except ImportError:
-        raise InputError("Dask is not installed: python -m pip install 'dask[distributed]'") \
-            from None
+        raise InputError(
+            "Dask is not installed: python -m pip install 'dask[distributed]'"
+        ) from None
     if scheduler:
         try:
             return Client(scheduler, timeout="5s"), None
         except (OSError, TimeoutError, ValueError) as exc:
             raise InputError(f"Dask scheduler {scheduler} unreachable: {exc}") from None
-    cluster = LocalCluster(n_workers=max(workers, 1), threads_per_worker=1, processes=True,
-                           dashboard_address=None, local_directory=local_directory)
+    cluster = LocalCluster(
+        n_workers=max(workers, 1),
+        threads_per_worker=1,
+        processes=True,
+        dashboard_address=None,
+        local_directory=local_directory,
+    )
     return Client(cluster), cluster
 
 
@@ -185,8 +195,13 @@ class Executor:
     :meth:`map` stops at the next finished run (a serial run at its next step).
     """
 
-    def __init__(self, workers: int = 1, dask: str | None = None,
-                 scheduler: str | None = None, stop_token: StopToken | None = None) -> None:
+    def __init__(
+        self,
+        workers: int = 1,
+        dask: str | None = None,
+        scheduler: str | None = None,
+        stop_token: StopToken | None = None,
+    ) -> None:
         self.workers, self.dask, self.scheduler = workers, dask, scheduler
         self.stop = stop_token if stop_token is not None else StopToken()
         self.client: Any = None
@@ -201,8 +216,9 @@ class Executor:
         fcntl.flock(self._alive, fcntl.LOCK_EX)
         if self.dask or self.scheduler:
             try:
-                self.client, self.cluster = _dask_client(self.dask, self.scheduler,
-                                                         self.workers, self.root)
+                self.client, self.cluster = _dask_client(
+                    self.dask, self.scheduler, self.workers, self.root
+                )
             except BaseException:
                 shutil.rmtree(self.root, ignore_errors=True)
                 os.close(self._alive)
@@ -235,8 +251,7 @@ class Executor:
         if self.client is not None:
             from distributed import as_completed
 
-            futures = self.client.map(evaluate, list(jobs), [self.root] * len(jobs),
-                                      pure=False)
+            futures = self.client.map(evaluate, list(jobs), [self.root] * len(jobs), pure=False)
             for future in as_completed(futures):
                 yield future.result()
                 if self.stop:
@@ -250,7 +265,8 @@ class Executor:
         else:
             if self.pool is None:
                 self.pool = multiprocessing.get_context("spawn").Pool(
-                    self.workers, initializer=_ignore_sigint)
+                    self.workers, initializer=_ignore_sigint
+                )
             rows = self.pool.imap_unordered(_worker, [(j, self.root) for j in jobs])
             for row in rows:
                 yield row

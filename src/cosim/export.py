@@ -49,8 +49,10 @@ def _write_ssp(sc: Scenario, out: Path) -> Path:
                 archive.write(fmu, f"resources/{fmu.name}")
             for name, values in applied.items():
                 if values:
-                    archive.writestr(parameter_file(name), ssv_bytes(
-                        values, PARAMETER_SET, f"parameters of {name} as applied"))
+                    archive.writestr(
+                        parameter_file(name),
+                        ssv_bytes(values, PARAMETER_SET, f"parameters of {name} as applied"),
+                    )
         tmp.replace(out)
     except OSError as exc:
         with contextlib.suppress(OSError):  # a read-only folder, say: nothing was made
@@ -71,8 +73,9 @@ def export_osp(scenario, out: Path, **options) -> Path:
         out = Path(out)
         if out.exists() and not out.is_dir():
             raise InputError(f"output {out} is a file, not a folder")
-        xml = ET.tostring(_osp_structure(sc, applied_parameters(sc)), encoding="UTF-8",
-                          xml_declaration=True)
+        xml = ET.tostring(
+            _osp_structure(sc, applied_parameters(sc)), encoding="UTF-8", xml_declaration=True
+        )
         files = {fmu.name: fmu for fmu in dict.fromkeys(c.fmu for c in sc.components)}
         _write_folder(out, files, {"OspSystemStructure.xml": xml})
         return out / "OspSystemStructure.xml"
@@ -105,16 +108,22 @@ def _write_folder(out: Path, copies: dict[str, Path], texts: dict[str, bytes]) -
 
 
 def _osp_structure(sc: Scenario, applied: dict[str, dict[str, ParameterValue]]) -> ET.Element:
-    root = ET.Element("OspSystemStructure", {
-        "xmlns": "http://opensimulationplatform.com/MSMI/OSPSystemStructure",
-        "version": "0.1"})
+    root = ET.Element(
+        "OspSystemStructure",
+        {"xmlns": "http://opensimulationplatform.com/MSMI/OSPSystemStructure", "version": "0.1"},
+    )
     ET.SubElement(root, "StartTime").text = repr(sc.start_time)
     ET.SubElement(root, "BaseStepSize").text = repr(sc.step_size)
     ET.SubElement(root, "Algorithm").text = "fixedStep"
     simulators = ET.SubElement(root, "Simulators")
     for comp in sc.components:
-        sim = ET.SubElement(simulators, "Simulator", name=comp.name, source=comp.fmu.name,
-                            stepSize=repr(sc.step_size))
+        sim = ET.SubElement(
+            simulators,
+            "Simulator",
+            name=comp.name,
+            source=comp.fmu.name,
+            stepSize=repr(sc.step_size),
+        )
         if applied[comp.name]:
             values = ET.SubElement(sim, "InitialValues")
             for name, value in applied[comp.name].items():

@@ -10,8 +10,9 @@ from fmpy.model_description import ModelDescription
 from .errors import CosimError, ResourceError
 
 
-def model_description(path: Path, error: type[CosimError] = ResourceError,
-                      owner: str = "") -> ModelDescription:
+def model_description(
+    path: Path, error: type[CosimError] = ResourceError, owner: str = ""
+) -> ModelDescription:
     """The model description of the FMI 2.0 co-simulation FMU at ``path``, or ``error``
     naming why not (missing, unreadable, another FMI version or kind). ``owner`` (e.g.
     ``of component 'plant'``) goes into the message."""

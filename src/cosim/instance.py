@@ -62,13 +62,13 @@ class Instance:
 
     def attach(self, buffer: ctypes.Array) -> None:
         """Point the outputs at their slice of ``buffer``; take the typed FMI functions."""
-        self.out_ptr = ctypes.cast(ctypes.byref(buffer, 8 * self.out_start),
-                                   ctypes.POINTER(fmi2Real))
+        self.out_ptr = ctypes.cast(
+            ctypes.byref(buffer, 8 * self.out_start), ctypes.POINTER(fmi2Real)
+        )
         assert self.slave is not None
         dll = self.slave.dll
         self.handle = self.slave.component
-        self.c_set, self.c_step, self.c_get = (
-            dll.fmi2SetReal, dll.fmi2DoStep, dll.fmi2GetReal)
+        self.c_set, self.c_step, self.c_get = (dll.fmi2SetReal, dll.fmi2DoStep, dll.fmi2GetReal)
 
     def set_inputs(self, view: np.ndarray) -> None:
         """Gather the inputs from the output buffer ``view`` and set them (one call)."""

@@ -49,9 +49,14 @@ class Master:
         self.pool = pool
         self.warnings: list[str] = []
 
-    def run(self, progress: Progress | None = None, sink: Sink | None = None,
-            block: int = 4096, stop_token: StopToken | None = None,
-            observers: Sequence[Observer] = ()) -> Result:
+    def run(
+        self,
+        progress: Progress | None = None,
+        sink: Sink | None = None,
+        block: int = 4096,
+        stop_token: StopToken | None = None,
+        observers: Sequence[Observer] = (),
+    ) -> Result:
         """Run the scenario; raise :class:`RunFailed` (:class:`Divergence`,
         :class:`Interrupted`) or :class:`~cosim.errors.SimulationError` on failure.
 

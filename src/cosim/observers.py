@@ -57,8 +57,9 @@ class Observer:
 
 def hooks(observers: list[Observer], name: str) -> list[Callable[..., None]]:
     """The bound ``name`` methods of the observers that override it."""
-    return [getattr(o, name) for o in observers
-            if getattr(type(o), name) is not getattr(Observer, name)]
+    return [
+        getattr(o, name) for o in observers if getattr(type(o), name) is not getattr(Observer, name)
+    ]
 
 
 class Recorder(Observer):
@@ -78,8 +79,10 @@ class Recorder(Observer):
         width = len(self.headers)
         size = (n_steps + 1) * width * 8
         if self.sink is None and size > MAX_RECORD_BYTES:
-            raise InputError(f"recording {n_steps} steps of {width} columns needs "
-                             f"{size / 2**30:.1f} GiB: use a larger step or an earlier stop")
+            raise InputError(
+                f"recording {n_steps} steps of {width} columns needs "
+                f"{size / 2**30:.1f} GiB: use a larger step or an earlier stop"
+            )
         rows = min(n_steps + 1, self.block) if self.sink is not None else n_steps + 1
         self.data = np.empty((rows, width))
         self.cap = len(self.data)
@@ -104,9 +107,14 @@ class Recorder(Observer):
             done = done[:0]
         self.filled = 0
         data = done if complete and self.sink is None else done.copy()
-        return Result(getattr(self, "headers", []), data, getattr(self, "units", {}),
-                      getattr(self, "metadata", {}), complete=complete,
-                      signals=getattr(self, "columns", []))
+        return Result(
+            getattr(self, "headers", []),
+            data,
+            getattr(self, "units", {}),
+            getattr(self, "metadata", {}),
+            complete=complete,
+            signals=getattr(self, "columns", []),
+        )
 
 
 class DivergenceCheck(Observer):

@@ -28,15 +28,19 @@ def coerce_value(var: ScalarVariable, value: Any, where: str) -> ParameterValue:
             raise InputError(f"{where} is a String: give text, not {value!r}")
         return value
     if var.type in ("Integer", "Enumeration"):
-        if not isinstance(value, int | float) or isinstance(value, bool) or \
-                not float(value).is_integer():
+        if (
+            not isinstance(value, int | float)
+            or isinstance(value, bool)
+            or not float(value).is_integer()
+        ):
             raise InputError(f"{where} is an {var.type}: give a whole number, not {value!r}")
         return int(value)
     raise InputError(f"{where} has unsupported type {var.type}")
 
 
-def typed_parameters(component: Component, variables: dict[str, ScalarVariable],
-                     warnings: list[str]) -> list[tuple[ScalarVariable, ParameterValue]]:
+def typed_parameters(
+    component: Component, variables: dict[str, ScalarVariable], warnings: list[str]
+) -> list[tuple[ScalarVariable, ParameterValue]]:
     """The component's parameter values as (variable, value of the variable's type).
 
     A name the FMU lacks, or a value of the wrong type, is an :class:`InputError` naming
@@ -57,7 +61,8 @@ def typed_parameters(component: Component, variables: dict[str, ScalarVariable],
     if unknown:
         warnings.append(
             f"warning: {component.fmu.name} ({component.name}) has no parameter "
-            f"{', '.join(unknown)}: not set")
+            f"{', '.join(unknown)}: not set"
+        )
     return values
 
 

@@ -30,8 +30,15 @@ ET.register_namespace("ssv", SSV)
 MAX_SSV_BYTES = 16 * 2**20
 
 #: Layer names, lowest precedence first (``fmu default`` is whatever the FMU declares).
-LAYERS = ("fmu default", "scenario", "controller", "controller parameter set",
-          "--parameters", "--set", "sample")
+LAYERS = (
+    "fmu default",
+    "scenario",
+    "controller",
+    "controller parameter set",
+    "--parameters",
+    "--set",
+    "sample",
+)
 
 
 @dataclass(frozen=True)
@@ -43,8 +50,9 @@ class ParameterSet:
     layer: str
     name: str = "parameters"
     description: str = ""
-    by_component: dict[str, dict[str, ParameterValue]] = field(init=False, repr=False,
-                                                               compare=False)
+    by_component: dict[str, dict[str, ParameterValue]] = field(
+        init=False, repr=False, compare=False
+    )
 
     def __post_init__(self) -> None:
         grouped: dict[str, dict[str, ParameterValue]] = {}
@@ -193,8 +201,9 @@ def parameters_of(pset: ET.Element, where: str) -> dict[str, ParameterValue]:
             raise InputError(f"{where}: Parameters is not in the ssv namespace ({SSV})")
         for entry in child if child.tag == f"{{{SSV}}}Parameters" else ():
             if entry.tag != f"{{{SSV}}}Parameter":
-                raise InputError(f"{where}: {_short(_tag(entry))} in Parameters is not an "
-                                 "ssv:Parameter")
+                raise InputError(
+                    f"{where}: {_short(_tag(entry))} in Parameters is not an ssv:Parameter"
+                )
     for param in pset.iterfind(f"{{{SSV}}}Parameters/{{{SSV}}}Parameter"):
         name = param.get("name")
         if not name:
@@ -234,12 +243,17 @@ def read_ssv(path: Path, layer: str | None = None, digest=None) -> ParameterSet:
     values = parameters_of(root, where)
     for name in values:
         split_name(name, where)
-    return ParameterSet(values, layer or f"--parameters {path.name}",
-                        root.get("name") or path.stem, root.get("description") or "")
+    return ParameterSet(
+        values,
+        layer or f"--parameters {path.name}",
+        root.get("name") or path.stem,
+        root.get("description") or "",
+    )
 
 
-def ssv_element(values: Mapping[str, ParameterValue], name: str,
-                description: str = "") -> ET.Element:
+def ssv_element(
+    values: Mapping[str, ParameterValue], name: str, description: str = ""
+) -> ET.Element:
     """An ``ssv:ParameterSet`` element holding ``values``."""
     attrib = {"version": "1.0", "name": name}
     if description:
@@ -256,8 +270,10 @@ def ssv_element(values: Mapping[str, ParameterValue], name: str,
 
 def ssv_bytes(values: Mapping[str, ParameterValue], name: str, description: str = "") -> bytes:
     """The text of an ``.ssv`` file holding ``values``."""
-    return ET.tostring(ssv_element(values, name, description), encoding="UTF-8",
-                       xml_declaration=True) + b"\n"
+    return (
+        ET.tostring(ssv_element(values, name, description), encoding="UTF-8", xml_declaration=True)
+        + b"\n"
+    )
 
 
 def typed_text(value: ParameterValue) -> tuple[str, str]:

@@ -170,7 +170,7 @@ def check_metric(name: Any, where: str) -> str:
     known = metric_names()
     if name not in known:
         listed = ", ".join(known[:6]) + (", ..." if len(known) > 6 else "") or "none registered"
-        raise InputError(f"{where}: unknown metric {name!r} (known: {listed}; "
-                         "docs/metrics.md lists them)")
+        raise InputError(
+            f"{where}: unknown metric {name!r} (known: {listed}; docs/metrics.md lists them)"
+        )
     return str(name)
-

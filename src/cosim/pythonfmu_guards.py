@@ -54,11 +54,12 @@ def python_conflict(unzipdir: str, warnings: list[str]) -> str | None:
             continue
         origin_path = Path(origin)
         theirs = origin_path.parent if origin_path.name == "__init__.py" else origin_path
-        known = getattr(loaded, DIGEST, None) or (
-            _digest(theirs) if theirs.exists() else None)
+        known = getattr(loaded, DIGEST, None) or (_digest(theirs) if theirs.exists() else None)
         if known is None:
-            warnings.append(f"warning: FMU module {name!r} was loaded from {theirs}, which is "
-                            "gone: not checked against this FMU's")
+            warnings.append(
+                f"warning: FMU module {name!r} was loaded from {theirs}, which is "
+                "gone: not checked against this FMU's"
+            )
             continue
         if known != _digest(entry):
             return f"its Python module {name!r} differs from the one already loaded from {theirs}"

@@ -57,6 +57,7 @@ class Interrupted(RunFailed):
 
     exit_code = 130
 
+
 _UMASK = os.umask(0)
 os.umask(_UMASK)
 
@@ -128,8 +129,9 @@ class CsvStream:
     def _open(self, columns: list[str]) -> TextIO:
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
-            fd, self.tmp = tempfile.mkstemp(dir=self.path.parent, prefix=f".{self.path.name}.",
-                                            suffix=".tmp")
+            fd, self.tmp = tempfile.mkstemp(
+                dir=self.path.parent, prefix=f".{self.path.name}.", suffix=".tmp"
+            )
         except OSError as exc:
             raise InputError(f"cannot write {self.path}: {exc.strerror or exc}") from None
         handle = os.fdopen(fd, "w", encoding="utf-8", newline="\n")
@@ -177,8 +179,7 @@ def sidecar_path(csv_path: Path) -> Path:
 
 
 def _sidecar(result: Result, rows: int) -> dict:
-    return {**result.metadata, "complete": result.complete, "rows": rows,
-            "units": result.units}
+    return {**result.metadata, "complete": result.complete, "rows": rows, "units": result.units}
 
 
 def remove(csv_path: Path) -> None:

@@ -18,14 +18,7 @@ from typing import Any
 
 from . import paths, plugins
 from .errors import InputError, ResourceError
-from .parameters import (
-    ParameterSet,
-    ParameterValue,
-    finite,
-    read_ssv,
-    valid_text,
-    values_table,
-)
+from .parameters import ParameterSet, ParameterValue, finite, read_ssv, valid_text, values_table
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
 MAX_STEPS = 1e9
@@ -33,8 +26,19 @@ MAX_STEPS = 1e9
 PARAMETER_SET_KEY = "parameter_set"
 
 _TOP_KEYS = {
-    "name", "description", "start_time", "stop_time", "step_size", "algorithm", "order",
-    "record", "default_controller", "components", "connections", "controllers", "metrics",
+    "name",
+    "description",
+    "start_time",
+    "stop_time",
+    "step_size",
+    "algorithm",
+    "order",
+    "record",
+    "default_controller",
+    "components",
+    "connections",
+    "controllers",
+    "metrics",
 }
 _COMPONENT_KEYS = {"fmu", "parameters", "role"}
 _CONNECTION_KEYS = {"from", "to", "variables", "to_variables"}
@@ -55,8 +59,11 @@ class Component:
         """This component with ``values`` set on top, each recorded as set by ``layer``."""
         if not values:
             return self
-        return dataclass_replace(self, parameters={**self.parameters, **values},
-                       origin={**self.origin, **dict.fromkeys(values, layer)})
+        return dataclass_replace(
+            self,
+            parameters={**self.parameters, **values},
+            origin={**self.origin, **dict.fromkeys(values, layer)},
+        )
 
     def set_by(self, name: str) -> str:
         """The layer that set parameter ``name`` (``scenario`` unless recorded)."""
@@ -111,8 +118,11 @@ class Scenario:
         raise InputError(f"scenario {self.name}: no component named {name!r}")
 
     def with_options(
-        self, controller: str | None = None, replace: Mapping[str, Path] | None = None,
-        step: float | None = None, stop: float | None = None,
+        self,
+        controller: str | None = None,
+        replace: Mapping[str, Path] | None = None,
+        step: float | None = None,
+        stop: float | None = None,
     ) -> Scenario:
         """Apply the command-line options; each is checked like the file itself."""
         out = self
@@ -126,10 +136,12 @@ class Scenario:
             if chosen not in out.controllers:
                 known = ", ".join(sorted(out.controllers)) or "none"
                 raise InputError(
-                    f"scenario {out.name}: unknown controller {chosen!r} (known: {known})")
+                    f"scenario {out.name}: unknown controller {chosen!r} (known: {known})"
+                )
             overrides = out.controllers[chosen]
-            comps = tuple(c.updated(overrides.get(c.name, {}), f"controller {chosen}")
-                          for c in out.components)
+            comps = tuple(
+                c.updated(overrides.get(c.name, {}), f"controller {chosen}") for c in out.components
+            )
             out = dataclass_replace(out, components=comps, controller=chosen)
             for pset in out.controller_sets.get(chosen, ()):
                 out = out.with_parameters(pset)
@@ -142,17 +154,23 @@ class Scenario:
         ``name``) run ``fmu`` instead; the scenario's values for parameters it lacks are
         dropped with a warning (:func:`cosim.parameter_types.typed_parameters`)."""
         chosen = [c for c in self.components if c.role == name] or [
-            c for c in self.components if c.name == name]
+            c for c in self.components if c.name == name
+        ]
         if not chosen:
             roles = sorted({c.role for c in self.components if c.role})
             raise InputError(
                 f"scenario {self.name}: --replace {name}: no component plays the role or is "
                 f"called {name!r} (roles: {', '.join(roles) or 'none'}; components: "
-                f"{', '.join(c.name for c in self.components)})")
+                f"{', '.join(c.name for c in self.components)})"
+            )
         names = {c.name for c in chosen}
-        return dataclass_replace(self, components=tuple(
-            dataclass_replace(c, fmu=fmu, replaced=True) if c.name in names else c
-            for c in self.components))
+        return dataclass_replace(
+            self,
+            components=tuple(
+                dataclass_replace(c, fmu=fmu, replaced=True) if c.name in names else c
+                for c in self.components
+            ),
+        )
 
     def with_parameters(self, pset: ParameterSet) -> Scenario:
         """Set a parameter set's values (``component.parameter``) on the components.
@@ -163,11 +181,17 @@ class Scenario:
         names = {c.name for c in self.components}
         for comp, params in pset.by_component.items():
             if comp not in names:
-                raise InputError(f"{pset.layer}: {comp}.{next(iter(params))}: no component "
-                                 f"{comp!r} in scenario {self.name} (it has: "
-                                 f"{', '.join(sorted(names))})")
-        return dataclass_replace(self, components=tuple(
-            c.updated(pset.by_component.get(c.name, {}), pset.layer) for c in self.components))
+                raise InputError(
+                    f"{pset.layer}: {comp}.{next(iter(params))}: no component "
+                    f"{comp!r} in scenario {self.name} (it has: "
+                    f"{', '.join(sorted(names))})"
+                )
+        return dataclass_replace(
+            self,
+            components=tuple(
+                c.updated(pset.by_component.get(c.name, {}), pset.layer) for c in self.components
+            ),
+        )
 
 
 def steps_between(start: float, stop: float, step: float) -> int:
@@ -183,12 +207,14 @@ def _check_grid(start: float, stop: float, step: float, where: str) -> None:
         raise InputError(f"{where}: {steps:.3g} steps of {step!r} is more than {MAX_STEPS:.0e}")
     n = round(steps)
     if n < 1:
-        raise InputError(f"{where}: stop_time - start_time = {stop - start!r} is less than one "
-                         f"step of {step!r}")
+        raise InputError(
+            f"{where}: stop_time - start_time = {stop - start!r} is less than one step of {step!r}"
+        )
     if abs(n * step - (stop - start)) > 1e-9 * max(1.0, abs(stop)):
         raise InputError(
             f"{where}: stop_time - start_time = {stop - start!r} is not a whole number of "
-            f"steps of {step!r}")
+            f"steps of {step!r}"
+        )
 
 
 def positive(value: Any, where: str) -> float:
@@ -252,15 +278,28 @@ def resolve(reference: str | Path) -> Path:
 
 def reserved() -> tuple[str, ...]:
     """Names that are never scenarios: the CLI's subcommands, the engine's and plugins'."""
-    return ("run", "list", "check", "export-ssp", "export-osp", "sweep", "tune",
-            *plugins.registry().commands)
+    return (
+        "run",
+        "list",
+        "check",
+        "export-ssp",
+        "export-osp",
+        "sweep",
+        "tune",
+        *plugins.registry().commands,
+    )
 
 
 def available() -> list[str]:
     """Names of the scenarios in the scenario folders (files starting with ``_`` are parts
     other scenarios start from, not scenarios)."""
-    names = {p.stem for folder in paths.scenario_dirs() if folder.is_dir()
-             for p in folder.glob("*.toml") if not p.name.startswith("_")}
+    names = {
+        p.stem
+        for folder in paths.scenario_dirs()
+        if folder.is_dir()
+        for p in folder.glob("*.toml")
+        if not p.name.startswith("_")
+    }
     return sorted(names)
 
 
@@ -275,8 +314,10 @@ def _fmu_path(value: Any, where: str, base: Path) -> Path:
     path = path if path.is_absolute() else base / path
     resolved = path.resolve()
     if not any(resolved.is_relative_to(root.resolve()) for root in (base, paths.fmu_dir())):
-        raise InputError(f"{where}: {text!r} is outside the scenario's folder and the build "
-                         "folder; give such an FMU on the command line (--plant)")
+        raise InputError(
+            f"{where}: {text!r} is outside the scenario's folder and the build "
+            "folder; give such an FMU on the command line (--plant)"
+        )
     return path
 
 
@@ -306,13 +347,20 @@ def _read(path: Path, digest, depth: int = 0) -> dict:
         return data
     name = data.pop("base")
     if not isinstance(name, str) or Path(name).name != name or not name.endswith(".toml"):
-        raise InputError(f"{path}: base must be the name of a .toml file (in the same folder "
-                         "or a scenario folder)")
-    found = [f / name for f in (path.parent, *paths.scenario_dirs())
-             if (f / name).is_file() and (f / name).resolve() != path.resolve()]
+        raise InputError(
+            f"{path}: base must be the name of a .toml file (in the same folder "
+            "or a scenario folder)"
+        )
+    found = [
+        f / name
+        for f in (path.parent, *paths.scenario_dirs())
+        if (f / name).is_file() and (f / name).resolve() != path.resolve()
+    ]
     if depth >= 4 or not found:
-        raise InputError(f"{path}: base {name!r} not found in its folder or the scenario "
-                         "folders (or nested deeper than 4)")
+        raise InputError(
+            f"{path}: base {name!r} not found in its folder or the scenario "
+            "folders (or nested deeper than 4)"
+        )
     base = found[0]
     inherited = _read(base, digest, depth + 1)
     for key in ("name", "description"):
@@ -355,8 +403,12 @@ def load(reference: str | Path) -> Scenario:
         params = _parameters(spec.get("parameters", {}), f"{cwhere}.parameters")
         role = _string(spec["role"], f"{cwhere}.role") if "role" in spec else None
         components[cname] = Component(
-            cname, _fmu_path(spec["fmu"], f"{cwhere}.fmu", path.parent), params,
-            origin=dict.fromkeys(params, "scenario"), role=role)
+            cname,
+            _fmu_path(spec["fmu"], f"{cwhere}.fmu", path.parent),
+            params,
+            origin=dict.fromkeys(params, "scenario"),
+            role=role,
+        )
     if not components:
         raise InputError(f"{where}: no components")
     order = _strings(data["order"], f"{where}: order") if "order" in data else tuple(components)
@@ -400,8 +452,12 @@ def load(reference: str | Path) -> Scenario:
         overrides = dict(_table(overrides, cw))
         if PARAMETER_SET_KEY in overrides:
             controller_sets[ctrl] = _controller_sets(
-                overrides.pop(PARAMETER_SET_KEY), f"{cw}.{PARAMETER_SET_KEY}", path.parent,
-                ctrl, digest)
+                overrides.pop(PARAMETER_SET_KEY),
+                f"{cw}.{PARAMETER_SET_KEY}",
+                path.parent,
+                ctrl,
+                digest,
+            )
         for comp, params in overrides.items():
             if comp not in components:
                 raise InputError(f"{cw}: unknown component {comp!r}")
@@ -413,13 +469,21 @@ def load(reference: str | Path) -> Scenario:
     metric_options = _metric_options(data.get("metrics", {}), f"{where}: metrics")
 
     return Scenario(
-        name=name, path=path, sha256=digest.hexdigest(),
+        name=name,
+        path=path,
+        sha256=digest.hexdigest(),
         description=_text(data.get("description", ""), f"{where}: description"),
-        start_time=start, stop_time=stop,
-        step_size=step, algorithm=algorithm,
-        components=tuple(components[n] for n in order), connections=tuple(connections),
-        record=record, controllers=controllers, default_controller=default,
-        controller_sets=controller_sets, metric_options=metric_options,
+        start_time=start,
+        stop_time=stop,
+        step_size=step,
+        algorithm=algorithm,
+        components=tuple(components[n] for n in order),
+        connections=tuple(connections),
+        record=record,
+        controllers=controllers,
+        default_controller=default,
+        controller_sets=controller_sets,
+        metric_options=metric_options,
     )
 
 
@@ -430,17 +494,23 @@ def _metric_options(value: Any, where: str) -> dict[str, float]:
         return {}
     kinds = plugins.registry().metric_options()
     table = _table(value, where, set(kinds))
-    return {key: (positive if kinds[key] == "positive" else finite)(v, f"{where}.{key}")
-            for key, v in table.items()}
+    return {
+        key: (positive if kinds[key] == "positive" else finite)(v, f"{where}.{key}")
+        for key, v in table.items()
+    }
 
 
-def _controller_sets(value: Any, where: str, base: Path, controller: str,
-                     digest) -> tuple[ParameterSet, ...]:
+def _controller_sets(
+    value: Any, where: str, base: Path, controller: str, digest
+) -> tuple[ParameterSet, ...]:
     """The SSP parameter sets a controller table names (files below the scenario's folder);
     their content is part of the scenario's digest."""
     names = [value] if isinstance(value, str) else value
-    if not isinstance(names, list) or not names or not all(
-            isinstance(n, str) and n.endswith(".ssv") for n in names):
+    if (
+        not isinstance(names, list)
+        or not names
+        or not all(isinstance(n, str) and n.endswith(".ssv") for n in names)
+    ):
         raise InputError(f"{where} must be an .ssv file name or a list of them")
     sets = []
     for name in names:

@@ -29,13 +29,7 @@ from xml.etree import ElementTree as ET
 from .archives import safe_extract
 from .errors import InputError
 from .parameter_types import model_variables, typed_parameters
-from .parameters import (
-    ParameterValue,
-    finite,
-    parameters_of,
-    split_name,
-    ssv_root,
-)
+from .parameters import ParameterValue, finite, parameters_of, split_name, ssv_root
 from .scenario import ALGORITHMS, Component, Connection, Scenario, positive
 
 NS = {
@@ -59,40 +53,58 @@ def _sub(parent, prefix, tag, **attrib):
     return ET.SubElement(parent, _q(prefix, tag), {k: str(v) for k, v in attrib.items()})
 
 
-def system_structure(sc: Scenario,
-                     applied: dict[str, dict[str, ParameterValue]] | None = None) -> ET.Element:
+def system_structure(
+    sc: Scenario, applied: dict[str, dict[str, ParameterValue]] | None = None
+) -> ET.Element:
     """The ``SystemStructure.ssd`` tree of a prepared scenario (FMUs under resources/);
     a component with ``applied`` values binds its parameter file."""
     applied = applied_parameters(sc) if applied is None else applied
-    root = ET.Element(_q("ssd", "SystemStructureDescription"),
-                      {"version": "1.0", "name": sc.name})
+    root = ET.Element(_q("ssd", "SystemStructureDescription"), {"version": "1.0", "name": sc.name})
     system = _sub(root, "ssd", "System", name=sc.name, description=sc.description)
     elements = _sub(system, "ssd", "Elements")
     for comp in sc.components:
-        element = _sub(elements, "ssd", "Component", name=comp.name,
-                       type="application/x-fmu-sharedlibrary",
-                       source=f"resources/{comp.fmu.name}")
+        element = _sub(
+            elements,
+            "ssd",
+            "Component",
+            name=comp.name,
+            type="application/x-fmu-sharedlibrary",
+            source=f"resources/{comp.fmu.name}",
+        )
         connectors = _sub(element, "ssd", "Connectors")
         for v in model_variables(comp).values():
             if v.causality in ("input", "output", "parameter") and v.type in (
-                    "Real", "Boolean", "String"):
+                "Real",
+                "Boolean",
+                "String",
+            ):
                 kind = {"input": "input", "output": "output", "parameter": "parameter"}
-                connector = _sub(connectors, "ssd", "Connector", name=v.name,
-                                 kind=kind[v.causality])
+                connector = _sub(
+                    connectors, "ssd", "Connector", name=v.name, kind=kind[v.causality]
+                )
                 _sub(connector, "ssc", v.type)
         if applied.get(comp.name):
             bindings = _sub(element, "ssd", "ParameterBindings")
             _sub(bindings, "ssd", "ParameterBinding", source=parameter_file(comp.name))
     connections = _sub(system, "ssd", "Connections")
     for c in sc.connections:
-        _sub(connections, "ssd", "Connection", startElement=c.source, startConnector=c.source_var,
-             endElement=c.target, endConnector=c.target_var)
-    experiment = _sub(root, "ssd", "DefaultExperiment", startTime=repr(sc.start_time),
-                      stopTime=repr(sc.stop_time))
+        _sub(
+            connections,
+            "ssd",
+            "Connection",
+            startElement=c.source,
+            startConnector=c.source_var,
+            endElement=c.target,
+            endConnector=c.target_var,
+        )
+    experiment = _sub(
+        root, "ssd", "DefaultExperiment", startTime=repr(sc.start_time), stopTime=repr(sc.stop_time)
+    )
     annotations = _sub(experiment, "ssd", "Annotations")
     osp = _sub(annotations, "ssc", "Annotation", type="com.opensimulationplatform")
-    _sub(_sub(osp, "osp", "Algorithm"), "osp", "FixedStepAlgorithm",
-         baseStepSize=repr(sc.step_size))
+    _sub(
+        _sub(osp, "osp", "Algorithm"), "osp", "FixedStepAlgorithm", baseStepSize=repr(sc.step_size)
+    )
     ours = _sub(annotations, "ssc", "Annotation", type="com.auv-cosim")
     master = _sub(ours, "cosim", "Master", algorithm=sc.algorithm, controller=sc.controller or "")
     for item in sc.record:  # inside Master: an ssc:Annotation holds one element (SSP 1.0)
@@ -109,9 +121,12 @@ def parameter_file(component: str) -> str:
 def applied_parameters(sc: Scenario) -> dict[str, dict[str, ParameterValue]]:
     """Each component's parameter values, typed as its FMU declares them (checked: an
     unknown name or a wrong type is an :class:`InputError`)."""
-    return {comp.name: {var.name: value
-                        for var, value in typed_parameters(comp, model_variables(comp), [])}
-            for comp in sc.components}
+    return {
+        comp.name: {
+            var.name: value for var, value in typed_parameters(comp, model_variables(comp), [])
+        }
+        for comp in sc.components
+    }
 
 
 def load_ssp(path: Path, workdir: Path | None = None) -> Scenario:
@@ -139,24 +154,28 @@ def _bound(element, path: Path, target: Path, where: str) -> dict[str, Parameter
     for binding in element.findall("ssd:ParameterBindings/ssd:ParameterBinding", NS):
         kind = binding.get("type", SSV_TYPE)
         if kind != SSV_TYPE:
-            raise InputError(f"{where}: parameter binding of type {kind!r} is not supported "
-                             f"(only {SSV_TYPE})")
+            raise InputError(
+                f"{where}: parameter binding of type {kind!r} is not supported (only {SSV_TYPE})"
+            )
         if binding.find("ssd:ParameterMapping", NS) is not None:
             raise InputError(f"{where}: parameter mappings are not supported")
         source = binding.get("source")
         if source:
             file = (target / source).resolve()
             if target.resolve() not in file.parents or not file.is_file():
-                raise InputError(f"{where}: parameter binding source {source!r} is not a "
-                                 "file in the archive")
+                raise InputError(
+                    f"{where}: parameter binding source {source!r} is not a file in the archive"
+                )
             sets = [ssv_root(file, f"{where}: {source}")]
         else:
             sets = binding.findall("ssd:ParameterValues/ssv:ParameterSet", NS)
         if not sets:
             raise InputError(f"{where}: a parameter binding has no ssv:ParameterSet")
         if binding.get("prefix"):
-            raise InputError(f"{where}: parameter binding prefix {binding.get('prefix')!r} is "
-                             "not supported (give the names in full)")
+            raise InputError(
+                f"{where}: parameter binding prefix {binding.get('prefix')!r} is "
+                "not supported (give the names in full)"
+            )
         for pset in sets:
             values.update(parameters_of(pset, where))
     return values
@@ -175,12 +194,14 @@ def _refuse_unsupported(system: ET.Element, path: Path) -> None:
         if tag == "System":
             raise InputError(f"{path}: nested system {name!r} is not supported (flatten it)")
         if tag != "Component":
-            raise InputError(f"{path}: element {tag} {name!r} is not supported "
-                             "(only FMU components)")
+            raise InputError(
+                f"{path}: element {tag} {name!r} is not supported (only FMU components)"
+            )
         kind = element.get("type", FMU_TYPE)
         if kind != FMU_TYPE:
-            raise InputError(f"{path}: component {name!r} of type {kind!r} is not supported "
-                             "(only FMUs)")
+            raise InputError(
+                f"{path}: component {name!r} of type {kind!r} is not supported (only FMUs)"
+            )
         if element.get("implementation", "CoSimulation") not in ("CoSimulation", "any"):
             raise InputError(f"{path}: component {name!r}: only co-simulation is supported")
     if system.find("ssd:SignalDictionaries", NS) is not None:
@@ -210,8 +231,9 @@ def _parse_ssd(path: Path, target: Path) -> Scenario:
     for element in system.findall("ssd:Elements/ssd:Component", NS):
         fmu = (target / element.get("source", "")).resolve()
         if target.resolve() not in fmu.parents:
-            raise InputError(f"{path}: component {element.get('name')!r} source is outside "
-                             "the archive")
+            raise InputError(
+                f"{path}: component {element.get('name')!r} source is outside the archive"
+            )
         name = element.get("name")
         if not name:
             raise InputError(f"{path}: a component has no name")
@@ -222,15 +244,22 @@ def _parse_ssd(path: Path, target: Path) -> Scenario:
         comp, param = split_name(key, f"{path}: system parameter binding")
         if comp not in names:
             raise InputError(f"{path}: system parameter {key!r} names no component")
-        components = [c.updated({param: value}, "scenario") if c.name == comp else c
-                      for c in components]
+        components = [
+            c.updated({param: value}, "scenario") if c.name == comp else c for c in components
+        ]
     connections = []
     for c in system.findall("ssd:Connections/ssd:Connection", NS):
         if len(c):
-            raise InputError(f"{path}: connection {c.get('startElement')}."
-                             f"{c.get('startConnector')}: transformations are not supported")
-        conn = Connection(c.get("startElement") or "", c.get("startConnector") or "",
-                          c.get("endElement") or "", c.get("endConnector") or "")
+            raise InputError(
+                f"{path}: connection {c.get('startElement')}."
+                f"{c.get('startConnector')}: transformations are not supported"
+            )
+        conn = Connection(
+            c.get("startElement") or "",
+            c.get("startConnector") or "",
+            c.get("endElement") or "",
+            c.get("endConnector") or "",
+        )
         if conn.source not in names or conn.target not in names:
             raise InputError(f"{path}: connection {conn} names an unknown component")
         connections.append(conn)
@@ -240,29 +269,35 @@ def _parse_ssd(path: Path, target: Path) -> Scenario:
     stop = float(stop_text) if stop_text else None
     step = root.find(".//osp:FixedStepAlgorithm", NS)
     if stop is None or step is None:
-        raise InputError(f"{path}: needs a DefaultExperiment stopTime and an OSP "
-                         "FixedStepAlgorithm baseStepSize")
+        raise InputError(
+            f"{path}: needs a DefaultExperiment stopTime and an OSP FixedStepAlgorithm baseStepSize"
+        )
     master = root.find(".//cosim:Master", NS)
     record = tuple(r.get("variable") or "" for r in root.findall(".//cosim:Record", NS))
     for item in record:
         comp, _, var = item.partition(".")
         if comp not in names or not var:
-            raise InputError(f"{path}: record entry {item!r} must be 'component.variable' "
-                             "of a component of the system")
+            raise InputError(
+                f"{path}: record entry {item!r} must be 'component.variable' "
+                "of a component of the system"
+            )
     algorithm = master.get("algorithm", "gauss-seidel") if master is not None else "gauss-seidel"
     if algorithm not in ALGORITHMS:
-        raise InputError(f"{path}: algorithm {algorithm!r} must be one of "
-                         f"{', '.join(ALGORITHMS)}")
+        raise InputError(f"{path}: algorithm {algorithm!r} must be one of {', '.join(ALGORITHMS)}")
     sc = Scenario(
-        name=system.get("name") or path.stem, path=path,
+        name=system.get("name") or path.stem,
+        path=path,
         sha256=hashlib.sha256(path.read_bytes()).hexdigest(),
         description=system.get("description", ""),
         start_time=finite(start, f"{path}: startTime"),
         stop_time=finite(stop, f"{path}: stopTime"),
-        step_size=positive(float(step.get("baseStepSize", "nan")),
-                           f"{path}: baseStepSize"),
+        step_size=positive(float(step.get("baseStepSize", "nan")), f"{path}: baseStepSize"),
         algorithm=algorithm,
-        components=tuple(components), connections=tuple(connections), record=record,
-        controllers={}, default_controller=None,
-        controller=(master.get("controller") or None) if master is not None else None)
+        components=tuple(components),
+        connections=tuple(connections),
+        record=record,
+        controllers={},
+        default_controller=None,
+        controller=(master.get("controller") or None) if master is not None else None,
+    )
     return sc.with_options()  # checks the time grid

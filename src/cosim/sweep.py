@@ -35,8 +35,13 @@ def check(campaign: Campaign) -> None:
     """Every varied parameter exists in its component's FMU as a Real, and every value the
     scenario and the parameter sets give is of the right type; fail before any run."""
     for controller in (campaign.controller, *campaign.baseline.values()):
-        sc = api.prepare(campaign.scenario, controller=controller, stop=campaign.stop_time,
-                         parameter_sets=campaign.parameter_sets, replace=campaign.replace)
+        sc = api.prepare(
+            campaign.scenario,
+            controller=controller,
+            stop=campaign.stop_time,
+            parameter_sets=campaign.parameter_sets,
+            replace=campaign.replace,
+        )
         try:
             check_parameters(sc)
             if controller == campaign.controller:
@@ -50,30 +55,50 @@ def _check_varied(campaign: Campaign, sc) -> None:
     for key in campaign.vary:
         comp, _, param = key.partition(".")
         if comp not in names:
-            raise InputError(f"campaign {campaign.path}: vary.{key}: no component {comp!r} in "
-                             f"scenario {sc.name}")
+            raise InputError(
+                f"campaign {campaign.path}: vary.{key}: no component {comp!r} in scenario {sc.name}"
+            )
         var = model_variables(names[comp]).get(param)
         if var is None or var.causality not in ("parameter", "input") or var.type != "Real":
-            raise InputError(f"campaign {campaign.path}: vary.{key}: "
-                             f"{names[comp].fmu.name} has no Real parameter {param!r}")
+            raise InputError(
+                f"campaign {campaign.path}: vary.{key}: "
+                f"{names[comp].fmu.name} has no Real parameter {param!r}"
+            )
 
 
 def job(campaign: Campaign, spec: RunSpec) -> Job:
     """The run of ``spec``: the campaign's scenario, its samples as the top layer."""
-    return Job(spec.run_id, campaign.scenario, spec.controller or campaign.controller,
-               campaign.stop_time, campaign.parameter_sets, spec.inputs, "campaign",
-               replace=campaign.replace)
+    return Job(
+        spec.run_id,
+        campaign.scenario,
+        spec.controller or campaign.controller,
+        campaign.stop_time,
+        campaign.parameter_sets,
+        spec.inputs,
+        "campaign",
+        replace=campaign.replace,
+    )
 
 
 def row_of(campaign: Campaign, spec: RunSpec, ran: dict) -> dict:
     """The table row of a finished run: its identity, inputs, metrics, verdict."""
-    found = {k: v for k, v in ran.items()
-             if k not in ("run_id", "error", "error_kind", "wall_time")}
+    found = {
+        k: v for k, v in ran.items() if k not in ("run_id", "error", "error_kind", "wall_time")
+    }
     passed = not ran["error"] and campaign.passed(
-        {k: math.nan if v is None else v for k, v in found.items()})
-    return {"run_id": spec.run_id, "index": spec.index, "label": spec.label,
-            "controller": spec.controller or campaign.controller or "", **spec.inputs,
-            **found, "passed": passed, "error": ran["error"], "wall_time": ran["wall_time"]}
+        {k: math.nan if v is None else v for k, v in found.items()}
+    )
+    return {
+        "run_id": spec.run_id,
+        "index": spec.index,
+        "label": spec.label,
+        "controller": spec.controller or campaign.controller or "",
+        **spec.inputs,
+        **found,
+        "passed": passed,
+        "error": ran["error"],
+        "wall_time": ran["wall_time"],
+    }
 
 
 def _finished(log: Path) -> dict[str, dict]:
@@ -100,10 +125,16 @@ def _progress(total: int):
     return show
 
 
-def run(campaign: Campaign, out: Path, workers: int = 1, quiet: bool = False,
-        dask: str | None = None, scheduler: str | None = None,
-        parameter_sets: Sequence[ParameterSet] = (),
-        stop_token: StopToken | None = None) -> pd.DataFrame:
+def run(
+    campaign: Campaign,
+    out: Path,
+    workers: int = 1,
+    quiet: bool = False,
+    dask: str | None = None,
+    scheduler: str | None = None,
+    parameter_sets: Sequence[ParameterSet] = (),
+    stop_token: StopToken | None = None,
+) -> pd.DataFrame:
     """Run (or resume) the campaign into ``out``; return the table, one row per run.
 
     Engines: serial (``workers == 1``), a local process pool (``workers > 1``), or Dask
@@ -132,9 +163,11 @@ def run(campaign: Campaign, out: Path, workers: int = 1, quiet: bool = False,
     show = (lambda *a: None) if quiet else _progress(len(specs))
     failed = sum(1 for r in done.values() if not r["passed"])
     count = len(specs) - len(todo)
-    with Executor(workers, dask, scheduler, stop_token) as executor, \
-            open(log, "a", encoding="utf-8") as handle, \
-            contextlib.closing(executor.map([job(campaign, s) for s in todo.values()])) as runs:
+    with (
+        Executor(workers, dask, scheduler, stop_token) as executor,
+        open(log, "a", encoding="utf-8") as handle,
+        contextlib.closing(executor.map([job(campaign, s) for s in todo.values()])) as runs,
+    ):
         for ran in runs:
             row = row_of(campaign, todo[ran["run_id"]], ran)
             handle.write(json.dumps(row) + "\n")
@@ -145,13 +178,19 @@ def run(campaign: Campaign, out: Path, workers: int = 1, quiet: bool = False,
             count += 1
             show(count, failed, len(specs) - len(todo))
     if executor.stop:
-        raise CosimError(f"campaign interrupted: {count} of {len(specs)} runs are in {log}; "
-                         "run it again into the same folder to resume")
+        raise CosimError(
+            f"campaign interrupted: {count} of {len(specs)} runs are in {log}; "
+            "run it again into the same folder to resume"
+        )
     rows = [dict(done[s.run_id]) for s in specs]
     for row in rows:  # criteria may have changed since a resumed run was recorded
         row["passed"] = not row.get("error") and campaign.passed(
-            {k: math.nan if v is None else v for k, v in row.items()
-             if isinstance(v, int | float | type(None))})
+            {
+                k: math.nan if v is None else v
+                for k, v in row.items()
+                if isinstance(v, int | float | type(None))
+            }
+        )
     table = pd.DataFrame(rows)
     results.write_text(out / "table.csv", table.to_csv(index=False, float_format="%.17g"))
     results.write_text(out / "summary.json", json.dumps(summary(table), indent=2) + "\n")
@@ -163,16 +202,25 @@ def summary(table: pd.DataFrame) -> dict:
     """Pass rate and the worst runs (largest RMS error after the settling window)."""
     runs = table[table.label == "run"]
     key = "rms_position_error_after"
-    worst = runs.sort_values(key, ascending=False, na_position="first").head(5) \
-        if len(runs) and key in runs else runs.head(5)
+    worst = (
+        runs.sort_values(key, ascending=False, na_position="first").head(5)
+        if len(runs) and key in runs
+        else runs.head(5)
+    )
     return {
         "runs": int(len(runs)),
         "passed": int(runs.passed.sum()),
         "pass_rate": float(runs.passed.mean()) if len(runs) else math.nan,
         "failed_with_error": int((runs.error.fillna("") != "").sum()),
-        "worst": [{"run_id": r.run_id, "index": int(r["index"]),
-                   key: _plain(r.get(key)),
-                   "error": r.error} for _, r in worst.iterrows()],
+        "worst": [
+            {
+                "run_id": r.run_id,
+                "index": int(r["index"]),
+                key: _plain(r.get(key)),
+                "error": r.error,
+            }
+            for _, r in worst.iterrows()
+        ],
     }
 
 
@@ -189,10 +237,11 @@ def plot(table: pd.DataFrame, path: Path) -> Path:
     units = registry.metric_units()
     runs = table[table.label == "run"]
     keys = [k for s in registry.metric_sets for k in s.histograms if k in table]
-    pair = next((s.pareto for s in registry.metric_sets
-                 if s.pareto and all(k in table for k in s.pareto)), None)
-    fig, axes = plt.subplots(1, len(keys) + 1, figsize=(4 * (len(keys) + 1), 3.6),
-                             squeeze=False)
+    pair = next(
+        (s.pareto for s in registry.metric_sets if s.pareto and all(k in table for k in s.pareto)),
+        None,
+    )
+    fig, axes = plt.subplots(1, len(keys) + 1, figsize=(4 * (len(keys) + 1), 3.6), squeeze=False)
     panels = list(axes[0])
     for ax, key in zip(panels, keys):
         values = pd.to_numeric(runs[key], errors="coerce")
@@ -217,8 +266,7 @@ def plot(table: pd.DataFrame, path: Path) -> Path:
         front = pareto(runs, x, y)
         ax.plot(front[x], front[y], color="black", linewidth=1, label="Pareto front")
         for _, base in table[table.label != "run"].iterrows():
-            ax.scatter([base[x]], [base[y]], marker="*", s=120, color="tab:blue",
-                       label=base.label)
+            ax.scatter([base[x]], [base[y]], marker="*", s=120, color="tab:blue", label=base.label)
         ax.set_xlabel(f"{x} [{units.get(x, '1')}]")
         ax.set_ylabel(f"{y} [{units.get(y, '1')}]")
         ax.legend(fontsize="small")

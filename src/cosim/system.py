@@ -30,8 +30,11 @@ from .scenario import Component, Scenario
 
 MAX_INIT_PASSES = 20
 #: The binaries this master loads, by platform: FMI 2.0 folder name and library suffix.
-PLATFORMS = {"linux": ("linux64", ".so"), "win32": ("win64", ".dll"),
-             "darwin": ("darwin64", ".dylib")}
+PLATFORMS = {
+    "linux": ("linux64", ".so"),
+    "win32": ("win64", ".dll"),
+    "darwin": ("darwin64", ".dylib"),
+}
 PLATFORM, LIBRARY_SUFFIX = PLATFORMS.get(sys.platform, PLATFORMS["linux"])
 
 
@@ -42,8 +45,9 @@ class System:
     process and reset between runs; without one every run extracts and frees its own.
     """
 
-    def __init__(self, scenario: Scenario, pool: InstancePool | None, stack: ExitStack,
-                 warnings: list[str]) -> None:
+    def __init__(
+        self, scenario: Scenario, pool: InstancePool | None, stack: ExitStack, warnings: list[str]
+    ) -> None:
         self.scenario, self.pool, self.stack, self.warnings = scenario, pool, stack, warnings
         self.instances: list[Instance] = []
         self.ok = False  # set once the run ended well: pooled instances go back then
@@ -54,14 +58,18 @@ class System:
         self.instances = [self._open(c) for c in self.scenario.components]
         self.columns, self.record_index, self.index = self._wire()
         names = [c[1] for c in self.columns]
-        self.headers = ["time"] + [v if names.count(v) == 1 else f"{c}.{v}"
-                                   for c, v in self.columns]
+        self.headers = ["time"] + [
+            v if names.count(v) == 1 else f"{c}.{v}" for c, v in self.columns
+        ]
         by_name = self.by_name = {i.name: i for i in self.instances}
         self.units = {"time": "s"} | {
             header: by_name[comp].variables[var].unit or ""
-            for header, (comp, var) in zip(self.headers[1:], self.columns)}
-        self.parameters = {i.name: typed_parameters(i.component, i.variables, self.warnings)
-                           for i in self.instances}
+            for header, (comp, var) in zip(self.headers[1:], self.columns)
+        }
+        self.parameters = {
+            i.name: typed_parameters(i.component, i.variables, self.warnings)
+            for i in self.instances
+        }
         self.metadata = self._metadata()
         self.buffer = (fmi2Real * max(len(self.index), 1))()
         self.view = np.ctypeslib.as_array(self.buffer)[: len(self.index)]
@@ -77,8 +85,9 @@ class System:
         binary = Path(unzipdir) / "binaries" / PLATFORM / library
         if not binary.is_file():
             found = sorted(p.name for p in (Path(unzipdir) / "binaries").glob("*")) or ["none"]
-            raise ResourceError(f"FMU {component.fmu} has no binary for {PLATFORM} (it has: "
-                                f"{', '.join(found)})")
+            raise ResourceError(
+                f"FMU {component.fmu} has no binary for {PLATFORM} (it has: {', '.join(found)})"
+            )
         variables = {v.name: v for v in md.modelVariables}
         outputs = [v for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
         return Instance(component, md, unzipdir, variables, outputs)
@@ -98,12 +107,16 @@ class System:
             src, dst = by_name[conn.source], by_name[conn.target]
             out = src.variables.get(conn.source_var)
             if out is None or out.causality != "output" or out.type != "Real":
-                raise InputError(f"connection {conn}: {conn.source} ({src.component.fmu.name}) "
-                                 f"has no Real output {conn.source_var!r}")
+                raise InputError(
+                    f"connection {conn}: {conn.source} ({src.component.fmu.name}) "
+                    f"has no Real output {conn.source_var!r}"
+                )
             inp = dst.variables.get(conn.target_var)
             if inp is None or inp.causality != "input" or inp.type != "Real":
-                raise InputError(f"connection {conn}: {conn.target} ({dst.component.fmu.name}) "
-                                 f"has no Real input {conn.target_var!r}")
+                raise InputError(
+                    f"connection {conn}: {conn.target} ({dst.component.fmu.name}) "
+                    f"has no Real input {conn.target_var!r}"
+                )
             sources[dst.name].append((inp.valueReference, index[(src.name, out.name)]))
         for inst in self.instances:
             pairs = sources[inst.name]
@@ -120,8 +133,10 @@ class System:
             elif (comp, var) in index:
                 chosen.append((comp, var))
             else:
-                raise InputError(f"record entry {item!r}: {comp} "
-                                 f"({by_name[comp].component.fmu.name}) has no Real output {var!r}")
+                raise InputError(
+                    f"record entry {item!r}: {comp} "
+                    f"({by_name[comp].component.fmu.name}) has no Real output {var!r}"
+                )
         seen: set[tuple[str, str]] = set()
         unique = [c for c in chosen if not (c in seen or seen.add(c))]  # type: ignore[func-returns-value]
         return unique + [key for key in index if key not in seen]
@@ -176,10 +191,15 @@ class System:
                 raise ResourceError(
                     f"FMU {inst.component.fmu} ({inst.name}): {conflict}; pythonfmu FMUs share "
                     "one interpreter, so it would run that code: rebuild one of them with unique "
-                    "module names (build.py does) or run them in separate processes")
+                    "module names (build.py does) or run them in separate processes"
+                )
             cs = inst.md.coSimulation
-            slave = FMU2Slave(guid=inst.md.guid, unzipDirectory=inst.unzipdir,
-                              modelIdentifier=cs.modelIdentifier, instanceName=inst.name)
+            slave = FMU2Slave(
+                guid=inst.md.guid,
+                unzipDirectory=inst.unzipdir,
+                modelIdentifier=cs.modelIdentifier,
+                instanceName=inst.name,
+            )
             try:
                 slave.instantiate(callbacks=callbacks.functions, loggingOn=True)
             except Exception as exc:
@@ -191,8 +211,9 @@ class System:
         inst.slave = slave
         self.stack.callback(self._release, inst, slave)
         try:
-            slave.setupExperiment(startTime=self.scenario.start_time,
-                                  stopTime=self.scenario.stop_time)
+            slave.setupExperiment(
+                startTime=self.scenario.start_time, stopTime=self.scenario.stop_time
+            )
         except FMICallException as exc:
             self.failed(inst, exc)
             raise fmi_error(inst, exc, self.scenario.start_time) from None
@@ -200,14 +221,19 @@ class System:
     def set(self, inst: Instance, var: ScalarVariable, value: ParameterValue) -> None:
         """Set one variable of one instance (any type); a failure names both."""
         assert inst.slave is not None
-        setter = {"Real": inst.slave.setReal, "Boolean": inst.slave.setBoolean,
-                  "String": inst.slave.setString}.get(var.type, inst.slave.setInteger)
+        setter = {
+            "Real": inst.slave.setReal,
+            "Boolean": inst.slave.setBoolean,
+            "String": inst.slave.setString,
+        }.get(var.type, inst.slave.setInteger)
         try:
             setter([var.valueReference], [value])
         except FMICallException as exc:
             self.failed(inst, exc)
-            raise SimulationError(f"{inst.name}: setting {var.name} = {value!r} failed: "
-                                  f"{str(exc).rstrip('.')}{last_log(inst)}") from None
+            raise SimulationError(
+                f"{inst.name}: setting {var.name} = {value!r} failed: "
+                f"{str(exc).rstrip('.')}{last_log(inst)}"
+            ) from None
 
     def initialize(self) -> None:
         """Enter initialization, propagate outputs to a fixed point in stepping order, exit.
@@ -224,22 +250,23 @@ class System:
             for inst in instances:
                 action(inst)
                 if inst.errors:
-                    raise SimulationError(f"{inst.name}: {call} at t = {t!r} logged an error: "
-                                          f"{' '.join(inst.errors[0].split())}")
+                    raise SimulationError(
+                        f"{inst.name}: {call} at t = {t!r} logged an error: "
+                        f"{' '.join(inst.errors[0].split())}"
+                    )
 
         try:
             each("fmi2EnterInitializationMode", lambda i: i.slave.enterInitializationMode())
             each("fmi2GetReal", Instance.get_outputs)
             for _ in range(MAX_INIT_PASSES):
                 before = view.copy()
-                each("fmi2SetReal/fmi2GetReal",
-                     lambda i: (i.set_inputs(view), i.get_outputs()))
+                each("fmi2SetReal/fmi2GetReal", lambda i: (i.set_inputs(view), i.get_outputs()))
                 if np.array_equal(before, view, equal_nan=True):
                     break
             else:
                 raise SimulationError(
-                    f"initial outputs did not settle in {MAX_INIT_PASSES} passes "
-                    "(algebraic loop?)")
+                    f"initial outputs did not settle in {MAX_INIT_PASSES} passes (algebraic loop?)"
+                )
             each("fmi2ExitInitializationMode", lambda i: i.slave.exitInitializationMode())
             each("fmi2GetReal", Instance.get_outputs)
         except FMICallException as exc:
@@ -275,9 +302,10 @@ class System:
         row = self.view[self.record_index]  # in column order, as the CSV shows them
         bad = int(np.flatnonzero(~np.isfinite(row))[0])
         said = [f"{i.name} logged{last_log(i)}" for i in self.instances if i.log]
-        return (f"simulation diverged at t = {t!r}: {self.headers[1 + bad]} = "
-                f"{float(row[bad])!r}"
-                + (f" ({'; '.join(said)})" if said else ""))
+        return (
+            f"simulation diverged at t = {t!r}: {self.headers[1 + bad]} = "
+            f"{float(row[bad])!r}" + (f" ({'; '.join(said)})" if said else "")
+        )
 
     def _release(self, inst: Instance, slave: FMU2Slave) -> None:
         # fmi2FreeInstance only: unloading a pythonfmu library while the shared interpreter

@@ -65,8 +65,15 @@ def check(spec: TuneSpec) -> tuple[list[str], dict[str, str]]:
     probe = {key: _probe_value(s) for key, s in spec.search.items() if "same_as" not in s}
     for scenario in spec.scenarios:
         for controller in spec.controllers:
-            job = Job("check", scenario, controller, spec.stop_time, spec.parameter_sets,
-                      spec.inputs(probe), "tune")
+            job = Job(
+                "check",
+                scenario,
+                controller,
+                spec.stop_time,
+                spec.parameter_sets,
+                spec.inputs(probe),
+                "tune",
+            )
             sc = job.prepare()
             try:
                 check_parameters(sc)
@@ -81,8 +88,10 @@ def _check_domains(spec: TuneSpec, sc) -> dict[str, str]:
     """The FMI type of each value a trial sets; every value it may take checked."""
     types = {}
     given = [key for pset in spec.parameter_sets for key in pset.values]
-    for key in [*given, *spec.inputs({k: _probe_value(s) for k, s in spec.search.items()
-                                      if "same_as" not in s})]:
+    for key in [
+        *given,
+        *spec.inputs({k: _probe_value(s) for k, s in spec.search.items() if "same_as" not in s}),
+    ]:
         comp, _, name = key.partition(".")
         var = model_variables(sc.component(comp))[name]
         types[key] = var.type
@@ -96,8 +105,9 @@ def _check_domains(spec: TuneSpec, sc) -> dict[str, str]:
             for value in args:
                 coerce_value(var, value, f"{where}: {name} = {value!r}")
         elif var.type != "Real":
-            raise InputError(f"{where}: {name} is {var.type}, not Real: search it with "
-                             "values = [...]")
+            raise InputError(
+                f"{where}: {name} is {var.type}, not Real: search it with values = [...]"
+            )
     return types
 
 
@@ -107,11 +117,7 @@ def _probe_value(search: dict) -> ParameterValue:
 
 
 def _distributions(spec: TuneSpec) -> dict:
-    from optuna.distributions import (
-        BaseDistribution,
-        CategoricalDistribution,
-        FloatDistribution,
-    )
+    from optuna.distributions import BaseDistribution, CategoricalDistribution, FloatDistribution
 
     out: dict[str, BaseDistribution] = {}
     for key, search in spec.search.items():
@@ -134,8 +140,9 @@ def _sampler(spec: TuneSpec, finished: int):
         return optuna.samplers.RandomSampler(seed=seed)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
-        return optuna.samplers.TPESampler(seed=seed, multivariate=True,
-                                          n_startup_trials=spec.startup_trials)
+        return optuna.samplers.TPESampler(
+            seed=seed, multivariate=True, n_startup_trials=spec.startup_trials
+        )
 
 
 # ------------------------------------------------------------------------ the study ------
@@ -169,16 +176,18 @@ def _storage_errors(db: Path, opening: bool) -> Iterator[None]:
     except RuntimeError as exc:  # a storage of another Optuna version, a multi-objective study
         if not opening:
             raise
-        raise InputError(f"{db} is not a tune's storage: {' '.join(str(exc).split())}") \
-            from None
+        raise InputError(f"{db} is not a tune's storage: {' '.join(str(exc).split())}") from None
     except (StorageInternalError, SQLAlchemyError) as exc:
         cause = exc.__cause__ or exc
         reason = " ".join(str(getattr(cause, "orig", None) or cause).split())
         if opening:
-            raise InputError(f"{db} is not a tune's storage, or cannot be opened: "
-                             f"{reason}") from None
-        raise CosimError(f"cannot write {db}: {reason}; the trials finished before are "
-                         "kept: run it again into the same folder to resume") from None
+            raise InputError(
+                f"{db} is not a tune's storage, or cannot be opened: {reason}"
+            ) from None
+        raise CosimError(
+            f"cannot write {db}: {reason}; the trials finished before are "
+            "kept: run it again into the same folder to resume"
+        ) from None
 
 
 def _study(spec: TuneSpec, out: Path, identity: str):
@@ -186,17 +195,21 @@ def _study(spec: TuneSpec, out: Path, identity: str):
     import optuna
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)
-    storage = optuna.storages.RDBStorage(f"sqlite:///{(out / 'tune.db').resolve()}",
-                                         engine_kwargs={"connect_args": {"timeout": 30}})
+    storage = optuna.storages.RDBStorage(
+        f"sqlite:///{(out / 'tune.db').resolve()}", engine_kwargs={"connect_args": {"timeout": 30}}
+    )
     direction = optuna.study.StudyDirection[spec.objective.direction.upper()]
-    study = optuna.create_study(storage=storage, study_name=STUDY, direction=direction,
-                                load_if_exists=True)
+    study = optuna.create_study(
+        storage=storage, study_name=STUDY, direction=direction, load_if_exists=True
+    )
     known = study.user_attrs.get("spec_sha256")
     if known is None and study.trials:
         raise InputError(f"{out}/tune.db holds a study without a spec: use another --out")
     if known is not None and known != identity:
-        raise InputError(f"{out} holds a tune of another spec, seed, parameter set or "
-                         "scenario content (spec_sha256 differs): use another --out")
+        raise InputError(
+            f"{out} holds a tune of another spec, seed, parameter set or "
+            "scenario content (spec_sha256 differs): use another --out"
+        )
     if study.direction != direction:
         raise InputError(f"{out}/tune.db holds a study in the other direction")
     study.set_user_attr("spec_sha256", identity)
@@ -211,8 +224,10 @@ def _requeue_running(study, searched: int) -> int:
     from optuna.trial import TrialState
 
     stale = study.get_trials(deepcopy=False, states=(TrialState.RUNNING,))
-    queued = {t.user_attrs.get("requeued_from")
-              for t in study.get_trials(deepcopy=False, states=(TrialState.WAITING,))}
+    queued = {
+        t.user_attrs.get("requeued_from")
+        for t in study.get_trials(deepcopy=False, states=(TrialState.WAITING,))
+    }
     for trial in stale:
         study.tell(trial.number, state=TrialState.FAIL)
         if trial.number not in queued and len(trial.params) == searched:
@@ -229,9 +244,18 @@ def _finished(study) -> list:
 # ------------------------------------------------------------------------- trials --------
 def _jobs(spec: TuneSpec, number: int, params: dict) -> list[Job]:
     inputs = spec.inputs(params)
-    return [Job(f"{number}:{i}:{j}", scenario, controller, spec.stop_time,
-                spec.parameter_sets, inputs, "tune")
-            for i, scenario, j, controller in spec.runs()]
+    return [
+        Job(
+            f"{number}:{i}:{j}",
+            scenario,
+            controller,
+            spec.stop_time,
+            spec.parameter_sets,
+            inputs,
+            "tune",
+        )
+        for i, scenario, j, controller in spec.runs()
+    ]
 
 
 def _label(spec: TuneSpec, job_id: str) -> tuple[str, str | None]:
@@ -249,19 +273,29 @@ def _score(spec: TuneSpec, rows: list[dict]) -> tuple[float, dict, dict, dict, s
     and the first error, of one trial's runs."""
     labelled = [(_label(spec, r["run_id"]), r) for r in rows]
     objective = spec.objective.value(
-        [_value(r, spec.objective.metric) for (scen, ctrl), r in labelled
-         if spec.objective.takes(scen, ctrl)])
+        [
+            _value(r, spec.objective.metric)
+            for (scen, ctrl), r in labelled
+            if spec.objective.takes(scen, ctrl)
+        ]
+    )
     violations, worst, where = {}, {}, {}
     for con in spec.constraints:
-        runs = [(f"{s}/{c}" if c else s, _value(r, con.metric)) for (s, c), r in labelled
-                if con.applies(c, s)]
+        runs = [
+            (f"{s}/{c}" if c else s, _value(r, con.metric))
+            for (s, c), r in labelled
+            if con.applies(c, s)
+        ]
         value = con.worst([v for _, v in runs])
         worst[con.id] = value
         violations[con.id] = con.violation(value)
         if runs and math.isfinite(value):
             where[con.id] = next(w for w, v in runs if v == value)
-    errors = [f"{s}/{c}: {r['error']}" if c else f"{s}: {r['error']}"
-              for (s, c), r in labelled if r.get("error")]
+    errors = [
+        f"{s}/{c}: {r['error']}" if c else f"{s}: {r['error']}"
+        for (s, c), r in labelled
+        if r.get("error")
+    ]
     return objective, violations, worst, where, errors[0] if errors else ""
 
 
@@ -270,9 +304,15 @@ def _tell(study, trial, spec: TuneSpec, rows: list[dict]):
     objective, violations, worst, where, error = _score(spec, rows)
     for key, value in violations.items():
         trial.set_constraint(key, value)
-    trial.set_user_attr(RESULT, {  # one attribute: one storage transaction
-        "worst": results.json_safe_items(worst),
-        "where": where, "error": error, "wall_time": sum(r["wall_time"] for r in rows)})
+    trial.set_user_attr(
+        RESULT,
+        {  # one attribute: one storage transaction
+            "worst": results.json_safe_items(worst),
+            "where": where,
+            "error": error,
+            "wall_time": sum(r["wall_time"] for r in rows),
+        },
+    )
     return study.tell(trial, objective)
 
 
@@ -292,11 +332,15 @@ def _progress(spec: TuneSpec, quiet: bool, finished: list):
         elapsed = time.perf_counter() - start
         left = spec.trials - len(finished)
         eta = f", ETA {elapsed / ran * left:.0f} s" if ran and left > 0 else ""
-        found = (f"best feasible {best.value:.6g} (trial {best.number})"
-                 if best is not None and _feasible(best) and math.isfinite(best.value)
-                 else "no feasible trial yet")
-        progress.show(f"tune [{len(finished)}/{spec.trials}] {found}, {feasible} feasible"
-                      f"{eta}", last=left <= 0)
+        found = (
+            f"best feasible {best.value:.6g} (trial {best.number})"
+            if best is not None and _feasible(best) and math.isfinite(best.value)
+            else "no feasible trial yet"
+        )
+        progress.show(
+            f"tune [{len(finished)}/{spec.trials}] {found}, {feasible} feasible{eta}",
+            last=left <= 0,
+        )
 
     return show
 
@@ -327,9 +371,15 @@ def _best(spec: TuneSpec, trials: list):
     return min(trials, key=_rank(spec), default=None)
 
 
-def run(spec: TuneSpec, out: Path, workers: int = 1, quiet: bool = False,
-        dask: str | None = None, scheduler: str | None = None,
-        stop_token: StopToken | None = None) -> Outcome:
+def run(
+    spec: TuneSpec,
+    out: Path,
+    workers: int = 1,
+    quiet: bool = False,
+    dask: str | None = None,
+    scheduler: str | None = None,
+    stop_token: StopToken | None = None,
+) -> Outcome:
     """Run (or resume) the tune into ``out``; write its results; say how it ended. Once
     ``stop_token`` is set it ends after the trials under way, keeping every finished one."""
     digests, types = check(spec)
@@ -353,18 +403,23 @@ def run(spec: TuneSpec, out: Path, workers: int = 1, quiet: bool = False,
                 _requeue_running(study, len(distributions))
                 _search(spec, study, distributions, executor, quiet, out)
                 if executor.stop:
-                    raise CosimError(f"tune interrupted: {len(_finished(study))} of "
-                                     f"{spec.trials} trials are in {db}; run it again into "
-                                     "the same folder to resume")
+                    raise CosimError(
+                        f"tune interrupted: {len(_finished(study))} of "
+                        f"{spec.trials} trials are in {db}; run it again into "
+                        "the same folder to resume"
+                    )
                 try:
                     return write(spec, study, out, identity, types)
                 except InputError as exc:  # a full disk, say: the trials are in tune.db
-                    raise CosimError(f"{exc}; the trials are kept in {db}: run it again "
-                                     "into the same folder to write the results") from None
+                    raise CosimError(
+                        f"{exc}; the trials are kept in {db}: run it again "
+                        "into the same folder to write the results"
+                    ) from None
 
 
-def _search(spec: TuneSpec, study, distributions: dict, executor: Executor, quiet: bool,
-            out: Path) -> None:
+def _search(
+    spec: TuneSpec, study, distributions: dict, executor: Executor, quiet: bool, out: Path
+) -> None:
     """Ask, run and tell trials until the budget is spent (or an interrupt)."""
     finished = _finished(study)
     show = _progress(spec, quiet, finished)
@@ -388,7 +443,8 @@ def _search(spec: TuneSpec, study, distributions: dict, executor: Executor, quie
                     raise CosimError(
                         f"tune stopped: a run of trial {number} could not run here: "
                         f"{row['error']}; {len(finished)} finished trials are kept in "
-                        f"{out / 'tune.db'}: run it again into the same folder to resume")
+                        f"{out / 'tune.db'}: run it again into the same folder to resume"
+                    )
                 rows[number].append(row)
                 if len(rows[number]) == len(jobs[number]):
                     finished.append(_tell(study, trials[number], spec, rows[number]))
@@ -398,8 +454,13 @@ def _search(spec: TuneSpec, study, distributions: dict, executor: Executor, quie
 
 # ------------------------------------------------------------------------ results --------
 def _result(trial) -> dict:
-    return {"worst": {}, "where": {}, "error": "", "wall_time": None,
-            **trial.user_attrs.get(RESULT, {})}
+    return {
+        "worst": {},
+        "where": {},
+        "error": "",
+        "wall_time": None,
+        **trial.user_attrs.get(RESULT, {}),
+    }
 
 
 def table(spec: TuneSpec, trials: list) -> pd.DataFrame:
@@ -409,8 +470,11 @@ def table(spec: TuneSpec, trials: list) -> pd.DataFrame:
     for t in trials:
         result = _result(t)
         worst = result["worst"]
-        row = {"trial": t.number, **spec.inputs(t.params),
-               f"objective:{spec.objective.metric}": t.value}
+        row = {
+            "trial": t.number,
+            **spec.inputs(t.params),
+            f"objective:{spec.objective.metric}": t.value,
+        }
         for con in spec.constraints:
             row[con.id] = worst.get(con.id)
         row["worst_violation"] = max(t.constraints.values(), default=None)
@@ -436,8 +500,10 @@ def _misses(spec: TuneSpec, trial) -> str:
             why = f" ({result['error']})" if result["error"] else ""
             parts.append(f"{con.metric} has no value{why}")
         else:
-            parts.append(f"{con.metric} = {value:.4g} {sign} {con.bound:g} on "
-                         f"{where.get(con.id, '?')} (by {abs(value - con.bound):.3g})")
+            parts.append(
+                f"{con.metric} = {value:.4g} {sign} {con.bound:g} on "
+                f"{where.get(con.id, '?')} (by {abs(value - con.bound):.3g})"
+            )
     return "; ".join(parts)
 
 
@@ -454,11 +520,19 @@ def _ssv(spec: TuneSpec, trial, feasible: bool, types: dict[str, str]) -> bytes:
         elif types.get(key) == "Real":
             values[key] = float(value)
     metric = spec.objective.metric
-    state = "feasible" if feasible else ("INFEASIBLE, the least-violating trial: "
-                                         + _misses(spec, trial))
-    return ssv_bytes(values, "tune-best", printable(
-        f"trial {trial.number} of {spec.path.name}: {spec.objective.aggregate} {metric} = "
-        f"{trial.value:.6g}; {state}"))
+    state = (
+        "feasible"
+        if feasible
+        else ("INFEASIBLE, the least-violating trial: " + _misses(spec, trial))
+    )
+    return ssv_bytes(
+        values,
+        "tune-best",
+        printable(
+            f"trial {trial.number} of {spec.path.name}: {spec.objective.aggregate} {metric} = "
+            f"{trial.value:.6g}; {state}"
+        ),
+    )
 
 
 def write(spec: TuneSpec, study, out: Path, identity: str, types: dict[str, str]) -> Outcome:
@@ -470,19 +544,31 @@ def write(spec: TuneSpec, study, out: Path, identity: str, types: dict[str, str]
     frame = table(spec, trials)
     results.write_text(out / "trials.csv", frame.to_csv(index=False, float_format="%.17g"))
     feasible = best is not None and _feasible(best)
-    info = None if best is None else {
-        "trial": best.number, "feasible": feasible, "objective": _plain(best.value),
-        "parameters": spec.inputs(best.params),
-        "constraints": {k: _plain(v) for k, v in best.constraints.items()},
-        "worst": _result(best)["worst"],
-    }
+    info = (
+        None
+        if best is None
+        else {
+            "trial": best.number,
+            "feasible": feasible,
+            "objective": _plain(best.value),
+            "parameters": spec.inputs(best.params),
+            "constraints": {k: _plain(v) for k, v in best.constraints.items()},
+            "worst": _result(best)["worst"],
+        }
+    )
     summary = {
-        "spec": str(spec.path), "spec_sha256": identity, "seed": spec.seed,
-        "sampler": spec.sampler, "trials": len(trials),
+        "spec": str(spec.path),
+        "spec_sha256": identity,
+        "seed": spec.seed,
+        "sampler": spec.sampler,
+        "trials": len(trials),
         "failed_trials": len(study.get_trials(deepcopy=False, states=(TrialState.FAIL,))),
         "feasible": int(frame.feasible.sum()) if len(frame) else 0,
-        "objective": {"metric": spec.objective.metric, "aggregate": spec.objective.aggregate,
-                      "direction": spec.objective.direction},
+        "objective": {
+            "metric": spec.objective.metric,
+            "aggregate": spec.objective.aggregate,
+            "direction": spec.objective.direction,
+        },
         "constraints": [con.id for con in spec.constraints],
         "best": info,
     }
@@ -492,20 +578,28 @@ def write(spec: TuneSpec, study, out: Path, identity: str, types: dict[str, str]
     plot(frame, spec, out / "tune.png")
     if best is None:
         return Outcome(False, "no trial finished", info)
-    if not math.isfinite(best.value) and (feasible or not any(
-            math.isfinite(t.value) for t in trials)):
+    if not math.isfinite(best.value) and (
+        feasible or not any(math.isfinite(t.value) for t in trials)
+    ):
         error = _result(best)["error"]
         who = "feasible trial" if feasible else "trial"
-        return Outcome(False, f"no {who} in {len(trials)} gave the objective a value; trial "
-                              f"{best.number}: {error or _no_value(spec.objective.metric)}",
-                       info)
+        return Outcome(
+            False,
+            f"no {who} in {len(trials)} gave the objective a value; trial "
+            f"{best.number}: {error or _no_value(spec.objective.metric)}",
+            info,
+        )
     if feasible:
-        line = (f"best feasible trial {best.number}: {spec.objective.aggregate} "
-                f"{spec.objective.metric} = {best.value:.6g} ({summary['feasible']} of "
-                f"{len(trials)} trials feasible)")
+        line = (
+            f"best feasible trial {best.number}: {spec.objective.aggregate} "
+            f"{spec.objective.metric} = {best.value:.6g} ({summary['feasible']} of "
+            f"{len(trials)} trials feasible)"
+        )
         return Outcome(True, line, info)
-    line = (f"no feasible trial in {len(trials)}: the least-violating is trial {best.number}, "
-            f"{_misses(spec, best)}")
+    line = (
+        f"no feasible trial in {len(trials)}: the least-violating is trial {best.number}, "
+        f"{_misses(spec, best)}"
+    )
     return Outcome(False, line, info)
 
 
@@ -535,8 +629,9 @@ def plot(frame: pd.DataFrame, spec: TuneSpec, path: Path) -> Path:
     objective = f"objective:{spec.objective.metric}"
     constrained = bool(spec.constraints)
     if len(frame):
-        x = pd.to_numeric(frame.worst_violation if constrained else frame.trial,
-                          errors="coerce").to_numpy(dtype=float)
+        x = pd.to_numeric(
+            frame.worst_violation if constrained else frame.trial, errors="coerce"
+        ).to_numpy(dtype=float)
         y = pd.to_numeric(frame[objective], errors="coerce").to_numpy()
         shown = np.isfinite(x) & np.isfinite(y)
         ok = frame.feasible.to_numpy(dtype=bool)
@@ -545,24 +640,43 @@ def plot(frame: pd.DataFrame, spec: TuneSpec, path: Path) -> Path:
         sign = 1.0 if spec.objective.direction == "minimize" else -1.0
         front = _front(x[shown], sign * y[shown])
         if len(front):
-            ax.step(x[shown][front], y[shown][front], where="post", color="black",
-                    linewidth=1, label="Pareto front" if constrained else "best so far")
+            ax.step(
+                x[shown][front],
+                y[shown][front],
+                where="post",
+                color="black",
+                linewidth=1,
+                label="Pareto front" if constrained else "best so far",
+            )
         if (shown & ok).any():
             best = np.flatnonzero(shown & ok)[np.argmin(sign * y[shown & ok])]
-            ax.scatter([x[best]], [y[best]], marker="*", s=160, color="tab:red",
-                       label=f"best feasible (trial {frame.trial.iloc[best]})", zorder=3)
+            ax.scatter(
+                [x[best]],
+                [y[best]],
+                marker="*",
+                s=160,
+                color="tab:red",
+                label=f"best feasible (trial {frame.trial.iloc[best]})",
+                zorder=3,
+            )
         if (~shown).any():
-            ax.set_title(f"{int((~shown).sum())} trial(s) without a value not shown",
-                         fontsize="small")
+            ax.set_title(
+                f"{int((~shown).sum())} trial(s) without a value not shown", fontsize="small"
+            )
         if constrained:
             ax.axvline(0.0, color="tab:red", linewidth=0.8, linestyle="--")
         values = y[shown]
         if len(values) and values.min() > 0 and values.max() > 10 * values.min():
             ax.set_yscale("log")
-    ax.set_xlabel("worst constraint violation, relative to its bound [1] (<= 0: met)"
-                  if constrained else "trial")
-    ax.set_ylabel(f"{spec.objective.aggregate} {spec.objective.metric} "
-                  f"[{units.get(spec.objective.metric, '1')}]")
+    ax.set_xlabel(
+        "worst constraint violation, relative to its bound [1] (<= 0: met)"
+        if constrained
+        else "trial"
+    )
+    ax.set_ylabel(
+        f"{spec.objective.aggregate} {spec.objective.metric} "
+        f"[{units.get(spec.objective.metric, '1')}]"
+    )
     ax.legend(fontsize="small")
     fig.tight_layout()
     return save_figure(fig, path)

@@ -45,18 +45,23 @@ from pathlib import Path
 from . import plugins
 from .campaign import read_toml, scenario_reference
 from .errors import InputError
-from .parameters import (
-    ParameterSet,
-    ParameterValue,
-    checked,
-    finite,
-    split_name,
-    values_table,
-)
+from .parameters import ParameterSet, ParameterValue, checked, finite, split_name, values_table
 
-_TOP = {"scenarios", "controllers", "stop_time", "trials", "seed", "sampler", "startup_trials",
-        "parallel_trials", "search", "fixed", "objective", "constraints",
-        "scenario_controllers"}
+_TOP = {
+    "scenarios",
+    "controllers",
+    "stop_time",
+    "trials",
+    "seed",
+    "sampler",
+    "startup_trials",
+    "parallel_trials",
+    "search",
+    "fixed",
+    "objective",
+    "constraints",
+    "scenario_controllers",
+}
 _OBJECTIVE = {"metric", "aggregate", "direction", "controllers", "scenarios"}
 SAMPLERS = ("tpe", "random")
 AGGREGATES = ("max", "mean", "min")
@@ -81,12 +86,16 @@ class Constraint:
     def id(self) -> str:
         sign = "<=" if self.kind == "max" else ">="
         scope = "/".join(p for p in (self.scenario, self.controller) if p)
-        return f"{scope}:{self.metric}{sign}{self.bound:g}" if scope else \
-            f"{self.metric}{sign}{self.bound:g}"
+        return (
+            f"{scope}:{self.metric}{sign}{self.bound:g}"
+            if scope
+            else f"{self.metric}{sign}{self.bound:g}"
+        )
 
     def applies(self, controller: str | None, scenario: str | None = None) -> bool:
         return (self.controller is None or self.controller == controller) and (
-            self.scenario is None or self.scenario == scenario)
+            self.scenario is None or self.scenario == scenario
+        )
 
     def worst(self, values: Sequence[float]) -> float:
         """The worst of the runs' values (NaN if any run has none)."""
@@ -112,8 +121,9 @@ class Objective:
 
     def takes(self, scenario: str, controller: str | None) -> bool:
         """Whether the run of ``controller`` on ``scenario`` counts towards the objective."""
-        return ((self.controllers is None or controller in self.controllers)
-                and (self.scenarios is None or scenario in self.scenarios))
+        return (self.controllers is None or controller in self.controllers) and (
+            self.scenarios is None or scenario in self.scenarios
+        )
 
     def value(self, values: Sequence[float]) -> float:
         """The aggregate of the runs' values; the worst possible if any run has none."""
@@ -151,16 +161,25 @@ class TuneSpec:
         out = []
         for i, scenario in enumerate(self.scenarios):
             only = self.scenario_controllers.get(scenario_label(scenario))
-            out += [(i, scenario, j, c) for j, c in enumerate(self.controllers)
-                    if only is None or c in only]
+            out += [
+                (i, scenario, j, c)
+                for j, c in enumerate(self.controllers)
+                if only is None or c in only
+            ]
         return out
 
     def sha256(self, scenario_digests: Sequence[str] = ()) -> str:
         """Identity of the search: the spec (not its budget), the seed, the parameter sets
         given on the command line and the scenarios' content."""
-        key = json.dumps([self.content, self.seed,
-                          [[p.layer, sorted(p.values.items())] for p in self.parameter_sets],
-                          list(scenario_digests)], sort_keys=True)
+        key = json.dumps(
+            [
+                self.content,
+                self.seed,
+                [[p.layer, sorted(p.values.items())] for p in self.parameter_sets],
+                list(scenario_digests),
+            ],
+            sort_keys=True,
+        )
         return hashlib.sha256(key.encode()).hexdigest()
 
     def inputs(self, params: dict[str, ParameterValue]) -> dict[str, ParameterValue]:
@@ -187,8 +206,12 @@ def _choice(data: dict, key: str, default: str, allowed: tuple[str, ...], where:
 
 
 def _names(value, where: str) -> tuple[str, ...]:
-    if not isinstance(value, list) or not value or not all(
-            isinstance(v, str) and v for v in value) or len(set(value)) != len(value):
+    if (
+        not isinstance(value, list)
+        or not value
+        or not all(isinstance(v, str) and v for v in value)
+        or len(set(value)) != len(value)
+    ):
         raise InputError(f"{where} must be a non-empty list of distinct names")
     return tuple(value)
 
@@ -197,24 +220,28 @@ def _search(key: str, spec, where: str, keys: set[str]) -> dict:
     w = f"{where}: search.{key}"
     split_name(key, w)
     if not isinstance(spec, dict) or len(spec) != 1:
-        raise InputError(f"{w} must be one of {{ uniform | log_uniform | values | same_as "
-                         "= ... }")
+        raise InputError(f"{w} must be one of {{ uniform | log_uniform | values | same_as = ... }}")
     kind, args = next(iter(spec.items()))
     if kind == "same_as":
         if not isinstance(args, str) or args not in keys or args == key:
             raise InputError(f"{w}: same_as must name another searched parameter")
         return spec
     if kind in ("normal", "range"):
-        raise InputError(f"{w}: {kind} is for campaigns; a search needs uniform, log_uniform "
-                         "or values")
+        raise InputError(
+            f"{w}: {kind} is for campaigns; a search needs uniform, log_uniform or values"
+        )
     if kind == "values":
         if not isinstance(args, list) or not args:
             raise InputError(f"{w}: values needs a non-empty list")
         for v in args:
             if not isinstance(v, bool | str | int | float):
                 raise InputError(f"{w}: values must be numbers, true/false or text")
-        values = [finite(v, w) if isinstance(v, int | float) and not isinstance(v, bool)
-                  else checked(v, w) for v in args]
+        values = [
+            finite(v, w)
+            if isinstance(v, int | float) and not isinstance(v, bool)
+            else checked(v, w)
+            for v in args
+        ]
         if len(set(map(repr, values))) != len(values):
             raise InputError(f"{w}: values must be distinct")
         return {kind: values}
@@ -244,13 +271,17 @@ def _metric(name, where: str) -> str:
     return plugins.check_metric(name, where)
 
 
-def _bounds(metric: str, bounds, where: str, controller: str | None = None,
-            scenario: str | None = None) -> list[Constraint]:
+def _bounds(
+    metric: str, bounds, where: str, controller: str | None = None, scenario: str | None = None
+) -> list[Constraint]:
     if not isinstance(bounds, dict) or not bounds or set(bounds) - {"max", "min"}:
         raise InputError(f"{where} must be {{ max = x }} and/or {{ min = x }}")
     _metric(metric, where)
-    return [Constraint(metric, kind, finite(bounds[kind], f"{where}.{kind}"), controller,
-                       scenario) for kind in ("max", "min") if kind in bounds]
+    return [
+        Constraint(metric, kind, finite(bounds[kind], f"{where}.{kind}"), controller, scenario)
+        for kind in ("max", "min")
+        if kind in bounds
+    ]
 
 
 def scenario_label(reference: Path | str) -> str:
@@ -258,15 +289,18 @@ def scenario_label(reference: Path | str) -> str:
     return Path(str(reference)).stem
 
 
-def _scope(key: str, w: str, controllers: tuple[str | None, ...],
-           scenarios: tuple[str, ...]) -> tuple[str | None, str | None]:
+def _scope(
+    key: str, w: str, controllers: tuple[str | None, ...], scenarios: tuple[str, ...]
+) -> tuple[str | None, str | None]:
     """(controller, scenario) of a constraints sub-table: ``controller``, ``scenario`` or
     ``"scenario/controller"``."""
     scenario, slash, controller = key.rpartition("/")
     if slash:
         if scenario not in scenarios or controller not in controllers:
-            raise InputError(f"{w}: {key!r} must be 'scenario/controller' of the spec's "
-                             f"scenarios ({', '.join(scenarios)}) and controllers")
+            raise InputError(
+                f"{w}: {key!r} must be 'scenario/controller' of the spec's "
+                f"scenarios ({', '.join(scenarios)}) and controllers"
+            )
         return controller, scenario
     if key in controllers:
         return key, None
@@ -275,15 +309,20 @@ def _scope(key: str, w: str, controllers: tuple[str | None, ...],
     raise InputError(f"{w}: {key!r} is not one of the spec's controllers or scenarios")
 
 
-def _constraints(data, where: str, controllers: tuple[str | None, ...],
-                 scenarios: tuple[str, ...]) -> tuple[Constraint, ...]:
+def _constraints(
+    data, where: str, controllers: tuple[str | None, ...], scenarios: tuple[str, ...]
+) -> tuple[Constraint, ...]:
     if not isinstance(data, dict):
         raise InputError(f"{where}: constraints must be a table")
     out: list[Constraint] = []
     for key, value in data.items():
         w = f"{where}: constraints.{key}"
-        scoped = isinstance(value, dict) and value and not set(value) <= {"max", "min"} \
+        scoped = (
+            isinstance(value, dict)
+            and value
+            and not set(value) <= {"max", "min"}
             and all(isinstance(v, dict) for v in value.values())
+        )
         if scoped or "/" in key or key in controllers or key in scenarios:
             controller, scenario = _scope(key, w, controllers, scenarios)
             if not isinstance(value, dict) or not value:
@@ -295,24 +334,28 @@ def _constraints(data, where: str, controllers: tuple[str | None, ...],
     return tuple(out)
 
 
-def _objective(data, where: str, controllers: tuple[str | None, ...],
-               scenarios: tuple[str, ...]) -> Objective:
+def _objective(
+    data, where: str, controllers: tuple[str | None, ...], scenarios: tuple[str, ...]
+) -> Objective:
     if not isinstance(data, dict):
-        raise InputError(f"{where}: needs an [objective] table with metric = \"...\"")
+        raise InputError(f'{where}: needs an [objective] table with metric = "..."')
     unknown = sorted(set(data) - _OBJECTIVE)
     if unknown:
         raise InputError(f"{where}: objective: unknown key {unknown[0]!r}")
     if "metric" not in data:
-        raise InputError(f"{where}: objective needs metric = \"...\"")
-    return Objective(_metric(data["metric"], f"{where}: objective.metric"),
-                     _choice(data, "aggregate", "max", AGGREGATES, f"{where}: objective"),
-                     _choice(data, "direction", "minimize", DIRECTIONS, f"{where}: objective"),
-                     _subset(data, "controllers", controllers, f"{where}: objective"),
-                     _subset(data, "scenarios", scenarios, f"{where}: objective"))
+        raise InputError(f'{where}: objective needs metric = "..."')
+    return Objective(
+        _metric(data["metric"], f"{where}: objective.metric"),
+        _choice(data, "aggregate", "max", AGGREGATES, f"{where}: objective"),
+        _choice(data, "direction", "minimize", DIRECTIONS, f"{where}: objective"),
+        _subset(data, "controllers", controllers, f"{where}: objective"),
+        _subset(data, "scenarios", scenarios, f"{where}: objective"),
+    )
 
 
-def _subset(data: dict, key: str, known: tuple[str | None, ...], where: str,
-            kind: str | None = None) -> tuple[str, ...] | None:
+def _subset(
+    data: dict, key: str, known: tuple[str | None, ...], where: str, kind: str | None = None
+) -> tuple[str, ...] | None:
     """``data[key]``: names among the spec's ``known`` ``kind`` (controllers or scenarios;
     default: ``key``); None when ``data`` has no ``key``."""
     if key not in data:
@@ -320,43 +363,54 @@ def _subset(data: dict, key: str, known: tuple[str | None, ...], where: str,
     names = _names(data[key], f"{where}.{key}")
     for name in names:
         if name not in known:
-            raise InputError(f"{where}.{key}: {name!r} is not one of the spec's "
-                             f"{kind or key} ({', '.join(str(k) for k in known)})")
+            raise InputError(
+                f"{where}.{key}: {name!r} is not one of the spec's "
+                f"{kind or key} ({', '.join(str(k) for k in known)})"
+            )
     return names
 
 
-def _scenario_controllers(data, where: str, controllers: tuple[str | None, ...],
-                          scenarios: tuple[str, ...]) -> dict[str, tuple[str, ...]]:
+def _scenario_controllers(
+    data, where: str, controllers: tuple[str | None, ...], scenarios: tuple[str, ...]
+) -> dict[str, tuple[str, ...]]:
     w = f"{where}: scenario_controllers"
     if not isinstance(data, dict):
         raise InputError(f"{w} must be a table of scenario = [controllers]")
     out: dict[str, tuple[str, ...]] = {}
     for key in data:
         if key not in scenarios:
-            raise InputError(f"{w}: {key!r} is not one of the spec's scenarios "
-                             f"({', '.join(scenarios)})")
+            raise InputError(
+                f"{w}: {key!r} is not one of the spec's scenarios ({', '.join(scenarios)})"
+            )
         out[key] = _subset(data, key, controllers, w, "controllers") or ()
     return out
 
 
-def load(path: Path, trials: int | None = None, seed: int | None = None,
-         parameter_sets: Sequence[ParameterSet] = ()) -> TuneSpec:
+def load(
+    path: Path,
+    trials: int | None = None,
+    seed: int | None = None,
+    parameter_sets: Sequence[ParameterSet] = (),
+) -> TuneSpec:
     """Read and check a tune spec (errors name the key); ``trials`` and ``seed`` override
     the spec's, ``parameter_sets`` (``--parameters``, ``--set``) go under the trials'."""
     path = Path(path)
     data = read_toml(path, "tune spec", _TOP)
     where = str(path)
     if "scenarios" not in data:
-        raise InputError(f"{where}: needs scenarios = [\"name or path\", ...]")
-    scenarios = tuple(scenario_reference(s, path, where, "tune spec")
-                      for s in _names(data["scenarios"], f"{where}: scenarios"))
+        raise InputError(f'{where}: needs scenarios = ["name or path", ...]')
+    scenarios = tuple(
+        scenario_reference(s, path, where, "tune spec")
+        for s in _names(data["scenarios"], f"{where}: scenarios")
+    )
     labels = [scenario_label(s) for s in scenarios]
     if len(set(labels)) != len(labels):
-        raise InputError(f"{where}: scenarios must have distinct file names (constraints "
-                         "name them so)")
+        raise InputError(
+            f"{where}: scenarios must have distinct file names (constraints name them so)"
+        )
     controllers: tuple[str | None, ...] = (
-        _names(data["controllers"], f"{where}: controllers") if "controllers" in data
-        else (None,))
+        _names(data["controllers"], f"{where}: controllers") if "controllers" in data else (None,)
+    )
     stop = finite(data["stop_time"], f"{where}: stop_time") if "stop_time" in data else None
     search_raw = data.get("search")
     if not isinstance(search_raw, dict) or not search_raw:
@@ -364,8 +418,9 @@ def load(path: Path, trials: int | None = None, seed: int | None = None,
     search = {k: _search(k, v, where, set(search_raw)) for k, v in search_raw.items()}
     for key, spec in search.items():
         if "same_as" in spec and "same_as" in search[spec["same_as"]]:
-            raise InputError(f"{where}: search.{key}: same_as must name a searched "
-                             "parameter, not a tied one")
+            raise InputError(
+                f"{where}: search.{key}: same_as must name a searched parameter, not a tied one"
+            )
     if all("same_as" in spec for spec in search.values()):
         raise InputError(f"{where}: search: nothing is searched, only tied")
     fixed = _fixed(data.get("fixed", {}), where)
@@ -373,7 +428,7 @@ def load(path: Path, trials: int | None = None, seed: int | None = None,
         if key in search:
             raise InputError(f"{where}: fixed.{key} is also searched")
     if "objective" not in data:
-        raise InputError(f"{where}: needs an [objective] table with metric = \"...\"")
+        raise InputError(f'{where}: needs an [objective] table with metric = "..."')
     runs = len(scenarios) * len(controllers)  # an upper bound (scenario_controllers)
     if runs > MAX_RUNS_PER_TRIAL:
         raise InputError(f"{where}: {runs} runs per trial is more than {MAX_RUNS_PER_TRIAL}")
@@ -385,16 +440,22 @@ def load(path: Path, trials: int | None = None, seed: int | None = None,
         seed_value = _whole({"seed": seed}, "seed", 0, "--seed", 0, 2**32 - 1)
     content = {k: v for k, v in data.items() if k != "trials"}
     return TuneSpec(
-        path=path, scenarios=scenarios, controllers=controllers, stop_time=stop,
-        trials=budget, seed=seed_value,
+        path=path,
+        scenarios=scenarios,
+        controllers=controllers,
+        stop_time=stop,
+        trials=budget,
+        seed=seed_value,
         sampler=_choice(data, "sampler", "tpe", SAMPLERS, where),
         startup_trials=_whole(data, "startup_trials", 10, where, 0, MAX_TRIALS),
         parallel_trials=_whole(data, "parallel_trials", 1, where, 1, 1024),
-        search=search, fixed=fixed,
+        search=search,
+        fixed=fixed,
         objective=_objective(data["objective"], where, controllers, tuple(labels)),
-        constraints=_constraints(data.get("constraints", {}), where, controllers,
-                                 tuple(labels)),
+        constraints=_constraints(data.get("constraints", {}), where, controllers, tuple(labels)),
         scenario_controllers=_scenario_controllers(
-            data.get("scenario_controllers", {}), where, controllers, tuple(labels)),
+            data.get("scenario_controllers", {}), where, controllers, tuple(labels)
+        ),
         parameter_sets=tuple(parameter_sets),
-        content=json.dumps(content, sort_keys=True, default=str))
+        content=json.dumps(content, sort_keys=True, default=str),
+    )

@@ -16,7 +16,18 @@ ROOT = FAULTS.parents[1]
 def faulty_plant(tmp_path_factory, fmu_dir) -> Path:
     """``FaultyPlant.fmu``: the AUVPlant contract with injectable faults."""
     out = tmp_path_factory.mktemp("faulty")
-    subprocess.run([sys.executable, str(ROOT / "build.py"), "--script",
-                    str(FAULTS / "faulty_plant.py"), "--model-id", "FaultyPlant", "--out",
-                    str(out)], check=True, capture_output=True)
+    subprocess.run(
+        [
+            sys.executable,
+            str(ROOT / "build.py"),
+            "--script",
+            str(FAULTS / "faulty_plant.py"),
+            "--model-id",
+            "FaultyPlant",
+            "--out",
+            str(out),
+        ],
+        check=True,
+        capture_output=True,
+    )
     return out / "FaultyPlant.fmu"

@@ -29,11 +29,19 @@ __all__ = ["helix_text"]
 SCENARIOS = ROOT / "scenarios"
 
 
-def cosim(*args: str, cwd: Path | None = None, timeout: float = 600,
-          **popen) -> subprocess.CompletedProcess:
+def cosim(
+    *args: str, cwd: Path | None = None, timeout: float = 600, **popen
+) -> subprocess.CompletedProcess:
     """``python -m cosim ARGS``, output captured."""
-    return subprocess.run([sys.executable, "-m", "cosim", *args], capture_output=True,
-                          text=True, cwd=cwd, env=os.environ.copy(), timeout=timeout, **popen)
+    return subprocess.run(
+        [sys.executable, "-m", "cosim", *args],
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+        env=os.environ.copy(),
+        timeout=timeout,
+        **popen,
+    )
 
 
 def scenario_with(tmp_path: Path, replace: dict[str, str], name: str = "faulty.toml") -> Path:
@@ -48,20 +56,26 @@ def scenario_with(tmp_path: Path, replace: dict[str, str], name: str = "faulty.t
 
 
 @contextmanager
-def logged_instance(path: Path, name: str, on_log: Callable[[int, str], None],
-                    folder: Path | None = None) -> Iterator[tuple[FMU2Slave, ModelDescription]]:
+def logged_instance(
+    path: Path, name: str, on_log: Callable[[int, str], None], folder: Path | None = None
+) -> Iterator[tuple[FMU2Slave, ModelDescription]]:
     """An instantiated FMU (plain fmpy calls) whose log messages go to ``on_log(status,
     message)``; extracted below ``folder``, freed and removed at the end."""
     md = read_model_description(str(path))
     unzipdir = extract(str(path), tempfile.mkdtemp(prefix="faults-", dir=folder))
     callbacks = fmi2CallbackFunctions()
     callbacks.logger = fmi2CallbackLoggerTYPE(
-        lambda env, instance, status, category, message: on_log(status, message.decode()))
+        lambda env, instance, status, category, message: on_log(status, message.decode())
+    )
     callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
     callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
     addLoggerProxy(ctypes.byref(callbacks))
-    slave = FMU2Slave(guid=md.guid, unzipDirectory=unzipdir,
-                      modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
+    slave = FMU2Slave(
+        guid=md.guid,
+        unzipDirectory=unzipdir,
+        modelIdentifier=md.coSimulation.modelIdentifier,
+        instanceName=name,
+    )
     slave.instantiate(callbacks=callbacks, loggingOn=True)
     try:
         yield slave, md

@@ -47,9 +47,12 @@ def raw_cycle(pool: InstancePool, sc) -> None:
     """Instantiate, initialize, step 5 times, terminate and free each FMU with fmpy."""
     for comp in sc.components:
         md, unzipdir = pool.archive(comp)
-        slave = FMU2Slave(guid=md.guid, unzipDirectory=unzipdir,
-                          modelIdentifier=md.coSimulation.modelIdentifier,
-                          instanceName=comp.name)
+        slave = FMU2Slave(
+            guid=md.guid,
+            unzipDirectory=unzipdir,
+            modelIdentifier=md.coSimulation.modelIdentifier,
+            instanceName=comp.name,
+        )
         slave.instantiate()
         slave.setupExperiment(startTime=0.0)
         slave.enterInitializationMode()
@@ -85,11 +88,18 @@ def main(mode: str = "new", cycles: int = 1000, warmup: int = 100) -> dict:
     for _ in range(20):
         Master(sc).run()
     return {
-        "mode": mode, "cycles": cycles, "warmup": warmup, "instances_made": made,
-        "rss_after_warmup_mib": round(warm, 2), "rss_end_mib": round(end, 2),
-        "growth_mib": round(end - warm, 3), "seconds": round(seconds, 1),
-        "fds_before": fds0, "fds_after": len(os.listdir("/proc/self/fd")),
-        "sys_path_before": path0, "sys_path_after": len(sys.path),
+        "mode": mode,
+        "cycles": cycles,
+        "warmup": warmup,
+        "instances_made": made,
+        "rss_after_warmup_mib": round(warm, 2),
+        "rss_end_mib": round(end, 2),
+        "growth_mib": round(end - warm, 3),
+        "seconds": round(seconds, 1),
+        "fds_before": fds0,
+        "fds_after": len(os.listdir("/proc/self/fd")),
+        "sys_path_before": path0,
+        "sys_path_after": len(sys.path),
         "temp_folders_left": sorted(temp_folders() - tmp0),
     }
 

@@ -26,10 +26,17 @@ def _symlink(name: str) -> zipfile.ZipInfo:
     return info
 
 
-@pytest.mark.parametrize("entry", [
-    "../../escaped.txt", "/tmp/escaped-absolute.txt", "resources/../../escaped.txt",
-    _symlink("resources/link"), "C:/escaped.txt",
-], ids=["dotdot", "absolute", "nested-dotdot", "symlink", "drive"])
+@pytest.mark.parametrize(
+    "entry",
+    [
+        "../../escaped.txt",
+        "/tmp/escaped-absolute.txt",
+        "resources/../../escaped.txt",
+        _symlink("resources/link"),
+        "C:/escaped.txt",
+    ],
+    ids=["dotdot", "absolute", "nested-dotdot", "symlink", "drive"],
+)
 def test_an_fmu_with_an_entry_outside_its_folder_is_refused(fmu_dir, tmp_path, entry):
     _evil_fmu(fmu_dir, tmp_path, entry, b"/etc/passwd")
     sc = scenario_with(tmp_path, {'fmu = "AUVPlant"': 'fmu = "Evil.fmu"'})
@@ -42,8 +49,7 @@ def test_an_fmu_with_an_entry_outside_its_folder_is_refused(fmu_dir, tmp_path, e
 
 @pytest.mark.parametrize("fmu", ["../AUVPlant.fmu", "/usr/lib/AUVPlant.fmu"])
 def test_a_scenario_cannot_point_outside_its_folder_and_the_build_folder(tmp_path, fmu):
-    sc = scenario_with(tmp_path,
-                       {'fmu = "AUVPlant"': f'fmu = "{fmu}"'})
+    sc = scenario_with(tmp_path, {'fmu = "AUVPlant"': f'fmu = "{fmu}"'})
     proc = cosim("run", str(sc), "--stop", "0.1", "--out", str(tmp_path / "out.csv"))
     assert proc.returncode == 2
     assert "is outside the scenario's folder and the build folder" in proc.stderr
@@ -62,6 +68,6 @@ def test_a_campaign_cannot_point_outside_its_folder_and_the_scenarios(tmp_path):
 
 def test_a_scenario_file_is_data_never_code(tmp_path):
     sc = tmp_path / "code.toml"
-    sc.write_text('name = "__import__(\'os\').system(\'touch pwned\')"\n')
+    sc.write_text("name = \"__import__('os').system('touch pwned')\"\n")
     proc = cosim("run", str(sc), cwd=tmp_path)
     assert proc.returncode == 2 and not (tmp_path / "pwned").exists()

@@ -22,8 +22,9 @@ NAN, INF = float("nan"), float("inf")
 def allocation(fmu_dir):
     """An initialized ThrusterAllocation instance and its log (through real FMI calls)."""
     log: list[str] = []
-    with logged_instance(fmu_dir / "ThrusterAllocation.fmu", "alloc",
-                         lambda status, message: log.append(message)) as (slave, md):
+    with logged_instance(
+        fmu_dir / "ThrusterAllocation.fmu", "alloc", lambda status, message: log.append(message)
+    ) as (slave, md):
         slave.setupExperiment(startTime=0.0)
         slave.enterInitializationMode()
         slave.exitInitializationMode()
@@ -79,10 +80,13 @@ def test_after_a_refused_step_the_fmu_can_go_on(allocation):
 
 def _run_faulty(tmp_path, faulty_plant, fault: str, fault_time: float = 0.5):
     shutil.copy(faulty_plant, tmp_path / "FaultyPlant.fmu")  # a scenario's FMUs: its folder
-    sc = scenario_with(tmp_path, {
-        'fmu = "AUVPlant"': 'fmu = "FaultyPlant.fmu"',
-        "psi0 = 0.0 }":
-            f'psi0 = 0.0, fault = "{fault}", fault_time = {fault_time} }}'})
+    sc = scenario_with(
+        tmp_path,
+        {
+            'fmu = "AUVPlant"': 'fmu = "FaultyPlant.fmu"',
+            "psi0 = 0.0 }": f'psi0 = 0.0, fault = "{fault}", fault_time = {fault_time} }}',
+        },
+    )
     out = tmp_path / "out.csv"
     return cosim("run", str(sc), "--stop", "2", "--out", str(out)), out
 
@@ -95,8 +99,9 @@ def test_a_discarded_step_stops_the_run_with_the_fmus_reason(tmp_path, faulty_pl
     proc, out = _run_faulty(tmp_path, faulty_plant, "discard")
     assert proc.returncode == 1
     assert proc.stderr.count("\n") == 1 and "Traceback" not in proc.stderr
-    assert ("plant: fmi2DoStep failed with status 2 (discard) at t = 0.5: injected discard "
-            "at t = 0.5") in proc.stderr
+    assert (
+        "plant: fmi2DoStep failed with status 2 (discard) at t = 0.5: injected discard at t = 0.5"
+    ) in proc.stderr
     assert not out.exists()
     rows = _incomplete_rows(out)
     assert len(rows) == 1 + 51 and rows[-1].startswith("0.5,")  # t = 0 .. 0.5 complete
@@ -123,8 +128,10 @@ def test_a_bad_string_parameter_stops_initialization_naming_the_call(tmp_path):
     out = tmp_path / "out.csv"
     proc = cosim("run", str(sc), "--stop", "1", "--out", str(out))
     assert proc.returncode == 1
-    assert ("reference: fmi2GetReal at t = 0.0 logged an error: computing the outputs at "
-            "t = 0.0: ValueError: path must be one of") in proc.stderr
+    assert (
+        "reference: fmi2GetReal at t = 0.0 logged an error: computing the outputs at "
+        "t = 0.0: ValueError: path must be one of"
+    ) in proc.stderr
     assert not out.exists()
 
 
@@ -146,11 +153,14 @@ def test_an_error_logged_with_an_ok_step_does_not_stop_the_run(tmp_path, faulty_
 
 def test_a_failed_run_in_compare_is_one_line_too(tmp_path, faulty_plant):
     shutil.copy(faulty_plant, tmp_path / "FaultyPlant.fmu")
-    sc = scenario_with(tmp_path, {
-        'fmu = "AUVPlant"': 'fmu = "FaultyPlant.fmu"',
-        "psi0 = 0.0 }": 'psi0 = 0.0, fault = "discard" }'})
-    proc = cosim("compare", str(sc), "--out", str(tmp_path / "cmp"), "--controllers",
-                 "hybrid")
+    sc = scenario_with(
+        tmp_path,
+        {
+            'fmu = "AUVPlant"': 'fmu = "FaultyPlant.fmu"',
+            "psi0 = 0.0 }": 'psi0 = 0.0, fault = "discard" }',
+        },
+    )
+    proc = cosim("compare", str(sc), "--out", str(tmp_path / "cmp"), "--controllers", "hybrid")
     assert proc.returncode == 1, proc.stderr
     assert proc.stderr.count("\n") == 1 and "Traceback" not in proc.stderr
     assert "scenario helix, hybrid: plant: fmi2DoStep failed with status 2" in proc.stderr
@@ -171,6 +181,8 @@ def test_a_stop_token_ends_the_run_at_the_next_step_and_stays_its_own(fmu_dir, t
         api.run_to_csv("helix", tmp_path / "a.csv", stop=1.0, stop_token=token)
     partial = pd.read_csv(tmp_path / "a.incomplete.csv")
     assert list(partial.time) == [0.0, 0.01] and not (tmp_path / "a.csv").exists()
-    assert cli.main(["run", "helix", "--stop", "0.05", "--out", str(tmp_path / "a.csv"),
-                     "--quiet"]) == 0
+    assert (
+        cli.main(["run", "helix", "--stop", "0.05", "--out", str(tmp_path / "a.csv"), "--quiet"])
+        == 0
+    )
     assert (tmp_path / "a.csv").exists() and not (tmp_path / "a.incomplete.csv").exists()

@@ -21,10 +21,15 @@ def _start(*args: str, cwd: Path) -> subprocess.Popen:
     """``python -m cosim ARGS`` with a temporary folder of its own (``cwd/tmp``)."""
     (cwd / "tmp").mkdir()
     # a session of its own: killpg reaches it and its workers, like Ctrl-C in a terminal
-    return subprocess.Popen([sys.executable, "-m", "cosim", *args], cwd=cwd,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            env={**os.environ, "TMPDIR": str(cwd / "tmp")},
-                            start_new_session=True)
+    return subprocess.Popen(
+        [sys.executable, "-m", "cosim", *args],
+        cwd=cwd,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env={**os.environ, "TMPDIR": str(cwd / "tmp")},
+        start_new_session=True,
+    )
 
 
 def _wait_for(condition, timeout: float = 120.0) -> None:
@@ -36,8 +41,7 @@ def _wait_for(condition, timeout: float = 120.0) -> None:
 
 @pytest.mark.parametrize("signum, status", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
 def test_a_signal_stops_a_run_at_a_step_boundary(fmu_dir, tmp_path, signum, status):
-    proc = _start("run", "helix", "--stop", "3600", "--out", "out.csv", "--quiet",
-                  cwd=tmp_path)
+    proc = _start("run", "helix", "--stop", "3600", "--out", "out.csv", "--quiet", cwd=tmp_path)
     _wait_for(lambda: any(tmp_path.glob(".out.csv.*.tmp")))
     time.sleep(1.0)  # some thousands of steps
     os.killpg(proc.pid, signum)
@@ -45,8 +49,11 @@ def test_a_signal_stops_a_run_at_a_step_boundary(fmu_dir, tmp_path, signum, stat
     assert proc.returncode == status, err
     assert err.count("\n") == 1 and "interrupted at t = " in err and "Traceback" not in err
     assert not (tmp_path / "out.csv").exists()
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["out.incomplete.csv",
-                                                          "out.incomplete.json", "tmp"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        "out.incomplete.csv",
+        "out.incomplete.json",
+        "tmp",
+    ]
     df = pd.read_csv(tmp_path / "out.incomplete.csv")
     assert len(df) > 100 and np.isfinite(df.to_numpy()).all()
     assert np.array_equal(df["time"].to_numpy(), np.arange(len(df)) * 0.01)
@@ -69,8 +76,9 @@ def _campaign(tmp_path: Path, runs: int) -> Path:
 def test_ctrl_c_in_a_campaign_keeps_the_finished_rows_and_resumes(fmu_dir, tmp_path, workers):
     campaign = _campaign(tmp_path, runs=12)
     log = tmp_path / "out" / "runs.jsonl"
-    proc = _start("sweep", str(campaign), "--out", "out", "--workers", workers, "--quiet",
-                  cwd=tmp_path)
+    proc = _start(
+        "sweep", str(campaign), "--out", "out", "--workers", workers, "--quiet", cwd=tmp_path
+    )
     _wait_for(lambda: log.is_file() and len(log.read_text().splitlines()) >= 2)
     os.killpg(proc.pid, signal.SIGINT)
     _, err = proc.communicate(timeout=120)
@@ -80,9 +88,14 @@ def test_ctrl_c_in_a_campaign_keeps_the_finished_rows_and_resumes(fmu_dir, tmp_p
     assert 2 <= len(rows) < 12 and all(r["error"] == "" for r in rows)
     assert not (tmp_path / "out" / "table.csv").exists()
     assert not any((tmp_path / "tmp").iterdir())  # no extraction left, workers killed too
-    resumed = subprocess.run([sys.executable, "-m", "cosim", "sweep", str(campaign), "--out",
-                              "out", "--quiet"], cwd=tmp_path, capture_output=True, text=True,
-                             timeout=600, env=os.environ.copy())
+    resumed = subprocess.run(
+        [sys.executable, "-m", "cosim", "sweep", str(campaign), "--out", "out", "--quiet"],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=600,
+        env=os.environ.copy(),
+    )
     assert resumed.returncode == 0, resumed.stderr
     table = pd.read_csv(tmp_path / "out" / "table.csv")
     assert len(table) == 12 and table["run_id"].is_unique

@@ -30,9 +30,20 @@ def doubled(tmp_path_factory) -> Path:
     original = "self.put(COMMANDS, self.model.outputs(tau(self)))"
     assert original in text
     script.write_text(text.replace(original, DOUBLED))
-    subprocess.run([sys.executable, str(ROOT / "build.py"), "--script", str(script),
-                    "--model-id", "ThrusterAllocation", "--out", str(where / "out")],
-                   check=True, capture_output=True)
+    subprocess.run(
+        [
+            sys.executable,
+            str(ROOT / "build.py"),
+            "--script",
+            str(script),
+            "--model-id",
+            "ThrusterAllocation",
+            "--out",
+            str(where / "out"),
+        ],
+        check=True,
+        capture_output=True,
+    )
     return where / "out" / "ThrusterAllocation.fmu"
 
 
@@ -41,8 +52,12 @@ def _command(path: Path, name: str, where: Path) -> float:
     md = read_model_description(str(path))
     unzipdir = extract(str(path), tempfile.mkdtemp(prefix="isolation-", dir=where))
     vrs = {v.name: v.valueReference for v in md.modelVariables}
-    slave = FMU2Slave(guid=md.guid, unzipDirectory=unzipdir,
-                      modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
+    slave = FMU2Slave(
+        guid=md.guid,
+        unzipDirectory=unzipdir,
+        modelIdentifier=md.coSimulation.modelIdentifier,
+        instanceName=name,
+    )
     slave.instantiate()
     try:
         slave.setupExperiment(startTime=0.0)
@@ -57,8 +72,10 @@ def _command(path: Path, name: str, where: Path) -> float:
 
 def test_two_builds_with_different_code_each_run_their_own(fmu_dir, doubled, tmp_path):
     original = fmu_dir / "ThrusterAllocation.fmu"
-    assert read_model_description(str(original)).coSimulation.modelIdentifier == \
-        read_model_description(str(doubled)).coSimulation.modelIdentifier
+    assert (
+        read_model_description(str(original)).coSimulation.modelIdentifier
+        == read_model_description(str(doubled)).coSimulation.modelIdentifier
+    )
     assert _command(original, "a", tmp_path) == pytest.approx(1.0)
     assert _command(doubled, "b", tmp_path) == pytest.approx(2.0)
     assert _command(original, "c", tmp_path) == pytest.approx(1.0)  # and back
@@ -76,12 +93,18 @@ def test_the_master_runs_both_builds_in_one_process(fmu_dir, doubled, tmp_path):
 def _colliding(doubled: Path, original: Path, where: Path) -> Path:
     """``doubled`` with its package renamed to the original's name, content still its own."""
     with zipfile.ZipFile(original) as zf:
-        theirs = next(n.split("/")[1] for n in zf.namelist()
-                      if n.startswith("resources/auv_") and n.endswith("/__init__.py"))
+        theirs = next(
+            n.split("/")[1]
+            for n in zf.namelist()
+            if n.startswith("resources/auv_") and n.endswith("/__init__.py")
+        )
     out = where / "Colliding.fmu"
     with zipfile.ZipFile(doubled) as src, zipfile.ZipFile(out, "w") as dst:
-        ours = next(n.split("/")[1] for n in src.namelist()
-                    if n.startswith("resources/auv_") and n.endswith("/__init__.py"))
+        ours = next(
+            n.split("/")[1]
+            for n in src.namelist()
+            if n.startswith("resources/auv_") and n.endswith("/__init__.py")
+        )
         for item in src.infolist():
             data = src.read(item)
             if item.filename.endswith(".py"):
@@ -96,6 +119,9 @@ def test_a_module_name_clash_with_other_code_is_refused(fmu_dir, doubled, tmp_pa
     _colliding(doubled, fmu_dir / "ThrusterAllocation.fmu", tmp_path)
     sc = scenario_with(tmp_path, {'fmu = "ThrusterAllocation"': 'fmu = "Colliding.fmu"'})
     simulate("helix", stop=0.01)  # loads the original's package
-    with pytest.raises(InputError, match=r"its Python module 'auv_thrusterallocation_\w+' "
-                                         r"differs from the one already loaded"):
+    with pytest.raises(
+        InputError,
+        match=r"its Python module 'auv_thrusterallocation_\w+' "
+        r"differs from the one already loaded",
+    ):
         simulate(prepare(sc), stop=0.01)

@@ -19,8 +19,12 @@ print(json.dumps({"maxrss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxr
 
 
 def _peak_mib(out, stop: float) -> float:
-    proc = subprocess.run([sys.executable, "-c", PEAK, str(out), str(stop)],
-                          capture_output=True, text=True, timeout=1200)
+    proc = subprocess.run(
+        [sys.executable, "-c", PEAK, str(out), str(stop)],
+        capture_output=True,
+        text=True,
+        timeout=1200,
+    )
     assert proc.returncode == 0, proc.stderr
     return json.loads(proc.stdout.splitlines()[-1])["maxrss_mib"]
 

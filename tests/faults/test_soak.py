@@ -18,8 +18,12 @@ MASTER_MARGIN_MIB = 2.0
 
 
 def _soak(mode: str, cycles: int = 1000, warmup: int = 100) -> dict:
-    proc = subprocess.run([sys.executable, str(SOAK), mode, str(cycles), str(warmup)],
-                          capture_output=True, text=True, timeout=900)
+    proc = subprocess.run(
+        [sys.executable, str(SOAK), mode, str(cycles), str(warmup)],
+        capture_output=True,
+        text=True,
+        timeout=900,
+    )
     assert proc.returncode == 0, proc.stderr
     return json.loads(proc.stdout.splitlines()[-1])
 
