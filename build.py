@@ -39,7 +39,6 @@ DEFAULT_OUT = (
     if os.environ.get("COSIM_FMU_DIR")
     else (ROOT / "build" / "fmus")
 )
-CONTRACT_FORMAT = "cosim-contracts/1"
 
 #: modelIdentifier -> wrapper script in fmus/
 FMUS = {
@@ -245,7 +244,9 @@ def contract(scripts: dict[str, Path] | None = None) -> dict:
                 for kind, names in (("required", role.required), ("optional", role.optional))
             },
         }
-    return {"format": CONTRACT_FORMAT, "fmus": fmus, "roles": roles}
+    from cosim.contracts import FORMAT
+
+    return {"format": FORMAT, "fmus": fmus, "roles": roles}
 
 
 def write_contract(out: Path, document: dict) -> Path:

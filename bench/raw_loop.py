@@ -22,6 +22,8 @@ from fmpy.fmi2 import FMU2Slave
 FMU_DIR = Path(__file__).resolve().parents[1] / "build" / "fmus"
 
 
+# The baseline reads the scenario file itself (its own small merge of ``base``, below) and
+# drives fmpy directly: it must share no code with the master it is measured against.
 def _merged(base: dict, over: dict) -> dict:
     out = dict(base)
     for key, value in over.items():

@@ -8,22 +8,20 @@ import sys
 import zipfile
 
 import pytest
-from conftest import MODEL_IDS
+from conftest import MODEL_IDS, PLANTS
 from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 
+from auv_fmu.roles import ROLES
 from cosim import cli, contracts
 
-ROLE = {
-    "AUVPlant": "plant",
-    "AUVPlantCurrent": "plant",
-    "AUVPlantCoupled": "plant",
-    "AUVPlantRealistic": "plant",
-    "NeuroVelocityController": "velocity",
-    "AdaptiveSMC": "smc",
-    "ThrusterAllocation": "allocation",
-    "ReferenceTrajectory": "reference",
-}
+#: The role each built FMU plays: the roles' own FMUs (auv_fmu.roles), and the plant
+#: variants, which play the plant's.
+ROLE = {**{role.model: role.name for role in ROLES}, **dict.fromkeys(PLANTS, "plant")}
+
+
+def test_every_built_fmu_has_a_role():
+    assert sorted(ROLE) == sorted(MODEL_IDS)
 
 
 def _build_module():

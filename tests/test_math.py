@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from numpy.testing import assert_allclose
 
-from auv import allocation, kinematic, neuron, plant, smc
+from auv import allocation, angles, kinematic, neuron, plant, smc
 from auv.components import AdaptiveSMC, Plant, VelocityController
 from auv.parameters import KinematicGains, ThrusterParameters, VehicleParameters
 from auv.reference import Helix, Table, Waypoints, broken_line, parse_waypoints
@@ -219,10 +219,10 @@ def test_law_is_invariant_to_whole_turns_of_the_headings():
 
 
 def test_wrap_angle():
-    assert kinematic.wrap_angle(3 * math.pi) == pytest.approx(math.pi)
-    assert kinematic.wrap_angle(-math.pi) == pytest.approx(math.pi)
-    assert kinematic.wrap_angle(0.5 + 4 * math.pi) == pytest.approx(0.5)
-    assert kinematic.wrap_angle(-0.5 - 2 * math.pi) == pytest.approx(-0.5)
+    assert angles.wrap_angle(3 * math.pi) == pytest.approx(math.pi)
+    assert angles.wrap_angle(-math.pi) == pytest.approx(math.pi)
+    assert angles.wrap_angle(0.5 + 4 * math.pi) == pytest.approx(0.5)
+    assert angles.wrap_angle(-0.5 - 2 * math.pi) == pytest.approx(-0.5)
 
 
 # -- adaptive SMC (eqs 18-28) ----------------------------------------------------------------
@@ -458,4 +458,3 @@ def test_one_angle_convention_for_scalars_and_arrays():
     assert wrapped.tolist() == [wrap_angle(v) for v in values]
     assert all(-math.pi < w <= math.pi for w in wrapped)
     assert wrap_angle(-math.pi) == math.pi and wrap_angle(math.pi) == math.pi
-    assert kinematic.wrap_angle is wrap_angle

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from cosim import api
+from cosim.errors import InputError
 from cosim.master import Master
 from cosim.observers import Observer, Stop
 from cosim.results import RunFailed
@@ -84,3 +85,40 @@ def test_an_observer_sets_an_input_at_a_time(fmu_dir):
     before, after = plain.time <= 0.1, plain.time > 0.1
     assert np.array_equal(plain.u[before], pushed.u[before])
     assert (pushed.u[after] > plain.u[after] + 1e-4).all()
+
+
+class Force(Observer):
+    """Feeds a constant surge command to the SMC from step ``k0`` on (a connection's value
+    overridden), and gives it back to the velocity controller at ``k1``."""
+
+    def __init__(self, k0: int, k1: int, value: float) -> None:
+        self.k0, self.k1, self.value = k0, k1, value
+
+    def start(self, system, n_steps):
+        self.system = system
+
+    def before_step(self, k, t):
+        if k == self.k0:
+            self.system.override("smc", "u_c", self.value)
+        elif k == self.k1:
+            self.system.override("smc", "u_c", None)
+
+
+def test_an_observer_overrides_a_connection_for_a_while(fmu_dir):
+    """velocity.u_c -> smc.u_c is a forward connection of the Gauss-Seidel order: the
+    override holds although velocity writes u_c before smc reads it."""
+    plain = _run([]).to_dataframe()
+    forced = _run([Force(5, 15, 2.0)]).to_dataframe()
+    assert np.array_equal(plain.tau_X[:6], forced.tau_X[:6])  # up to t = 0.05
+    assert (forced.tau_X[6:16] > plain.tau_X[6:16] + 1.0).all()  # pushed for 2 m/s
+    # the velocity controller's own output is untouched: at t = 0.06 it saw the same plant
+    assert forced.u_c[6] == plain.u_c[6] and forced.u_c[6] < 1.0
+
+
+def test_overriding_what_is_not_a_connected_input_is_bad_input(fmu_dir):
+    class Wrong(Observer):
+        def start(self, system, n_steps):
+            system.override("plant", "X_ext", 1.0)  # an input, but not connected
+
+    with pytest.raises(InputError, match="plant.X_ext: not a connected input"):
+        _run([Wrong()])

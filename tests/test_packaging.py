@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import shutil
 import subprocess
 import sys
 
@@ -14,8 +15,15 @@ from cosim import scenario as scenarios
 
 @pytest.mark.slow
 def test_a_non_editable_install_runs_helix_from_another_folder(fmu_dir, tmp_path):
-    target, elsewhere = tmp_path / "site", tmp_path / "elsewhere"
+    target, elsewhere, source = tmp_path / "site", tmp_path / "elsewhere", tmp_path / "src"
     elsewhere.mkdir()
+    # a copy of the tracked files: pip's build leaves build/ and egg-info beside the source
+    tracked = subprocess.run(
+        ["git", "ls-files"], cwd=ROOT, capture_output=True, text=True, check=True
+    ).stdout.split()
+    for name in tracked:
+        (source / name).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(ROOT / name, source / name)
     done = subprocess.run(
         [
             sys.executable,
@@ -26,7 +34,7 @@ def test_a_non_editable_install_runs_helix_from_another_folder(fmu_dir, tmp_path
             "--no-deps",
             "--target",
             str(target),
-            str(ROOT),
+            str(source),
         ],
         capture_output=True,
         text=True,

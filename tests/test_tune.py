@@ -624,7 +624,8 @@ def test_an_objective_no_run_gives_a_value_exits_1(fmu_dir, tmp_path):
     done = _tune(_spec(tmp_path, text), tmp_path / "out", "--trials", "2", cwd=tmp_path)
     assert done.returncode == 1, done.stderr
     (line,) = done.stderr.strip().splitlines()
-    assert "no feasible trial in 2 gave the objective a value" in line and "after 20 s" in line
+    assert "no feasible trial in 2 gave the objective a value" in line
+    assert "taken after the scenario's metrics.after (20 s unless set)" in line
 
 
 def test_outputs_in_the_way_and_lock_links_are_refused_before_any_run(fmu_dir, tmp_path):

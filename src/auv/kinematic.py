@@ -15,8 +15,6 @@ from collections.abc import Sequence
 from .angles import wrap_angle
 from .parameters import KinematicGains
 
-__all__ = ["wrap_angle"]  # with the laws below; defined in auv.angles
-
 Floats = Sequence[float]
 Vector3 = tuple[float, float, float]
 Vector4 = tuple[float, float, float, float]

@@ -8,8 +8,8 @@ from pathlib import Path
 import pandas as pd
 
 from cosim import api, results
+from cosim.checks import check_parameters
 from cosim.errors import CosimError, InputError, SimulationError
-from cosim.parameter_types import check_parameters
 from cosim.results import Interrupted
 from cosim.stop import StopToken
 

@@ -34,6 +34,7 @@ def register(registry: Registry) -> None:
                 "fraction_over_limit",
             ),
             pareto=("rms_position_error_after", "peak_thrust"),
+            why_nan=_why_nan,
         )
     )
     for command in COMMANDS:
@@ -55,6 +56,17 @@ def _metrics(table, **options: Any) -> dict[str, float]:
     found = metrics(table, **options)
     found["peak_thrust"] = peak_thrust(found)
     return found
+
+
+def _why_nan(metric: str) -> str | None:
+    if metric.endswith("_after"):
+        return (
+            "it is taken after the scenario's metrics.after (20 s unless set), and the "
+            "runs are shorter"
+        )
+    if metric == "settling_time":
+        return "the runs never settle within the scenario's metrics.tol (0.1 m unless set)"
+    return None
 
 
 def _plant_option(parser: argparse.ArgumentParser) -> None:

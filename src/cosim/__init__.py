@@ -12,7 +12,7 @@ _WHERE = {
     "InputError": "errors",
     "SimulationError": "errors",
     "Master": "master",
-    "Result": "master",
+    "Result": "results",
     "run_scenario": "api",
     "simulate": "api",
 }

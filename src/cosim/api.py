@@ -10,7 +10,7 @@ from typing import Any
 from . import results
 from . import scenario as scenarios
 from .master import Master
-from .observers import Progress
+from .observers import Observer, Progress
 from .parameters import ParameterSet
 from .paths import results_dir
 from .results import Result, RunFailed
@@ -76,14 +76,16 @@ def simulate(
     scenario: str | Path | scenarios.Scenario,
     progress: Progress | None = None,
     stop_token: StopToken | None = None,
+    observers: Sequence[Observer] = (),
     **options,
 ) -> tuple[Result, list[str]]:
     """Run a scenario; return the result and any warnings. Options as :func:`prepare`;
-    ``stop_token`` ends the run at the next step boundary once set."""
+    ``stop_token`` ends the run at the next step boundary once set; ``observers`` watch
+    (and may act on) every step (:mod:`cosim.observers`)."""
     sc = prepare(scenario, **options)
     try:
         master = Master(sc)
-        return master.run(progress, stop_token=stop_token), master.warnings
+        return master.run(progress, stop_token=stop_token, observers=observers), master.warnings
     finally:
         if not isinstance(scenario, scenarios.Scenario):
             cleanup(sc)
@@ -99,8 +101,8 @@ def scenario_name(scenario: str | Path) -> str:
 def run_scenario(scenario: str | Path | scenarios.Scenario, **options):
     """Run a scenario and return its result as a pandas DataFrame (``time`` first).
 
-    Options: ``controller`` ('hybrid' or 'backstepping' in the paper's scenarios),
-    ``replace`` ({role or component: FMU path}, e.g. ``{"plant": "Other.fmu"}``),
+    Options: ``controller`` (a controller table of the scenario), ``replace`` ({role or
+    component: FMU path}),
     ``step`` and ``stop`` [s],
     ``parameter_sets`` (:class:`~cosim.parameters.ParameterSet`, e.g. ``read_ssv(path)``).
     """
@@ -120,6 +122,7 @@ def run_to_csv(
     *,
     progress: Progress | None = None,
     stop_token: StopToken | None = None,
+    observers: Sequence[Observer] = (),
     **options,
 ) -> tuple[Path, list[str]]:
     """Run and write the CSV and sidecar; if the run fails write ``<name>.incomplete.csv``.
@@ -134,7 +137,9 @@ def run_to_csv(
         stream = results.CsvStream(out)
         master = Master(sc)
         try:
-            result = master.run(progress, sink=stream.write, stop_token=stop_token)
+            result = master.run(
+                progress, sink=stream.write, stop_token=stop_token, observers=observers
+            )
         except RunFailed as exc:  # diverged, an FMU failed, or interrupted: the rows done
             partial = stream.finish(exc.result, results.incomplete_path(out))
             exc.partial = partial

@@ -29,7 +29,7 @@ from .errors import CosimError, InputError
 from .stop import StopToken
 
 #: The engine's own subcommands (plugins add theirs: :func:`commands`).
-ENGINE_COMMANDS = ("run", "list", "check", "export-ssp", "export-osp", "sweep", "tune")
+ENGINE_COMMANDS = plugins.ENGINE_COMMANDS
 
 
 def commands() -> tuple[str, ...]:
@@ -109,6 +109,11 @@ def replacements(args: argparse.Namespace) -> dict[str, Path]:
         name, sep, fmu = item.partition("=")
         if not sep or not name.strip() or not fmu.strip():
             raise InputError(f"--replace {item!r}: give NAME=FMU")
+        if name.strip() in out:
+            raise InputError(
+                f"--replace {name.strip()} is given twice (options of plugins may give "
+                "it too): give one FMU per name"
+            )
         out[name.strip()] = Path(fmu.strip())
     return out
 
@@ -124,10 +129,10 @@ def _parser() -> argparse.ArgumentParser:
     run = sub.add_parser(
         "run",
         help="run a scenario and write a CSV",
-        description="Run a scenario (a name in scenarios/ or a .toml path).",
+        description="Run a scenario (a name in the scenario folders, or a .toml or .ssp path).",
     )
     run.add_argument("scenario", help="scenario name or path")
-    run.add_argument("--controller", help="controller variant (hybrid, backstepping)")
+    run.add_argument("--controller", help="a controller table of the scenario")
     replace_option(run)
     run.add_argument(
         "--out", type=Path, help="CSV to write (default results/<scenario>-<controller>.csv)"
@@ -136,7 +141,7 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--stop", type=float, help="stop time [s]")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     parameter_options(run)
-    sub.add_parser("list", help="list the scenarios in scenarios/")
+    sub.add_parser("list", help="list the scenarios of the scenario folders")
     chk = sub.add_parser(
         "check",
         help="does an FMU honour a role's interface contract?",
@@ -231,6 +236,7 @@ def _run(args: argparse.Namespace) -> int:
     )
     for line in warnings:
         sys.stderr.write(line + "\n")
+    args.produced = path
     print(path)
     return 0
 
@@ -239,15 +245,19 @@ def _export(args: argparse.Namespace) -> int:
     from . import export as exports
 
     export = exports.export_ssp if args.command == "export-ssp" else exports.export_osp
-    print(
-        export(
-            args.scenario,
-            args.out,
-            controller=args.controller,
-            replace=replacements(args),
-            parameter_sets=parameter_sets(args),
-        )
+    warnings: list[str] = []
+    path = export(
+        args.scenario,
+        args.out,
+        warnings,
+        controller=args.controller,
+        replace=replacements(args),
+        parameter_sets=parameter_sets(args),
     )
+    for line in warnings:
+        sys.stderr.write(line + "\n")
+    args.produced = path
+    print(path)
     return 0
 
 
@@ -278,7 +288,8 @@ def _sweep(args: argparse.Namespace) -> int:
         f"{info['passed']}/{info['runs']} runs passed ({info['pass_rate']:.1%}), "
         f"{info['failed_with_error']} with an error"
     )
-    print(args.out / "table.csv")
+    args.produced = args.out / "table.csv"
+    print(args.produced)
     return 0
 
 
@@ -304,7 +315,8 @@ def _tune(args: argparse.Namespace) -> int:
         sys.stderr.write(f"cosim: error: {_one_line(outcome.line)}\n")
         return 1
     print(outcome.line)
-    print(args.out / "best.ssv")
+    args.produced = args.out / "best.ssv"
+    print(args.produced)
     return 0
 
 
@@ -375,18 +387,22 @@ def _main(argv: list[str] | None, stop: StopToken) -> int:
         for option in plugins.registry().options:
             if option.command == args.command:
                 option.apply(args)
-        if args.command == "run":
-            return _run(args)
-        if args.command == "list":
-            return _list()
-        if args.command == "check":
-            return _check(args)
-        if args.command in ("export-ssp", "export-osp"):
-            return _export(args)
-        if args.command == "sweep":
-            return _sweep(args)
-        if args.command == "tune":
-            return _tune(args)
+        engine = {
+            "run": _run,
+            "list": lambda a: _list(),
+            "check": _check,
+            "export-ssp": _export,
+            "export-osp": _export,
+            "sweep": _sweep,
+            "tune": _tune,
+        }.get(args.command)
+        if engine is not None:
+            code = engine(args)
+            produced = getattr(args, "produced", None)
+            for option in plugins.registry().options:
+                if code == 0 and option.command == args.command and option.finish and produced:
+                    option.finish(args, produced)
+            return code
         registered = plugins.registry().commands.get(args.command)
         if registered is not None:
             return registered.run(args)

@@ -62,15 +62,45 @@ def load(path: Path | None = None) -> Contracts:
         raise InputError(f"contract file {path} cannot be read: {exc}") from None
     if not isinstance(data, dict) or data.get("format") != FORMAT:
         raise InputError(f"contract file {path} is not a {FORMAT} file")
+    try:
+        return Contracts(path, _fmus(data["fmus"]), _roles(data["roles"]))
+    except (KeyError, TypeError, ValueError, AttributeError) as exc:
+        raise InputError(f"contract file {path} is malformed: {type(exc).__name__} {exc}") from None
+
+
+def _fmus(value: Any) -> dict[str, dict[str, Any]]:
+    if not isinstance(value, dict) or not all(isinstance(v, dict) for v in value.values()):
+        raise ValueError("fmus must map model names to tables")
+    return value
+
+
+def _pairs(value: Any, where: str) -> dict[str, tuple[str, str]]:
+    if not isinstance(value, dict):
+        raise ValueError(f"{where} must map variable names to [causality, type]")
+    out = {}
+    for name, pair in value.items():
+        if not (
+            isinstance(pair, list) and len(pair) == 2 and all(isinstance(p, str) for p in pair)
+        ):
+            raise ValueError(f"{where}.{name} must be [causality, type]")
+        out[str(name)] = (pair[0], pair[1])
+    return out
+
+
+def _roles(value: Any) -> dict[str, RoleContract]:
+    if not isinstance(value, dict):
+        raise ValueError("roles must be a table")
     roles = {}
-    for name, spec in data["roles"].items():
+    for name, spec in value.items():
+        if not isinstance(spec, dict) or not isinstance(spec.get("model"), str):
+            raise ValueError(f"role {name} needs a model name")
         roles[name] = RoleContract(
             name,
             spec["model"],
-            {v: (c, t) for v, (c, t) in spec["required"].items()},
-            {v: (c, t) for v, (c, t) in spec.get("optional", {}).items()},
+            _pairs(spec.get("required"), f"{name}.required"),
+            _pairs(spec.get("optional", {}), f"{name}.optional"),
         )
-    return Contracts(path, data["fmus"], roles)
+    return roles
 
 
 def problems(fmu: Path, role: RoleContract) -> tuple[list[str], list[str]]:

@@ -11,6 +11,7 @@ from pathlib import Path
 from xml.etree import ElementTree as ET
 
 from . import api, results
+from .checks import check_parameters
 from .errors import InputError
 from .parameters import ParameterValue, ssv_bytes, typed_text
 from .scenario import Scenario
@@ -18,19 +19,24 @@ from .ssp import PARAMETER_SET, applied_parameters, parameter_file, system_struc
 
 
 @contextlib.contextmanager
-def _prepared(scenario, options: dict) -> Iterator[Scenario]:
-    """The scenario with the run options applied; an archive's extraction removed after."""
+def _prepared(scenario, options: dict, warnings: list[str] | None) -> Iterator[Scenario]:
+    """The scenario with the run options applied and checked against its FMUs as a run
+    would be (its warnings appended to ``warnings``); an archive's extraction removed after."""
     sc = api.prepare(scenario, **options)
     try:
-        _require_fmus(sc)
+        found = check_parameters(sc)
+        if warnings is not None:
+            warnings.extend(found)
+        _distinct_files(sc)
         yield sc
     finally:
         api.cleanup(sc)
 
 
-def export_ssp(scenario, out: Path, **options) -> Path:
-    """Write ``out`` (an .ssp archive) for the scenario with the run ``options`` applied."""
-    with _prepared(scenario, options) as sc:
+def export_ssp(scenario, out: Path, warnings: list[str] | None = None, **options) -> Path:
+    """Write ``out`` (an .ssp archive) for the scenario with the run ``options`` applied;
+    what a run would warn about goes to ``warnings``."""
+    with _prepared(scenario, options, warnings) as sc:
         return _write_ssp(sc, Path(out))
 
 
@@ -61,15 +67,23 @@ def _write_ssp(sc: Scenario, out: Path) -> Path:
     return out
 
 
-def _require_fmus(sc: Scenario) -> None:
-    missing = [str(c.fmu) for c in sc.components if not c.fmu.is_file()]
-    if missing:
-        raise InputError(f"FMU {missing[0]} not found: run python build.py")
+def _distinct_files(sc: Scenario) -> None:
+    """The exports name each FMU by its file name: two different files of one name would
+    overwrite each other."""
+    by_name: dict[str, Path] = {}
+    for comp in sc.components:
+        other = by_name.setdefault(comp.fmu.name, comp.fmu)
+        if other.resolve() != comp.fmu.resolve():
+            raise InputError(
+                f"FMUs {other} and {comp.fmu} have the same file name: an export "
+                "names FMUs by file name; rename one of them"
+            )
 
 
-def export_osp(scenario, out: Path, **options) -> Path:
-    """Write folder ``out`` with the FMUs and an ``OspSystemStructure.xml``."""
-    with _prepared(scenario, options) as sc:
+def export_osp(scenario, out: Path, warnings: list[str] | None = None, **options) -> Path:
+    """Write folder ``out`` with the FMUs and an ``OspSystemStructure.xml``; what a run would
+    warn about goes to ``warnings``."""
+    with _prepared(scenario, options, warnings) as sc:
         out = Path(out)
         if out.exists() and not out.is_dir():
             raise InputError(f"output {out} is a file, not a folder")

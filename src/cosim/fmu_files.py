@@ -15,7 +15,7 @@ def model_description(
 ) -> ModelDescription:
     """The model description of the FMI 2.0 co-simulation FMU at ``path``, or ``error``
     naming why not (missing, unreadable, another FMI version or kind). ``owner`` (e.g.
-    ``of component 'plant'``) goes into the message."""
+    ``of component 'x'``) goes into the message."""
     path = Path(path)
     label = f"FMU {path}" + (f" {owner}" if owner else "")
     if not path.is_file():

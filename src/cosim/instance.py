@@ -46,6 +46,10 @@ class Instance:
     log: list[str] = field(default_factory=list)
     errors: list[str] = field(default_factory=list)  # messages logged with status >= error
     fatal: bool = False  # the FMU returned fmi2Fatal: no further call on its instances
+    #: position among the connected inputs -> the value fed instead of its source's output
+    forced: dict[int, float] = field(default_factory=dict)
+    #: connected input name -> its position among the connected inputs
+    input_positions: dict[str, int] = field(default_factory=dict)
 
     @property
     def name(self) -> str:
@@ -74,6 +78,9 @@ class Instance:
         """Gather the inputs from the output buffer ``view`` and set them (one call)."""
         if self.n_in:
             np.take(view, self.in_src, out=self.in_view)
+            if self.forced:
+                for position, value in self.forced.items():
+                    self.in_view[position] = value
             status = self.c_set(self.handle, self.in_vr, self.n_in, self.in_values)
             if status > 1:
                 raise FMICallException("fmi2SetReal", status)

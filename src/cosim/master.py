@@ -29,12 +29,10 @@ from .observers import (
     hooks,
 )
 from .pool import InstancePool
-from .results import Divergence, Interrupted, Result, RunFailed
+from .results import Result, RunFailed
 from .scenario import Scenario
 from .stop import StopToken
 from .system import System
-
-__all__ = ["Divergence", "Interrupted", "InstancePool", "Master", "Result", "RunFailed"]
 
 
 class Master:
@@ -57,8 +55,8 @@ class Master:
         stop_token: StopToken | None = None,
         observers: Sequence[Observer] = (),
     ) -> Result:
-        """Run the scenario; raise :class:`RunFailed` (:class:`Divergence`,
-        :class:`Interrupted`) or :class:`~cosim.errors.SimulationError` on failure.
+        """Run the scenario; raise :class:`~cosim.results.RunFailed` (``Divergence``,
+        ``Interrupted``) or :class:`~cosim.errors.SimulationError` on failure.
 
         With ``sink`` the recorded rows are handed over (headers, rows) in blocks of
         ``block`` rows as the run goes (and on failure, those done) and the result holds

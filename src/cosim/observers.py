@@ -152,5 +152,5 @@ class ProgressReport(Observer):
         self.n, self.every = n_steps, max(1, n_steps // 100)
 
     def after_step(self, k: int, t: float) -> None:
-        if k % self.every == 0:
+        if k % self.every == 0 or k == self.n:
             self.progress(k, self.n)

@@ -32,6 +32,8 @@ from typing import Any
 from .errors import InputError
 
 GROUP = "cosim.plugins"
+#: The engine's own subcommands: never a plugin's.
+ENGINE_COMMANDS = ("run", "list", "check", "export-ssp", "export-osp", "sweep", "tune")
 #: A metric function: (result table, the scenario's [metrics] options) -> {key: value}.
 MetricFunction = Callable[..., Mapping[str, float]]
 
@@ -44,7 +46,8 @@ class MetricSet:
     the keys a scenario's ``[metrics]`` table may set (passed to the function as keyword
     arguments), each ``"positive"`` or ``"finite"``. ``histograms`` are the keys a
     campaign plots as distributions, ``pareto`` an (error, cost) pair plotted against each
-    other with its Pareto front (both minimized).
+    other with its Pareto front (both minimized; the error also ranks a campaign's worst
+    runs). ``why_nan(metric)`` says why a metric of runs that ran can have no value.
     """
 
     name: str
@@ -53,6 +56,7 @@ class MetricSet:
     options: Mapping[str, str] = field(default_factory=dict)
     histograms: tuple[str, ...] = ()
     pareto: tuple[str, str] | None = None
+    why_nan: Callable[[str], str | None] = field(default=lambda metric: None)
 
 
 @dataclass(frozen=True)
@@ -69,11 +73,15 @@ class Command:
 @dataclass(frozen=True)
 class Option:
     """Options added to the engine command ``command``: ``configure`` adds the arguments,
-    ``apply`` rewrites the parsed arguments into the command's own before it runs."""
+    ``apply`` rewrites the parsed arguments into the command's own before it runs, and
+    ``finish`` (if given) is called after it succeeded with what it wrote (``run``: the CSV,
+    ``export-*``: the archive or structure, ``sweep``: ``table.csv``, ``tune``:
+    ``best.ssv``), e.g. to plot it."""
 
     command: str
     configure: Callable[[argparse.ArgumentParser], None]
-    apply: Callable[[argparse.Namespace], None]
+    apply: Callable[[argparse.Namespace], None] = field(default=lambda args: None)
+    finish: Callable[[argparse.Namespace, Path], None] | None = None
 
 
 class Registry:
@@ -84,7 +92,6 @@ class Registry:
         self.commands: dict[str, Command] = {}
         self.options: list[Option] = []
         self.scenario_folders: list[Path] = []
-        self.loaded: list[str] = []
 
     def add_metrics(self, metric_set: MetricSet) -> None:
         """Register a metric set; a key another set already has is an error."""
@@ -95,8 +102,8 @@ class Registry:
         self.metric_sets.append(metric_set)
 
     def add_command(self, command: Command) -> None:
-        """Register a subcommand; a name taken already is an error."""
-        if command.name in self.commands:
+        """Register a subcommand; a name taken already (by the engine too) is an error."""
+        if command.name in self.commands or command.name in ENGINE_COMMANDS:
             raise ValueError(f"command {command.name!r} is registered already")
         self.commands[command.name] = command
 
@@ -111,6 +118,17 @@ class Registry:
     def metric_units(self) -> dict[str, str]:
         """Every registered metric with its unit, in registration order."""
         return {k: u for s in self.metric_sets for k, u in s.units.items()}
+
+    def error_metric(self) -> str | None:
+        """The error of the first registered ``pareto`` pair (ranks a campaign's worst runs)."""
+        return next((s.pareto[0] for s in self.metric_sets if s.pareto), None)
+
+    def why_nan(self, metric: str) -> str | None:
+        """Why ``metric`` can be NaN for runs that ran, as its metric set explains it."""
+        for s in self.metric_sets:
+            if metric in s.units:
+                return s.why_nan(metric)
+        return None
 
     def metric_options(self) -> dict[str, str]:
         """Every ``[metrics]`` option of the registered metric sets, with its kind."""
@@ -135,8 +153,12 @@ def registry() -> Registry:
         reg = Registry()
         for name, target in _targets():
             function = _load(name, target)
-            function(reg)
-            reg.loaded.append(name)
+            try:
+                function(reg)
+            except Exception as exc:  # a broken plugin is the user's to fix: one line
+                raise InputError(
+                    f"plugin {name!r} ({target}) failed to register: {type(exc).__name__}: {exc}"
+                ) from None
         _REGISTRY.append(reg)
     return _REGISTRY[0]
 
@@ -155,8 +177,12 @@ def _load(name: str, target: str) -> Callable[[Registry], None]:
     module, _, attribute = target.partition(":")
     try:
         function = getattr(import_module(module), attribute or "register")
-    except (ImportError, AttributeError) as exc:
-        raise InputError(f"plugin {name!r} ({target}) cannot be loaded: {exc}") from None
+    except Exception as exc:  # missing, broken (a syntax error, an error at import), empty
+        raise InputError(
+            f"plugin {name!r} ({target}) cannot be loaded: {type(exc).__name__}: {exc}"
+        ) from None
+    if not callable(function):
+        raise InputError(f"plugin {name!r} ({target}) is not a function")
     return function
 
 
@@ -170,7 +196,5 @@ def check_metric(name: Any, where: str) -> str:
     known = metric_names()
     if name not in known:
         listed = ", ".join(known[:6]) + (", ..." if len(known) > 6 else "") or "none registered"
-        raise InputError(
-            f"{where}: unknown metric {name!r} (known: {listed}; docs/metrics.md lists them)"
-        )
+        raise InputError(f"{where}: unknown metric {name!r} (known: {listed})")
     return str(name)

@@ -44,7 +44,6 @@ class RunFailed(SimulationError):
     def __init__(self, message: str, result: Result) -> None:
         super().__init__(message)
         self.result = result
-        self.partial: Path | None = None  # where those rows were written, if they were
 
 
 class Divergence(RunFailed):
@@ -66,6 +65,11 @@ def json_safe(value: Any) -> Any:
     """``value`` as strict JSON can hold it: a float that is not finite becomes None (JSON
     has no NaN or infinity); anything else is returned as it is."""
     return None if isinstance(value, float) and not math.isfinite(value) else value
+
+
+def json_number(value: Any) -> float | None:
+    """A number for strict JSON: None for None, NaN and infinities, else a float."""
+    return None if value is None else json_safe(float(value))
 
 
 def json_safe_items(mapping: Mapping[str, Any]) -> dict[str, Any]:

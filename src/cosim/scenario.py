@@ -152,7 +152,7 @@ class Scenario:
     def replaced(self, name: str, fmu: Path) -> Scenario:
         """The components playing the role ``name`` (or, if none does, the component called
         ``name``) run ``fmu`` instead; the scenario's values for parameters it lacks are
-        dropped with a warning (:func:`cosim.parameter_types.typed_parameters`)."""
+        dropped with a warning (:func:`cosim.checks.typed_parameters`)."""
         chosen = [c for c in self.components if c.role == name] or [
             c for c in self.components if c.name == name
         ]
@@ -263,14 +263,14 @@ def resolve(reference: str | Path) -> Path:
     text = str(reference)
     candidate = Path(text)
     if candidate.suffix == ".toml" or candidate.parent != Path("."):
-        if not candidate.is_file():
+        if not _is_file(candidate):
             raise InputError(f"scenario file {candidate} not found")
         return candidate
     if text in reserved():
         raise InputError(f"{text!r} is a command, not a scenario")
     if not text.startswith("_"):
         for folder in paths.scenario_dirs():
-            if (folder / f"{text}.toml").is_file():
+            if _is_file(folder / f"{text}.toml"):
                 return folder / f"{text}.toml"
     known = ", ".join(available()) or "none"
     raise InputError(f"unknown scenario {text!r} (known: {known})")
@@ -278,35 +278,27 @@ def resolve(reference: str | Path) -> Path:
 
 def reserved() -> tuple[str, ...]:
     """Names that are never scenarios: the CLI's subcommands, the engine's and plugins'."""
-    return (
-        "run",
-        "list",
-        "check",
-        "export-ssp",
-        "export-osp",
-        "sweep",
-        "tune",
-        *plugins.registry().commands,
-    )
+    return (*plugins.ENGINE_COMMANDS, *plugins.registry().commands)
 
 
 def available() -> list[str]:
     """Names of the scenarios in the scenario folders (files starting with ``_`` are parts
     other scenarios start from, not scenarios)."""
-    names = {
-        p.stem
-        for folder in paths.scenario_dirs()
-        if folder.is_dir()
-        for p in folder.glob("*.toml")
-        if not p.name.startswith("_")
-    }
+    names = set()
+    for folder in paths.scenario_dirs():
+        try:
+            names |= {
+                p.stem for p in folder.glob("*.toml") if not p.name.startswith("_") and p.is_file()
+            }
+        except OSError:  # a folder that cannot be listed lists nothing
+            continue
     return sorted(names)
 
 
 def _fmu_path(value: Any, where: str, base: Path) -> Path:
     """An FMU by name (in the build folder) or by path, below the scenario's own folder or
     the build folder: a scenario file never points elsewhere (FMUs from elsewhere are given
-    on the command line, ``--plant``)."""
+    on the command line, ``--replace``)."""
     text = _string(value, where)
     if not (text.endswith(".fmu") or "/" in text):
         return paths.fmu_dir() / f"{text}.fmu"
@@ -316,7 +308,7 @@ def _fmu_path(value: Any, where: str, base: Path) -> Path:
     if not any(resolved.is_relative_to(root.resolve()) for root in (base, paths.fmu_dir())):
         raise InputError(
             f"{where}: {text!r} is outside the scenario's folder and the build "
-            "folder; give such an FMU on the command line (--plant)"
+            "folder; give such an FMU on the command line (--replace NAME=FMU)"
         )
     return path
 
@@ -332,8 +324,20 @@ def _merge(base: dict, over: dict) -> dict:
     return out
 
 
-def _read(path: Path, digest, depth: int = 0) -> dict:
-    """Parse ``path`` and the chain of ``base`` files it extends (same folder only)."""
+def _is_file(path: Path) -> bool:
+    """``path.is_file()``, False also when the path cannot be asked about (too long, a
+    folder without permission)."""
+    try:
+        return path.is_file()
+    except OSError:
+        return False
+
+
+MAX_BASE_DEPTH = 4
+
+
+def _read(path: Path, digest, chain: tuple[Path, ...] = ()) -> dict:
+    """Parse ``path`` and the chain of ``base`` files it extends."""
     try:
         raw = path.read_bytes()
     except OSError as exc:
@@ -351,18 +355,21 @@ def _read(path: Path, digest, depth: int = 0) -> dict:
             f"{path}: base must be the name of a .toml file (in the same folder "
             "or a scenario folder)"
         )
+    chain = (*chain, path.resolve())
     found = [
         f / name
         for f in (path.parent, *paths.scenario_dirs())
-        if (f / name).is_file() and (f / name).resolve() != path.resolve()
+        if _is_file(f / name) and (f / name).resolve() != path.resolve()
     ]
-    if depth >= 4 or not found:
-        raise InputError(
-            f"{path}: base {name!r} not found in its folder or the scenario "
-            "folders (or nested deeper than 4)"
-        )
+    if not found:
+        raise InputError(f"{path}: base {name!r} not found in its folder or the scenario folders")
     base = found[0]
-    inherited = _read(base, digest, depth + 1)
+    if base.resolve() in chain:
+        cycle = " -> ".join(p.name for p in (*chain, base.resolve()))
+        raise InputError(f"{path}: base files extend each other in a cycle: {cycle}")
+    if len(chain) > MAX_BASE_DEPTH:
+        raise InputError(f"{path}: base files nested deeper than {MAX_BASE_DEPTH}")
+    inherited = _read(base, digest, chain)
     for key in ("name", "description"):
         inherited.pop(key, None)
     return _merge(inherited, data)

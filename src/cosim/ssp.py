@@ -27,8 +27,8 @@ from pathlib import Path
 from xml.etree import ElementTree as ET
 
 from .archives import safe_extract
+from .checks import model_variables, typed_parameters
 from .errors import InputError
-from .parameter_types import model_variables, typed_parameters
 from .parameters import ParameterValue, finite, parameters_of, split_name, ssv_root
 from .scenario import ALGORITHMS, Component, Connection, Scenario, positive
 
@@ -227,7 +227,7 @@ def _parse_ssd(path: Path, target: Path) -> Scenario:
     if system is None:
         raise InputError(f"{path}: SystemStructure.ssd has no System")
     _refuse_unsupported(system, path)
-    components = []
+    components: list[Component] = []
     for element in system.findall("ssd:Elements/ssd:Component", NS):
         fmu = (target / element.get("source", "")).resolve()
         if target.resolve() not in fmu.parents:
@@ -237,6 +237,8 @@ def _parse_ssd(path: Path, target: Path) -> Scenario:
         name = element.get("name")
         if not name:
             raise InputError(f"{path}: a component has no name")
+        if any(c.name == name for c in components):
+            raise InputError(f"{path}: two components are called {name!r}")
         params = _bound(element, path, target, f"{path}: component {name!r}")
         components.append(Component(name, fmu, params, origin=dict.fromkeys(params, "scenario")))
     names = {c.name for c in components}
@@ -249,7 +251,7 @@ def _parse_ssd(path: Path, target: Path) -> Scenario:
         ]
     connections = []
     for c in system.findall("ssd:Connections/ssd:Connection", NS):
-        if len(c):
+        if any(child.tag.endswith("Transformation") for child in c):
             raise InputError(
                 f"{path}: connection {c.get('startElement')}."
                 f"{c.get('startConnector')}: transformations are not supported"

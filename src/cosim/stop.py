@@ -19,10 +19,6 @@ class StopToken:
         """Ask the run to stop (safe in a signal handler: it only appends)."""
         self._signals.append(signum)
 
-    def clear(self) -> None:
-        """Forget the requests."""
-        self._signals.clear()
-
     @property
     def signum(self) -> int | None:
         """The first request's signal number, or None if nobody asked."""

@@ -24,9 +24,9 @@ import pandas as pd
 
 from . import api, plugins, progress, results
 from .campaign import Campaign, RunSpec
+from .checks import check_parameters, model_variables
 from .errors import CosimError, InputError
 from .executor import Executor, Job
-from .parameter_types import check_parameters, model_variables
 from .parameters import ParameterSet
 from .stop import StopToken
 
@@ -199,9 +199,10 @@ def run(
 
 
 def summary(table: pd.DataFrame) -> dict:
-    """Pass rate and the worst runs (largest RMS error after the settling window)."""
+    """Pass rate and the worst runs (largest value of the registered error metric: the first
+    of a metric set's ``pareto`` pair)."""
     runs = table[table.label == "run"]
-    key = "rms_position_error_after"
+    key = plugins.registry().error_metric() or ""
     worst = (
         runs.sort_values(key, ascending=False, na_position="first").head(5)
         if len(runs) and key in runs
@@ -216,16 +217,12 @@ def summary(table: pd.DataFrame) -> dict:
             {
                 "run_id": r.run_id,
                 "index": int(r["index"]),
-                key: _plain(r.get(key)),
+                key: results.json_number(r.get(key)),
                 "error": r.error,
             }
             for _, r in worst.iterrows()
         ],
     }
-
-
-def _plain(value) -> float | None:
-    return None if value is None else results.json_safe(float(value))
 
 
 def plot(table: pd.DataFrame, path: Path) -> Path:

@@ -21,9 +21,9 @@ from fmpy.fmi2 import FMU2Slave, fmi2Real
 from fmpy.model_description import ScalarVariable
 
 from . import pythonfmu_guards as guards
+from .checks import connection_error, record_error, typed_parameters
 from .errors import InputError, ResourceError, SimulationError
 from .instance import Instance, fmi_error, last_log
-from .parameter_types import typed_parameters
 from .parameters import ParameterValue
 from .pool import Callbacks, InstancePool, extract, keep_forever
 from .scenario import Component, Scenario
@@ -105,18 +105,11 @@ class System:
         sources: dict[str, list[tuple[int, int]]] = {i.name: [] for i in self.instances}
         for conn in self.scenario.connections:
             src, dst = by_name[conn.source], by_name[conn.target]
-            out = src.variables.get(conn.source_var)
-            if out is None or out.causality != "output" or out.type != "Real":
-                raise InputError(
-                    f"connection {conn}: {conn.source} ({src.component.fmu.name}) "
-                    f"has no Real output {conn.source_var!r}"
-                )
-            inp = dst.variables.get(conn.target_var)
-            if inp is None or inp.causality != "input" or inp.type != "Real":
-                raise InputError(
-                    f"connection {conn}: {conn.target} ({dst.component.fmu.name}) "
-                    f"has no Real input {conn.target_var!r}"
-                )
+            out, inp = src.variables.get(conn.source_var), dst.variables.get(conn.target_var)
+            problem = connection_error(conn, src.component, dst.component, out, inp)
+            if problem or out is None or inp is None:
+                raise InputError(problem or str(conn))
+            dst.input_positions[conn.target_var] = len(sources[dst.name])
             sources[dst.name].append((inp.valueReference, index[(src.name, out.name)]))
         for inst in self.instances:
             pairs = sources[inst.name]
@@ -133,10 +126,8 @@ class System:
             elif (comp, var) in index:
                 chosen.append((comp, var))
             else:
-                raise InputError(
-                    f"record entry {item!r}: {comp} "
-                    f"({by_name[comp].component.fmu.name}) has no Real output {var!r}"
-                )
+                inst = by_name[comp]
+                raise InputError(record_error(item, inst.component, inst.variables) or item)
         seen: set[tuple[str, str]] = set()
         unique = [c for c in chosen if not (c in seen or seen.add(c))]  # type: ignore[func-returns-value]
         return unique + [key for key in index if key not in seen]
@@ -234,6 +225,18 @@ class System:
                 f"{inst.name}: setting {var.name} = {value!r} failed: "
                 f"{str(exc).rstrip('.')}{last_log(inst)}"
             ) from None
+
+    def override(self, component: str, variable: str, value: float | None) -> None:
+        """Feed ``value`` to the connected input ``component.variable`` from the next step
+        on, instead of its source's output (None: its source's output again)."""
+        inst = self.by_name.get(component)
+        position = inst.input_positions.get(variable) if inst is not None else None
+        if inst is None or position is None:
+            raise InputError(f"override {component}.{variable}: not a connected input")
+        if value is None:
+            inst.forced.pop(position, None)
+        else:
+            inst.forced[position] = float(value)
 
     def initialize(self) -> None:
         """Enter initialization, propagate outputs to a fixed point in stepping order, exit.

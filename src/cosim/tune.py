@@ -34,9 +34,9 @@ import numpy as np
 import pandas as pd
 
 from . import api, plugins, progress, results
+from .checks import check_parameters, coerce_value, model_variables
 from .errors import CosimError, InputError
 from .executor import Executor, Job
-from .parameter_types import check_parameters, coerce_value, model_variables
 from .parameters import ParameterValue, printable, ssv_bytes
 from .stop import StopToken
 from .tune_spec import TuneSpec, scenario_label
@@ -550,9 +550,9 @@ def write(spec: TuneSpec, study, out: Path, identity: str, types: dict[str, str]
         else {
             "trial": best.number,
             "feasible": feasible,
-            "objective": _plain(best.value),
+            "objective": results.json_number(best.value),
             "parameters": spec.inputs(best.params),
-            "constraints": {k: _plain(v) for k, v in best.constraints.items()},
+            "constraints": {k: results.json_number(v) for k, v in best.constraints.items()},
             "worst": _result(best)["worst"],
         }
     )
@@ -604,16 +604,9 @@ def write(spec: TuneSpec, study, out: Path, identity: str, types: dict[str, str]
 
 
 def _no_value(metric: str) -> str:
-    """Why a metric of runs that ran has no value (docs/metrics.md)."""
-    if metric.endswith("_after"):
-        return f"{metric} is NaN: it is taken after 20 s, and the runs are shorter"
-    if metric == "settling_time":
-        return "settling_time is NaN: the runs never settle within 0.1 m"
-    return f"{metric} is NaN in these runs"
-
-
-def _plain(value: float | None) -> float | None:
-    return None if value is None else results.json_safe(float(value))
+    """Why a metric of runs that ran has no value (as its metric set explains it)."""
+    why = plugins.registry().why_nan(metric)
+    return f"{metric} is NaN: {why}" if why else f"{metric} is NaN in these runs"
 
 
 def plot(frame: pd.DataFrame, spec: TuneSpec, path: Path) -> Path:

@@ -1,5 +1,6 @@
-"""Parameter values against the FMUs' model descriptions: each name must exist, each value
-must have the variable's type."""
+"""A scenario against its FMUs' model descriptions, before any run: each parameter must exist
+with the value's type, each connection must join a Real output to a Real input, each
+recorded column must be a Real output."""
 
 from __future__ import annotations
 
@@ -10,7 +11,7 @@ from fmpy.model_description import ScalarVariable
 from .errors import InputError
 from .parameters import ParameterValue
 from .pool import component_description
-from .scenario import Component, Scenario
+from .scenario import Component, Connection, Scenario
 
 
 def coerce_value(var: ScalarVariable, value: Any, where: str) -> ParameterValue:
@@ -71,10 +72,63 @@ def model_variables(component: Component) -> dict[str, ScalarVariable]:
     return {v.name: v for v in component_description(component).modelVariables}
 
 
+def connection_error(
+    conn: Connection,
+    source: Component,
+    target: Component,
+    out: ScalarVariable | None,
+    inp: ScalarVariable | None,
+) -> str | None:
+    """Why ``conn`` cannot join ``out`` (of ``source``) to ``inp`` (of ``target``), or None."""
+    if out is None or out.causality != "output" or out.type != "Real":
+        return (
+            f"connection {conn}: {conn.source} ({source.fmu.name}) has no Real output "
+            f"{conn.source_var!r}"
+        )
+    if inp is None or inp.causality != "input" or inp.type != "Real":
+        return (
+            f"connection {conn}: {conn.target} ({target.fmu.name}) has no Real input "
+            f"{conn.target_var!r}"
+        )
+    return None
+
+
+def record_error(
+    item: str, component: Component, variables: dict[str, ScalarVariable]
+) -> str | None:
+    """Why the record entry ``item`` (``component.output`` or ``component.*``) names no
+    Real output of ``component``, or None."""
+    var = item.partition(".")[2]
+    found = variables.get(var)
+    if var == "*" or (found is not None and found.causality == "output" and found.type == "Real"):
+        return None
+    return (
+        f"record entry {item!r}: {component.name} ({component.fmu.name}) has no Real output {var!r}"
+    )
+
+
 def check_parameters(sc: Scenario) -> list[str]:
-    """Check every parameter value of ``sc`` against its FMU's model description before any
-    run; return the warnings. Errors are :class:`InputError`."""
+    """Check ``sc`` against its FMUs' model descriptions before any run: every parameter
+    value, connection and record entry; return the warnings. Errors are
+    :class:`InputError`."""
     warnings: list[str] = []
+    variables = {c.name: model_variables(c) for c in sc.components}
     for comp in sc.components:
-        typed_parameters(comp, model_variables(comp), warnings)
+        typed_parameters(comp, variables[comp.name], warnings)
+    by_name = {c.name: c for c in sc.components}
+    for conn in sc.connections:
+        problem = connection_error(
+            conn,
+            by_name[conn.source],
+            by_name[conn.target],
+            variables[conn.source].get(conn.source_var),
+            variables[conn.target].get(conn.target_var),
+        )
+        if problem:
+            raise InputError(problem)
+    for item in sc.record:
+        name = item.partition(".")[0]
+        problem = record_error(item, by_name[name], variables[name])
+        if problem:
+            raise InputError(problem)
     return warnings
