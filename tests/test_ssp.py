@@ -218,3 +218,25 @@ def test_what_load_ssp_does_not_support_is_refused_not_dropped(
         load_ssp(bad, workdir=tmp_path / "x")
     assert cli.main([str(bad), "--out", str(tmp_path / "x.csv")]) == 2
     assert not (tmp_path / "x.csv").exists()
+
+
+def test_roles_and_metric_options_survive_the_archive(fmu_dir, tmp_path):
+    """An exported survey keeps its components' roles (so --replace plant=... works on the
+    archive) and its [metrics] windows (so its metrics are taken as the scenario's)."""
+    from cosim import api, cli
+    from cosim import scenario as scenarios
+
+    path = tmp_path / "survey.ssp"
+    assert cli.main(["export-ssp", "survey", "--out", str(path)]) == 0
+    sc = load_ssp(path, workdir=tmp_path / "x")
+    shipped = scenarios.load("survey")
+    assert [(c.name, c.role) for c in sc.components] == [
+        (c.name, c.role) for c in shipped.components
+    ]
+    assert sc.metric_options == shipped.metric_options == {"after": 40.0}
+    assert api.metric_options(path) == {"after": 40.0}
+    swapped = api.prepare(path, replace={"plant": fmu_dir / "AUVPlantRealistic.fmu"})
+    try:
+        assert swapped.component("plant").fmu.name == "AUVPlantRealistic.fmu"
+    finally:
+        api.cleanup(swapped)

@@ -62,7 +62,11 @@ def metric_options(scenario: str | Path | scenarios.Scenario) -> dict[str, Any]:
     if isinstance(scenario, scenarios.Scenario):
         return dict(scenario.metric_options)
     if str(scenario).endswith(".ssp"):
-        return {}
+        sc = load_ssp(Path(scenario))
+        try:
+            return dict(sc.metric_options)
+        finally:
+            cleanup(sc)
     return dict(scenarios.load(scenario).metric_options)
 
 

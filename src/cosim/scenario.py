@@ -473,7 +473,7 @@ def load(reference: str | Path) -> Scenario:
     if default is not None and default not in controllers:
         raise InputError(f"{where}: default_controller {default!r} is not in controllers")
 
-    metric_options = _metric_options(data.get("metrics", {}), f"{where}: metrics")
+    metric_options = metric_table(data.get("metrics", {}), f"{where}: metrics")
 
     return Scenario(
         name=name,
@@ -494,8 +494,8 @@ def load(reference: str | Path) -> Scenario:
     )
 
 
-def _metric_options(value: Any, where: str) -> dict[str, float]:
-    """The ``[metrics]`` table: options of the registered metrics (:mod:`cosim.plugins`),
+def metric_table(value: Any, where: str) -> dict[str, float]:
+    """A ``[metrics]`` table: options of the registered metrics (:mod:`cosim.plugins`),
     each checked as the metric set declares (``positive`` or ``finite``)."""
     if not value:
         return {}

@@ -30,7 +30,7 @@ from .archives import safe_extract
 from .checks import model_variables, typed_parameters
 from .errors import InputError
 from .parameters import ParameterValue, finite, parameters_of, split_name, ssv_root
-from .scenario import ALGORITHMS, Component, Connection, Scenario, positive
+from .scenario import ALGORITHMS, Component, Connection, Scenario, metric_table, positive
 
 NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -109,6 +109,11 @@ def system_structure(
     master = _sub(ours, "cosim", "Master", algorithm=sc.algorithm, controller=sc.controller or "")
     for item in sc.record:  # inside Master: an ssc:Annotation holds one element (SSP 1.0)
         _sub(master, "cosim", "Record", variable=item)
+    for comp in sc.components:
+        if comp.role:
+            _sub(master, "cosim", "Role", component=comp.name, role=comp.role)
+    for key, value in sc.metric_options.items():
+        _sub(master, "cosim", "MetricOption", name=key, value=repr(value))
     ET.indent(root)
     return root
 
@@ -283,6 +288,18 @@ def _parse_ssd(path: Path, target: Path) -> Scenario:
                 f"{path}: record entry {item!r} must be 'component.variable' "
                 "of a component of the system"
             )
+    roles = {r.get("component"): r.get("role") or None for r in root.findall(".//cosim:Role", NS)}
+    unknown = sorted(str(c) for c in roles if c not in names)
+    if unknown:
+        raise InputError(f"{path}: a role is given to {unknown[0]!r}, no component of the system")
+    components = [replace(c, role=roles.get(c.name)) for c in components]
+    metric_options = metric_table(
+        {
+            m.get("name"): _number(m.get("value"), f"{path}: metric option {m.get('name')}")
+            for m in root.findall(".//cosim:MetricOption", NS)
+        },
+        f"{path}: metrics",
+    )
     algorithm = master.get("algorithm", "gauss-seidel") if master is not None else "gauss-seidel"
     if algorithm not in ALGORITHMS:
         raise InputError(f"{path}: algorithm {algorithm!r} must be one of {', '.join(ALGORITHMS)}")
@@ -301,5 +318,13 @@ def _parse_ssd(path: Path, target: Path) -> Scenario:
         controllers={},
         default_controller=None,
         controller=(master.get("controller") or None) if master is not None else None,
+        metric_options=metric_options,
     )
     return sc.with_options()  # checks the time grid
+
+
+def _number(text: str | None, where: str) -> float:
+    try:
+        return float(text or "")
+    except ValueError:
+        raise InputError(f"{where}: {text!r} is not a number") from None
