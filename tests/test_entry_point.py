@@ -46,3 +46,25 @@ def test_without_plugins_the_engine_alone_runs_and_names_no_study_command(
     done = run_cli("run", str(whole), "--out", str(tmp_path / "h.csv"), process=True)
     assert done.returncode == 0, done.stderr
     assert (tmp_path / "h.csv").is_file()
+
+
+def test_a_plugin_option_finishes_after_its_command(fmu_dir, tmp_path, monkeypatch):
+    """An Option's finish gets the command's arguments and what it wrote (run: the CSV),
+    after it succeeded; the CSV path stays the last line on stdout."""
+    (tmp_path / "shout.py").write_text(
+        "import sys\n"
+        "from cosim.plugins import Option\n"
+        "def register(registry):\n"
+        "    registry.add_option(Option(\n"
+        "        'run', lambda p: p.add_argument('--shout', action='store_true'),\n"
+        "        finish=lambda args, path: sys.stderr.write(f'finished {path} {args.shout}\\n')))\n"
+    )
+    monkeypatch.setenv("PYTHONPATH", str(tmp_path))
+    monkeypatch.setenv("COSIM_PLUGINS", "auv_study.plugin:register,shout:register")
+    out = tmp_path / "h.csv"
+    done = run_cli("helix", "--stop", "0.05", "--shout", "--out", str(out), process=True)
+    assert done.returncode == 0, done.stderr
+    assert f"finished {out} True" in done.stderr
+    assert done.stdout.strip().splitlines()[-1] == str(out)
+    failed = run_cli("helix", "--stop", "-1", "--shout", process=True, cwd=tmp_path)
+    assert failed.returncode == 2 and "finished" not in failed.stderr
