@@ -19,6 +19,7 @@ import pandas as pd
 import pytest
 from conftest import ROOT, run_cli
 
+import cosim
 from cosim import api, tune, tune_spec
 
 # A 5 s helix, one gain: the final error falls as k_v grows, while the surge
@@ -562,8 +563,16 @@ def test_the_documented_spec_is_a_valid_spec(fmu_dir, tmp_path):
         "smc.switching_law",
     }
     assert len(spec.constraints) == 2 and spec.objective.controllers == ("hybrid",)
-    digests, types = tune.check(spec)  # every name exists in its FMU, with its type
-    assert digests == [api.prepare("helix").sha256]
+    depends, types = tune.check(spec)  # every name exists in its FMU, with its type
+    assert depends["scenario helix.toml"] == api.prepare("helix").sha256
+    assert depends["engine"] == cosim.__version__
+    assert sorted(k for k in depends if k.startswith("FMU ")) == [
+        "FMU AUVPlant.fmu (plant)",
+        "FMU AdaptiveSMC.fmu (smc)",
+        "FMU NeuroVelocityController.fmu (velocity)",
+        "FMU ReferenceTrajectory.fmu (reference)",
+        "FMU ThrusterAllocation.fmu (allocation)",
+    ]
     assert types == {
         "velocity.k_v": "Real",
         "velocity.A": "Real",

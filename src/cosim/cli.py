@@ -179,6 +179,12 @@ def _parser() -> argparse.ArgumentParser:
     swp.add_argument("campaign", type=Path, help="campaign file")
     swp.add_argument("--out", type=Path, required=True, help="result folder")
     swp.add_argument("--runs", type=int, help="override the campaign's runs per grid point")
+    swp.add_argument(
+        "--rerun-changed",
+        action="store_true",
+        help="rerun the finished runs of DIR that were made with other inputs "
+        "(scenario content, FMUs, engine version) instead of refusing them",
+    )
     _engine_options(swp)
     parameter_options(swp)
     tun = sub.add_parser(
@@ -282,6 +288,7 @@ def _sweep(args: argparse.Namespace) -> int:
         scheduler=args.scheduler,
         parameter_sets=parameter_sets(args),
         stop_token=args.stop_token,
+        rerun_changed=args.rerun_changed,
     )
     info = sweep.summary(table)
     print(

@@ -14,6 +14,7 @@ import contextlib
 import json
 import math
 import os
+import sys
 import time
 from collections.abc import Sequence
 from dataclasses import replace
@@ -22,7 +23,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from . import api, plugins, progress, results
+from . import api, fingerprint, plugins, progress, results
 from .campaign import Campaign, RunSpec
 from .checks import check_parameters, model_variables
 from .errors import CosimError, InputError
@@ -31,9 +32,11 @@ from .parameters import ParameterSet
 from .stop import StopToken
 
 
-def check(campaign: Campaign) -> None:
+def check(campaign: Campaign) -> dict[str, str]:
     """Every varied parameter exists in its component's FMU as a Real, and every value the
-    scenario and the parameter sets give is of the right type; fail before any run."""
+    scenario and the parameter sets give is of the right type; fail before any run. Return
+    what the runs depend on (:func:`cosim.fingerprint.parts`)."""
+    found: dict[str, str] = {}
     for controller in (campaign.controller, *campaign.baseline.values()):
         sc = api.prepare(
             campaign.scenario,
@@ -46,8 +49,10 @@ def check(campaign: Campaign) -> None:
             check_parameters(sc)
             if controller == campaign.controller:
                 _check_varied(campaign, sc)
+            found.update(fingerprint.parts([sc]))
         finally:
             api.cleanup(sc)
+    return found
 
 
 def _check_varied(campaign: Campaign, sc) -> None:
@@ -80,8 +85,9 @@ def job(campaign: Campaign, spec: RunSpec) -> Job:
     )
 
 
-def row_of(campaign: Campaign, spec: RunSpec, ran: dict) -> dict:
-    """The table row of a finished run: its identity, inputs, metrics, verdict."""
+def row_of(campaign: Campaign, spec: RunSpec, ran: dict, stamp: str = "") -> dict:
+    """The table row of a finished run: its identity, inputs, metrics, verdict, and the
+    fingerprint of what it depended on (``stamp``)."""
     found = {
         k: v for k, v in ran.items() if k not in ("run_id", "error", "error_kind", "wall_time")
     }
@@ -97,8 +103,55 @@ def row_of(campaign: Campaign, spec: RunSpec, ran: dict) -> dict:
         **found,
         "passed": passed,
         "error": ran["error"],
+        "error_kind": ran["error_kind"],
         "wall_time": ran["wall_time"],
+        "fingerprint": stamp,
     }
+
+
+FINGERPRINT = "fingerprint.json"
+
+
+def _resumable(
+    done: dict[str, dict],
+    specs: list[RunSpec],
+    stamp: str,
+    depends: dict[str, str],
+    out: Path,
+    rerun_changed: bool,
+) -> tuple[int, int, int]:
+    """Drop from ``done`` what must run again; return (kept, retried, changed) counts.
+
+    A finished run made with other inputs (another fingerprint) is refused unless
+    ``rerun_changed``; a run that could not run there is retried.
+    """
+    wanted = {s.run_id for s in specs}
+    changed = [r for r, row in done.items() if r in wanted and row.get("fingerprint") != stamp]
+    if changed and not rerun_changed:
+        before = _read_parts(out / FINGERPRINT)
+        what = fingerprint.changes(before, depends) if before else []
+        why = "; ".join(what) or "they carry no fingerprint of theirs (an older version)"
+        raise InputError(
+            f"{out}: {len(changed)} finished runs were made with other inputs "
+            f"({why}): rerun them with --rerun-changed, or use another folder"
+        )
+    retried = [
+        r
+        for r, row in done.items()
+        if r in wanted and r not in changed and row.get("error_kind") == "environment"
+    ]
+    for run_id in (*changed, *retried):
+        del done[run_id]
+    kept = sum(1 for r in done if r in wanted)
+    return kept, len(retried), len(changed)
+
+
+def _read_parts(path: Path) -> dict[str, str]:
+    try:
+        found = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return {}
+    return found if isinstance(found, dict) else {}
 
 
 def _finished(log: Path) -> dict[str, dict]:
@@ -134,6 +187,7 @@ def run(
     scheduler: str | None = None,
     parameter_sets: Sequence[ParameterSet] = (),
     stop_token: StopToken | None = None,
+    rerun_changed: bool = False,
 ) -> pd.DataFrame:
     """Run (or resume) the campaign into ``out``; return the table, one row per run.
 
@@ -142,10 +196,16 @@ def run(
     ``parameter_sets`` (``--parameters``, ``--set``) apply to every run, under the samples.
     Once ``stop_token`` is set the campaign ends after the runs under way, keeping every finished
     one.
+
+    Resuming keeps the finished runs made with the same inputs (:mod:`cosim.fingerprint`):
+    runs made with another scenario content, other FMUs or another engine version are
+    refused, naming what changed, unless ``rerun_changed``; runs that could not run here
+    (``error_kind`` environment: a file unreadable, a full disk) are run again.
     """
     if parameter_sets:
         campaign = replace(campaign, parameter_sets=(*campaign.parameter_sets, *parameter_sets))
-    check(campaign)
+    depends = check(campaign)
+    stamp = fingerprint.combined(depends)
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise InputError(f"output {out} is a file, not a folder")
@@ -159,6 +219,14 @@ def run(
     if log.is_file() and log.stat().st_size and not log.read_bytes().endswith(b"\n"):
         with open(log, "a", encoding="utf-8") as handle:  # end a line cut by a crash
             handle.write("\n")
+    resuming = bool(done)
+    kept, retried, changed = _resumable(done, specs, stamp, depends, out, rerun_changed)
+    results.write_text(out / FINGERPRINT, json.dumps(depends, indent=1, sort_keys=True) + "\n")
+    if resuming and not quiet:
+        sys.stderr.write(
+            f"sweep: {kept} finished runs kept, {retried} retried (could not run "
+            f"there), {changed} rerun (made with other inputs)\n"
+        )
     todo = {s.run_id: s for s in specs if s.run_id not in done}
     show = (lambda *a: None) if quiet else _progress(len(specs))
     failed = sum(1 for r in done.values() if not r["passed"])
@@ -169,7 +237,7 @@ def run(
         contextlib.closing(executor.map([job(campaign, s) for s in todo.values()])) as runs,
     ):
         for ran in runs:
-            row = row_of(campaign, todo[ran["run_id"]], ran)
+            row = row_of(campaign, todo[ran["run_id"]], ran, stamp)
             handle.write(json.dumps(row) + "\n")
             handle.flush()
             os.fsync(handle.fileno())

@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from . import api, plugins, progress, results
+from . import api, fingerprint, plugins, progress, results
 from .checks import check_parameters, coerce_value, model_variables
 from .errors import CosimError, InputError
 from .executor import Executor, Job
@@ -56,12 +56,14 @@ class Outcome:
 
 
 # -------------------------------------------------------------------------- checks -------
-def check(spec: TuneSpec) -> tuple[list[str], dict[str, str]]:
+def check(spec: TuneSpec) -> tuple[dict[str, str], dict[str, str]]:
     """Every run of a trial can be prepared, and every value a trial may set exists in its
     FMU with the right type: a parameter searched (or tied to one searched) over an
     interval is Real, each categorical value is of its variable's type. Fails before any
-    run; returns the scenarios' digests and the FMI type of every value a trial sets."""
-    digests, types = [], {}
+    run; returns what the runs depend on (:func:`cosim.fingerprint.parts`: the scenarios'
+    content, the FMUs, the engine) and the FMI type of every value a trial sets."""
+    depends: dict[str, str] = {}
+    types = {}
     probe = {key: _probe_value(s) for key, s in spec.search.items() if "same_as" not in s}
     for scenario in spec.scenarios:
         for controller in spec.controllers:
@@ -80,8 +82,8 @@ def check(spec: TuneSpec) -> tuple[list[str], dict[str, str]]:
                 types.update(_check_domains(spec, sc))
             finally:
                 api.cleanup(sc)
-            digests.append(sc.sha256)
-    return sorted(set(digests)), types
+            depends.update(fingerprint.parts([sc]))
+    return depends, types
 
 
 def _check_domains(spec: TuneSpec, sc) -> dict[str, str]:
@@ -190,8 +192,9 @@ def _storage_errors(db: Path, opening: bool) -> Iterator[None]:
         ) from None
 
 
-def _study(spec: TuneSpec, out: Path, identity: str):
-    """The study in ``out/tune.db``: created, or resumed if it is this spec's."""
+def _study(spec: TuneSpec, out: Path, identity: str, depends: dict[str, str]):
+    """The study in ``out/tune.db``: created, or resumed if it is this spec's, with the same
+    scenario content, FMUs and engine (``depends``)."""
     import optuna
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)
@@ -206,13 +209,15 @@ def _study(spec: TuneSpec, out: Path, identity: str):
     if known is None and study.trials:
         raise InputError(f"{out}/tune.db holds a study without a spec: use another --out")
     if known is not None and known != identity:
+        what = fingerprint.changes(study.user_attrs.get("depends", {}), depends)
         raise InputError(
-            f"{out} holds a tune of another spec, seed, parameter set or "
-            "scenario content (spec_sha256 differs): use another --out"
+            f"{out} holds a tune of another spec, seed, parameter set, scenario content, FMU "
+            f"or engine ({'; '.join(what) or 'spec_sha256 differs'}): use another --out"
         )
     if study.direction != direction:
         raise InputError(f"{out}/tune.db holds a study in the other direction")
     study.set_user_attr("spec_sha256", identity)
+    study.set_user_attr("depends", depends)
     return study
 
 
@@ -382,8 +387,8 @@ def run(
 ) -> Outcome:
     """Run (or resume) the tune into ``out``; write its results; say how it ended. Once
     ``stop_token`` is set it ends after the trials under way, keeping every finished one."""
-    digests, types = check(spec)
-    identity = spec.sha256(digests)
+    depends, types = check(spec)
+    identity = spec.sha256([f"{k}={v}" for k, v in sorted(depends.items())])
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise InputError(f"output {out} is a file, not a folder")
@@ -397,7 +402,7 @@ def run(
             raise InputError(f"cannot write {out}: {exc.strerror or exc}") from None
         with _locked(out):
             with _storage_errors(db, opening=True):
-                study = _study(spec, out, identity)
+                study = _study(spec, out, identity, depends)
             with _storage_errors(db, opening=False):
                 distributions = _distributions(spec)
                 _requeue_running(study, len(distributions))

@@ -1,0 +1,85 @@
+"""Fingerprints of what a run depends on, so that a resumed campaign or tune never mixes
+results of other inputs.
+
+A run depends on its scenario's files (the ``base`` chain and the parameter sets a
+controller names: :attr:`~cosim.scenario.Scenario.sha256`), on the FMUs it runs, on the
+parameter sets given on the command line (they are in the run's id) and on this engine's
+version. An FMU is fingerprinted by its content: every entry of the archive, with the
+model description's ``guid`` and ``generationDateAndTime`` left out, because every build
+writes new ones; an FMU rebuilt from the same code has the same fingerprint.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import re
+import zipfile
+from collections.abc import Mapping
+from pathlib import Path
+
+from . import __version__
+from .errors import ResourceError
+from .scenario import Scenario
+
+#: The attributes of ``fmiModelDescription`` a rebuild changes without changing the FMU.
+_VOLATILE = re.compile(rb'\s(guid|generationDateAndTime)="[^"]*"')
+_CACHE: dict[tuple[str, int, int], str] = {}  # (path, mtime_ns, size) -> digest
+
+
+def fmu_digest(path: Path) -> str:
+    """The content fingerprint of the FMU at ``path`` (cached while the file is unchanged)."""
+    path = Path(path)
+    try:
+        stat = path.stat()
+        key = (str(path.resolve()), stat.st_mtime_ns, stat.st_size)
+        if key in _CACHE:
+            return _CACHE[key]
+        digest = hashlib.sha256()
+        with zipfile.ZipFile(path) as archive:
+            for info in sorted(archive.infolist(), key=lambda i: i.filename):
+                if info.is_dir():
+                    continue
+                data = archive.read(info)
+                if info.filename == "modelDescription.xml":
+                    data = _VOLATILE.sub(b"", data)
+                digest.update(info.filename.encode() + b"\0")
+                digest.update(hashlib.sha256(data).digest())
+    except (OSError, zipfile.BadZipFile, RuntimeError) as exc:  # RuntimeError: encrypted
+        raise ResourceError(f"FMU {path} cannot be fingerprinted: {exc}") from None
+    _CACHE[key] = digest.hexdigest()
+    return _CACHE[key]
+
+
+def parts(scenarios: list[Scenario]) -> dict[str, str]:
+    """What the runs of these prepared scenarios depend on, by name: each scenario file's
+    content, each component's FMU, and the engine's version."""
+    found = {"engine": __version__}
+    for sc in scenarios:
+        found[f"scenario {sc.path.name}"] = sc.sha256
+        for comp in sc.components:
+            found[f"FMU {comp.fmu.name} ({comp.name})"] = fmu_digest(comp.fmu)
+    return found
+
+
+def combined(found: Mapping[str, str]) -> str:
+    """One short fingerprint of all the parts."""
+    text = json.dumps(sorted(found.items()))
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def changes(before: Mapping[str, str], now: Mapping[str, str]) -> list[str]:
+    """What differs between two sets of parts, in words (``scenario helix.toml changed``)."""
+    out = []
+    for name in sorted(set(before) | set(now)):
+        if name not in now:
+            out.append(f"{name} is gone")
+        elif name not in before:
+            out.append(f"{name} is new")
+        elif before[name] != now[name]:
+            out.append(
+                f"{name} changed"
+                if name != "engine"
+                else f"the engine changed ({before[name]} -> {now[name]})"
+            )
+    return out
