@@ -200,3 +200,25 @@ def test_a_connection_geometry_is_not_a_transformation(archive, tmp_path):
     )
     done = run_cli(str(ok), "--stop", "0.05", "--out", str(tmp_path / "g.csv"))
     assert done.returncode == 0, done.stderr
+
+
+@pytest.mark.parametrize("value", ["0", "-1", "nan", '"soon"'])
+def test_a_bad_run_timeout_is_one_line(fmu_dir, tmp_path, value):
+    campaign = tmp_path / "c.toml"
+    campaign.write_text(
+        f'scenario = "{SCENARIOS / "helix.toml"}"\nstop_time = 0.1\n'
+        f"run_timeout = {value}\n"
+        '[vary]\n"velocity.k_v" = { values = [0.5] }\n'
+    )
+    _bad(run_cli("sweep", str(campaign), "--out", str(tmp_path / "o")), "run_timeout")
+    assert not (tmp_path / "o").exists()
+
+
+def test_a_bad_run_timeout_option_is_one_line(fmu_dir, tmp_path):
+    campaign = tmp_path / "c.toml"
+    campaign.write_text(
+        f'scenario = "{SCENARIOS / "helix.toml"}"\nstop_time = 0.1\n'
+        '[vary]\n"velocity.k_v" = { values = [0.5] }\n'
+    )
+    done = run_cli("sweep", str(campaign), "--out", str(tmp_path / "o"), "--run-timeout", "0")
+    _bad(done, "--run-timeout must be positive")

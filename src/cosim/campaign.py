@@ -8,6 +8,7 @@ A campaign file (TOML, data only) names a scenario and what to vary::
     seed = 1
     stop_time = 60.0               # optional
     replace = { plant = "AUVPlantRealistic" }  # optional: role (or component) = FMU
+    run_timeout = 120.0            # optional [s]: a run taking longer is an error row
 
     [vary]                         # "component.parameter" = one of:
     "plant.x0" = { uniform = [-1.0, 0.0] }
@@ -34,6 +35,7 @@ import math
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -51,6 +53,7 @@ _TOP = {
     "vary",
     "criteria",
     "baseline",
+    "run_timeout",
 }
 DISTRIBUTIONS = ("uniform", "normal")
 GRIDS = ("values", "range")
@@ -82,6 +85,7 @@ class Campaign:
     baseline: dict[str, str]
     parameter_sets: tuple[ParameterSet, ...] = ()  # --parameters, --set: under the samples
     replace: dict[str, Path] = field(default_factory=dict)  # role -> FMU, as --replace
+    run_timeout: float | None = None  # [s] a run taking longer is an error row
 
     def specs(self) -> list[RunSpec]:
         """Every run of the campaign, in a fixed order (baselines last)."""
@@ -250,7 +254,18 @@ def load(path: Path) -> Campaign:
         criteria,
         baseline,
         replace=_replace(data.get("replace", {}), path, where),
+        run_timeout=run_timeout(data.get("run_timeout"), f"{where}: run_timeout"),
     )
+
+
+def run_timeout(value: Any, where: str) -> float | None:
+    """A run timeout [s]: None, or a positive finite number."""
+    if value is None:
+        return None
+    number = finite(value, where)
+    if number <= 0:
+        raise InputError(f"{where} must be positive, not {value!r}")
+    return number
 
 
 def _replace(value, path: Path, where: str) -> dict[str, Path]:

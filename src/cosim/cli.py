@@ -180,6 +180,13 @@ def _parser() -> argparse.ArgumentParser:
     swp.add_argument("--out", type=Path, required=True, help="result folder")
     swp.add_argument("--runs", type=int, help="override the campaign's runs per grid point")
     swp.add_argument(
+        "--run-timeout",
+        type=float,
+        metavar="S",
+        help="end a run that takes longer than S seconds as an error row (the campaign's "
+        "run_timeout otherwise)",
+    )
+    swp.add_argument(
         "--rerun-changed",
         action="store_true",
         help="rerun the finished runs of DIR that were made with other inputs "
@@ -199,6 +206,13 @@ def _parser() -> argparse.ArgumentParser:
     tun.add_argument("--out", type=Path, required=True, help="result folder")
     tun.add_argument("--trials", type=int, help="trials in all (default: the spec's)")
     tun.add_argument("--seed", type=int, help="sampler seed (default: the spec's)")
+    tun.add_argument(
+        "--run-timeout",
+        type=float,
+        metavar="S",
+        help="end a run that takes longer than S seconds as an error (the spec's run_timeout "
+        "otherwise)",
+    )
     _engine_options(tun)
     parameter_options(tun)
     registry = plugins.registry()
@@ -279,6 +293,8 @@ def _sweep(args: argparse.Namespace) -> int:
         plan = replace(plan, runs=args.runs)
     if args.workers < 1:
         raise InputError("--workers must be at least 1")
+    if args.run_timeout is not None:
+        plan = replace(plan, run_timeout=campaign.run_timeout(args.run_timeout, "--run-timeout"))
     table = sweep.run(
         plan,
         args.out,
@@ -309,6 +325,12 @@ def _tune(args: argparse.Namespace) -> int:
     spec = tune_spec.load(
         args.spec, trials=args.trials, seed=args.seed, parameter_sets=parameter_sets(args)
     )
+    if args.run_timeout is not None:
+        from dataclasses import replace
+
+        from .campaign import run_timeout
+
+        spec = replace(spec, run_timeout=run_timeout(args.run_timeout, "--run-timeout"))
     outcome = tune.run(
         spec,
         args.out,

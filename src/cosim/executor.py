@@ -15,8 +15,6 @@ from __future__ import annotations
 
 import atexit
 import fcntl
-import gc
-import multiprocessing
 import os
 import shutil
 import stat
@@ -35,6 +33,7 @@ from .parameters import ParameterSet, ParameterValue
 from .pool import InstancePool
 from .results import Interrupted
 from .stop import StopToken
+from .supervisor import Supervisor
 
 _LOCAL = threading.local()  # one pool per thread: a Dask worker may run several threads
 
@@ -120,16 +119,20 @@ def evaluate(job: Job, root: str | None = None, stop_token: StopToken | None = N
     return results.json_safe_items(row)
 
 
-def _worker(args: tuple[Job, str]) -> dict:
-    return evaluate(*args)
-
-
-def _ignore_sigint() -> None:
-    """Pool workers leave Ctrl-C (sent to the whole process group) to the parent, which
-    stops the campaign; a KeyboardInterrupt inside an FMU would become fmi2Fatal."""
-    import signal
-
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+def _dask_row(future: Any, job: Job) -> dict:
+    """The row of a finished Dask future; a run whose workers died is a row naming that
+    (Dask retries a task on another worker first, then gives up with KilledWorker)."""
+    try:
+        return future.result()
+    except Exception as exc:  # distributed.KilledWorker: the run took its workers down
+        if type(exc).__name__ != "KilledWorker":
+            raise
+        return {
+            "run_id": job.run_id,
+            "error": f"worker lost: {exc}",
+            "error_kind": "run",
+            "wall_time": 0.0,
+        }
 
 
 def _dask_client(
@@ -188,11 +191,14 @@ def _remove_abandoned() -> None:
 
 
 class Executor:
-    """Runs jobs serially (``workers == 1``), on a local spawn pool of ``workers`` processes,
-    or on Dask (``dask="local"``: a LocalCluster of ``workers`` processes; ``scheduler``: an
-    existing cluster). Use it as a context manager; :meth:`map` may be called many times
-    and the workers (and their FMU instances) stay up in between. Once ``stop_token`` is set,
-    :meth:`map` stops at the next finished run (a serial run at its next step).
+    """Runs jobs on up to ``workers`` supervised local processes (one for a serial
+    campaign: a crashing FMU costs one row, :mod:`cosim.supervisor`), or on Dask
+    (``dask="local"``: a LocalCluster of ``workers`` processes; ``scheduler``: an existing
+    cluster). Use it as a context manager; :meth:`map` may be called many times and the
+    workers (and their FMU instances) stay up in between. Once ``stop_token`` is set,
+    :meth:`map` stops within :data:`cosim.supervisor.POLL` seconds (locally; on Dask at the
+    next finished run); the runs under way are not results. ``run_timeout`` [s] ends a local
+    run that takes longer as an error row.
     """
 
     def __init__(
@@ -201,12 +207,14 @@ class Executor:
         dask: str | None = None,
         scheduler: str | None = None,
         stop_token: StopToken | None = None,
+        run_timeout: float | None = None,
     ) -> None:
         self.workers, self.dask, self.scheduler = workers, dask, scheduler
         self.stop = stop_token if stop_token is not None else StopToken()
+        self.run_timeout = run_timeout
         self.client: Any = None
         self.cluster: Any = None
-        self.pool: Any = None  # multiprocessing.pool.Pool, made at the first map
+        self.supervisor: Supervisor | None = None  # local workers, started at the first map
         self.root = ""
 
     def __enter__(self) -> Executor:
@@ -231,7 +239,7 @@ class Executor:
                 self.client.close()
                 if self.cluster is not None:
                     self.cluster.close()
-            self._stop_pool()
+            self._stop_workers()
             _close_pool()
         finally:
             shutil.rmtree(self.root, ignore_errors=True)
@@ -252,36 +260,18 @@ class Executor:
             from distributed import as_completed
 
             futures = self.client.map(evaluate, list(jobs), [self.root] * len(jobs), pure=False)
+            job_of = {future.key: job for future, job in zip(futures, jobs)}
             for future in as_completed(futures):
-                yield future.result()
+                yield _dask_row(future, job_of[future.key])
                 if self.stop:
                     self.client.cancel(futures)
                     return
-        elif self.workers <= 1:
-            for job in jobs:
-                yield evaluate(job, self.root, self.stop)
-                if self.stop:
-                    return
         else:
-            if self.pool is None:
-                self.pool = multiprocessing.get_context("spawn").Pool(
-                    self.workers, initializer=_ignore_sigint
-                )
-            rows = self.pool.imap_unordered(_worker, [(j, self.root) for j in jobs])
-            for row in rows:
-                yield row
-                if self.stop:
-                    break
-            if self.stop:  # the pool's other runs go on: stop it, nothing more is recorded
-                del rows  # it holds the pool, whose semaphores must go before os._exit
-                self._stop_pool()
+            if self.supervisor is None:
+                self.supervisor = Supervisor(self.workers, self.root, self.run_timeout, self.stop)
+            yield from self.supervisor.map(jobs)
 
-    def _stop_pool(self) -> None:
-        """Terminate the pool (not close: pythonfmu's interpreter teardown can crash at
-        exit) and drop it now, so that its semaphores are released before the process ends
-        with ``os._exit``."""
-        if self.pool is not None:
-            self.pool.terminate()
-            self.pool.join()
-            self.pool = None
-            gc.collect()
+    def _stop_workers(self) -> None:
+        if self.supervisor is not None:
+            self.supervisor.close()
+            self.supervisor = None

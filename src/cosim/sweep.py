@@ -232,7 +232,7 @@ def run(
     failed = sum(1 for r in done.values() if not r["passed"])
     count = len(specs) - len(todo)
     with (
-        Executor(workers, dask, scheduler, stop_token) as executor,
+        Executor(workers, dask, scheduler, stop_token, campaign.run_timeout) as executor,
         open(log, "a", encoding="utf-8") as handle,
         contextlib.closing(executor.map([job(campaign, s) for s in todo.values()])) as runs,
     ):

@@ -395,7 +395,9 @@ def run(
     db = out / "tune.db"
     for name in OUTPUTS:
         results.check_writable(out / name)
-    with Executor(workers, dask, scheduler, stop_token) as executor:  # unreachable cluster: exit 2
+    with Executor(
+        workers, dask, scheduler, stop_token, spec.run_timeout
+    ) as executor:  # unreachable cluster: exit 2
         try:
             out.mkdir(parents=True, exist_ok=True)
         except OSError as exc:

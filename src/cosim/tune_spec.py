@@ -43,7 +43,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from . import plugins
-from .campaign import read_toml, scenario_reference
+from .campaign import read_toml, run_timeout, scenario_reference
 from .errors import InputError
 from .parameters import ParameterSet, ParameterValue, checked, finite, split_name, values_table
 
@@ -61,6 +61,7 @@ _TOP = {
     "objective",
     "constraints",
     "scenario_controllers",
+    "run_timeout",
 }
 _OBJECTIVE = {"metric", "aggregate", "direction", "controllers", "scenarios"}
 SAMPLERS = ("tpe", "random")
@@ -154,6 +155,7 @@ class TuneSpec:
     parameter_sets: tuple[ParameterSet, ...] = ()
     content: str = ""  # the spec as canonical JSON, without the trial budget
     scenario_controllers: dict[str, tuple[str, ...]] = field(default_factory=dict)
+    run_timeout: float | None = None  # [s] a run taking longer is an error (not identity)
 
     def runs(self) -> list[tuple[int, Path | str, int, str | None]]:
         """``(i, scenario, j, controller)`` of every run of a trial, in a fixed order: each
@@ -438,7 +440,7 @@ def load(
     seed_value = _whole(data, "seed", 0, where, 0, 2**32 - 1)
     if seed is not None:
         seed_value = _whole({"seed": seed}, "seed", 0, "--seed", 0, 2**32 - 1)
-    content = {k: v for k, v in data.items() if k != "trials"}
+    content = {k: v for k, v in data.items() if k not in ("trials", "run_timeout")}
     return TuneSpec(
         path=path,
         scenarios=scenarios,
@@ -458,4 +460,5 @@ def load(
         ),
         parameter_sets=tuple(parameter_sets),
         content=json.dumps(content, sort_keys=True, default=str),
+        run_timeout=run_timeout(data.get("run_timeout"), f"{where}: run_timeout"),
     )

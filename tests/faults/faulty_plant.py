@@ -5,7 +5,9 @@
 * ``raise``: an exception escapes ``do_step`` (pythonfmu reports fmi2Fatal);
 * ``discard``: ``do_step`` returns False with a logged reason (fmi2Discard);
 * ``nan``: the outputs become NaN (a divergence);
-* ``log_error``: an error is logged while the step succeeds.
+* ``log_error``: an error is logged while the step succeeds;
+* ``segfault``: the process dies of SIGSEGV (a crashing native FMU);
+* ``hang``: ``do_step`` never returns (a hung FMU).
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ from auv.components import Plant
 from auv_fmu.plant import PLANT_VARIABLES, SATURATION, PlantSlave
 from auv_fmu.slave import Var
 
-FAULTS = ("none", "raise", "discard", "nan", "log_error")
+FAULTS = ("none", "raise", "discard", "nan", "log_error", "segfault", "hang")
 
 
 class FaultyPlant(PlantSlave):
@@ -38,6 +40,15 @@ class FaultyPlant(PlantSlave):
                 raise RuntimeError(f"injected exception at t = {current_time!r}")
             if self.fault == "discard":
                 return self._refuse(f"injected discard at t = {current_time!r}")
+            if self.fault == "segfault":
+                import ctypes
+
+                ctypes.string_at(0)  # reads address 0: SIGSEGV
+            if self.fault == "hang":
+                import time
+
+                while True:
+                    time.sleep(1.0)
             if self.fault == "log_error":
                 self.log(f"injected error at t = {current_time!r}", Fmi2Status.error)
             if self.fault == "nan":
