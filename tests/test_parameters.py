@@ -13,7 +13,7 @@ from conftest import SCENARIOS, helix_text, run_cli
 
 from cosim import api
 from cosim.errors import InputError
-from cosim.executor import Job
+from cosim.jobs import Job
 from cosim.parameters import (
     SSV,
     from_assignments,

@@ -1,122 +1,27 @@
-"""Where the runs of a campaign or a tune run: here, on a local process pool, or on Dask.
+"""Where the runs of a campaign or a tune run: on supervised local worker processes
+(:mod:`cosim.supervisor`) or on Dask.
 
-The interface is narrow: a :class:`Job` (scenario, controller, parameter sets, sampled
-inputs) in, a row of metrics out (:func:`evaluate`). A failing or diverging run is a row
-with its message, never an exception.
-
-Every process that runs jobs (this one, each pool worker, each Dask worker) keeps one
-:class:`~cosim.pool.InstancePool` per thread: the FMUs are extracted and instantiated
-once and reset (``fmi2Reset``) between runs. The extraction folders live below one
-temporary folder of this process, removed when the executor closes, also when the pool's
-workers are terminated.
+The interface is narrow: a :class:`~cosim.jobs.Job` in, a row of metrics out
+(:func:`~cosim.jobs.evaluate`). The workers' extraction folders live below one temporary
+folder of this executor, removed when it closes, also when workers are killed.
 """
 
 from __future__ import annotations
 
-import atexit
 import fcntl
 import os
 import shutil
 import stat
 import tempfile
-import threading
-import time
-from collections.abc import Generator, Mapping, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Generator, Sequence
 from pathlib import Path
 from typing import Any
 
-from . import api, plugins, results
-from .errors import CosimError, InputError, ResourceError
-from .master import Master
-from .parameters import ParameterSet, ParameterValue
-from .pool import InstancePool
+from .errors import InputError
+from .jobs import Job, _close_pool, evaluate
 from .results import Interrupted
 from .stop import StopToken
 from .supervisor import Supervisor
-
-_LOCAL = threading.local()  # one pool per thread: a Dask worker may run several threads
-
-
-@dataclass(frozen=True)
-class Job:
-    """One run: the scenario with ``parameter_sets`` applied, then ``inputs``
-    (``component.parameter`` -> value) as the top layer, recorded as ``layer``."""
-
-    run_id: str
-    scenario: Path | str
-    controller: str | None = None
-    stop_time: float | None = None
-    parameter_sets: tuple[ParameterSet, ...] = ()
-    inputs: Mapping[str, ParameterValue] = field(default_factory=dict)
-    layer: str = "sample"
-    replace: dict[str, Path] = field(default_factory=dict)  # role -> FMU (--replace)
-
-    def prepare(self):
-        """The scenario of this run, every layer applied (check it before running)."""
-        return api.prepare(
-            self.scenario,
-            controller=self.controller,
-            stop=self.stop_time,
-            replace=self.replace,
-            parameter_sets=(*self.parameter_sets, ParameterSet(dict(self.inputs), self.layer)),
-        )
-
-
-def _pool(root: str | None) -> InstancePool:
-    """This thread's instance pool, extracting below ``root`` if that folder is here."""
-    pool = getattr(_LOCAL, "pool", None)
-    if pool is not None and not pool.root.is_dir():  # its campaign ended, removed the folder
-        _close_pool()
-        pool = None
-    if pool is None:
-        local = root is not None and Path(root).is_dir()
-        pool = _LOCAL.pool = InstancePool(Path(root) if root is not None and local else None)
-        if not local:  # a Dask worker on another machine: nobody else removes its folder
-            atexit.register(shutil.rmtree, pool.root, True)
-    return pool
-
-
-def _close_pool() -> None:
-    pool = getattr(_LOCAL, "pool", None)
-    _LOCAL.pool = None
-    if pool is not None:
-        pool.close()
-
-
-def evaluate(job: Job, root: str | None = None, stop_token: StopToken | None = None) -> dict:
-    """Run ``job``; return ``run_id``, its metrics (every registered one,
-    :mod:`cosim.plugins`), ``error`` (empty when it ran), ``error_kind`` and ``wall_time``
-    [s]. NaN metrics are None.
-
-    ``error_kind`` is ``"run"`` when the run itself failed (an FMU error, a divergence: a
-    result of its inputs) and ``"environment"`` when it could not run here (a file that
-    cannot be read or written, a full disk, no memory): that says nothing of its inputs.
-
-    The FMU instances come from this process's pool, extracted below ``root`` if that
-    folder exists here (else below the system's temporary folder).
-    """
-    row: dict = {"run_id": job.run_id}
-    start = time.perf_counter()
-    sc = None
-    try:
-        sc = job.prepare()
-        table = Master(sc, _pool(root)).run(stop_token=stop_token).to_dataframe()
-        row.update(plugins.registry().metrics(table, sc.metric_options))
-        row["error"] = row["error_kind"] = ""
-    except Interrupted:
-        raise  # not a result: the run reruns when the campaign resumes
-    except CosimError as exc:
-        row["error"] = str(exc)
-        row["error_kind"] = "environment" if isinstance(exc, ResourceError) else "run"
-    except Exception as exc:  # an FMU or numeric failure must not stop the campaign
-        row["error"] = f"{type(exc).__name__}: {exc}"
-        row["error_kind"] = "environment" if isinstance(exc, OSError | MemoryError) else "run"
-    finally:
-        if sc is not None:
-            api.cleanup(sc)
-    row["wall_time"] = time.perf_counter() - start
-    return results.json_safe_items(row)
 
 
 def _dask_row(future: Any, job: Job) -> dict:

@@ -1,7 +1,7 @@
 """Local worker processes, supervised: one run at a time each, a lost or hung worker costs
 one row, never the campaign.
 
-Each worker is a spawned process that takes a job, runs it (:func:`cosim.executor.evaluate`,
+Each worker is a spawned process that takes a job, runs it (:func:`cosim.jobs.evaluate`,
 with its own FMU instance pool) and sends back the row. The supervisor waits on the
 workers' pipes and process sentinels at once, so it knows which run a worker was running
 when it died:
@@ -44,7 +44,7 @@ def _worker_main(conn: Connection, root: str) -> None:
     """A worker: run the jobs sent until told to stop (None); send each row back."""
     import os
 
-    from .executor import evaluate
+    from .jobs import evaluate
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the supervisor's to handle
     try:

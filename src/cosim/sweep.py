@@ -27,7 +27,8 @@ from . import api, fingerprint, plugins, progress, results
 from .campaign import Campaign, RunSpec
 from .checks import check_parameters, model_variables
 from .errors import CosimError, InputError
-from .executor import Executor, Job
+from .executor import Executor
+from .jobs import Job
 from .parameters import ParameterSet
 from .stop import StopToken
 

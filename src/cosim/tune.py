@@ -36,7 +36,8 @@ import pandas as pd
 from . import api, fingerprint, plugins, progress, results
 from .checks import check_parameters, coerce_value, model_variables
 from .errors import CosimError, InputError
-from .executor import Executor, Job
+from .executor import Executor
+from .jobs import Job
 from .parameters import ParameterValue, printable, ssv_bytes
 from .stop import StopToken
 from .tune_spec import TuneSpec, scenario_label
