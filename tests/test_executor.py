@@ -7,12 +7,12 @@ import fcntl
 import os
 import subprocess
 import sys
+import tempfile
 
 from cosim import executor
 
 
 def test_only_folders_whose_lock_is_free_are_removed(tmp_path, monkeypatch):
-    monkeypatch.setattr(executor.tempfile, "gettempdir", lambda: str(tmp_path))
     dead = tmp_path / "cosim-runs-dead"
     dead.mkdir()
     (dead / ".alive").write_text("")
@@ -37,7 +37,7 @@ def test_only_folders_whose_lock_is_free_are_removed(tmp_path, monkeypatch):
                 "-c",
                 (
                     "import tempfile, sys; tempfile.gettempdir = lambda: sys.argv[1]; "
-                    "from cosim import executor; executor._remove_abandoned()"
+                    "from cosim import scratch; scratch.remove_abandoned('cosim-runs-')"
                 ),
                 str(tmp_path),
             ],
@@ -53,7 +53,7 @@ def test_only_folders_whose_lock_is_free_are_removed(tmp_path, monkeypatch):
 
 
 def test_an_executor_holds_its_folder_and_removes_it(tmp_path, monkeypatch):
-    monkeypatch.setattr(executor.tempfile, "tempdir", str(tmp_path))
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
     with executor.Executor() as ex:
         root = ex.root
         fd = os.open(os.path.join(root, ".alive"), os.O_RDWR)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import shutil
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -114,6 +115,17 @@ def run_scenario(scenario: str | Path | scenarios.Scenario, **options):
     return result.to_dataframe()
 
 
+def output_path(out: str | Path | None, sc: scenarios.Scenario) -> Path:
+    """Where a run's CSV goes: ``out``, or :func:`default_output`'s name in the folder
+    ``out`` names (an existing folder, or a path ending in ``/``)."""
+    if out is None:
+        return default_output(sc)
+    text = str(out)
+    if text.endswith(("/", os.sep)) or Path(text).is_dir():
+        return Path(text) / default_output(sc).name
+    return Path(text)
+
+
 def default_output(sc: scenarios.Scenario) -> Path:
     """``results/<scenario>-<controller>.csv``."""
     suffix = f"-{sc.controller}" if sc.controller else ""
@@ -122,7 +134,7 @@ def default_output(sc: scenarios.Scenario) -> Path:
 
 def run_to_csv(
     scenario: str | Path,
-    out: Path | None = None,
+    out: str | Path | None = None,
     *,
     progress: Progress | None = None,
     stop_token: StopToken | None = None,
@@ -131,13 +143,17 @@ def run_to_csv(
 ) -> tuple[Path, list[str]]:
     """Run and write the CSV and sidecar; if the run fails write ``<name>.incomplete.csv``.
 
-    The rows go to disk while the run goes (memory stays flat for any length), into a
-    temporary file renamed into place at the end. A successful run removes the
-    ``.incomplete.csv`` an earlier failed run left.
+    ``out`` may be a folder (existing, or written with a trailing ``/``): the file is then
+    ``<scenario>-<controller>.csv`` in it. The rows go to disk while the run goes (memory
+    stays flat for any length), into a temporary file renamed into place at the end. A
+    second run writing the same file at the same time is refused. A successful run removes
+    the ``.incomplete.csv`` an earlier failed run left; a failed one removes the result of
+    an earlier run, so that only the ``.incomplete.csv`` stays.
     """
     sc = prepare(scenario, **options)
+    stream = None
     try:
-        out = Path(out) if out is not None else default_output(sc)
+        out = output_path(out, sc)
         stream = results.CsvStream(out)
         master = Master(sc)
         try:
@@ -146,6 +162,7 @@ def run_to_csv(
             )
         except RunFailed as exc:  # diverged, an FMU failed, or interrupted: the rows done
             partial = stream.finish(exc.result, results.incomplete_path(out))
+            results.remove(out)  # an earlier run's result does not stay beside this failure
             exc.partial = partial
             exc.args = (f"{exc}; partial result in {partial}",)
             raise
@@ -156,4 +173,6 @@ def run_to_csv(
         results.remove(results.incomplete_path(out))  # a partial result of an earlier run
         return written, master.warnings
     finally:
+        if stream is not None:
+            stream.close()
         cleanup(sc)

@@ -135,7 +135,9 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--controller", help="a controller table of the scenario")
     replace_option(run)
     run.add_argument(
-        "--out", type=Path, help="CSV to write (default results/<scenario>-<controller>.csv)"
+        "--out",
+        help="CSV to write, or a folder to write it into (an existing one, or ending in /); "
+        "default results/<scenario>-<controller>.csv",
     )
     run.add_argument("--step", type=float, help="communication step size [s]")
     run.add_argument("--stop", type=float, help="stop time [s]")

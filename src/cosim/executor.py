@@ -8,15 +8,10 @@ folder of this executor, removed when it closes, also when workers are killed.
 
 from __future__ import annotations
 
-import fcntl
-import os
-import shutil
-import stat
-import tempfile
 from collections.abc import Generator, Sequence
-from pathlib import Path
 from typing import Any
 
+from . import scratch
 from .errors import InputError
 from .jobs import Job, _close_pool, evaluate
 from .results import Interrupted
@@ -66,33 +61,7 @@ def _dask_client(
     return Client(cluster), cluster
 
 
-_PREFIX = "cosim-runs-"
-_ALIVE = ".alive"  # locked (flock) by the executor that made the folder, for its whole life
-
-
-def _remove_abandoned() -> None:
-    """Remove the run folders that killed executors left in the temporary folder.
-
-    A folder counts as abandoned only if it is a real folder of this user and nobody holds
-    the lock on its ``.alive`` file: the kernel drops a lock when its process dies, in any
-    PID namespace. Anything else (other users, links, older folders without the file, a
-    lock that cannot be tried) is left alone.
-    """
-    for folder in Path(tempfile.gettempdir()).glob(f"{_PREFIX}*"):
-        try:
-            info = folder.lstat()
-            if not stat.S_ISDIR(info.st_mode) or info.st_uid != os.getuid():
-                continue
-            fd = os.open(folder / _ALIVE, os.O_RDWR | os.O_NOFOLLOW)
-        except OSError:
-            continue
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            continue  # alive
-        finally:
-            os.close(fd)
-        shutil.rmtree(folder, ignore_errors=True)
+_PREFIX = "cosim-runs-"  # the executor's folder (scratch.Folder: removed when abandoned)
 
 
 class Executor:
@@ -123,18 +92,15 @@ class Executor:
         self.root = ""
 
     def __enter__(self) -> Executor:
-        _remove_abandoned()
-        self.root = tempfile.mkdtemp(prefix=_PREFIX)
-        self._alive = os.open(Path(self.root) / _ALIVE, os.O_RDWR | os.O_CREAT, 0o600)
-        fcntl.flock(self._alive, fcntl.LOCK_EX)
+        self._folder = scratch.Folder(_PREFIX)
+        self.root = str(self._folder.path)
         if self.dask or self.scheduler:
             try:
                 self.client, self.cluster = _dask_client(
                     self.dask, self.scheduler, self.workers, self.root
                 )
             except BaseException:
-                shutil.rmtree(self.root, ignore_errors=True)
-                os.close(self._alive)
+                self._folder.close()
                 raise
         return self
 
@@ -147,8 +113,7 @@ class Executor:
             self._stop_workers()
             _close_pool()
         finally:
-            shutil.rmtree(self.root, ignore_errors=True)
-            os.close(self._alive)
+            self._folder.close()
 
     def map(self, jobs: Sequence[Job]) -> Generator[dict, None, None]:
         """Rows of ``jobs`` as they finish (any order); stops early on an interrupt (the

@@ -4,13 +4,14 @@ writes the system structure and reads archives back)."""
 from __future__ import annotations
 
 import contextlib
+import os
 import shutil
 import zipfile
 from collections.abc import Iterator
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
-from . import api, results
+from . import api, results, scratch
 from .checks import check_parameters
 from .errors import InputError
 from .parameters import ParameterValue, ssv_bytes, typed_text
@@ -46,10 +47,15 @@ def _write_ssp(sc: Scenario, out: Path) -> Path:
         raise InputError(f"output {out} must name a file")
     applied = applied_parameters(sc)
     xml = ET.tostring(system_structure(sc, applied), encoding="UTF-8", xml_declaration=True)
-    tmp = out.with_name(f".{out.name}.tmp")
+    lock, tmp = scratch.TargetLock(out), None
     try:
         out.parent.mkdir(parents=True, exist_ok=True)
-        with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as archive:
+        _acquire(lock, out)
+        fd, tmp = scratch.temporary_file(out)
+        with (
+            os.fdopen(fd, "wb") as handle,
+            zipfile.ZipFile(handle, "w", zipfile.ZIP_DEFLATED) as archive,
+        ):
             archive.writestr("SystemStructure.ssd", xml)
             for fmu in dict.fromkeys(c.fmu for c in sc.components):
                 archive.write(fmu, f"resources/{fmu.name}")
@@ -59,12 +65,23 @@ def _write_ssp(sc: Scenario, out: Path) -> Path:
                         parameter_file(name),
                         ssv_bytes(values, PARAMETER_SET, f"parameters of {name} as applied"),
                     )
+        tmp.chmod(0o644)
         tmp.replace(out)
     except OSError as exc:
-        with contextlib.suppress(OSError):  # a read-only folder, say: nothing was made
-            tmp.unlink(missing_ok=True)
+        if tmp is not None:
+            with contextlib.suppress(OSError):  # a read-only folder, say: nothing was made
+                tmp.unlink(missing_ok=True)
         raise InputError(f"cannot write {out}: {exc.strerror or exc}") from None
+    finally:
+        lock.release()
     return out
+
+
+def _acquire(lock: scratch.TargetLock, out: Path) -> None:
+    try:
+        lock.acquire()
+    except BlockingIOError:
+        raise InputError(f"output {out} is being written by another export") from None
 
 
 def _distinct_files(sc: Scenario) -> None:
@@ -100,17 +117,22 @@ def _write_folder(out: Path, copies: dict[str, Path], texts: dict[str, bytes]) -
     first, and renamed into place only when all are written."""
     out_made = not out.exists()
     written: list[tuple[Path, Path]] = []
+    lock = scratch.TargetLock(out / "OspSystemStructure.xml")  # one export at a time here
     try:
         out.mkdir(parents=True, exist_ok=True)
+        _acquire(lock, out)
         for name, source in copies.items():
-            tmp = out / f".{name}.tmp"
+            fd, tmp = scratch.temporary_file(out / name)
             written.append((tmp, out / name))
-            shutil.copyfile(source, tmp)
+            with os.fdopen(fd, "wb") as handle, open(source, "rb") as src:
+                shutil.copyfileobj(src, handle)
         for name, data in texts.items():
-            tmp = out / f".{name}.tmp"
+            fd, tmp = scratch.temporary_file(out / name)
             written.append((tmp, out / name))
-            tmp.write_bytes(data)
+            with os.fdopen(fd, "wb") as handle:
+                handle.write(data)
         for tmp, target in written:
+            tmp.chmod(0o644)
             tmp.replace(target)
     except OSError as exc:
         for tmp, _ in written:
@@ -119,6 +141,8 @@ def _write_folder(out: Path, copies: dict[str, Path], texts: dict[str, bytes]) -
         if out_made:
             shutil.rmtree(out, ignore_errors=True)
         raise InputError(f"cannot write {out}: {exc.strerror or exc}") from None
+    finally:
+        lock.release()
 
 
 def _osp_structure(sc: Scenario, applied: dict[str, dict[str, ParameterValue]]) -> ET.Element:

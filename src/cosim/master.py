@@ -14,6 +14,7 @@ from contextlib import ExitStack
 
 import numpy as np
 
+from . import scratch
 from .algorithms import ALGORITHMS
 from .errors import SimulationError
 from .instance import StepFailed, fmi_error
@@ -72,7 +73,12 @@ class Master:
         watching += list(observers)
         n, t0, h = sc.n_steps, sc.start_time, sc.step_size
         with ExitStack() as stack:
-            system = System(sc, self.pool, stack, self.warnings)
+            root = None
+            if self.pool is None:  # this run's extractions, in a folder a kill cannot leave
+                folder = scratch.Folder("cosim-run-")
+                stack.callback(folder.close)
+                root = folder.path
+            system = System(sc, self.pool, stack, self.warnings, root)
             system.open()
             system.instantiate()
             system.initialize()

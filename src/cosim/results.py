@@ -6,7 +6,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import tempfile
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -14,6 +13,7 @@ from typing import Any, TextIO
 
 import numpy as np
 
+from . import scratch
 from .errors import InputError, SimulationError
 
 
@@ -78,10 +78,13 @@ def json_safe_items(mapping: Mapping[str, Any]) -> dict[str, Any]:
 
 
 def check_writable(path: Path) -> None:
-    """Fail early, before a run, if ``path`` cannot become a file."""
+    """Fail early, before a run, if ``path`` cannot become a regular file (a folder, a
+    device, a pipe are refused: writing would replace them)."""
     path = Path(path)
     if path.is_dir():
         raise InputError(f"output {path} is a folder, not a file")
+    if path.exists() and not path.is_file():
+        raise InputError(f"output {path} is not a regular file (a device, a pipe?): give a file")
     for parent in path.parents:
         if parent.exists():
             if not parent.is_dir():
@@ -94,7 +97,7 @@ def write_text(path: Path, text: str) -> None:
     check_writable(path)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+        fd, tmp = scratch.temporary_file(path)
     except OSError as exc:
         raise InputError(f"cannot write {path}: {exc.strerror or exc}") from None
     try:
@@ -127,15 +130,22 @@ class CsvStream:
     def __init__(self, path: Path) -> None:
         self.path = Path(path)
         check_writable(self.path)  # now; the file itself comes with the first rows
+        if sidecar_path(self.path) == self.path:
+            raise InputError(
+                f"output {self.path} would be overwritten by its own sidecar "
+                "(name.json beside name.csv): give a .csv name"
+            )
         self.handle: TextIO | None = None
         self.rows = 0
+        self.lock = scratch.TargetLock(self.path)  # taken with the file, held until close
 
     def _open(self, columns: list[str]) -> TextIO:
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
-            fd, self.tmp = tempfile.mkstemp(
-                dir=self.path.parent, prefix=f".{self.path.name}.", suffix=".tmp"
-            )
+            self.lock.acquire()
+            fd, self.tmp = scratch.temporary_file(self.path)
+        except BlockingIOError:
+            raise InputError(f"output {self.path} is being written by another run") from None
         except OSError as exc:
             raise InputError(f"cannot write {self.path}: {exc.strerror or exc}") from None
         handle = os.fdopen(fd, "w", encoding="utf-8", newline="\n")
@@ -175,6 +185,10 @@ class CsvStream:
         if self.handle is not None:
             self.handle.close()
             Path(self.tmp).unlink(missing_ok=True)
+
+    def close(self) -> None:
+        """Let other writers of this path go on (after :meth:`finish` or :meth:`discard`)."""
+        self.lock.release()
 
 
 def sidecar_path(csv_path: Path) -> Path:

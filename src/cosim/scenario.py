@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import hashlib
 import math
+import re
 import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -231,6 +232,21 @@ def _string(value: Any, where: str) -> str:
     return valid_text(value, where)
 
 
+_PLAIN = re.compile(r"[A-Za-z0-9][A-Za-z0-9._+-]{0,99}")
+
+
+def plain_name(value: Any, where: str) -> str:
+    """A name that is also a plain file name (results are named after scenarios and
+    controllers): letters, digits and ``. _ + -``, not starting with a dot or a dash."""
+    text = _string(value, where)
+    if not _PLAIN.fullmatch(text):
+        raise InputError(
+            f"{where} {text!r} must be a plain name (letters, digits, . _ + -; "
+            "no path, at most 100 characters)"
+        )
+    return text
+
+
 def _text(value: Any, where: str) -> str:
     if not isinstance(value, str):
         raise InputError(f"{where} must be a string, not {value!r}")
@@ -390,7 +406,7 @@ def load(reference: str | Path) -> Scenario:
     for key in ("stop_time", "step_size", "components", "connections"):
         if key not in data:
             raise InputError(f"{where}: missing key {key!r}")
-    name = _string(data.get("name", path.stem), f"{where}: name")
+    name = plain_name(data.get("name", path.stem), f"{where}: name")
     start = finite(data.get("start_time", 0.0), f"{where}: start_time")
     stop = finite(data["stop_time"], f"{where}: stop_time")
     step = positive(data["step_size"], f"{where}: step_size")
@@ -454,7 +470,7 @@ def load(reference: str | Path) -> Scenario:
     controllers: dict[str, dict[str, dict[str, ParameterValue]]] = {}
     controller_sets: dict[str, tuple[ParameterSet, ...]] = {}
     for ctrl, overrides in _table(data.get("controllers", {}), f"{where}: controllers").items():
-        cw = f"{where}: controllers.{_string(ctrl, f'{where}: controller name')}"
+        cw = f"{where}: controllers.{plain_name(ctrl, f'{where}: controller name')}"
         controllers[ctrl] = {}
         overrides = dict(_table(overrides, cw))
         if PARAMETER_SET_KEY in overrides:

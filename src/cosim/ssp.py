@@ -30,7 +30,15 @@ from .archives import safe_extract
 from .checks import model_variables, typed_parameters
 from .errors import InputError
 from .parameters import ParameterValue, finite, parameters_of, split_name, ssv_root
-from .scenario import ALGORITHMS, Component, Connection, Scenario, metric_table, positive
+from .scenario import (
+    ALGORITHMS,
+    Component,
+    Connection,
+    Scenario,
+    metric_table,
+    plain_name,
+    positive,
+)
 
 NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -304,7 +312,7 @@ def _parse_ssd(path: Path, target: Path) -> Scenario:
     if algorithm not in ALGORITHMS:
         raise InputError(f"{path}: algorithm {algorithm!r} must be one of {', '.join(ALGORITHMS)}")
     sc = Scenario(
-        name=system.get("name") or path.stem,
+        name=plain_name(system.get("name") or path.stem, f"{path}: system name"),
         path=path,
         sha256=hashlib.sha256(path.read_bytes()).hexdigest(),
         description=system.get("description", ""),
@@ -317,7 +325,9 @@ def _parse_ssd(path: Path, target: Path) -> Scenario:
         record=record,
         controllers={},
         default_controller=None,
-        controller=(master.get("controller") or None) if master is not None else None,
+        controller=plain_name(master.get("controller"), f"{path}: controller")
+        if master is not None and master.get("controller")
+        else None,
         metric_options=metric_options,
     )
     return sc.with_options()  # checks the time grid

@@ -46,9 +46,15 @@ class System:
     """
 
     def __init__(
-        self, scenario: Scenario, pool: InstancePool | None, stack: ExitStack, warnings: list[str]
+        self,
+        scenario: Scenario,
+        pool: InstancePool | None,
+        stack: ExitStack,
+        warnings: list[str],
+        root: Path | None = None,
     ) -> None:
         self.scenario, self.pool, self.stack, self.warnings = scenario, pool, stack, warnings
+        self.root = root  # where the FMUs are extracted without a pool
         self.instances: list[Instance] = []
         self.ok = False  # set once the run ended well: pooled instances go back then
 
@@ -78,7 +84,7 @@ class System:
         if self.pool is not None:
             md, unzipdir = self.pool.archive(component)
         else:
-            md, unzipdir = extract(component, None)
+            md, unzipdir = extract(component, self.root)
             self.stack.callback(shutil.rmtree, unzipdir, True)
             self.stack.callback(guards.forget_resources, unzipdir)
         library = f"{md.coSimulation.modelIdentifier}{LIBRARY_SUFFIX}"

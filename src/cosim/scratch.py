@@ -1,0 +1,135 @@
+"""Temporary folders and files that a killed process cannot leave behind for long.
+
+Whoever makes one holds an ``flock`` on it for as long as it lives: a folder through its
+``.alive`` file, a temporary result file on the file itself. The kernel drops a lock when
+its process dies, in any PID namespace, so the next run can tell an abandoned one from one
+in use: if it can take the lock, nobody holds it, and it is removed. Only real folders
+and files of this user that match our own patterns are ever judged; anything else is left
+alone.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import os
+import shutil
+import stat
+import tempfile
+from pathlib import Path
+
+ALIVE = ".alive"
+
+
+class Folder:
+    """A temporary folder ``<prefix>XXXX`` below the temporary folder, locked while open;
+    :meth:`close` removes it. Abandoned ones of the same prefix are removed first."""
+
+    def __init__(self, prefix: str) -> None:
+        remove_abandoned(prefix)
+        self.path = Path(tempfile.mkdtemp(prefix=prefix))
+        self._fd = os.open(self.path / ALIVE, os.O_RDWR | os.O_CREAT, 0o600)
+        fcntl.flock(self._fd, fcntl.LOCK_EX)
+
+    def close(self) -> None:
+        """Remove the folder and release it."""
+        shutil.rmtree(self.path, ignore_errors=True)
+        os.close(self._fd)
+
+
+def _free(fd: int) -> bool:
+    """Whether nobody holds the lock on ``fd`` (it is taken and released to find out)."""
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        return False
+    fcntl.flock(fd, fcntl.LOCK_UN)
+    return True
+
+
+def remove_abandoned(prefix: str) -> None:
+    """Remove the folders ``<prefix>*`` of the temporary folder that killed processes left:
+    real folders of this user whose ``.alive`` lock nobody holds."""
+    for folder in Path(tempfile.gettempdir()).glob(f"{prefix}*"):
+        try:
+            info = folder.lstat()
+            if not stat.S_ISDIR(info.st_mode) or info.st_uid != os.getuid():
+                continue
+            fd = os.open(folder / ALIVE, os.O_RDWR | os.O_NOFOLLOW)
+        except OSError:
+            continue
+        try:
+            abandoned = _free(fd)
+        finally:
+            os.close(fd)
+        if abandoned:
+            shutil.rmtree(folder, ignore_errors=True)
+
+
+def temporary_file(target: Path) -> tuple[int, Path]:
+    """A new temporary file beside ``target`` (``.<name>.XXXX.tmp``), locked by this
+    process: its open descriptor and path. Abandoned ones of the same target are removed."""
+    remove_stale_temporaries(target)
+    fd, name = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
+    fcntl.flock(fd, fcntl.LOCK_EX)
+    return fd, Path(name)
+
+
+def remove_stale_temporaries(target: Path) -> None:
+    """Remove the ``.<name>.*.tmp`` files beside ``target`` whose writer is gone."""
+    try:
+        candidates = list(target.parent.glob(f".{target.name}.*.tmp"))
+    except OSError:
+        return
+    for path in candidates:
+        try:
+            info = path.lstat()
+            if not stat.S_ISREG(info.st_mode) or info.st_uid != os.getuid():
+                continue
+            fd = os.open(path, os.O_RDWR | os.O_NOFOLLOW)
+        except OSError:
+            continue
+        try:
+            stale = _free(fd)
+        finally:
+            os.close(fd)
+        if stale:
+            path.unlink(missing_ok=True)
+
+
+class TargetLock:
+    """An exclusive lock on writing ``target``, held through ``.<name>.lock`` beside it.
+
+    A second writer of the same target fails at once with :class:`BlockingIOError`. The
+    lock file is removed on release; a taker checks that the file it locked is still the
+    one at the path (another may have removed it in between) and tries again if not.
+    """
+
+    def __init__(self, target: Path) -> None:
+        self.path = target.with_name(f".{target.name}.lock")
+        self._fd: int | None = None
+
+    def acquire(self) -> None:
+        """Take the lock, or raise :class:`BlockingIOError` if another process has it."""
+        for _ in range(10):
+            fd = os.open(self.path, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW, 0o600)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                os.close(fd)
+                raise BlockingIOError(f"{self.path} is held") from None
+            try:
+                same = os.fstat(fd).st_ino == os.stat(self.path).st_ino
+            except FileNotFoundError:
+                same = False
+            if same:
+                self._fd = fd
+                return
+            os.close(fd)  # removed by its last holder in between: take the new one
+        raise BlockingIOError(f"{self.path} keeps changing")
+
+    def release(self) -> None:
+        """Remove the lock file and drop the lock."""
+        if self._fd is not None:
+            self.path.unlink(missing_ok=True)
+            os.close(self._fd)
+            self._fd = None

@@ -1,0 +1,123 @@
+"""Output paths that cannot surprise (issue 13, family 4): every target is a regular file
+of a plain name, written by one run at a time, and nothing of a killed run stays."""
+
+from __future__ import annotations
+
+import fcntl
+import os
+import stat
+import tempfile
+from pathlib import Path
+
+import pytest
+from conftest import helix_text, run_cli
+
+from cosim import scratch
+
+
+def _one_line_2(done) -> str:
+    assert done.returncode == 2, (done.returncode, done.stdout, done.stderr)
+    assert "Traceback" not in done.stderr
+    (line,) = done.stderr.strip().splitlines()
+    return line
+
+
+def test_an_output_that_is_its_own_sidecar_is_refused(fmu_dir, tmp_path):
+    line = _one_line_2(run_cli("helix", "--stop", "0.05", "--out", str(tmp_path / "x.json")))
+    assert "would be overwritten by its own sidecar" in line
+    assert not (tmp_path / "x.json").exists()
+
+
+def test_a_trailing_slash_means_a_folder(fmu_dir, tmp_path):
+    done = run_cli("helix", "--stop", "0.05", "--out", f"{tmp_path / 'new'}/")
+    assert done.returncode == 0, done.stderr
+    assert (tmp_path / "new" / "helix-hybrid.csv").is_file()
+    again = run_cli("helix", "--stop", "0.05", "--out", str(tmp_path / "new"))  # it exists
+    assert again.returncode == 0 and again.stdout.strip() == str(
+        tmp_path / "new" / "helix-hybrid.csv"
+    )
+
+
+@pytest.mark.parametrize("device", ["/dev/null", "/dev/full"])
+def test_a_device_is_never_replaced_by_a_file(fmu_dir, device):
+    if not os.path.exists(device):
+        pytest.skip(f"{device} is not on this machine")
+    line = _one_line_2(run_cli("helix", "--stop", "0.05", "--out", device))
+    assert "is not a regular file" in line
+    assert stat.S_ISCHR(os.stat(device).st_mode)
+
+
+def test_a_second_writer_of_the_same_output_fails_cleanly(fmu_dir, tmp_path):
+    out = tmp_path / "x.csv"
+    lock = scratch.TargetLock(out)
+    lock.acquire()  # another run is writing x.csv
+    try:
+        line = _one_line_2(run_cli("helix", "--stop", "0.05", "--out", str(out)))
+    finally:
+        lock.release()
+    assert "is being written by another run" in line
+    assert not out.exists() and not list(tmp_path.glob(".x.csv.*.tmp"))
+    assert run_cli("helix", "--stop", "0.05", "--out", str(out)).returncode == 0  # free again
+
+
+def test_a_second_export_to_the_same_archive_fails_cleanly(fmu_dir, tmp_path):
+    out = tmp_path / "h.ssp"
+    lock = scratch.TargetLock(out)
+    lock.acquire()
+    try:
+        line = _one_line_2(run_cli("export-ssp", "helix", "--out", str(out)))
+    finally:
+        lock.release()
+    assert "is being written by another export" in line and not out.exists()
+
+
+def test_a_failed_run_leaves_only_its_incomplete_result(fmu_dir, tmp_path):
+    out = tmp_path / "x.csv"
+    assert run_cli("helix", "--stop", "0.05", "--out", str(out)).returncode == 0
+    diverging = tmp_path / "d.toml"
+    diverging.write_text(helix_text().replace("psi0 = 0.0 }", "psi0 = 0.0, m11 = 1e-300 }"))
+    done = run_cli("run", str(diverging), "--stop", "1.0", "--out", str(out))
+    assert done.returncode == 1, done.stderr
+    assert not out.exists() and not out.with_suffix(".json").exists()
+    assert (tmp_path / "x.incomplete.csv").is_file()
+
+
+def test_temporaries_of_a_killed_run_are_removed_and_live_ones_kept(fmu_dir, tmp_path):
+    out = tmp_path / "x.csv"
+    stale = tmp_path / ".x.csv.killed.tmp"
+    stale.write_text("rows of a run that was killed")
+    live = tmp_path / ".x.csv.live.tmp"
+    live.write_text("rows of a run still going")
+    held = os.open(live, os.O_RDWR)
+    fcntl.flock(held, fcntl.LOCK_EX)  # its writer is alive
+    try:
+        assert run_cli("helix", "--stop", "0.05", "--out", str(out)).returncode == 0
+        assert not stale.exists() and live.exists()
+    finally:
+        os.close(held)
+
+
+def test_extraction_folders_of_a_killed_run_are_removed_by_the_next(fmu_dir, tmp_path):
+    left = Path(tempfile.gettempdir()) / "cosim-run-killed"
+    left.mkdir()
+    (left / scratch.ALIVE).write_text("")
+    (left / "AUVPlant.so").write_text("an extraction")
+    assert run_cli("helix", "--stop", "0.05", "--out", str(tmp_path / "x.csv")).returncode == 0
+    assert not left.exists()
+    assert not list(Path(tempfile.gettempdir()).glob("cosim-*"))  # and nothing of its own
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "needle"),
+    [
+        ('name = "helix"', 'name = "../../ESCAPED"', "must be a plain name"),
+        ('name = "helix"', 'name = "/tmp/absolute"', "must be a plain name"),
+        ("[controllers.hybrid]", '[controllers."../../../CTRL"]', "must be a plain name"),
+    ],
+)
+def test_names_that_are_not_plain_file_names_are_refused(fmu_dir, tmp_path, old, new, needle):
+    path = tmp_path / "s.toml"
+    path.write_text(helix_text().replace(old, new, 1))
+    line = _one_line_2(run_cli("run", str(path), "--stop", "0.05", cwd=tmp_path))
+    assert needle in line
+    assert not (tmp_path / "results").exists() and not (tmp_path.parent / "ESCAPED").exists()
