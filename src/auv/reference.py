@@ -116,6 +116,10 @@ def parse_waypoints(text: str) -> NDArray[np.float64]:
         raise ValueError(f"waypoints: {exc}") from None
 
 
+#: The largest reference table read (a CSV of a day at 100 Hz is about 60 MiB).
+MAX_TABLE_BYTES = 256 * 2**20
+
+
 class Table:
     """Reference read from a CSV table, linearly interpolated, held beyond its ends.
 
@@ -125,9 +129,22 @@ class Table:
     def __init__(self, path: str | Path) -> None:
         path = Path(path)
         try:
+            if not path.is_file():
+                raise ValueError(f"reference table {path} is not a regular file")
+            if path.stat().st_size > MAX_TABLE_BYTES:
+                raise ValueError(
+                    f"reference table {path} is larger than {MAX_TABLE_BYTES // 2**20} MiB"
+                )
             data = np.genfromtxt(path, delimiter=",", names=True, dtype=float)
         except OSError as exc:
-            raise ValueError(f"reference table {path}: {exc}") from None
+            raise ValueError(
+                f"reference table {path}: {exc.strerror or 'cannot be read'}"
+            ) from None
+        except ValueError as exc:  # never echo the file's content (it may be anything)
+            known = str(exc).startswith("reference table")
+            raise ValueError(
+                str(exc) if known else f"reference table {path} is not a CSV of numbers"
+            ) from None
         names = data.dtype.names or ()
         missing = [c for c in ("time", *REFERENCE_COLUMNS) if c not in names]
         if missing:

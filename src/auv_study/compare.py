@@ -43,7 +43,7 @@ def run_variants(
             finally:
                 api.cleanup(sc)
         except CosimError as exc:
-            raise InputError(f"scenario {name}, {label}: {exc}") from None
+            raise InputError(f"scenario {name}, {label}: {_without(str(exc), name)}") from None
     for label, extra in variants.items():
         try:
             path, _ = api.run_to_csv(
@@ -58,9 +58,15 @@ def run_variants(
             raise
         except CosimError as exc:
             kind = InputError if isinstance(exc, InputError) else SimulationError
-            raise kind(f"scenario {name}, {label}: {exc}") from None
+            raise kind(f"scenario {name}, {label}: {_without(str(exc), name)}") from None
         runs[label] = pd.read_csv(path)
     return runs
+
+
+def _without(message: str, name: str) -> str:
+    """``message`` without a leading ``scenario NAME: `` (the caller names it already)."""
+    prefix = f"scenario {name}: "
+    return message[len(prefix) :] if message.startswith(prefix) else message
 
 
 def run_all(

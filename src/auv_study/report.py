@@ -164,6 +164,19 @@ def _provenance(meta: dict) -> str:
     )
 
 
+def _require_fmus(sets) -> None:
+    """Every FMU the report's scenarios name is there (else the build hint, exit 2)."""
+    from cosim.checks import model_variables
+
+    for scenario in dict.fromkeys(s for s, _ in sets):
+        sc = api.prepare(scenario)
+        try:
+            for comp in sc.components:
+                model_variables(comp)  # a ResourceError names a missing one: run build.py
+        finally:
+            api.cleanup(sc)
+
+
 def build(out: Path, log=None, sets=SETS, stop_token=None) -> Path:
     """Write the report into ``out`` (replacing an earlier one); return ``out/index.html``.
 
@@ -172,6 +185,7 @@ def build(out: Path, log=None, sets=SETS, stop_token=None) -> Path:
     """
     out = Path(out).resolve()
     log = log or (lambda text: None)
+    _require_fmus(sets)  # a report of cells that all failed to find their FMUs says nothing
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}-"))
     tmp.chmod(0o755)

@@ -56,6 +56,8 @@ _TOP = {
     "run_timeout",
 }
 DISTRIBUTIONS = ("uniform", "normal")
+#: The most runs a campaign may have (``--max-runs`` raises it): counted before any is made.
+MAX_RUNS = 100_000
 GRIDS = ("values", "range")
 
 
@@ -86,6 +88,17 @@ class Campaign:
     parameter_sets: tuple[ParameterSet, ...] = ()  # --parameters, --set: under the samples
     replace: dict[str, Path] = field(default_factory=dict)  # role -> FMU, as --replace
     run_timeout: float | None = None  # [s] a run taking longer is an error row
+
+    def count(self) -> int:
+        """How many runs :meth:`specs` gives, counted without making them."""
+        points = 1
+        for spec in self.vary.values():
+            kind = _kind(spec)
+            if kind == "values":
+                points *= len(spec["values"])
+            elif kind == "range":
+                points *= int(spec["range"][2])
+        return points * self.runs + len(self.baseline)
 
     def specs(self) -> list[RunSpec]:
         """Every run of the campaign, in a fixed order (baselines last)."""
@@ -167,10 +180,14 @@ def _check_vary(key: str, spec, where: str, keys: set[str]) -> dict:
     nums = [finite(a, w) for a in args]
     if kind == "uniform" and (len(nums) != 2 or nums[0] > nums[1]):
         raise InputError(f"{w}: uniform needs [low, high] with low <= high")
+    if kind == "uniform" and not math.isfinite(nums[1] - nums[0]):
+        raise InputError(f"{w}: uniform [low, high] spans more than a float can hold")
     if kind == "normal" and (len(nums) != 2 or nums[1] < 0):
         raise InputError(f"{w}: normal needs [mean, standard deviation >= 0]")
     if kind == "range" and (len(nums) != 3 or not nums[2].is_integer() or nums[2] < 1):
         raise InputError(f"{w}: range needs [start, stop, count >= 1] (count whole)")
+    if kind == "range" and nums[2] > MAX_RUNS:
+        raise InputError(f"{w}: range of {nums[2]:.0f} points is more than {MAX_RUNS} runs")
     return {kind: nums}
 
 
@@ -196,6 +213,8 @@ def read_toml(path: Path, what: str, keys: set[str]) -> dict:
         data = tomllib.loads(path.read_text())
     except (tomllib.TOMLDecodeError, UnicodeDecodeError, ValueError) as exc:
         raise InputError(f"{path}: not valid TOML: {exc}") from None
+    except RecursionError:
+        raise InputError(f"{path}: not valid TOML: nested too deeply") from None
     except OSError as exc:
         raise InputError(f"{path}: cannot be read: {exc.strerror or exc}") from None
     unknown = sorted(set(data) - keys)

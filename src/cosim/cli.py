@@ -182,6 +182,12 @@ def _parser() -> argparse.ArgumentParser:
     swp.add_argument("--out", type=Path, required=True, help="result folder")
     swp.add_argument("--runs", type=int, help="override the campaign's runs per grid point")
     swp.add_argument(
+        "--max-runs",
+        type=int,
+        default=100_000,
+        help="refuse a campaign of more runs than this (default 100000)",
+    )
+    swp.add_argument(
         "--run-timeout",
         type=float,
         metavar="S",
@@ -307,6 +313,7 @@ def _sweep(args: argparse.Namespace) -> int:
         parameter_sets=parameter_sets(args),
         stop_token=args.stop_token,
         rerun_changed=args.rerun_changed,
+        max_runs=args.max_runs,
     )
     info = sweep.summary(table)
     print(

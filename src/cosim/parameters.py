@@ -146,7 +146,7 @@ def parse_assignment(assignment: str) -> tuple[str, ParameterValue]:
     split_name(name, where)
     try:
         value = tomllib.loads(f"v = {raw.strip()}")["v"]
-    except (tomllib.TOMLDecodeError, ValueError):
+    except (tomllib.TOMLDecodeError, ValueError, RecursionError):
         value = raw.strip(_XML_SPACE)  # a bare word: a string (helix, broken_line)
     if isinstance(value, int) and not isinstance(value, bool):
         value = finite(value, f"--set {name}")  # Real, as in scenario files

@@ -154,6 +154,8 @@ class Scenario:
         """The components playing the role ``name`` (or, if none does, the component called
         ``name``) run ``fmu`` instead; the scenario's values for parameters it lacks are
         dropped with a warning (:func:`cosim.checks.typed_parameters`)."""
+        if not (fmu.suffix == ".fmu" or len(fmu.parts) > 1):  # a bare name, as in scenarios
+            fmu = paths.fmu_dir() / f"{fmu}.fmu"
         chosen = [c for c in self.components if c.role == name] or [
             c for c in self.components if c.name == name
         ]
@@ -363,6 +365,8 @@ def _read(path: Path, digest, chain: tuple[Path, ...] = ()) -> dict:
         data = tomllib.loads(raw.decode("utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError, ValueError) as exc:
         raise InputError(f"{path}: not valid TOML: {exc}") from None
+    except RecursionError:
+        raise InputError(f"{path}: not valid TOML: nested too deeply") from None
     if "base" not in data:
         return data
     name = data.pop("base")

@@ -24,7 +24,7 @@ import numpy as np
 import pandas as pd
 
 from . import api, fingerprint, plugins, progress, results
-from .campaign import Campaign, RunSpec
+from .campaign import MAX_RUNS, Campaign, RunSpec
 from .checks import check_parameters, model_variables
 from .errors import CosimError, InputError
 from .executor import Executor
@@ -156,14 +156,27 @@ def _read_parts(path: Path) -> dict[str, str]:
 
 
 def _finished(log: Path) -> dict[str, dict]:
-    done = {}
+    """The rows of ``runs.jsonl`` by run id; a line that is not a whole row (cut by a crash,
+    edited by hand) is skipped: that run runs again."""
+    done: dict[str, dict] = {}
+    if log.exists() and not log.is_file():
+        raise InputError(f"{log} is not a file: use another --out")
     if log.is_file():
-        for line in log.read_text().splitlines():
+        try:
+            text = log.read_text(encoding="utf-8", errors="replace")
+        except OSError as exc:
+            raise InputError(f"{log}: cannot be read: {exc.strerror or exc}") from None
+        for line in text.splitlines():
             try:
                 row = json.loads(line)
-            except json.JSONDecodeError:  # a line cut by a crash: that run reruns
+            except (json.JSONDecodeError, RecursionError):
                 continue
-            done[row["run_id"]] = row
+            if (
+                isinstance(row, dict)
+                and isinstance(row.get("run_id"), str)
+                and isinstance(row.get("passed"), bool)
+            ):
+                done[row["run_id"]] = row
     return done
 
 
@@ -189,6 +202,7 @@ def run(
     parameter_sets: Sequence[ParameterSet] = (),
     stop_token: StopToken | None = None,
     rerun_changed: bool = False,
+    max_runs: int = MAX_RUNS,
 ) -> pd.DataFrame:
     """Run (or resume) the campaign into ``out``; return the table, one row per run.
 
@@ -205,6 +219,11 @@ def run(
     """
     if parameter_sets:
         campaign = replace(campaign, parameter_sets=(*campaign.parameter_sets, *parameter_sets))
+    if campaign.count() > max_runs:
+        raise InputError(
+            f"campaign {campaign.path} has {campaign.count()} runs, more than "
+            f"{max_runs}: give --max-runs {campaign.count()} to run them"
+        )
     depends = check(campaign)
     stamp = fingerprint.combined(depends)
     out = Path(out)

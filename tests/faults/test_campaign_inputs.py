@@ -1,0 +1,131 @@
+"""Sizes checked before work, tracebacks that are one line, nothing silently accepted, no
+file content echoed (issue 13, families 3, 5, 6 and 7)."""
+
+from __future__ import annotations
+
+import json
+import time
+
+import pytest
+from conftest import helix_text, run_cli
+
+
+def _bad(done, *needles: str) -> str:
+    assert done.returncode == 2, (done.returncode, done.stdout, done.stderr)
+    assert "Traceback" not in done.stderr
+    (line,) = done.stderr.strip().splitlines()
+    for needle in needles:
+        assert needle in line, line
+    return line
+
+
+@pytest.fixture
+def short(tmp_path):
+    (tmp_path / "h.toml").write_text(helix_text().replace("stop_time = 60.0", "stop_time = 0.1"))
+    return tmp_path
+
+
+def _campaign(folder, body: str):
+    path = folder / "c.toml"
+    path.write_text('scenario = "h.toml"\n' + body)
+    return path
+
+
+@pytest.mark.parametrize(
+    ("body", "needle"),
+    [
+        (
+            'runs = 10000000\n[vary]\n"plant.x0" = { uniform = [-1, 0] }\n',
+            "has 10000000 runs, more than 100000: give --max-runs 10000000",
+        ),
+        ('[vary]\n"plant.x0" = { range = [0, 1, 1e9] }\n', "range of 1000000000 points"),
+        ('[vary]\n"plant.x0" = { uniform = [-1e308, 1.7e308] }\n', "spans more than a float"),
+        (
+            '[vary]\n"plant.x0" = { values = [0.0] }\n[criteria]\nrms_position_eror_after = '
+            "{ max = 1.0 }\n",
+            "unknown metric 'rms_position_eror_after'",
+        ),
+    ],
+)
+def test_campaigns_too_big_or_wrong_are_refused_at_once(fmu_dir, short, body, needle):
+    start = time.monotonic()
+    _bad(run_cli("sweep", str(_campaign(short, body)), "--out", str(short / "o")), needle)
+    assert time.monotonic() - start < 10 and not (short / "o").exists()
+
+
+def test_toml_nested_without_end_is_one_line(fmu_dir, tmp_path):
+    deep = tmp_path / "deep.toml"
+    deep.write_text("x = " + "[" * 600 + "]" * 600 + "\n")
+    _bad(run_cli("run", str(deep)), "nested too deeply")
+
+
+@pytest.mark.parametrize(
+    "line", ["42", '{"run_id": "abc"}', '{"run_id": 7, "passed": true}', "[" * 5000]
+)
+def test_a_runs_log_with_foreign_lines_reruns_those_runs(fmu_dir, short, line):
+    spec = _campaign(short, 'runs = 2\n[vary]\n"plant.x0" = { uniform = [-1, 0] }\n')
+    out = short / "o"
+    out.mkdir()
+    (out / "runs.jsonl").write_text(line + "\n")
+    done = run_cli("sweep", str(spec), "--out", str(out))
+    assert done.returncode == 0, done.stderr
+    rows = [json.loads(x) for x in (out / "runs.jsonl").read_text().splitlines()[1:]]
+    assert len(rows) == 2 and all(r["passed"] for r in rows)
+
+
+def test_a_runs_log_that_is_a_folder_is_one_line(fmu_dir, short):
+    spec = _campaign(short, '[vary]\n"plant.x0" = { values = [0.0] }\n')
+    (short / "o" / "runs.jsonl").mkdir(parents=True)
+    _bad(run_cli("sweep", str(spec), "--out", str(short / "o")), "runs.jsonl is not a file")
+
+
+@pytest.mark.parametrize("kind", ["secret", "device"])
+def test_a_reference_table_never_echoes_its_content_nor_reads_a_device(fmu_dir, tmp_path, kind):
+    table = tmp_path / "t.csv"
+    table.write_text("root:SECRET-TOKEN-1234:0:0\n")
+    target = str(table) if kind == "secret" else "/dev/zero"
+    scenario = tmp_path / "t.toml"
+    scenario.write_text(
+        helix_text().replace('path = "helix"', f'path = "table", table_file = "{target}"')
+    )
+    start = time.monotonic()
+    done = run_cli("run", str(scenario), "--stop", "0.1", "--out", str(tmp_path / "t.csv"))
+    assert done.returncode == 1 and time.monotonic() - start < 30
+    (line,) = done.stderr.strip().splitlines()
+    assert "SECRET-TOKEN" not in line
+    if kind == "secret":
+        assert "is not a CSV of numbers" in line or "lacks columns time" in line
+    else:
+        assert "is not a regular file" in line
+
+
+def test_compare_names_a_bad_controller_once_and_runs_nothing(fmu_dir, tmp_path):
+    line = _bad(
+        run_cli(
+            "compare",
+            "helix",
+            "--controllers",
+            "hybrid,nosuch",
+            "--out",
+            str(tmp_path / "cmp"),
+            "--stop",
+            "0.1",
+        ),
+        "unknown controller 'nosuch'",
+    )
+    assert line.count("scenario helix") == 1 and not (tmp_path / "cmp").exists()
+
+
+def test_a_plant_by_bare_name_is_looked_up_in_the_build_folder(fmu_dir, tmp_path):
+    done = run_cli(
+        "helix", "--plant", "AUVPlantCurrent", "--stop", "0.05", "--out", str(tmp_path / "c.csv")
+    )
+    assert done.returncode == 0, done.stderr
+    sidecar = json.loads((tmp_path / "c.json").read_text())
+    assert sidecar["fmus"]["plant"]["modelIdentifier"] == "AUVPlantCurrent"
+
+
+def test_a_report_without_built_fmus_says_build_them(fmu_dir, tmp_path, monkeypatch):
+    monkeypatch.setenv("COSIM_FMU_DIR", str(tmp_path / "none"))
+    _bad(run_cli("report", "--out", str(tmp_path / "r")), "not found: run python build.py")
+    assert not (tmp_path / "r").exists()
