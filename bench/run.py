@@ -13,8 +13,8 @@ its repeats. Targets are in the README, never asserted in tests.
 * ``fmi_overhead``: the co-simulation against the in-process composition of the same math
   (:mod:`auv.composition`).
 * ``helix_realtime_factor``: simulated over wall-clock time for the helix (target >= 150).
-* ``sweep_parallel_efficiency``: a campaign on 2 workers against 1: ``T1 / (2 T2)``
-  (target >= 0.9).
+* ``sweep_parallel_efficiency``: a campaign on 2 workers against 1: ``T1 / (2 T2)``, the
+  median of 3 adjacent pairs (target >= 0.9).
 * ``tune_overhead``: a serial tune (``scenarios/tunes/helix-gains.toml`` cut to a few
   trials) against the sum of its runs' own wall times: what the optimizer, its SQLite
   storage and the executor add (target <= 1.1); ``tune_trial_overhead_ms`` the same per
@@ -277,9 +277,11 @@ def main() -> None:
     new_ms, reset_ms = instantiate_and_reset_ms(repeats)
     line("instantiate_ms", new_ms)
     line("reset_ms", reset_ms)
-    one = sweep_seconds(1, runs)
-    two = sweep_seconds(2, runs)
-    line("sweep_parallel_efficiency", one / (2 * two))
+    # the median of adjacent pairs (1 worker / 2 workers), as for the other ratios
+    speedup, _, _ = paired(
+        lambda: sweep_seconds(1, runs), lambda: sweep_seconds(2, runs), 1 if args.quick else 3
+    )
+    line("sweep_parallel_efficiency", speedup / 2)
     ratio, per_trial = tune_overhead(8 if args.quick else 24)
     line("tune_overhead", ratio)
     line("tune_trial_overhead_ms", per_trial)

@@ -11,12 +11,15 @@ from typing import Any
 from . import results
 from . import scenario as scenarios
 from .master import Master
-from .observers import Observer, Progress
+from .observers import Observer, OutputLimit, Progress
 from .parameters import ParameterSet
 from .paths import results_dir
 from .results import Result, RunFailed
 from .ssp import load_ssp
 from .stop import StopToken
+
+#: The largest CSV a run writes unless told otherwise (the 1-hour mission writes ~0.5 GiB).
+MAX_CSV_BYTES = 10 * 2**30
 
 
 def prepare(
@@ -139,6 +142,7 @@ def run_to_csv(
     progress: Progress | None = None,
     stop_token: StopToken | None = None,
     observers: Sequence[Observer] = (),
+    max_output: float = MAX_CSV_BYTES,
     **options,
 ) -> tuple[Path, list[str]]:
     """Run and write the CSV and sidecar; if the run fails write ``<name>.incomplete.csv``.
@@ -146,7 +150,8 @@ def run_to_csv(
     ``out`` may be a folder (existing, or written with a trailing ``/``): the file is then
     ``<scenario>-<controller>.csv`` in it. The rows go to disk while the run goes (memory
     stays flat for any length), into a temporary file renamed into place at the end. A
-    second run writing the same file at the same time is refused. A successful run removes
+    second run writing the same file at the same time is refused, and so is, before its
+    first step, a run whose CSV would exceed ``max_output`` bytes. A successful run removes
     the ``.incomplete.csv`` an earlier failed run left; a failed one removes the result of
     an earlier run, so that only the ``.incomplete.csv`` stays.
     """
@@ -158,7 +163,10 @@ def run_to_csv(
         master = Master(sc)
         try:
             result = master.run(
-                progress, sink=stream.write, stop_token=stop_token, observers=observers
+                progress,
+                sink=stream.write,
+                stop_token=stop_token,
+                observers=[OutputLimit(max_output), *observers],
             )
         except RunFailed as exc:  # diverged, an FMU failed, or interrupted: the rows done
             partial = stream.finish(exc.result, results.incomplete_path(out))

@@ -140,6 +140,13 @@ def _parser() -> argparse.ArgumentParser:
         "default results/<scenario>-<controller>.csv",
     )
     run.add_argument("--step", type=float, help="communication step size [s]")
+    run.add_argument(
+        "--max-output",
+        type=float,
+        metavar="GIB",
+        default=10.0,
+        help="refuse a run whose CSV would exceed GIB GiB (default 10)",
+    )
     run.add_argument("--stop", type=float, help="stop time [s]")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     parameter_options(run)
@@ -261,6 +268,7 @@ def _run(args: argparse.Namespace) -> int:
         progress=None if args.quiet else progress_bar(label),
         parameter_sets=parameter_sets(args),
         stop_token=args.stop_token,
+        max_output=args.max_output * 2**30,
     )
     for line in warnings:
         sys.stderr.write(line + "\n")

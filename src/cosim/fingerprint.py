@@ -15,6 +15,7 @@ import hashlib
 import json
 import re
 import zipfile
+import zlib
 from collections.abc import Mapping
 from pathlib import Path
 
@@ -45,7 +46,7 @@ def fmu_digest(path: Path) -> str:
                     data = _VOLATILE.sub(b"", data)
                 digest.update(info.filename.encode() + b"\0")
                 digest.update(hashlib.sha256(data).digest())
-    except (OSError, zipfile.BadZipFile, RuntimeError) as exc:  # RuntimeError: encrypted
+    except (OSError, zipfile.BadZipFile, zlib.error, EOFError, RuntimeError) as exc:  # encrypted
         raise ResourceError(f"FMU {path} cannot be fingerprinted: {exc}") from None
     _CACHE[key] = digest.hexdigest()
     return _CACHE[key]

@@ -117,6 +117,26 @@ class Recorder(Observer):
         )
 
 
+class OutputLimit(Observer):
+    """Refuses, before the first step, a run whose CSV would exceed ``max_bytes`` (each
+    value about :data:`BYTES_PER_VALUE` characters in shortest round-trip form)."""
+
+    BYTES_PER_VALUE = 20
+
+    def __init__(self, max_bytes: float) -> None:
+        self.max_bytes = max_bytes
+
+    def start(self, system: System, n_steps: int) -> None:
+        size = (n_steps + 1) * len(system.headers) * self.BYTES_PER_VALUE
+        if size > self.max_bytes:
+            raise InputError(
+                f"the CSV of {n_steps + 1} rows of {len(system.headers)} columns would be "
+                f"about {size / 2**30:.1f} GiB, more than {self.max_bytes / 2**30:g} GiB: use a "
+                f"larger step or an earlier stop, or --max-output "
+                f"{math.ceil(size / 2**30 * 10) / 10:g}"
+            )
+
+
 class DivergenceCheck(Observer):
     """Stops the run when an output becomes non-finite (at t0 too)."""
 

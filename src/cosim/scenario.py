@@ -384,6 +384,8 @@ def _read(path: Path, digest, chain: tuple[Path, ...] = ()) -> dict:
     if not found:
         raise InputError(f"{path}: base {name!r} not found in its folder or the scenario folders")
     base = found[0]
+    if not base.resolve().is_relative_to(base.parent.resolve()):
+        raise InputError(f"{path}: base {name!r} is a link out of its folder; refused")
     if base.resolve() in chain:
         cycle = " -> ".join(p.name for p in (*chain, base.resolve()))
         raise InputError(f"{path}: base files extend each other in a cycle: {cycle}")

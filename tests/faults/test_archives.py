@@ -71,3 +71,52 @@ def test_a_scenario_file_is_data_never_code(tmp_path):
     sc.write_text("name = \"__import__('os').system('touch pwned')\"\n")
     proc = cosim("run", str(sc), cwd=tmp_path)
     assert proc.returncode == 2 and not (tmp_path / "pwned").exists()
+
+
+def test_an_archive_too_large_to_extract_is_refused_before_writing(fmu_dir, tmp_path, monkeypatch):
+    """A small FMU of a huge entry (the cap lowered here: a real 2 GiB bomb takes long to
+    make) is refused by its declared sizes, before anything is written."""
+    from cosim import archives
+
+    monkeypatch.setattr(archives, "MAX_BYTES", 100_000)
+    target = tmp_path / "x"
+    target.mkdir()
+    with pytest.raises(archives.ResourceError, match="would extract to .* GiB, more than"):
+        archives.safe_extract(fmu_dir / "AUVPlant.fmu", target)
+    assert list(target.iterdir()) == []
+
+
+def test_an_fmu_with_a_corrupt_entry_is_one_line(fmu_dir, tmp_path):
+    import zipfile
+
+    bad = tmp_path / "Corrupt.fmu"
+    with zipfile.ZipFile(fmu_dir / "AUVPlant.fmu") as src, zipfile.ZipFile(bad, "w") as dst:
+        for info in src.infolist():
+            dst.writestr(info, src.read(info))
+    data = bytearray(bad.read_bytes())
+    with zipfile.ZipFile(bad) as zf:  # flip a byte inside the binary's stored data
+        info = next(i for i in zf.infolist() if i.filename.endswith(".so"))
+        offset = info.header_offset + 30 + len(info.filename) + len(info.extra) + 100
+    data[offset] ^= 0xFF
+    bad.write_bytes(bytes(data))
+    done = cosim(
+        "helix", "--replace", f"plant={bad}", "--stop", "0.1", "--out", str(tmp_path / "x.csv")
+    )
+    assert done.returncode == 2, done.stderr
+    (line,) = done.stderr.strip().splitlines()
+    assert "is corrupt" in line and "Traceback" not in done.stderr
+
+
+def test_a_base_that_links_out_of_its_folder_is_refused(tmp_path):
+    from cosim import scenario as scenarios
+    from cosim.errors import InputError
+
+    outside = tmp_path / "outside"
+    outside.mkdir()
+    (outside / "secret.toml").write_text("stop_time = 1.0\n")
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "base.toml").symlink_to(outside / "secret.toml")
+    (mine / "s.toml").write_text('base = "base.toml"\n')
+    with pytest.raises(InputError, match="is a link out of its folder"):
+        scenarios.load(mine / "s.toml")

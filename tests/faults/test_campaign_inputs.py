@@ -129,3 +129,18 @@ def test_a_report_without_built_fmus_says_build_them(fmu_dir, tmp_path, monkeypa
     monkeypatch.setenv("COSIM_FMU_DIR", str(tmp_path / "none"))
     _bad(run_cli("report", "--out", str(tmp_path / "r")), "not found: run python build.py")
     assert not (tmp_path / "r").exists()
+
+
+def test_a_run_whose_csv_would_be_huge_is_refused_before_its_first_step(fmu_dir, tmp_path):
+    start = time.monotonic()
+    line = _bad(
+        run_cli("helix", "--step", "1e-6", "--out", str(tmp_path / "big.csv")),
+        "would be about 50.3 GiB, more than 10 GiB",
+        "--max-output 50.3",
+    )
+    assert time.monotonic() - start < 30 and "60000001 rows" in line
+    assert not list(tmp_path.iterdir())
+    small = run_cli(
+        "helix", "--stop", "1.0", "--max-output", "0.00001", "--out", str(tmp_path / "s.csv")
+    )
+    _bad(small, "more than 1e-05 GiB")
