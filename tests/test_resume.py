@@ -117,7 +117,7 @@ def test_another_fmu_under_the_same_name_is_refused_naming_it(fmu_dir, tmp_path)
     shutil.copy(fmu_dir / "AUVPlantCurrent.fmu", tmp_path / "c" / "My.fmu")
     refused = run_cli("sweep", str(spec), "--out", str(out))
     assert refused.returncode == 2
-    assert "FMU My.fmu (plant) changed" in refused.stderr
+    assert "My.fmu (plant) changed" in refused.stderr
 
 
 def test_results_of_an_older_version_without_fingerprints_are_refused(fmu_dir, tmp_path):
@@ -146,4 +146,63 @@ def test_a_tune_refuses_a_folder_made_with_another_fmu(fmu_dir, tmp_path):
     assert first.returncode == 0, first.stderr
     shutil.copy(fmu_dir / "AUVPlantCurrent.fmu", folder / "My.fmu")
     again = run_cli("tune", str(folder / "t.toml"), "--out", str(tmp_path / "o"), "--quiet")
-    assert again.returncode == 2 and "FMU My.fmu (plant) changed" in again.stderr
+    assert again.returncode == 2 and "My.fmu (plant) changed" in again.stderr
+
+
+def test_an_input_changed_while_the_campaign_runs_is_not_run_with(fmu_dir, tmp_path):
+    """A run checks, before it starts, that its scenario and FMUs are still what the
+    campaign was fingerprinted with; if not, it could not run (environment): retried."""
+    from cosim import campaign as campaigns
+    from cosim import sweep
+    from cosim.jobs import evaluate
+
+    spec = _campaign(tmp_path / "c")
+    plan = campaigns.load(spec)
+    depends = sweep.check(plan)
+    first = plan.specs()[0]
+    _campaign(tmp_path / "c", radius=1.5)  # edited after the campaign started
+    row = evaluate(sweep.job(plan, first, depends))
+    assert row["error_kind"] == "environment"
+    assert row["error"] == "inputs changed during the campaign: scenario h.toml changed"
+
+
+def test_an_interrupted_rerun_of_changed_runs_still_names_what_changed(fmu_dir, tmp_path):
+    spec, out = _campaign(tmp_path / "c"), tmp_path / "out"
+    assert run_cli("sweep", str(spec), "--out", str(out)).returncode == 0
+    old = _rows(out)[0]["fingerprint"]
+    _campaign(tmp_path / "c", radius=1.5)
+    assert run_cli("sweep", str(spec), "--out", str(out), "--rerun-changed").returncode == 0
+    rows = _rows(out)[-3:]
+    rows[0]["fingerprint"] = old  # as if the rerun had been interrupted before this one
+    (out / "runs.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+    refused = run_cli("sweep", str(spec), "--out", str(out))
+    assert refused.returncode == 2
+    assert "1 finished runs were made with other inputs (scenario h.toml changed)" in (
+        refused.stderr
+    )
+
+
+def test_a_run_timeout_counts_the_run_not_the_start_of_its_worker(fmu_dir, tmp_path):
+    spec = _campaign(tmp_path / "c")
+    spec.write_text(spec.read_text().replace("runs = 3", "runs = 3\nrun_timeout = 3.0"))
+    done = run_cli("sweep", str(spec), "--out", str(tmp_path / "o"), "--workers", "2")
+    assert done.returncode == 0, done.stderr
+    assert pd.read_csv(tmp_path / "o" / "table.csv").error.isna().all()
+
+
+def test_a_campaign_on_an_ssp_archive_resumes_with_the_same_fingerprint(fmu_dir, tmp_path):
+    """An archive is extracted anew for every run: its FMUs are named inside the archive."""
+    ssp = tmp_path / "h.ssp"
+    assert run_cli("export-ssp", "helix", "--out", str(ssp)).returncode == 0
+    spec = tmp_path / "c.toml"
+    spec.write_text(
+        'scenario = "h.ssp"\nstop_time = 0.2\n[vary]\n"plant.x0" = { values = [0.0, -0.5] }\n'
+    )
+    out = tmp_path / "o"
+    first = run_cli("sweep", str(spec), "--out", str(out))
+    assert first.returncode == 0, first.stderr
+    again = run_cli("sweep", str(spec), "--out", str(out))
+    assert again.returncode == 0 and "2 finished runs kept, 0 retried" in again.stderr
+    parts = json.loads((out / "fingerprint.json").read_text())
+    (stamp,) = parts
+    assert any(k.startswith("FMU h.ssp:resources/") for k in parts[stamp])

@@ -12,6 +12,7 @@ import subprocess
 import sys
 import time
 from contextlib import closing
+from pathlib import Path
 
 import numpy as np
 import optuna
@@ -566,12 +567,14 @@ def test_the_documented_spec_is_a_valid_spec(fmu_dir, tmp_path):
     depends, types = tune.check(spec)  # every name exists in its FMU, with its type
     assert depends["scenario helix.toml"] == api.prepare("helix").sha256
     assert depends["engine"] == cosim.__version__
-    assert sorted(k for k in depends if k.startswith("FMU ")) == [
-        "FMU AUVPlant.fmu (plant)",
-        "FMU AdaptiveSMC.fmu (smc)",
-        "FMU NeuroVelocityController.fmu (velocity)",
-        "FMU ReferenceTrajectory.fmu (reference)",
-        "FMU ThrusterAllocation.fmu (allocation)",
+    assert sorted(
+        Path(k.split(" ")[1]).name + " " + k.split(" ")[2] for k in depends if k.startswith("FMU ")
+    ) == [
+        "AUVPlant.fmu (plant)",
+        "AdaptiveSMC.fmu (smc)",
+        "NeuroVelocityController.fmu (velocity)",
+        "ReferenceTrajectory.fmu (reference)",
+        "ThrusterAllocation.fmu (allocation)",
     ]
     assert types == {
         "velocity.k_v": "Real",

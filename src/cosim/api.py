@@ -18,7 +18,7 @@ from .results import Result, RunFailed
 from .ssp import load_ssp
 from .stop import StopToken
 
-#: The largest CSV a run writes unless told otherwise (the 1-hour mission writes ~0.5 GiB).
+#: The largest CSV a run writes unless told otherwise (the 1-hour mission writes ~0.3 GiB).
 MAX_CSV_BYTES = 10 * 2**30
 
 

@@ -71,7 +71,7 @@ def _extract_one(zf: zipfile.ZipFile, info: zipfile.ZipInfo, target: Path, archi
                 dst.write(chunk)
         if info.external_attr >> 16 & 0o111:  # keep executables executable (binaries)
             path.chmod(0o755)
-    except (zipfile.BadZipFile, zlib.error, EOFError) as exc:
+    except (zipfile.BadZipFile, zlib.error, EOFError, RuntimeError, NotImplementedError) as exc:
         raise ResourceError(f"{archive}: entry {info.filename!r} is corrupt: {exc}") from None
     except OSError as exc:  # a full disk, a file size limit: the caller removes the target
         raise ResourceError(

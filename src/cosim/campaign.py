@@ -186,8 +186,6 @@ def _check_vary(key: str, spec, where: str, keys: set[str]) -> dict:
         raise InputError(f"{w}: normal needs [mean, standard deviation >= 0]")
     if kind == "range" and (len(nums) != 3 or not nums[2].is_integer() or nums[2] < 1):
         raise InputError(f"{w}: range needs [start, stop, count >= 1] (count whole)")
-    if kind == "range" and nums[2] > MAX_RUNS:
-        raise InputError(f"{w}: range of {nums[2]:.0f} points is more than {MAX_RUNS} runs")
     return {kind: nums}
 
 

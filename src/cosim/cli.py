@@ -22,6 +22,7 @@ import sys
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
 
 from . import __version__, api, plugins, progress
 from . import scenario as scenarios
@@ -268,7 +269,7 @@ def _run(args: argparse.Namespace) -> int:
         progress=None if args.quiet else progress_bar(label),
         parameter_sets=parameter_sets(args),
         stop_token=args.stop_token,
-        max_output=args.max_output * 2**30,
+        max_output=_positive(args.max_output, "--max-output") * 2**30,
     )
     for line in warnings:
         sys.stderr.write(line + "\n")
@@ -330,7 +331,21 @@ def _sweep(args: argparse.Namespace) -> int:
     )
     args.produced = args.out / "table.csv"
     print(args.produced)
+    kinds: Any = table["error_kind"] if "error_kind" in table else []
+    unrun = int(sum(kind == "environment" for kind in kinds))
+    if unrun:  # results are written; those runs say nothing of their inputs yet
+        sys.stderr.write(
+            f"cosim: error: {unrun} runs could not run here (see error in "
+            f"{args.produced}): run it again into {args.out} to retry them\n"
+        )
+        return 1
     return 0
+
+
+def _positive(value: float, where: str) -> float:
+    if not value > 0 or value != value or value == float("inf"):
+        raise InputError(f"{where} must be a positive number, not {value!r}")
+    return value
 
 
 def _tune(args: argparse.Namespace) -> int:

@@ -27,10 +27,10 @@ def _dask_row(future: Any, job: Job) -> dict:
     except Exception as exc:  # distributed.KilledWorker: the run took its workers down
         if type(exc).__name__ != "KilledWorker":
             raise
-        return {
+        return {  # often a nanny over its memory limit: not the run's inputs, retried
             "run_id": job.run_id,
-            "error": f"worker lost: {exc}",
-            "error_kind": "run",
+            "error": f"Dask worker lost: {exc}",
+            "error_kind": "environment",
             "wall_time": 0.0,
         }
 

@@ -20,6 +20,7 @@ from collections.abc import Mapping
 from pathlib import Path
 
 from . import __version__
+from .archives import MAX_BYTES, MAX_ENTRIES
 from .errors import ResourceError
 from .scenario import Scenario
 
@@ -38,15 +39,33 @@ def fmu_digest(path: Path) -> str:
             return _CACHE[key]
         digest = hashlib.sha256()
         with zipfile.ZipFile(path) as archive:
-            for info in sorted(archive.infolist(), key=lambda i: i.filename):
+            infos = archive.infolist()
+            if len(infos) > MAX_ENTRIES or sum(i.file_size for i in infos) > MAX_BYTES:
+                raise ResourceError(
+                    f"FMU {path} is larger than an FMU may be "
+                    f"({MAX_BYTES / 2**30:.0f} GiB, {MAX_ENTRIES} entries)"
+                )
+            for info in sorted(infos, key=lambda i: i.filename):
                 if info.is_dir():
                     continue
-                data = archive.read(info)
-                if info.filename == "modelDescription.xml":
-                    data = _VOLATILE.sub(b"", data)
                 digest.update(info.filename.encode() + b"\0")
-                digest.update(hashlib.sha256(data).digest())
-    except (OSError, zipfile.BadZipFile, zlib.error, EOFError, RuntimeError) as exc:  # encrypted
+                if info.filename == "modelDescription.xml":
+                    data = _VOLATILE.sub(b"", archive.read(info))
+                    digest.update(hashlib.sha256(data).digest())
+                    continue
+                entry = hashlib.sha256()
+                with archive.open(info) as src:
+                    for chunk in iter(lambda: src.read(2**20), b""):
+                        entry.update(chunk)
+                digest.update(entry.digest())
+    except (
+        OSError,
+        zipfile.BadZipFile,
+        zlib.error,
+        EOFError,
+        RuntimeError,
+        NotImplementedError,
+    ) as exc:  # RuntimeError: encrypted; NotImplemented: compression
         raise ResourceError(f"FMU {path} cannot be fingerprinted: {exc}") from None
     _CACHE[key] = digest.hexdigest()
     return _CACHE[key]
@@ -59,8 +78,38 @@ def parts(scenarios: list[Scenario]) -> dict[str, str]:
     for sc in scenarios:
         found[f"scenario {sc.path.name}"] = sc.sha256
         for comp in sc.components:
-            found[f"FMU {comp.fmu.name} ({comp.name})"] = fmu_digest(comp.fmu)
+            found[f"FMU {_where(comp.fmu, sc)} ({comp.name})"] = fmu_digest(comp.fmu)
+            for name, value in comp.parameters.items():  # a file a parameter names: a table
+                if isinstance(value, str) and value and _is_file(Path(value)):
+                    found[f"file {value} ({comp.name}.{name})"] = file_digest(Path(value))
     return found
+
+
+def _where(fmu: Path, sc: Scenario) -> str:
+    """The FMU's path as a name that stays the same across runs: inside an SSP archive
+    (extracted anew for every run), relative to the archive."""
+    if sc.extracted is not None and fmu.is_relative_to(sc.extracted):
+        return f"{sc.path.name}:{fmu.relative_to(sc.extracted)}"
+    return str(fmu)
+
+
+def _is_file(path: Path) -> bool:
+    try:
+        return path.is_file()
+    except (OSError, ValueError):
+        return False
+
+
+def file_digest(path: Path) -> str:
+    """The SHA-256 of a file's content (read in chunks)."""
+    digest = hashlib.sha256()
+    try:
+        with open(path, "rb") as handle:
+            for chunk in iter(lambda: handle.read(2**20), b""):
+                digest.update(chunk)
+    except OSError as exc:
+        raise ResourceError(f"{path} cannot be read: {exc.strerror or exc}") from None
+    return digest.hexdigest()
 
 
 def combined(found: Mapping[str, str]) -> str:

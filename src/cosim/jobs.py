@@ -17,7 +17,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from . import api, plugins, results
+from . import api, fingerprint, plugins, results
 from .errors import CosimError, ResourceError
 from .master import Master
 from .parameters import ParameterSet, ParameterValue
@@ -41,6 +41,8 @@ class Job:
     inputs: Mapping[str, ParameterValue] = field(default_factory=dict)
     layer: str = "sample"
     replace: dict[str, Path] = field(default_factory=dict)  # role -> FMU (--replace)
+    #: what the run must depend on (cosim.fingerprint.parts), checked before it runs
+    expects: Mapping[str, str] = field(default_factory=dict)
 
     def prepare(self):
         """The scenario of this run, every layer applied (check it before running)."""
@@ -91,6 +93,11 @@ def evaluate(job: Job, root: str | None = None, stop_token: StopToken | None = N
     sc = None
     try:
         sc = job.prepare()
+        if job.expects:
+            now = fingerprint.parts([sc])
+            changed = fingerprint.changes({k: job.expects.get(k, "") for k in now}, now)
+            if changed:  # edited or rebuilt while the campaign runs: not this run's inputs
+                raise ResourceError(f"inputs changed during the campaign: {'; '.join(changed)}")
         table = Master(sc, _pool(root)).run(stop_token=stop_token).to_dataframe()
         row.update(plugins.registry().metrics(table, sc.metric_options))
         row["error"] = row["error_kind"] = ""

@@ -40,6 +40,22 @@ def _signal_name(code: int) -> str:
         return f"signal {-code}"
 
 
+STARTED = "started"
+#: Deaths that are the run's own doing (a crash); any other signal came from outside.
+CRASHES = {signal.SIGSEGV, signal.SIGABRT, signal.SIGBUS, signal.SIGFPE, signal.SIGILL}
+
+
+def _die_with_parent() -> None:
+    """Linux: this worker gets SIGKILL when the supervisor's process dies (never orphaned,
+    hung in an FMU for ever)."""
+    try:
+        import ctypes
+
+        ctypes.CDLL(None).prctl(1, int(signal.SIGKILL))  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+
+
 def _worker_main(conn: Connection, root: str) -> None:
     """A worker: run the jobs sent until told to stop (None); send each row back."""
     import os
@@ -47,11 +63,13 @@ def _worker_main(conn: Connection, root: str) -> None:
     from .jobs import evaluate
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the supervisor's to handle
+    _die_with_parent()
     try:
         while True:
             job = conn.recv()
             if job is None:
                 break
+            conn.send(STARTED)  # the run's clock starts now, not while the worker started
             conn.send(evaluate(job, root))
     except (EOFError, OSError, KeyboardInterrupt):
         pass
@@ -111,7 +129,11 @@ class Supervisor:
                 ready = wait(
                     [w.conn for w in busy] + [w.process.sentinel for w in busy], timeout=POLL
                 )
-                if self.stop:
+                if self.stop:  # rows already sent are results: keep them, then stop
+                    for worker in busy:
+                        row = self._ready_row(worker, ready)
+                        if row is not None:
+                            yield row
                     return
                 for worker in list(busy):
                     ended, row, alive = self._outcome(worker, ready, crashed, queue)
@@ -135,17 +157,15 @@ class Supervisor:
         """Whether the worker's run ended, its row (None: it runs again), and whether the
         worker lives on."""
         job = worker.job
+        row = self._ready_row(worker, ready)
+        if row is not None:
+            return True, row, True
         elapsed = time.monotonic() - worker.started
-        if worker.conn in ready:
-            try:
-                return True, worker.conn.recv(), True
-            except (EOFError, OSError):
-                pass  # it died while sending: its sentinel says how
         if worker.process.sentinel in ready or not worker.process.is_alive():
             worker.process.join(1)
             code = worker.process.exitcode or 0
             how = _signal_name(code) if code < 0 else f"exit status {code}"
-            if code == -signal.SIGKILL:  # the OOM killer or kill -9: not the run's doing
+            if code < 0 and -code not in CRASHES:  # the OOM killer, kill: not the run's doing
                 return True, _lost(job, f"worker lost: {how}", "environment", elapsed), False
             if job.run_id not in crashed:
                 crashed.add(job.run_id)
@@ -160,6 +180,20 @@ class Supervisor:
             message = f"timed out after {self.run_timeout:g} s (run_timeout)"
             return True, _lost(job, message, "run", elapsed), False
         return False, None, True
+
+    def _ready_row(self, worker: _Worker, ready: list) -> dict | None:
+        """The row the worker sent, if it sent one; a ``started`` message restarts its
+        run's clock."""
+        while worker.conn in ready and worker.conn.poll():
+            try:
+                message = worker.conn.recv()
+            except (EOFError, OSError):
+                return None  # it died while sending: its sentinel says how
+            if message == STARTED:
+                worker.started = time.monotonic()
+                continue
+            return message
+        return None
 
     def _kill(self, worker: _Worker) -> None:
         if worker.process.is_alive():

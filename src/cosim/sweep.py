@@ -72,8 +72,9 @@ def _check_varied(campaign: Campaign, sc) -> None:
             )
 
 
-def job(campaign: Campaign, spec: RunSpec) -> Job:
-    """The run of ``spec``: the campaign's scenario, its samples as the top layer."""
+def job(campaign: Campaign, spec: RunSpec, expects: dict[str, str] | None = None) -> Job:
+    """The run of ``spec``: the campaign's scenario, its samples as the top layer; it checks
+    that what it depends on is still ``expects`` (:func:`check`'s parts)."""
     return Job(
         spec.run_id,
         campaign.scenario,
@@ -83,6 +84,7 @@ def job(campaign: Campaign, spec: RunSpec) -> Job:
         spec.inputs,
         "campaign",
         replace=campaign.replace,
+        expects=expects or {},
     )
 
 
@@ -118,6 +120,7 @@ def _resumable(
     specs: list[RunSpec],
     stamp: str,
     depends: dict[str, str],
+    known: dict[str, dict[str, str]],
     out: Path,
     rerun_changed: bool,
 ) -> tuple[int, int, int]:
@@ -129,7 +132,7 @@ def _resumable(
     wanted = {s.run_id for s in specs}
     changed = [r for r, row in done.items() if r in wanted and row.get("fingerprint") != stamp]
     if changed and not rerun_changed:
-        before = _read_parts(out / FINGERPRINT)
+        before = known.get(str(done[changed[0]].get("fingerprint")), {})
         what = fingerprint.changes(before, depends) if before else []
         why = "; ".join(what) or "they carry no fingerprint of theirs (an older version)"
         raise InputError(
@@ -147,12 +150,15 @@ def _resumable(
     return kept, len(retried), len(changed)
 
 
-def _read_parts(path: Path) -> dict[str, str]:
+def _read_parts(path: Path) -> dict[str, dict[str, str]]:
+    """The parts of every fingerprint the folder's rows were made with, by fingerprint."""
     try:
         found = json.loads(path.read_text())
-    except (OSError, ValueError):
+    except (OSError, ValueError, RecursionError):
         return {}
-    return found if isinstance(found, dict) else {}
+    if not isinstance(found, dict):
+        return {}
+    return {k: v for k, v in found.items() if isinstance(v, dict)}
 
 
 def _finished(log: Path) -> dict[str, dict]:
@@ -236,12 +242,17 @@ def run(
     log = out / "runs.jsonl"
     specs = campaign.specs()
     done = _finished(log)
-    if log.is_file() and log.stat().st_size and not log.read_bytes().endswith(b"\n"):
-        with open(log, "a", encoding="utf-8") as handle:  # end a line cut by a crash
-            handle.write("\n")
+    try:
+        if log.is_file() and log.stat().st_size and not log.read_bytes().endswith(b"\n"):
+            with open(log, "a", encoding="utf-8") as handle:  # end a line cut by a crash
+                handle.write("\n")
+    except OSError as exc:
+        raise InputError(f"cannot write {log}: {exc.strerror or exc}") from None
     resuming = bool(done)
-    kept, retried, changed = _resumable(done, specs, stamp, depends, out, rerun_changed)
-    results.write_text(out / FINGERPRINT, json.dumps(depends, indent=1, sort_keys=True) + "\n")
+    known = _read_parts(out / FINGERPRINT)
+    kept, retried, changed = _resumable(done, specs, stamp, depends, known, out, rerun_changed)
+    known[stamp] = depends  # every stamp's parts: a later resume names what changed
+    results.write_text(out / FINGERPRINT, json.dumps(known, indent=1, sort_keys=True) + "\n")
     if resuming and not quiet:
         sys.stderr.write(
             f"sweep: {kept} finished runs kept, {retried} retried (could not run "
@@ -254,13 +265,21 @@ def run(
     with (
         Executor(workers, dask, scheduler, stop_token, campaign.run_timeout) as executor,
         open(log, "a", encoding="utf-8") as handle,
-        contextlib.closing(executor.map([job(campaign, s) for s in todo.values()])) as runs,
+        contextlib.closing(
+            executor.map([job(campaign, s, depends) for s in todo.values()])
+        ) as runs,
     ):
         for ran in runs:
             row = row_of(campaign, todo[ran["run_id"]], ran, stamp)
-            handle.write(json.dumps(row) + "\n")
-            handle.flush()
-            os.fsync(handle.fileno())
+            try:
+                handle.write(json.dumps(row) + "\n")
+                handle.flush()
+                os.fsync(handle.fileno())
+            except OSError as exc:  # a full disk: the rows written so far are kept
+                raise CosimError(
+                    f"cannot write {log}: {exc.strerror or exc}; the {count} finished runs "
+                    "before it are kept: run it again into the same folder to resume"
+                ) from None
             done[row["run_id"]] = row
             failed += 0 if row["passed"] else 1
             count += 1

@@ -38,7 +38,7 @@ def _campaign(folder, body: str):
             'runs = 10000000\n[vary]\n"plant.x0" = { uniform = [-1, 0] }\n',
             "has 10000000 runs, more than 100000: give --max-runs 10000000",
         ),
-        ('[vary]\n"plant.x0" = { range = [0, 1, 1e9] }\n', "range of 1000000000 points"),
+        ('[vary]\n"plant.x0" = { range = [0, 1, 1e9] }\n', "has 1000000000 runs"),
         ('[vary]\n"plant.x0" = { uniform = [-1e308, 1.7e308] }\n', "spans more than a float"),
         (
             '[vary]\n"plant.x0" = { values = [0.0] }\n[criteria]\nrms_position_eror_after = '

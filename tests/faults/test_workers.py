@@ -122,7 +122,8 @@ def test_a_worker_killed_from_outside_is_one_row_retried_on_resume(faulty_plant,
     finally:
         if proc.poll() is None:
             proc.kill()
-    assert proc.returncode == 0, stderr
+    assert proc.returncode == 1, stderr  # the table is written; one run is still to do
+    assert "1 runs could not run here" in stderr and "to retry them" in stderr
     rows = [json.loads(line) for line in (out / "runs.jsonl").read_text().splitlines()]
     lost = [r for r in rows if r["error"]]
     assert len(lost) == 1 and lost[0]["error"] == "worker lost: signal 9 (SIGKILL)"
