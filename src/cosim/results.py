@@ -105,8 +105,8 @@ def write_text(path: Path, text: str) -> None:
             handle.write(text)
             handle.flush()
             os.fsync(handle.fileno())
-        os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600; results are ordinary files
-        os.replace(tmp, path)
+            os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600; results are ordinary files
+            os.replace(tmp, path)  # while still open, so still locked: never judged stale
     except OSError as exc:  # a full disk, say: nothing half-written stays
         Path(tmp).unlink(missing_ok=True)
         raise InputError(f"cannot write {path}: {exc.strerror or exc}") from None
@@ -171,9 +171,9 @@ class CsvStream:
         try:
             self.handle.flush()
             os.fsync(self.handle.fileno())
-            self.handle.close()
             os.chmod(self.tmp, 0o666 & ~_UMASK)
-            os.replace(self.tmp, target)
+            os.replace(self.tmp, target)  # while still open, so still locked
+            self.handle.close()
         except OSError as exc:  # a full disk, say: nothing half-written stays
             self.discard()
             raise InputError(f"cannot write {target}: {exc.strerror or exc}") from None

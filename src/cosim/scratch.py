@@ -11,6 +11,7 @@ alone.
 from __future__ import annotations
 
 import fcntl
+import glob
 import os
 import shutil
 import stat
@@ -69,15 +70,19 @@ def temporary_file(target: Path) -> tuple[int, Path]:
     """A new temporary file beside ``target`` (``.<name>.XXXX.tmp``), locked by this
     process: its open descriptor and path. Abandoned ones of the same target are removed."""
     remove_stale_temporaries(target)
-    fd, name = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
+    # made under a name the stale check does not match, locked, then renamed into it: no
+    # other process ever sees it unlocked
+    fd, name = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".new")
     fcntl.flock(fd, fcntl.LOCK_EX)
-    return fd, Path(name)
+    path = Path(name).with_suffix(".tmp")
+    os.rename(name, path)
+    return fd, path
 
 
 def remove_stale_temporaries(target: Path) -> None:
     """Remove the ``.<name>.*.tmp`` files beside ``target`` whose writer is gone."""
     try:
-        candidates = list(target.parent.glob(f".{target.name}.*.tmp"))
+        candidates = list(target.parent.glob(f".{glob.escape(target.name)}.*.tmp"))
     except OSError:
         return
     for path in candidates:

@@ -260,7 +260,8 @@ def run(
         )
     todo = {s.run_id: s for s in specs if s.run_id not in done}
     show = (lambda *a: None) if quiet else _progress(len(specs))
-    failed = sum(1 for r in done.values() if not r["passed"])
+    wanted = {s.run_id for s in specs}
+    failed = sum(1 for r, row in done.items() if r in wanted and not row["passed"])
     count = len(specs) - len(todo)
     with (
         Executor(workers, dask, scheduler, stop_token, campaign.run_timeout) as executor,

@@ -121,3 +121,30 @@ def test_names_that_are_not_plain_file_names_are_refused(fmu_dir, tmp_path, old,
     line = _one_line_2(run_cli("run", str(path), "--stop", "0.05", cwd=tmp_path))
     assert needle in line
     assert not (tmp_path / "results").exists() and not (tmp_path.parent / "ESCAPED").exists()
+
+
+def test_a_live_temporary_is_never_judged_stale_and_odd_names_are_cleaned(tmp_path):
+    import subprocess
+    import sys
+
+    target = tmp_path / "run[1].csv"
+    fd, live = scratch.temporary_file(target)  # locked by this process from its first name
+    stale = tmp_path / ".run[1].csv.old.tmp"
+    stale.write_text("left by a kill")
+    try:
+        done = subprocess.run(
+            [
+                sys.executable,
+                "-c",
+                "import sys, pathlib; from cosim import scratch; "
+                "scratch.remove_stale_temporaries(pathlib.Path(sys.argv[1]))",
+                str(target),
+            ],
+            capture_output=True,
+            text=True,
+        )
+        assert done.returncode == 0, done.stderr
+        assert live.exists() and not stale.exists()
+        assert live.suffix == ".tmp" and not list(tmp_path.glob("*.new"))
+    finally:
+        os.close(fd)
