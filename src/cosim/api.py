@@ -3,12 +3,11 @@
 from __future__ import annotations
 
 import os
-import shutil
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from . import results
+from . import results, scratch
 from . import scenario as scenarios
 from .master import Master
 from .observers import Observer, OutputLimit, Progress
@@ -77,7 +76,7 @@ def metric_options(scenario: str | Path | scenarios.Scenario) -> dict[str, Any]:
 def cleanup(sc: scenarios.Scenario) -> None:
     """Remove the temporary folder of an extracted SSP archive, if any."""
     if sc.extracted is not None:
-        shutil.rmtree(sc.extracted, ignore_errors=True)
+        scratch.release(sc.extracted)
 
 
 def simulate(

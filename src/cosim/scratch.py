@@ -37,6 +37,27 @@ class Folder:
         os.close(self._fd)
 
 
+#: Folders made with :func:`hold`, by path, until :func:`release`: their lock must live as
+#: long as they do, and the object that owns them (a scenario) is plain data.
+_HELD: dict[Path, Folder] = {}
+
+
+def hold(prefix: str) -> Path:
+    """A new locked temporary folder (as :class:`Folder`), released by :func:`release`."""
+    folder = Folder(prefix)
+    _HELD[folder.path] = folder
+    return folder.path
+
+
+def release(path: Path) -> None:
+    """Remove a folder made with :func:`hold` (or any folder: removed)."""
+    folder = _HELD.pop(Path(path), None)
+    if folder is not None:
+        folder.close()
+    else:
+        shutil.rmtree(path, ignore_errors=True)
+
+
 def _free(fd: int) -> bool:
     """Whether nobody holds the lock on ``fd`` (it is taken and released to find out)."""
     try:

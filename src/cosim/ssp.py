@@ -20,12 +20,11 @@ read annotations (a TODO in its code), and the step size lives in one.
 from __future__ import annotations
 
 import hashlib
-import shutil
-import tempfile
 from dataclasses import replace
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
+from . import scratch
 from .archives import safe_extract
 from .checks import model_variables, typed_parameters
 from .errors import InputError
@@ -148,13 +147,13 @@ def load_ssp(path: Path, workdir: Path | None = None) -> Scenario:
     if not path.is_file():
         raise InputError(f"SSP archive {path} not found")
     owned = workdir is None
-    target = Path(workdir) if workdir is not None else Path(tempfile.mkdtemp(prefix="cosim-ssp-"))
+    target = Path(workdir) if workdir is not None else scratch.hold("cosim-ssp-")
     try:
         safe_extract(path, target)
         sc = _parse(path, target)
     except BaseException:
         if owned:
-            shutil.rmtree(target, ignore_errors=True)
+            scratch.release(target)
         raise
     return replace(sc, extracted=target if owned else None)
 

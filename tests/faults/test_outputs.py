@@ -148,3 +148,13 @@ def test_a_live_temporary_is_never_judged_stale_and_odd_names_are_cleaned(tmp_pa
         assert live.suffix == ".tmp" and not list(tmp_path.glob("*.new"))
     finally:
         os.close(fd)
+
+
+def test_extraction_folders_of_a_killed_ssp_run_are_removed_by_the_next(fmu_dir, tmp_path):
+    ssp = tmp_path / "h.ssp"
+    assert run_cli("export-ssp", "helix", "--out", str(ssp)).returncode == 0
+    left = Path(tempfile.gettempdir()) / "cosim-ssp-killed"
+    left.mkdir()
+    (left / scratch.ALIVE).write_text("")
+    assert run_cli(str(ssp), "--stop", "0.05", "--out", str(tmp_path / "x.csv")).returncode == 0
+    assert not left.exists() and not list(Path(tempfile.gettempdir()).glob("cosim-*"))
