@@ -54,6 +54,7 @@ def test_a_changed_scenario_is_refused_then_rerun_on_request(fmu_dir, tmp_path):
     assert len(_rows(out)) == 6 and len(after) == 3  # appended; the table has the new ones
 
 
+@pytest.mark.slow
 def test_an_unchanged_resume_runs_nothing_and_says_so(fmu_dir, tmp_path):
     spec, out = _campaign(tmp_path / "c"), tmp_path / "out"
     assert run_cli("sweep", str(spec), "--out", str(out)).returncode == 0
@@ -110,6 +111,7 @@ def test_an_fmu_rebuilt_from_the_same_code_has_the_same_fingerprint(fmu_dir, tmp
     assert fingerprint.fmu_digest(a) != fingerprint.fmu_digest(fmu_dir / "AUVPlantCurrent.fmu")
 
 
+@pytest.mark.slow
 def test_another_fmu_under_the_same_name_is_refused_naming_it(fmu_dir, tmp_path):
     spec, out = _campaign(tmp_path / "c", plant="My.fmu"), tmp_path / "out"
     shutil.copy(fmu_dir / "AUVPlant.fmu", tmp_path / "c" / "My.fmu")
@@ -120,6 +122,7 @@ def test_another_fmu_under_the_same_name_is_refused_naming_it(fmu_dir, tmp_path)
     assert "My.fmu (plant) changed" in refused.stderr
 
 
+@pytest.mark.slow
 def test_results_of_an_older_version_without_fingerprints_are_refused(fmu_dir, tmp_path):
     spec, out = _campaign(tmp_path / "c"), tmp_path / "out"
     assert run_cli("sweep", str(spec), "--out", str(out)).returncode == 0
@@ -166,6 +169,7 @@ def test_an_input_changed_while_the_campaign_runs_is_not_run_with(fmu_dir, tmp_p
     assert row["error"] == "inputs changed during the campaign: scenario h.toml changed"
 
 
+@pytest.mark.slow
 def test_an_interrupted_rerun_of_changed_runs_still_names_what_changed(fmu_dir, tmp_path):
     spec, out = _campaign(tmp_path / "c"), tmp_path / "out"
     assert run_cli("sweep", str(spec), "--out", str(out)).returncode == 0
@@ -182,6 +186,7 @@ def test_an_interrupted_rerun_of_changed_runs_still_names_what_changed(fmu_dir, 
     )
 
 
+@pytest.mark.slow
 def test_a_run_timeout_counts_the_run_not_the_start_of_its_worker(fmu_dir, tmp_path):
     spec = _campaign(tmp_path / "c")
     spec.write_text(spec.read_text().replace("runs = 3", "runs = 3\nrun_timeout = 3.0"))
@@ -190,6 +195,7 @@ def test_a_run_timeout_counts_the_run_not_the_start_of_its_worker(fmu_dir, tmp_p
     assert pd.read_csv(tmp_path / "o" / "table.csv").error.isna().all()
 
 
+@pytest.mark.slow
 def test_a_campaign_on_an_ssp_archive_resumes_with_the_same_fingerprint(fmu_dir, tmp_path):
     """An archive is extracted anew for every run: its FMUs are named inside the archive."""
     ssp = tmp_path / "h.ssp"

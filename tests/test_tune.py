@@ -190,6 +190,7 @@ def test_same_seed_same_trials_and_another_seed_others(small):
     )
 
 
+@pytest.mark.slow
 def test_resume_repeats_no_finished_trial_and_asks_a_killed_one_again(small):
     root, spec, _ = small
     out = root / "resumed"
@@ -619,6 +620,7 @@ def test_resume_after_a_kill_between_batches_with_parallel_trials(fmu_dir, tmp_p
     )
 
 
+@pytest.mark.slow
 def test_a_trial_killed_while_being_asked_is_asked_afresh(small):
     root, spec, _ = small
     out = root / "mid-ask"

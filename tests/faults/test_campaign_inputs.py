@@ -59,8 +59,11 @@ def test_toml_nested_without_end_is_one_line(fmu_dir, tmp_path):
     _bad(run_cli("run", str(deep)), "nested too deeply")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
-    "line", ["42", '{"run_id": "abc"}', '{"run_id": 7, "passed": true}', "[" * 5000]
+    "line",
+    ["42", '{"run_id": "abc"}', '{"run_id": 7, "passed": true}', "[" * 5000],
+    ids=["number", "no-passed", "bad-run-id", "deep"],
 )
 def test_a_runs_log_with_foreign_lines_reruns_those_runs(fmu_dir, short, line):
     spec = _campaign(short, 'runs = 2\n[vary]\n"plant.x0" = { uniform = [-1, 0] }\n')
