@@ -42,6 +42,7 @@ import numpy as np
 from . import paths, plugins
 from .errors import InputError
 from .parameters import ParameterSet, finite
+from .scenario import positive
 
 _TOP = {
     "scenario",
@@ -277,12 +278,7 @@ def load(path: Path) -> Campaign:
 
 def run_timeout(value: Any, where: str) -> float | None:
     """A run timeout [s]: None, or a positive finite number."""
-    if value is None:
-        return None
-    number = finite(value, where)
-    if number <= 0:
-        raise InputError(f"{where} must be positive, not {value!r}")
-    return number
+    return None if value is None else positive(value, where)
 
 
 def _replace(value, path: Path, where: str) -> dict[str, Path]:

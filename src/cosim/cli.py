@@ -269,7 +269,7 @@ def _run(args: argparse.Namespace) -> int:
         progress=None if args.quiet else progress_bar(label),
         parameter_sets=parameter_sets(args),
         stop_token=args.stop_token,
-        max_output=_positive(args.max_output, "--max-output") * 2**30,
+        max_output=scenarios.positive(args.max_output, "--max-output") * 2**30,
     )
     for line in warnings:
         sys.stderr.write(line + "\n")
@@ -340,12 +340,6 @@ def _sweep(args: argparse.Namespace) -> int:
         )
         return 1
     return 0
-
-
-def _positive(value: float, where: str) -> float:
-    if not value > 0 or value != value or value == float("inf"):
-        raise InputError(f"{where} must be a positive number, not {value!r}")
-    return value
 
 
 def _tune(args: argparse.Namespace) -> int:
