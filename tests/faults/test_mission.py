@@ -15,6 +15,8 @@ import json, resource, sys
 from cosim.api import run_to_csv
 run_to_csv("helix", sys.argv[1], stop=float(sys.argv[2]))
 print(json.dumps({"maxrss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))
+sys.stdout.flush()
+import os; os._exit(0)  # no interpreter teardown after pythonfmu (cosim.cli.exit_with)
 """
 
 
