@@ -8,28 +8,29 @@ folder of this executor, removed when it closes, also when workers are killed.
 
 from __future__ import annotations
 
+import pickle
 from collections.abc import Generator, Sequence
 from typing import Any
 
-from . import scratch
+from . import remote, scratch
 from .errors import InputError
-from .jobs import Job, _close_pool, evaluate
+from .jobs import Job, _close_pool
 from .results import Interrupted
 from .stop import StopToken
 from .supervisor import Supervisor
 
 
 def _dask_row(future: Any, job: Job) -> dict:
-    """The row of a finished Dask future; a run whose workers died is a row naming that
-    (Dask retries a task on another worker first, then gives up with KilledWorker)."""
+    """The row of a finished Dask future. A run never raises on its worker, so an
+    exception here is the cluster's: workers that died running it (Dask retries a task on
+    another worker first, then gives up with KilledWorker), or a task it could not run."""
     try:
         return future.result()
-    except Exception as exc:  # distributed.KilledWorker: the run took its workers down
-        if type(exc).__name__ != "KilledWorker":
-            raise
-        return {  # often a nanny over its memory limit: not the run's inputs, retried
+    except Exception as exc:  # often a nanny over its memory limit: not the run's inputs
+        lost = type(exc).__name__ == "KilledWorker"
+        return {
             "run_id": job.run_id,
-            "error": f"Dask worker lost: {exc}",
+            "error": f"Dask worker lost: {exc}" if lost else f"Dask: {type(exc).__name__}: {exc}",
             "error_kind": "environment",
             "wall_time": 0.0,
         }
@@ -51,13 +52,16 @@ def _dask_client(
             return Client(scheduler, timeout="5s"), None
         except (OSError, TimeoutError, ValueError) as exc:
             raise InputError(f"Dask scheduler {scheduler} unreachable: {exc}") from None
-    cluster = LocalCluster(
-        n_workers=max(workers, 1),
-        threads_per_worker=1,
-        processes=True,
-        dashboard_address=None,
-        local_directory=local_directory,
-    )
+    from dask import config
+
+    with config.set({"temporary-directory": local_directory}):  # its locks too
+        cluster = LocalCluster(
+            n_workers=max(workers, 1),
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=None,
+            local_directory=local_directory,
+        )
     return Client(cluster), cluster
 
 
@@ -102,6 +106,9 @@ class Executor:
             except BaseException:
                 self._folder.close()
                 raise
+            self._blobs: dict[str, Any] = {}  # content name -> its future on the cluster
+            self._packer = remote.Packer(self._send)
+            self._entry, self._versions = remote.entry(), remote.versions()
         return self
 
     def __exit__(self, *exc) -> None:
@@ -126,20 +133,41 @@ class Executor:
             return  # the run under way in this process
 
     def _map(self, jobs: Sequence[Job]) -> Generator[dict, None, None]:
-        if self.client is not None:
-            from distributed import as_completed
-
-            futures = self.client.map(evaluate, list(jobs), [self.root] * len(jobs), pure=False)
-            job_of = {future.key: job for future, job in zip(futures, jobs)}
-            for future in as_completed(futures):
-                yield _dask_row(future, job_of[future.key])
-                if self.stop:
-                    self.client.cancel(futures)
-                    return
-        else:
+        if self.client is None:
             if self.supervisor is None:
                 self.supervisor = Supervisor(self.workers, self.root, self.run_timeout, self.stop)
             yield from self.supervisor.map(jobs)
+            return
+        from distributed import as_completed
+
+        futures, job_of = [], {}
+        for job in jobs:  # prepared here; workers get data and bytes, never the client's paths
+            parcel = self._packer.pack(job)
+            if isinstance(parcel, dict):
+                yield parcel  # it could not be prepared: a row, no task
+                continue
+            blobs = {name: self._blobs[name] for name in parcel.digests}
+            future = self.client.submit(
+                self._entry,
+                job.run_id,
+                self._versions,
+                pickle.dumps(parcel),
+                blobs,
+                self.root,
+                pure=False,
+            )
+            futures.append(future)
+            job_of[future.key] = job
+        for future in as_completed(futures):
+            yield _dask_row(future, job_of[future.key])
+            if self.stop:
+                self.client.cancel(futures)
+                return
+
+    def _send(self, name: str, data: bytes) -> None:
+        """Put a file's content on the cluster once (Dask copies it to the workers that
+        need it, and keeps it while this executor lives)."""
+        self._blobs[name] = self.client.scatter(data, hash=False)
 
     def _stop_workers(self) -> None:
         if self.supervisor is not None:

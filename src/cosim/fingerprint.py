@@ -80,7 +80,7 @@ def parts(scenarios: list[Scenario]) -> dict[str, str]:
         for comp in sc.components:
             found[f"FMU {_where(comp.fmu, sc)} ({comp.name})"] = fmu_digest(comp.fmu)
             for name, value in comp.parameters.items():  # a file a parameter names: a table
-                if isinstance(value, str) and value and _is_file(Path(value)):
+                if isinstance(value, str) and value and is_file(Path(value)):
                     found[f"file {value} ({comp.name}.{name})"] = file_digest(Path(value))
     return found
 
@@ -93,7 +93,8 @@ def _where(fmu: Path, sc: Scenario) -> str:
     return str(fmu)
 
 
-def _is_file(path: Path) -> bool:
+def is_file(path: Path) -> bool:
+    """Whether ``path`` names a regular file here (never raises)."""
     try:
         return path.is_file()
     except (OSError, ValueError):

@@ -13,7 +13,7 @@ import atexit
 import shutil
 import threading
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -23,6 +23,7 @@ from .master import Master
 from .parameters import ParameterSet, ParameterValue
 from .pool import InstancePool
 from .results import Interrupted
+from .scenario import Scenario
 from .stop import StopToken
 
 _LOCAL = threading.local()  # one pool per thread: a Dask worker may run several threads
@@ -88,29 +89,57 @@ def evaluate(job: Job, root: str | None = None, stop_token: StopToken | None = N
     The FMU instances come from this process's pool, extracted below ``root`` if that
     folder exists here (else below the system's temporary folder).
     """
-    row: dict = {"run_id": job.run_id}
-    start = time.perf_counter()
-    sc = None
-    try:
-        sc = job.prepare()
+
+    def check(sc: Scenario) -> None:
         if job.expects:
             now = fingerprint.parts([sc])
             changed = fingerprint.changes({k: job.expects.get(k, "") for k in now}, now)
             if changed:  # edited or rebuilt while the campaign runs: not this run's inputs
                 raise ResourceError(f"inputs changed during the campaign: {'; '.join(changed)}")
+
+    return evaluate_prepared(job.run_id, job.prepare, root, stop_token, check)
+
+
+def evaluate_prepared(
+    run_id: str,
+    prepare: Callable[[], Scenario],
+    root: str | None = None,
+    stop_token: StopToken | None = None,
+    check: Callable[[Scenario], None] | None = None,
+) -> dict:
+    """:func:`evaluate` of the scenario ``prepare`` returns (``check`` looks at it first)."""
+    row: dict = {"run_id": run_id}
+    start = time.perf_counter()
+    sc = None
+    try:
+        sc = prepare()
+        if check is not None:
+            check(sc)
         table = Master(sc, _pool(root)).run(stop_token=stop_token).to_dataframe()
         row.update(plugins.registry().metrics(table, sc.metric_options))
         row["error"] = row["error_kind"] = ""
     except Interrupted:
         raise  # not a result: the run reruns when the campaign resumes
-    except CosimError as exc:
-        row["error"] = str(exc)
-        row["error_kind"] = "environment" if isinstance(exc, ResourceError) else "run"
     except Exception as exc:  # an FMU or numeric failure must not stop the campaign
-        row["error"] = f"{type(exc).__name__}: {exc}"
-        row["error_kind"] = "environment" if isinstance(exc, OSError | MemoryError) else "run"
+        row = failure_row(run_id, exc)
     finally:
         if sc is not None:
             api.cleanup(sc)
     row["wall_time"] = time.perf_counter() - start
     return results.json_safe_items(row)
+
+
+def failure_row(run_id: str, exc: Exception) -> dict:
+    """The row of a run that raised ``exc``: ``environment`` when it could not run here
+    (a :class:`ResourceError`, an ``OSError``, no memory), else ``run``."""
+    if isinstance(exc, CosimError):
+        error, environment = str(exc), isinstance(exc, ResourceError)
+    else:
+        error = f"{type(exc).__name__}: {exc}"
+        environment = isinstance(exc, OSError | MemoryError)
+    return {
+        "run_id": run_id,
+        "error": error,
+        "error_kind": "environment" if environment else "run",
+        "wall_time": 0.0,
+    }

@@ -271,8 +271,29 @@ def _strings(value: Any, where: str) -> tuple[str, ...]:
     return tuple(_string(v, f"{where}[{i}]") for i, v in enumerate(value))
 
 
-def _parameters(value: Any, where: str) -> dict[str, ParameterValue]:
-    return values_table(_table(value, where), where)
+def _parameters(value: Any, where: str, base: Path) -> dict[str, ParameterValue]:
+    table = dict(_table(value, where))
+    for key, item in table.items():
+        if isinstance(item, dict) and set(item) == {"file"}:
+            table[key] = _file_parameter(item["file"], f"{where}.{key}", base)
+    return values_table(table, where)
+
+
+def _file_parameter(value: Any, where: str, base: Path) -> str:
+    """A parameter written ``{ file = "tables/line.csv" }``: a file below the scenario's
+    folder (like its FMUs), passed to the FMU as an absolute path. A plain string is text,
+    passed as it is; files from elsewhere are given on the command line (``--set``)."""
+    text = _string(value, f"{where}.file")
+    path = Path(text) if Path(text).is_absolute() else base / text
+    resolved = path.resolve()
+    if not resolved.is_relative_to(base.resolve()):
+        raise InputError(
+            f"{where}: {text!r} is outside the scenario's folder; give such a file on the "
+            "command line (--set COMPONENT.PARAMETER=PATH)"
+        )
+    if not _is_file(resolved):
+        raise InputError(f"{where}: file {text!r} not found in the scenario's folder")
+    return str(resolved)
 
 
 def resolve(reference: str | Path) -> Path:
@@ -429,7 +450,7 @@ def load(reference: str | Path) -> Scenario:
             raise InputError(f"{cwhere}: missing key 'fmu'")
         if cname == PARAMETER_SET_KEY:
             raise InputError(f"{cwhere}: {cname!r} is a reserved name")
-        params = _parameters(spec.get("parameters", {}), f"{cwhere}.parameters")
+        params = _parameters(spec.get("parameters", {}), f"{cwhere}.parameters", path.parent)
         role = _string(spec["role"], f"{cwhere}.role") if "role" in spec else None
         components[cname] = Component(
             cname,
@@ -490,7 +511,7 @@ def load(reference: str | Path) -> Scenario:
         for comp, params in overrides.items():
             if comp not in components:
                 raise InputError(f"{cw}: unknown component {comp!r}")
-            controllers[ctrl][comp] = _parameters(params, f"{cw}.{comp}")
+            controllers[ctrl][comp] = _parameters(params, f"{cw}.{comp}", path.parent)
     default = data.get("default_controller")
     if default is not None and default not in controllers:
         raise InputError(f"{where}: default_controller {default!r} is not in controllers")

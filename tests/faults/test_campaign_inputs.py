@@ -5,7 +5,9 @@ from __future__ import annotations
 
 import json
 import time
+from pathlib import Path
 
+import pandas as pd
 import pytest
 from conftest import helix_text, run_cli
 
@@ -147,3 +149,48 @@ def test_a_run_whose_csv_would_be_huge_is_refused_before_its_first_step(fmu_dir,
         "helix", "--stop", "1.0", "--max-output", "0.00001", "--out", str(tmp_path / "s.csv")
     )
     _bad(small, "more than 1e-05 GiB")
+
+
+def _table_scenario(folder: Path, value: str) -> Path:
+    """The helix on a reference table: x_d = 0.4 t, named by ``table_file = value``."""
+    folder.mkdir(parents=True, exist_ok=True)
+    t = [0.5 * i for i in range(41)]
+    rows = [f"{s},{0.4 * s},0,0,0,0.4,0,0" for s in t]
+    (folder / "line.csv").write_text("time,x_d,y_d,z_d,psi_d,u_d,w_d,r_d\n" + "\n".join(rows))
+    scenario = folder / "t.toml"
+    scenario.write_text(
+        helix_text().replace('path = "helix"', f'path = "table", table_file = {value}')
+    )
+    return scenario
+
+
+def test_a_file_parameter_below_the_scenarios_folder_is_read_from_there(fmu_dir, tmp_path):
+    scenario = _table_scenario(tmp_path / "case", '{ file = "line.csv" }')
+    elsewhere = tmp_path / "elsewhere"  # the working folder does not matter
+    elsewhere.mkdir()
+    out = tmp_path / "t.csv"
+    done = run_cli("run", str(scenario), "--stop", "10", "--out", str(out), cwd=elsewhere)
+    assert done.returncode == 0, done.stderr
+    table = pd.read_csv(out)
+    at = table[table.time.between(4.99, 5.01)]
+    assert at["x_d"].iloc[0] == pytest.approx(2.0, abs=0.4 * 0.01 * 1.01)  # within a step
+
+
+@pytest.mark.parametrize(
+    ("value", "message"),
+    [
+        ('{ file = "../outside.csv" }', "is outside the scenario's folder"),
+        ('{ file = "/etc/hostname" }', "is outside the scenario's folder"),
+        ('{ file = "link.csv" }', "is outside the scenario's folder"),
+        ('{ file = "absent.csv" }', "not found in the scenario's folder"),
+        ("{ file = 3 }", "must be a non-empty string"),
+    ],
+    ids=["parent", "absolute", "link-out", "absent", "not-text"],
+)
+def test_a_file_parameter_out_of_the_scenarios_folder_is_refused(fmu_dir, tmp_path, value, message):
+    (tmp_path / "outside.csv").write_text("time\n")
+    scenario = _table_scenario(tmp_path / "case", value)
+    (tmp_path / "case" / "link.csv").symlink_to(tmp_path / "outside.csv")
+    line = _bad(run_cli("run", str(scenario), "--stop", "1", "--out", str(tmp_path / "t.csv")))
+    assert message in line and "reference.parameters.table_file" in line
+    assert not (tmp_path / "t.csv").exists()
