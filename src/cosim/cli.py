@@ -24,7 +24,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from . import __version__, api, plugins, progress
+from . import __version__, api, plugins, process_guard, progress
 from . import scenario as scenarios
 from .errors import CosimError, InputError
 from .stop import StopToken
@@ -488,7 +488,13 @@ def exit_with(argv: list[str] | None = None) -> None:
     pythonfmu 0.7 FMUs run in this interpreter; tearing it down after they were freed
     corrupted the heap in about 1 run in 100 (``corrupted double-linked list``, status 134),
     after all results were written. Results are complete and fsync'ed before this point.
+    The command runs in a child process (:mod:`cosim.process_guard`): a crash of an FMU's
+    native code is one line, not a silent status 139.
     """
+    os._exit(process_guard.run_guarded(lambda: _flushed(argv)))
+
+
+def _flushed(argv: list[str] | None) -> int:
     try:
         code = main(argv)
         sys.stdout.flush()
@@ -496,4 +502,4 @@ def exit_with(argv: list[str] | None = None) -> None:
         code = 1
     with contextlib.suppress(OSError):
         sys.stderr.flush()
-    os._exit(code)
+    return code

@@ -97,7 +97,21 @@ def temporary_file(target: Path) -> tuple[int, Path]:
     fcntl.flock(fd, fcntl.LOCK_EX)
     path = Path(name).with_suffix(".tmp")
     os.rename(name, path)
+    for report in _REPORTS:  # the process guard removes it if this process crashes
+        try:
+            os.write(report, f"{target.resolve()}\n".encode())
+        except OSError:
+            pass
     return fd, path
+
+
+_REPORTS: list[int] = []
+
+
+def report_temporaries(fd: int) -> None:
+    """Write the target of every temporary file made from now on to ``fd``, one per line
+    (:mod:`cosim.process_guard`)."""
+    _REPORTS[:] = [fd]
 
 
 def remove_stale_temporaries(target: Path) -> None:

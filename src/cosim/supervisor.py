@@ -33,7 +33,7 @@ from .stop import StopToken
 POLL = 0.2  # seconds between looks at the stop token and the clocks
 
 
-def _signal_name(code: int) -> str:
+def signal_name(code: int) -> str:
     try:
         return f"signal {-code} ({signal.Signals(-code).name})"
     except ValueError:
@@ -45,7 +45,7 @@ STARTED = "started"
 CRASHES = {signal.SIGSEGV, signal.SIGABRT, signal.SIGBUS, signal.SIGFPE, signal.SIGILL}
 
 
-def _die_with_parent() -> None:
+def die_with_parent() -> None:
     """Linux: this worker gets SIGKILL when the supervisor's process dies (never orphaned,
     hung in an FMU for ever)."""
     try:
@@ -63,7 +63,7 @@ def _worker_main(conn: Connection, root: str) -> None:
     from .jobs import evaluate
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the supervisor's to handle
-    _die_with_parent()
+    die_with_parent()
     try:
         while True:
             job = conn.recv()
@@ -164,7 +164,7 @@ class Supervisor:
         if worker.process.sentinel in ready or not worker.process.is_alive():
             worker.process.join(1)
             code = worker.process.exitcode or 0
-            how = _signal_name(code) if code < 0 else f"exit status {code}"
+            how = signal_name(code) if code < 0 else f"exit status {code}"
             if code < 0 and -code not in CRASHES:  # the OOM killer, kill: not the run's doing
                 return True, _lost(job, f"worker lost: {how}", "environment", elapsed), False
             if job.run_id not in crashed:

@@ -176,8 +176,9 @@ def test_the_first_interrupt_stops_a_hung_campaign_within_a_second(faulty_plant,
 
 
 def _children(pid: int) -> list[int]:
-    """The worker processes of ``pid`` (spawned children running cosim's worker)."""
-    found = []
+    """The worker processes below ``pid`` (spawned processes running cosim's worker; the
+    command itself runs in a child of ``pid``, :mod:`cosim.process_guard`)."""
+    parents, commands = {}, {}
     for entry in Path("/proc").iterdir():
         if not entry.name.isdigit():
             continue
@@ -186,7 +187,50 @@ def _children(pid: int) -> list[int]:
             cmdline = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode()
         except OSError:
             continue
-        ppid = int(stat.rpartition(")")[2].split()[1])
-        if ppid == pid and "multiprocessing.spawn" in cmdline and "resource_tracker" not in cmdline:
-            found.append(int(entry.name))
-    return found
+        parents[int(entry.name)] = int(stat.rpartition(")")[2].split()[1])
+        commands[int(entry.name)] = cmdline
+
+    def below(child: int) -> bool:
+        while child in parents and child != pid:
+            child = parents[child]
+        return child == pid
+
+    return [
+        p
+        for p, cmdline in commands.items()
+        if below(p) and "multiprocessing.spawn" in cmdline and "resource_tracker" not in cmdline
+    ]
+
+
+@pytest.mark.parametrize("fault", ["segfault", "none"])
+def test_a_segfault_in_a_single_run_is_one_line_and_leaves_nothing(faulty_plant, tmp_path, fault):
+    """The command runs in a child of its process: a crash is a message and exit 1, and
+    neither its temporary CSV nor its extraction folders stay (a fine run is unchanged)."""
+    shutil.copy(faulty_plant, tmp_path / "FaultyPlant.fmu")
+    sc = scenario_with(
+        tmp_path,
+        {
+            'fmu = "AUVPlant"': 'fmu = "FaultyPlant.fmu"',
+            "psi0 = 0.0 }": f'psi0 = 0.0, fault = "{fault}", fault_time = 0.5 }}',
+        },
+    )
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    done = subprocess.run(
+        [sys.executable, "-m", "cosim", "run", str(sc), "--stop", "1", "--out", "out.csv"],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        env={**os.environ, "TMPDIR": str(tmp)},
+        timeout=120,
+    )
+    left = sorted(p.name for p in tmp_path.iterdir() if p.name.startswith(("out", ".out")))
+    assert list(tmp.iterdir()) == []
+    if fault == "none":
+        assert done.returncode == 0, done.stderr
+        assert left == ["out.csv", "out.json"]
+        return
+    assert done.returncode == 1, done.stderr
+    (line,) = done.stderr.strip().splitlines()
+    assert line.startswith("cosim: error: the command crashed: signal 11 (SIGSEGV)"), line
+    assert left == []
