@@ -120,3 +120,45 @@ def test_a_base_that_links_out_of_its_folder_is_refused(tmp_path):
     (mine / "s.toml").write_text('base = "base.toml"\n')
     with pytest.raises(InputError, match="is a link out of its folder"):
         scenarios.load(mine / "s.toml")
+
+
+def _with_description(fmu_dir, tmp_path, extra_variables: int):
+    """AUVPlant.fmu whose model description declares ``extra_variables`` more outputs."""
+    wide = tmp_path / "Wide.fmu"
+    extra = "".join(
+        f'<ScalarVariable name="extra{i}" valueReference="{10_000 + i}" causality="local" '
+        'variability="continuous"><Real/></ScalarVariable>'
+        for i in range(extra_variables)
+    )
+    with zipfile.ZipFile(fmu_dir / "AUVPlant.fmu") as src, zipfile.ZipFile(wide, "w") as dst:
+        for item in src.infolist():
+            data = src.read(item)
+            if item.filename == "modelDescription.xml":
+                data = data.replace(b"</ModelVariables>", extra.encode() + b"</ModelVariables>")
+            dst.writestr(item, data)
+    return wide
+
+
+def test_an_fmu_of_too_many_variables_is_refused_before_it_runs(fmu_dir, tmp_path):
+    from cosim.fmu_files import MAX_VARIABLES
+
+    wide = _with_description(fmu_dir, tmp_path, MAX_VARIABLES)  # 34 of its own on top
+    done = cosim(
+        "helix", "--replace", f"plant={wide}", "--stop", "0.1", "--out", str(tmp_path / "x.csv")
+    )
+    assert done.returncode == 2, done.stderr
+    (line,) = done.stderr.strip().splitlines()
+    assert f"variables, more than {MAX_VARIABLES}; refused" in line
+    assert not (tmp_path / "x.csv").exists()
+
+
+def test_an_fmu_of_a_huge_model_description_is_refused_unread(fmu_dir, tmp_path, monkeypatch):
+    """The cap lowered here (a 64 MiB description takes long to write): its declared size
+    is checked before it is parsed."""
+    from cosim import fmu_files
+
+    monkeypatch.setattr(fmu_files, "MAX_DESCRIPTION_BYTES", 50_000)
+    wide = _with_description(fmu_dir, tmp_path, 1000)
+    with pytest.raises(fmu_files.ResourceError, match="modelDescription.xml of .* MiB"):
+        fmu_files.model_description(wide)
+    assert fmu_files.model_description(fmu_dir / "AUVPlant.fmu").modelIdentifier == "AUVPlant"
