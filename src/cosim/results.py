@@ -168,16 +168,25 @@ class CsvStream:
         target = Path(target) if target is not None else self.path
         if self.handle is None:
             self.handle = self._open(result.columns)
+        sidecar = sidecar_path(target)
         try:
             self.handle.flush()
             os.fsync(self.handle.fileno())
             os.chmod(self.tmp, 0o666 & ~_UMASK)
-            os.replace(self.tmp, target)  # while still open, so still locked
+            try:  # the sidecar first: a CSV never stays without it
+                write_text(sidecar, json.dumps(_sidecar(result, self.rows), indent=2) + "\n")
+            except InputError:
+                self.discard()
+                raise
+            try:
+                os.replace(self.tmp, target)  # while still open, so still locked
+            except OSError:
+                sidecar.unlink(missing_ok=True)
+                raise
             self.handle.close()
         except OSError as exc:  # a full disk, say: nothing half-written stays
             self.discard()
             raise InputError(f"cannot write {target}: {exc.strerror or exc}") from None
-        write_text(sidecar_path(target), json.dumps(_sidecar(result, self.rows), indent=2) + "\n")
         return target
 
     def discard(self) -> None:

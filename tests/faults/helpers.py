@@ -82,3 +82,14 @@ def logged_instance(
     finally:
         slave.fmi2FreeInstance(slave.component)
         shutil.rmtree(unzipdir, ignore_errors=True)
+
+
+def mount_namespace() -> list[str] | None:
+    """The command prefix that starts a process in a mount namespace of its own here (where
+    it may mount a tmpfs), or None where that is not permitted."""
+    if not shutil.which("unshare"):
+        return None
+    for prefix in (["unshare", "--mount"], ["unshare", "--user", "--map-root-user", "--mount"]):
+        if subprocess.run([*prefix, "true"], capture_output=True).returncode == 0:
+            return prefix
+    return None

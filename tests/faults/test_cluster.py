@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
 import subprocess
 import sys
 import time
@@ -21,18 +20,9 @@ import pandas as pd
 import pytest
 from conftest import ROOT, SCENARIOS, run_cli
 
+from faults.helpers import mount_namespace
+
 pytestmark = pytest.mark.slow
-
-
-def _unshare() -> list[str] | None:
-    """The command that starts a process in its own mount namespace here, if any."""
-    if not shutil.which("unshare"):
-        return None
-    for prefix in (["unshare", "--mount"], ["unshare", "--user", "--map-root-user", "--mount"]):
-        probe = subprocess.run([*prefix, "true"], capture_output=True)
-        if probe.returncode == 0:
-            return prefix
-    return None
 
 
 class Cluster:
@@ -157,7 +147,7 @@ def _table(folder: Path) -> pd.DataFrame:
 def test_a_worker_that_sees_none_of_the_clients_files_gives_the_serial_table(
     fmu_dir, tmp_path, cluster
 ):
-    prefix = _unshare()
+    prefix = mount_namespace()
     if prefix is None:
         pytest.skip("no mount namespace here (unshare --mount is not permitted)")
     case = _case(tmp_path)

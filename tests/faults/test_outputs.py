@@ -6,13 +6,16 @@ from __future__ import annotations
 import fcntl
 import os
 import stat
+import subprocess
+import sys
 import tempfile
 from pathlib import Path
 
 import pytest
-from conftest import helix_text, run_cli
+from conftest import SCENARIOS, helix_text, run_cli
 
 from cosim import scratch
+from faults.helpers import mount_namespace
 
 
 def _one_line_2(done) -> str:
@@ -158,3 +161,48 @@ def test_extraction_folders_of_a_killed_ssp_run_are_removed_by_the_next(fmu_dir,
     (left / scratch.ALIVE).write_text("")
     assert run_cli(str(ssp), "--stop", "0.05", "--out", str(tmp_path / "x.csv")).returncode == 0
     assert not left.exists() and not list(Path(tempfile.gettempdir()).glob("cosim-*"))
+
+
+def test_a_full_disk_while_the_sidecar_is_written_leaves_neither_file(
+    fmu_dir, tmp_path, monkeypatch
+):
+    """The sidecar's temporary file is ``/dev/full`` (the kernel's ENOSPC on flush): the
+    run fails in one line, and its CSV does not stay without its sidecar."""
+    real = scratch.temporary_file
+
+    def full_for_sidecars(target: Path):
+        fd, path = real(target)
+        if target.suffix == ".json":
+            os.dup2(os.open("/dev/full", os.O_WRONLY), fd)
+        return fd, path
+
+    monkeypatch.setattr(scratch, "temporary_file", full_for_sidecars)
+    line = _one_line_2(run_cli("helix", "--stop", "0.05", "--out", str(tmp_path / "x.csv")))
+    assert "cannot write" in line and "x.json: No space left on device" in line
+    assert sorted(p.name for p in tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("command", ["sweep", "tune"])
+def test_a_campaign_into_a_read_only_folder_is_one_line(fmu_dir, tmp_path, command):
+    """The result folder is a read-only tmpfs (a mount namespace of the command's own:
+    permissions alone do not stop root)."""
+    prefix = mount_namespace()
+    if prefix is None:
+        pytest.skip("no mount namespace here (unshare --mount is not permitted)")
+    spec = {
+        "sweep": SCENARIOS / "campaigns" / "helix-monte-carlo.toml",
+        "tune": SCENARIOS / "tunes" / "paper.toml",
+    }[command]
+    out = tmp_path / "ro"
+    out.mkdir()
+    cosim = f"{sys.executable} -m cosim {command} '{spec}' --out '{out}' --quiet"
+    done = subprocess.run(
+        [*prefix, "sh", "-c", f"mount -t tmpfs -o ro none '{out}' && exec {cosim}"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert done.returncode == 2, (done.returncode, done.stderr)
+    assert "Traceback" not in done.stderr
+    (line,) = done.stderr.strip().splitlines()
+    assert "Read-only file system" in line, line
