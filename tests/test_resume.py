@@ -212,3 +212,24 @@ def test_a_campaign_on_an_ssp_archive_resumes_with_the_same_fingerprint(fmu_dir,
     parts = json.loads((out / "fingerprint.json").read_text())
     (stamp,) = parts
     assert any(k.startswith("FMU h.ssp:resources/") for k in parts[stamp])
+
+
+@pytest.mark.parametrize("gone", ["parameter set", "scenario file"])
+def test_a_file_gone_while_the_campaign_runs_is_an_environment_row(fmu_dir, tmp_path, gone):
+    """A controller's SSP parameter set or the scenario itself missing when the run starts
+    (a network share away for a moment): the run could not run here, and is retried."""
+    from cosim.jobs import Job, evaluate
+    from cosim.parameters import ssv_bytes
+
+    _campaign(tmp_path)
+    scenario = tmp_path / "h.toml"
+    (tmp_path / "gains.ssv").write_bytes(ssv_bytes({"velocity.k_v": 1.5}, "gains"))
+    scenario.write_text(
+        scenario.read_text() + '\n[controllers.tuned]\nparameter_set = "gains.ssv"\n'
+    )
+    job = Job("r1", scenario, controller="tuned")
+    assert evaluate(job)["error"] == ""
+    (tmp_path / "gains.ssv" if gone == "parameter set" else scenario).unlink()
+    row = evaluate(job)
+    assert f"{gone} {tmp_path}" in row["error"] and "not found" in row["error"]
+    assert row["error_kind"] == "environment"

@@ -33,6 +33,7 @@ import itertools
 import json
 import math
 import tomllib
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -40,7 +41,7 @@ from typing import Any
 import numpy as np
 
 from . import paths, plugins
-from .errors import InputError
+from .errors import InputError, ResourceError
 from .parameters import ParameterSet, finite
 from .scenario import positive
 
@@ -62,7 +63,7 @@ MAX_RUNS = 100_000
 GRIDS = ("values", "range")
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class RunSpec:
     """One run: its inputs (``component.parameter`` -> value) and its identity."""
 
@@ -103,12 +104,16 @@ class Campaign:
 
     def specs(self) -> list[RunSpec]:
         """Every run of the campaign, in a fixed order (baselines last)."""
+        return list(self.iter_specs())
+
+    def iter_specs(self) -> Iterator[RunSpec]:
+        """:meth:`specs` one at a time (100000 runs take about 5 s and 100 MiB in all)."""
         grid_keys = [k for k, v in self.vary.items() if _kind(v) in GRIDS]
         grid_values = [_grid(self.vary[k]) for k in grid_keys]
-        out: list[RunSpec] = []
+        i = -1
         for point in itertools.product(*grid_values) if grid_keys else [()]:
             for repeat in range(self.runs):
-                i = len(out)
+                i += 1
                 rng = np.random.default_rng([self.seed, i])
                 inputs = dict(zip(grid_keys, (float(v) for v in point)))
                 for key, spec in self.vary.items():
@@ -120,10 +125,10 @@ class Campaign:
                 for key, spec in self.vary.items():
                     if _kind(spec) == "same_as":
                         inputs[key] = inputs[spec["same_as"]]
-                out.append(self._spec(i, "run", self.controller, inputs, repeat))
+                yield self._spec(i, "run", self.controller, inputs, repeat)
         for label, controller in self.baseline.items():
-            out.append(self._spec(len(out), label, controller, {}, 0))
-        return out
+            i += 1
+            yield self._spec(i, label, controller, {}, 0)
 
     def _spec(
         self, i: int, label: str, controller: str | None, inputs: dict, repeat: int
@@ -215,7 +220,7 @@ def read_toml(path: Path, what: str, keys: set[str]) -> dict:
     except RecursionError:
         raise InputError(f"{path}: not valid TOML: nested too deeply") from None
     except OSError as exc:
-        raise InputError(f"{path}: cannot be read: {exc.strerror or exc}") from None
+        raise ResourceError(f"{path}: cannot be read: {exc.strerror or exc}") from None
     unknown = sorted(set(data) - keys)
     if unknown:
         raise InputError(f"{path}: unknown key {unknown[0]!r}")

@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
-from .errors import InputError
+from .errors import InputError, ResourceError
 
 ParameterValue = bool | int | float | str
 SSV = "http://ssp-standard.org/SSP1/SystemStructureParameterValues"
@@ -218,7 +218,7 @@ def ssv_root(path: Path, where: str, digest=None) -> ET.Element:
     """The ``ssv:ParameterSet`` element of an ``.ssv`` file, read once (its bytes also go
     into ``digest`` if given); too large, unreadable, not XML or another root is bad input."""
     if not path.is_file():
-        raise InputError(f"parameter set {path} not found")
+        raise ResourceError(f"parameter set {path} not found")
     try:
         if path.stat().st_size > MAX_SSV_BYTES:
             raise InputError(f"{where}: larger than {MAX_SSV_BYTES // 2**20} MiB")
@@ -227,7 +227,7 @@ def ssv_root(path: Path, where: str, digest=None) -> ET.Element:
     except ET.ParseError as exc:
         raise InputError(f"{where}: not valid XML: {exc}") from None
     except OSError as exc:
-        raise InputError(f"{where}: cannot be read: {exc.strerror or exc}") from None
+        raise ResourceError(f"{where}: cannot be read: {exc.strerror or exc}") from None
     if root.tag != f"{{{SSV}}}ParameterSet":
         raise InputError(f"{where}: not an SSP parameter set (root must be ssv:ParameterSet)")
     if digest is not None:

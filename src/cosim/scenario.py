@@ -303,7 +303,7 @@ def resolve(reference: str | Path) -> Path:
     candidate = Path(text)
     if candidate.suffix == ".toml" or candidate.parent != Path("."):
         if not _is_file(candidate):
-            raise InputError(f"scenario file {candidate} not found")
+            raise ResourceError(f"scenario file {candidate} not found")
         return candidate
     if text in reserved():
         raise InputError(f"{text!r} is a command, not a scenario")

@@ -198,6 +198,19 @@ def _progress(total: int):
     return show
 
 
+def _specs(campaign: Campaign, stop_token: StopToken | None) -> list[RunSpec]:
+    """The campaign's runs, made one by one so that an interrupt ends it at once."""
+    specs = []
+    for spec in campaign.iter_specs():
+        specs.append(spec)
+        if stop_token and len(specs) % 1000 == 0:
+            raise CosimError(
+                f"campaign interrupted while its {campaign.count()} runs were being made: "
+                "nothing ran"
+            )
+    return specs
+
+
 def run(
     campaign: Campaign,
     out: Path,
@@ -240,7 +253,7 @@ def run(
     except OSError as exc:
         raise InputError(f"cannot write {out}: {exc.strerror or exc}") from None
     log = out / "runs.jsonl"
-    specs = campaign.specs()
+    specs = _specs(campaign, stop_token)
     done = _finished(log)
     try:
         if log.is_file() and log.stat().st_size and not log.read_bytes().endswith(b"\n"):

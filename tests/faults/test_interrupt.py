@@ -100,3 +100,23 @@ def test_ctrl_c_in_a_campaign_keeps_the_finished_rows_and_resumes(fmu_dir, tmp_p
     table = pd.read_csv(tmp_path / "out" / "table.csv")
     assert len(table) == 12 and table["run_id"].is_unique
     assert ROOT.is_dir()
+
+
+@pytest.mark.slow
+def test_an_interrupt_while_a_large_campaigns_runs_are_made_ends_it_at_once(fmu_dir, tmp_path):
+    """400000 runs take about 20 s to make: the first SIGINT ends it then, not after
+    them."""
+    campaign = _campaign(tmp_path, runs=400_000)
+    proc = _start(
+        "sweep", str(campaign), "--out", "out", "--max-runs", "400000", "--quiet", cwd=tmp_path
+    )
+    time.sleep(3.0)  # started, making the runs
+    sent = time.monotonic()
+    os.killpg(proc.pid, signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    took = time.monotonic() - sent
+    assert proc.returncode == 130, err
+    assert "interrupted" in err and "Traceback" not in err
+    assert took < 2.0, took
+    log = tmp_path / "out" / "runs.jsonl"
+    assert not log.exists() or log.read_text() == ""
