@@ -142,6 +142,8 @@ class Executor:
 
         futures, job_of = [], {}
         for job in jobs:  # prepared here; workers get data and bytes, never the client's paths
+            if self.stop:
+                break
             parcel = self._packer.pack(job)
             if isinstance(parcel, dict):
                 yield parcel  # it could not be prepared: a row, no task

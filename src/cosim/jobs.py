@@ -56,7 +56,7 @@ class Job:
         )
 
 
-def _pool(root: str | None) -> InstancePool:
+def process_pool(root: str | None) -> InstancePool:
     """This thread's instance pool, extracting below ``root`` if that folder is here."""
     pool = getattr(_LOCAL, "pool", None)
     if pool is not None and not pool.root.is_dir():  # its campaign ended, removed the folder
@@ -89,15 +89,19 @@ def evaluate(job: Job, root: str | None = None, stop_token: StopToken | None = N
     The FMU instances come from this process's pool, extracted below ``root`` if that
     folder exists here (else below the system's temporary folder).
     """
+    return evaluate_prepared(
+        job.run_id, job.prepare, root, stop_token, lambda sc: check_expected(job, sc)
+    )
 
-    def check(sc: Scenario) -> None:
-        if job.expects:
-            now = fingerprint.parts([sc])
-            changed = fingerprint.changes({k: job.expects.get(k, "") for k in now}, now)
-            if changed:  # edited or rebuilt while the campaign runs: not this run's inputs
-                raise ResourceError(f"inputs changed during the campaign: {'; '.join(changed)}")
 
-    return evaluate_prepared(job.run_id, job.prepare, root, stop_token, check)
+def check_expected(job: Job, sc: Scenario) -> None:
+    """Raise a :class:`ResourceError` naming what differs if the prepared scenario ``sc``
+    no longer depends on what ``job`` expects (edited or rebuilt while the campaign ran)."""
+    if job.expects:
+        now = fingerprint.parts([sc])
+        changed = fingerprint.changes({k: job.expects.get(k, "") for k in now}, now)
+        if changed:
+            raise ResourceError(f"inputs changed during the campaign: {'; '.join(changed)}")
 
 
 def evaluate_prepared(
@@ -115,7 +119,7 @@ def evaluate_prepared(
         sc = prepare()
         if check is not None:
             check(sc)
-        table = Master(sc, _pool(root)).run(stop_token=stop_token).to_dataframe()
+        table = Master(sc, process_pool(root)).run(stop_token=stop_token).to_dataframe()
         row.update(plugins.registry().metrics(table, sc.metric_options))
         row["error"] = row["error_kind"] = ""
     except Interrupted:

@@ -28,7 +28,7 @@ from typing import Any
 
 from . import __version__, api, fingerprint, plugins
 from .errors import ResourceError
-from .jobs import Job, evaluate_prepared, failure_row
+from .jobs import Job, check_expected, evaluate_prepared, failure_row, process_pool
 from .scenario import Scenario
 
 
@@ -86,11 +86,7 @@ class Packer:
         sc = None
         try:
             sc = job.prepare()
-            if job.expects:  # checked here: the worker runs exactly the bytes read now
-                now = fingerprint.parts([sc])
-                changed = fingerprint.changes({k: job.expects.get(k, "") for k in now}, now)
-                if changed:
-                    raise ResourceError(f"inputs changed during the campaign: {'; '.join(changed)}")
+            check_expected(job, sc)  # here: the worker runs exactly the bytes read now
             fmus, files, comps = {}, {}, []
             for comp in sc.components:
                 fmus[comp.name] = self._blob(comp.fmu)
@@ -146,11 +142,9 @@ def run(
             "error_kind": "environment",
             "wall_time": 0.0,
         }
-    from .jobs import _pool
-
     unpacked: Parcel = pickle.loads(parcel)
     return evaluate_prepared(
-        run_id, lambda: unpack(unpacked, blobs, _pool(root).root / "files"), root
+        run_id, lambda: unpack(unpacked, blobs, process_pool(root).root / "files"), root
     )
 
 
