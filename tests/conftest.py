@@ -73,6 +73,22 @@ def fmu_dir(tmp_path_factory) -> Path:
     return out
 
 
+@pytest.fixture(scope="session")
+def probe_fmus(tmp_path_factory) -> Path:
+    """Folder with the probe FMUs of ``tests/probes``: ``Clock`` (its output is its time)
+    and ``Echo`` (its outputs are the inputs and parameters it was given)."""
+    out = tmp_path_factory.mktemp("probes")
+    for model_id in ("Clock", "Echo"):
+        script = ROOT / "tests" / "probes" / f"{model_id.lower()}.py"
+        subprocess.run(
+            [sys.executable, str(ROOT / "build.py"), "--script", str(script)]
+            + ["--model-id", model_id, "--out", str(out)],
+            check=True,
+            capture_output=True,
+        )
+    return out
+
+
 @dataclass
 class Ran:
     """What a command printed and returned (the fields of ``subprocess.CompletedProcess``)."""

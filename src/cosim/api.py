@@ -9,6 +9,7 @@ from typing import Any
 
 from . import results, scratch
 from . import scenario as scenarios
+from .events import Event
 from .master import Master
 from .observers import Observer, OutputLimit, Progress
 from .parameters import ParameterSet
@@ -29,13 +30,15 @@ def prepare(
     step: float | None = None,
     stop: float | None = None,
     parameter_sets: Sequence[ParameterSet] = (),
+    events: Sequence[Event] = (),
 ) -> scenarios.Scenario:
     """Load a scenario (name, path or loaded) and apply the run options.
 
     ``replace`` maps a role (or a component's name) to the FMU that plays it instead.
 
     ``parameter_sets`` (``--parameters`` files, then ``--set``) go on top of the scenario's
-    and the controller's values, in order.
+    and the controller's values, in order; ``events`` (``--event``) join the scenario's
+    (:mod:`cosim.events`).
     """
     if isinstance(scenario, scenarios.Scenario):
         sc = scenario
@@ -52,6 +55,8 @@ def prepare(
         )
         for pset in parameter_sets:
             sc = sc.with_parameters(pset)
+        if events:
+            sc = sc.with_events(events)
     except BaseException:
         if not isinstance(scenario, scenarios.Scenario):
             cleanup(sc)

@@ -4,11 +4,13 @@ recorded column must be a Real output."""
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any
 
 from fmpy.model_description import ScalarVariable
 
 from .errors import InputError
+from .events import CONNECTION
 from .parameters import ParameterValue
 from .pool import component_description
 from .scenario import Component, Connection, Scenario
@@ -131,4 +133,91 @@ def check_parameters(sc: Scenario) -> list[str]:
         problem = record_error(item, by_name[name], variables[name])
         if problem:
             raise InputError(problem)
+    check_events(sc, variables)
     return warnings
+
+
+def check_events(
+    sc: Scenario, variables: Mapping[str, Mapping[str, ScalarVariable]]
+) -> dict[str, tuple[int, int | None, int]]:
+    """Check ``sc.events`` against its grid, wiring and FMUs (``variables``: each
+    component's variables by name); return each event's step of ``at``, of ``until`` and
+    its delay in steps."""
+    t0, h, n = sc.start_time, sc.step_size, sc.n_steps
+    connections = {(c.source, c.source_var, c.target, c.target_var): c for c in sc.connections}
+    fed = {(c.target, c.target_var) for c in sc.connections}
+    steps: dict[str, tuple[int, int | None, int]] = {}
+    windows: dict[tuple[str, str], list[tuple[int, float, str]]] = {}
+    for e in sc.events:
+        where = f"event {e.name!r}"
+        k_at = _grid_step(e.at, t0, h, f"{where}: at")
+        if not 0 <= k_at < n:
+            raise InputError(
+                f"{where}: at = {e.at!r} is outside the run (from {t0!r} to before "
+                f"{sc.stop_time!r}: an event needs a step after it)"
+            )
+        k_until = None
+        if e.until is not None:
+            k_until = _grid_step(e.until, t0, h, f"{where}: until")
+            if k_until > n:
+                raise InputError(f"{where}: until = {e.until!r} is after the run's end")
+        delay = 0
+        if e.action == "delay":
+            delay = _grid_step(e.value, 0.0, h, f"{where}: delay")
+        component, variable = e.acted_on
+        if e.on_connection:
+            match = CONNECTION.match(e.target)
+            assert match is not None
+            if tuple(match.groups()) not in connections:
+                raise InputError(f"{where}: no connection {e.target} in scenario {sc.name}")
+        else:
+            _check_variable(where, component, variable, variables, (component, variable) in fed)
+        for k_from, until_time, other in windows.get((component, variable), []):
+            if k_from < (k_until if k_until is not None else n + 1) and k_at < until_time:
+                raise InputError(
+                    f"{where} ({e.window()}) and event {other!r} act on {component}.{variable} "
+                    "at the same time"
+                )
+        windows.setdefault((component, variable), []).append(
+            (k_at, k_until if k_until is not None else n + 1, e.name)
+        )
+        steps[e.name] = (k_at, k_until, delay)
+    return steps
+
+
+def _grid_step(t: float, t0: float, h: float, where: str) -> int:
+    k = round((t - t0) / h)
+    if abs(t0 + k * h - t) > 1e-9 * max(1.0, abs(t)):
+        raise InputError(f"{where} = {t!r} is not on the grid of step {h!r} from {t0!r}")
+    return int(k)
+
+
+def _check_variable(
+    where: str,
+    component: str,
+    variable: str,
+    variables: Mapping[str, Mapping[str, ScalarVariable]],
+    connected: bool,
+) -> None:
+    if component not in variables:
+        raise InputError(
+            f"{where}: no component {component!r} (components: {', '.join(variables)})"
+        )
+    var = variables[component].get(variable)
+    if var is None:
+        raise InputError(f"{where}: {component} has no variable {variable!r}")
+    if var.type != "Real":
+        raise InputError(f"{where}: {component}.{variable} is {var.type}; events change Reals")
+    if var.causality == "input" or connected:
+        return
+    if var.causality == "parameter" and var.variability == "tunable":
+        return
+    if var.causality == "parameter":
+        raise InputError(
+            f"{where}: parameter {component}.{variable} is not tunable ({var.variability}): "
+            "it cannot change during a run"
+        )
+    raise InputError(
+        f"{where}: {component}.{variable} is an {var.causality}; events change inputs and "
+        "tunable parameters"
+    )

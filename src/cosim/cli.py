@@ -81,6 +81,27 @@ def parameter_options(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def event_option(parser: argparse.ArgumentParser) -> None:
+    """``--event 'at=20,target=plant.X_ext,set=30'`` (repeatable) on ``parser``."""
+    parser.add_argument(
+        "--event",
+        action="append",
+        default=[],
+        dest="events",
+        metavar="'at=T,target=TARGET,ACTION=V'",
+        help="schedule an event on top of the scenario's (fields as in [[events]]: at, "
+        "until, target 'comp.var' or 'src.out -> dst.in', one action; noise.sd=, "
+        "noise.seed=); repeatable",
+    )
+
+
+def scheduled(args: argparse.Namespace) -> list:
+    """The ``--event`` arguments as events."""
+    from .events import from_assignment
+
+    return [from_assignment(text, i + 1) for i, text in enumerate(args.events)]
+
+
 def parameter_sets(args: argparse.Namespace) -> list:
     """The ``--parameters`` files, then the ``--set`` assignments, as parameter sets."""
     from .parameters import from_assignments, read_ssv
@@ -151,6 +172,7 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--stop", type=float, help="stop time [s]")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     parameter_options(run)
+    event_option(run)
     sub.add_parser("list", help="list the scenarios of the scenario folders")
     chk = sub.add_parser(
         "check",
@@ -179,6 +201,7 @@ def _parser() -> argparse.ArgumentParser:
         exp.add_argument("--controller", help="controller variant (default: the scenario's)")
         replace_option(exp)
         parameter_options(exp)
+        event_option(exp)
     swp = sub.add_parser(
         "sweep",
         help="run a validation campaign (resumable)",
@@ -268,6 +291,7 @@ def _run(args: argparse.Namespace) -> int:
         stop=args.stop,
         progress=None if args.quiet else progress_bar(label),
         parameter_sets=parameter_sets(args),
+        events=scheduled(args),
         stop_token=args.stop_token,
         max_output=scenarios.positive(args.max_output, "--max-output") * 2**30,
     )
@@ -290,6 +314,7 @@ def _export(args: argparse.Namespace) -> int:
         controller=args.controller,
         replace=replacements(args),
         parameter_sets=parameter_sets(args),
+        events=scheduled(args),
     )
     for line in warnings:
         sys.stderr.write(line + "\n")

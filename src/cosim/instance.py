@@ -10,6 +10,7 @@ with one ``numpy.take``. Nothing here allocates per step.
 from __future__ import annotations
 
 import ctypes
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -46,8 +47,9 @@ class Instance:
     log: list[str] = field(default_factory=list)
     errors: list[str] = field(default_factory=list)  # messages logged with status >= error
     fatal: bool = False  # the FMU returned fmi2Fatal: no further call on its instances
-    #: position among the connected inputs -> the value fed instead of its source's output
-    forced: dict[int, float] = field(default_factory=dict)
+    #: position among the connected inputs -> what it is fed instead of its source's
+    #: output: a function of that output (a constant, a bias, a delay line, ...)
+    forced: dict[int, Callable[[float], float]] = field(default_factory=dict)
     #: connected input name -> its position among the connected inputs
     input_positions: dict[str, int] = field(default_factory=dict)
 
@@ -79,8 +81,8 @@ class Instance:
         if self.n_in:
             np.take(view, self.in_src, out=self.in_view)
             if self.forced:
-                for position, value in self.forced.items():
-                    self.in_view[position] = value
+                for position, feed in self.forced.items():
+                    self.in_view[position] = feed(float(self.in_view[position]))
             status = self.c_set(self.handle, self.in_vr, self.n_in, self.in_values)
             if status > 1:
                 raise FMICallException("fmi2SetReal", status)

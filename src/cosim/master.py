@@ -17,6 +17,7 @@ import numpy as np
 from . import scratch
 from .algorithms import ALGORITHMS
 from .errors import SimulationError
+from .event_runner import Events
 from .instance import StepFailed, fmi_error
 from .observers import (
     DivergenceCheck,
@@ -70,6 +71,7 @@ class Master:
         watching: list[Observer] = [recorder, DivergenceCheck()]
         watching += [StopCheck(stop_token)] if stop_token is not None else []
         watching += [ProgressReport(progress)] if progress is not None else []
+        watching += [Events(sc.events)] if sc.events else []
         watching += list(observers)
         n, t0, h = sc.n_steps, sc.start_time, sc.step_size
         with ExitStack() as stack:

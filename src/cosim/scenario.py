@@ -11,14 +11,15 @@ import hashlib
 import math
 import re
 import tomllib
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from dataclasses import replace as dataclass_replace
 from pathlib import Path
 from typing import Any
 
-from . import paths, plugins
+from . import events, paths, plugins
 from .errors import InputError, ResourceError
+from .events import Event
 from .parameters import ParameterSet, ParameterValue, finite, read_ssv, valid_text, values_table
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
@@ -40,6 +41,7 @@ _TOP_KEYS = {
     "connections",
     "controllers",
     "metrics",
+    "events",
 }
 _COMPONENT_KEYS = {"fmu", "parameters", "role"}
 _CONNECTION_KEYS = {"from", "to", "variables", "to_variables"}
@@ -105,6 +107,7 @@ class Scenario:
     extracted: Path | None = None  # temporary folder of an SSP archive, removed after a run
     controller_sets: dict[str, tuple[ParameterSet, ...]] = field(default_factory=dict)
     metric_options: dict[str, float] = field(default_factory=dict)  # the [metrics] table
+    events: tuple[Event, ...] = ()  # the [[events]] (cosim.events)
 
     @property
     def n_steps(self) -> int:
@@ -175,14 +178,30 @@ class Scenario:
             ),
         )
 
+    def with_events(self, more: Iterable[Event]) -> Scenario:
+        """This scenario with ``more`` events too (names unique)."""
+        added = (*self.events, *more)
+        names = [e.name for e in added]
+        for name in names:
+            if names.count(name) > 1:
+                raise InputError(f"scenario {self.name}: two events are called {name!r}")
+        return dataclass_replace(self, events=added)
+
     def with_parameters(self, pset: ParameterSet) -> Scenario:
         """Set a parameter set's values (``component.parameter``) on the components.
 
         A name of no component is an :class:`InputError`; whether each parameter exists in
         its FMU, with that type, is checked when the FMUs are read.
         """
+        by_component = dict(pset.by_component)
+        out = self
+        if events.PREFIX in by_component:  # events.NAME.FIELD: an event's field
+            fields = by_component.pop(events.PREFIX)
+            out = dataclass_replace(
+                self, events=events.with_values(self.events, fields, pset.layer)
+            )
         names = {c.name for c in self.components}
-        for comp, params in pset.by_component.items():
+        for comp, params in by_component.items():
             if comp not in names:
                 raise InputError(
                     f"{pset.layer}: {comp}.{next(iter(params))}: no component "
@@ -190,9 +209,9 @@ class Scenario:
                     f"{', '.join(sorted(names))})"
                 )
         return dataclass_replace(
-            self,
+            out,
             components=tuple(
-                c.updated(pset.by_component.get(c.name, {}), pset.layer) for c in self.components
+                c.updated(by_component.get(c.name, {}), pset.layer) for c in self.components
             ),
         )
 
@@ -448,7 +467,7 @@ def load(reference: str | Path) -> Scenario:
         spec = _table(spec, cwhere, _COMPONENT_KEYS)
         if "fmu" not in spec:
             raise InputError(f"{cwhere}: missing key 'fmu'")
-        if cname == PARAMETER_SET_KEY:
+        if cname in (PARAMETER_SET_KEY, events.PREFIX):
             raise InputError(f"{cwhere}: {cname!r} is a reserved name")
         params = _parameters(spec.get("parameters", {}), f"{cwhere}.parameters", path.parent)
         role = _string(spec["role"], f"{cwhere}.role") if "role" in spec else None
@@ -517,6 +536,7 @@ def load(reference: str | Path) -> Scenario:
         raise InputError(f"{where}: default_controller {default!r} is not in controllers")
 
     metric_options = metric_table(data.get("metrics", {}), f"{where}: metrics")
+    scheduled = events.parse(data.get("events", []), f"{where}: events")
 
     return Scenario(
         name=name,
@@ -534,6 +554,7 @@ def load(reference: str | Path) -> Scenario:
         default_controller=default,
         controller_sets=controller_sets,
         metric_options=metric_options,
+        events=scheduled,
     )
 
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import shutil
 import sys
+from collections.abc import Callable
 from contextlib import ExitStack
 from pathlib import Path
 from typing import Any
@@ -232,17 +233,28 @@ class System:
                 f"{str(exc).rstrip('.')}{last_log(inst)}"
             ) from None
 
-    def override(self, component: str, variable: str, value: float | None) -> None:
+    def override(
+        self, component: str, variable: str, value: float | Callable[[float], float] | None
+    ) -> None:
         """Feed ``value`` to the connected input ``component.variable`` from the next step
-        on, instead of its source's output (None: its source's output again)."""
+        on, instead of its source's output: a number, or a function of that output (called
+        once per step, when the input is set); None gives it its source's output again."""
         inst = self.by_name.get(component)
         position = inst.input_positions.get(variable) if inst is not None else None
         if inst is None or position is None:
             raise InputError(f"override {component}.{variable}: not a connected input")
         if value is None:
             inst.forced.pop(position, None)
+        elif callable(value):
+            inst.forced[position] = value
         else:
-            inst.forced[position] = float(value)
+            constant = float(value)
+            inst.forced[position] = lambda _source: constant
+
+    def connected_input(self, component: str, variable: str) -> bool:
+        """Whether ``component.variable`` is an input a connection feeds."""
+        inst = self.by_name.get(component)
+        return inst is not None and variable in inst.input_positions
 
     def initialize(self) -> None:
         """Enter initialization, propagate outputs to a fixed point in stepping order, exit.
