@@ -100,19 +100,25 @@ class Ran:
 
 
 def run_cli(
-    *args: str, cwd: Path | None = None, tmpdir: Path | None = None, process: bool = False
+    *args: str,
+    cwd: Path | None = None,
+    tmpdir: Path | None = None,
+    process: bool = False,
+    env: dict[str, str] | None = None,
 ) -> Ran | subprocess.CompletedProcess:
     """Run ``python -m cosim ARGS`` and capture its output: in this process through
     :func:`cosim.cli.main` (the fast way), or with ``process=True`` in a new one (the real
     entry point: signals, exit status, interpreter start).
 
     With ``tmpdir`` the command gets that folder (created) as its own ``TMPDIR``, and the
-    folder must be empty again when it ends: nothing temporary is left behind.
+    folder must be empty again when it ends: nothing temporary is left behind. ``env``
+    adds environment variables (with ``process=True`` only).
     """
+    assert env is None or process, "environment variables need a process of their own"
     if tmpdir is not None:
         tmpdir.mkdir(parents=True, exist_ok=True)
     if process:
-        env = os.environ.copy()
+        env = {**os.environ, **(env or {})}
         if tmpdir is not None:
             env["TMPDIR"] = str(tmpdir)
         done = subprocess.run(

@@ -241,3 +241,76 @@ def test_a_bad_event_option_is_one_line(probe_fmus, tmp_path, text, message):
     assert done.returncode == 2
     (line,) = done.stderr.strip().splitlines()
     assert message in line, line
+
+
+def test_a_campaign_samples_event_fields_and_draws_noise_seeds(probe_fmus, tmp_path):
+    """Event fields are campaign variables; a noise event without a seed gets one per run,
+    drawn from [seed, run index] after the other samples (a column of the table)."""
+    events = _event(0.5, "echo.p", "set = 4.0", name="step") + _event(
+        0.5, "clock.s -> echo.u1", "noise = { sd = 0.1 }", name="jitter"
+    )
+    _scenario(tmp_path, probe_fmus, events)
+    (tmp_path / "c.toml").write_text(
+        'scenario = "probe.toml"\nruns = 2\nseed = 5\n'
+        '[vary]\n"events.step.at" = { values = [0.5, 1.0] }\n'
+        '"events.step.set" = { uniform = [5.0, 6.0] }\n'
+    )
+    env = {"COSIM_PLUGINS": ""}  # no metrics: the probes are no vehicle
+    tables = {}
+    for name, extra in (("serial", []), ("pool", ["--workers", "2"])):
+        done = run_cli(
+            "sweep",
+            str(tmp_path / "c.toml"),
+            "--out",
+            str(tmp_path / name),
+            "--quiet",
+            *extra,
+            process=True,
+            env=env,
+        )
+        assert done.returncode == 0, done.stderr
+        tables[name] = pd.read_csv(tmp_path / name / "table.csv").drop(columns="wall_time")
+    table = tables["serial"]
+    assert tables["pool"].equals(table)
+    assert sorted(table["events.step.at"]) == [0.5, 0.5, 1.0, 1.0]
+    assert table["events.jitter.noise.seed"].is_unique
+    assert table["error"].isna().all()
+    bad = tmp_path / "bad.toml"
+    bad.write_text(
+        'scenario = "probe.toml"\nruns = 1\n[vary]\n"events.step.bias" = { values = [1.0] }\n'
+    )
+    done = run_cli("sweep", str(bad), "--out", str(tmp_path / "b"), process=True, env=env)
+    assert done.returncode == 2
+    assert "event 'step' has no field 'bias' (fields: at, until, target, set)" in done.stderr
+
+
+def test_events_survive_an_ssp_archive_that_stays_schema_valid(probe_fmus, tmp_path):
+    from fmpy.ssp.ssd import read_ssd
+
+    from cosim.ssp import load_ssp
+
+    events = (
+        _event(0.5, "echo.p", "add = 1.0", 1.0, name="bump")
+        + _event(0.3, "clock.s -> echo.u1", "noise = { sd = 0.2, seed = 4 }", 1.5, name="n")
+        + _event(1.6, "clock.s -> echo.u1", "hold = true", name="drop")
+        + _event(0.2, "echo.u2", "scale = 2.0", name="double")
+    )
+    path = _scenario(tmp_path, probe_fmus, events)
+    ssp = tmp_path / "probe.ssp"
+    done = run_cli("export-ssp", str(path), "--out", str(ssp))
+    assert done.returncode == 0, done.stderr
+    assert "4 events go into a com.auv-cosim annotation" in done.stderr
+    read_ssd(str(ssp), validate=True)
+    loaded = load_ssp(ssp, workdir=tmp_path / "x")
+    from cosim import scenario as scenarios
+
+    assert loaded.events == scenarios.load(path).events
+    direct, archived = _run(path), _run_ssp(ssp)
+    assert archived.equals(direct)
+
+
+def _run_ssp(ssp: Path) -> pd.DataFrame:
+    out = ssp.parent / "from-ssp.csv"
+    done = run_cli("run", str(ssp), "--out", str(out), "--quiet")
+    assert done.returncode == 0, done.stderr
+    return pd.read_csv(out)

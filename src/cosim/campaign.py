@@ -90,6 +90,8 @@ class Campaign:
     parameter_sets: tuple[ParameterSet, ...] = ()  # --parameters, --set: under the samples
     replace: dict[str, Path] = field(default_factory=dict)  # role -> FMU, as --replace
     run_timeout: float | None = None  # [s] a run taking longer is an error row
+    #: the scenario's noise events without a seed: each run draws one (``events.NAME.noise.seed``)
+    noise_events: tuple[str, ...] = ()
 
     def count(self) -> int:
         """How many runs :meth:`specs` gives, counted without making them."""
@@ -125,6 +127,10 @@ class Campaign:
                 for key, spec in self.vary.items():
                     if _kind(spec) == "same_as":
                         inputs[key] = inputs[spec["same_as"]]
+                for name in self.noise_events:  # drawn last: the other samples stay the same
+                    key = f"events.{name}.noise.seed"
+                    if key not in inputs:
+                        inputs[key] = int(rng.integers(0, 2**31 - 1))
                 yield self._spec(i, "run", self.controller, inputs, repeat)
         for label, controller in self.baseline.items():
             i += 1

@@ -221,24 +221,31 @@ def with_values(
     key, ``noise.sd``, ``noise.seed``): a campaign's samples or ``--set events.NAME.at=5``."""
     by_name = {e.name: e.fields() for e in events}
     for key, value in values.items():
-        name, _, field = key.partition(".")
-        if name not in by_name:
-            known = ", ".join(by_name) or "none"
-            raise InputError(f"{layer}: {PREFIX}.{key}: no event {name!r} (events: {known})")
-        table = by_name[name]
-        if field.startswith("noise.") and "noise" in table:
+        table = by_name[check_field(events, key, layer)]
+        field = key.partition(".")[2]
+        if field.startswith("noise."):
             table["noise"] = {**table["noise"], field.partition(".")[2]: value}
-        elif field in ("at", "until", "target") or (field in ACTIONS and field in table):
-            table[field] = value
         else:
-            fields = [k for k in table if k != "name"]
-            if "noise" in table:
-                fields += ["noise.sd", "noise.seed"]
-            raise InputError(
-                f"{layer}: {PREFIX}.{key}: event {name!r} has no field {field!r} "
-                f"(fields: {', '.join(fields)})"
-            )
+            table[field] = value
     return tuple(event(table, f"{layer}: event {table['name']!r}") for table in by_name.values())
+
+
+def check_field(events: tuple[Event, ...], key: str, layer: str) -> str:
+    """The event that ``NAME.FIELD`` names, if it has that field (else an InputError)."""
+    name, _, field = key.partition(".")
+    found = [e for e in events if e.name == name]
+    if not found:
+        known = ", ".join(e.name for e in events) or "none"
+        raise InputError(f"{layer}: {PREFIX}.{key}: no event {name!r} (events: {known})")
+    e = found[0]
+    fields = ["at", "until", "target"]
+    fields += ["noise.sd", "noise.seed"] if e.action == "noise" else [e.action]
+    if field not in fields:
+        raise InputError(
+            f"{layer}: {PREFIX}.{key}: event {name!r} has no field {field!r} "
+            f"(fields: {', '.join(fields)})"
+        )
+    return name
 
 
 def split(values: Mapping[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:

@@ -38,6 +38,11 @@ def export_ssp(scenario, out: Path, warnings: list[str] | None = None, **options
     """Write ``out`` (an .ssp archive) for the scenario with the run ``options`` applied;
     what a run would warn about goes to ``warnings``."""
     with _prepared(scenario, options, warnings) as sc:
+        if sc.events and warnings is not None:
+            warnings.append(
+                f"warning: the {len(sc.events)} events go into a com.auv-cosim annotation of "
+                "the SSD: this engine runs them, other SSP tools ignore them"
+            )
         return _write_ssp(sc, Path(out))
 
 
@@ -101,6 +106,11 @@ def export_osp(scenario, out: Path, warnings: list[str] | None = None, **options
     """Write folder ``out`` with the FMUs and an ``OspSystemStructure.xml``; what a run would
     warn about goes to ``warnings``."""
     with _prepared(scenario, options, warnings) as sc:
+        if sc.events and warnings is not None:
+            warnings.append(
+                f"warning: the {len(sc.events)} events are not exported: an "
+                "OspSystemStructure has no place for them"
+            )
         out = Path(out)
         if out.exists() and not out.is_dir():
             raise InputError(f"output {out} is a file, not a folder")

@@ -24,7 +24,7 @@ from dataclasses import replace
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
-from . import scratch
+from . import events, scratch
 from .archives import safe_extract
 from .checks import model_variables, typed_parameters
 from .errors import InputError
@@ -121,6 +121,15 @@ def system_structure(
             _sub(master, "cosim", "Role", component=comp.name, role=comp.role)
     for key, value in sc.metric_options.items():
         _sub(master, "cosim", "MetricOption", name=key, value=repr(value))
+    for e in sc.events:  # cosim.events; other tools ignore them (export warns)
+        attrib = {"name": e.name, "at": repr(e.at), "target": e.target, "action": e.action}
+        if e.until is not None:
+            attrib["until"] = repr(e.until)
+        if e.action != "hold":
+            attrib["value"] = repr(e.value)
+        if e.seed is not None:
+            attrib["seed"] = str(e.seed)
+        _sub(master, "cosim", "Event", **attrib)
     ET.indent(root)
     return root
 
@@ -307,6 +316,10 @@ def _parse_ssd(path: Path, target: Path) -> Scenario:
         },
         f"{path}: metrics",
     )
+    scheduled = tuple(
+        _event(e, f"{path}: event {i + 1}")
+        for i, e in enumerate(root.findall(".//cosim:Event", NS))
+    )
     algorithm = master.get("algorithm", "gauss-seidel") if master is not None else "gauss-seidel"
     if algorithm not in ALGORITHMS:
         raise InputError(f"{path}: algorithm {algorithm!r} must be one of {', '.join(ALGORITHMS)}")
@@ -328,8 +341,30 @@ def _parse_ssd(path: Path, target: Path) -> Scenario:
         if master is not None and master.get("controller")
         else None,
         metric_options=metric_options,
-    )
+    ).with_events(scheduled)
     return sc.with_options()  # checks the time grid
+
+
+def _event(element: ET.Element, where: str) -> events.Event:
+    """A ``cosim:Event`` as an event (checked as an ``[[events]]`` table is)."""
+    action = element.get("action") or ""
+    table: dict[str, object] = {
+        "name": element.get("name"),
+        "target": element.get("target"),
+        "at": _number(element.get("at"), f"{where}: at"),
+    }
+    if element.get("until") is not None:
+        table["until"] = _number(element.get("until"), f"{where}: until")
+    if action == "hold":
+        table["hold"] = True
+    elif action == "noise":
+        noise: dict[str, object] = {"sd": _number(element.get("value"), f"{where}: value")}
+        if element.get("seed") is not None:
+            noise["seed"] = _number(element.get("seed"), f"{where}: seed")
+        table["noise"] = noise
+    elif action:
+        table[action] = _number(element.get("value"), f"{where}: value")
+    return events.event(table, where)
 
 
 def _number(text: str | None, where: str) -> float:

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from . import api, fingerprint, plugins, progress, results
+from . import api, events, fingerprint, plugins, progress, results
 from .campaign import MAX_RUNS, Campaign, RunSpec
 from .checks import check_parameters, model_variables
 from .errors import CosimError, InputError
@@ -56,9 +56,21 @@ def check(campaign: Campaign) -> dict[str, str]:
     return found
 
 
+def noise_events(campaign: Campaign) -> tuple[str, ...]:
+    """The scenario's noise events that name no seed: each run of the campaign draws one."""
+    sc = api.prepare(campaign.scenario, controller=campaign.controller, stop=campaign.stop_time)
+    try:
+        return tuple(e.name for e in sc.events if e.action == "noise" and e.seed is None)
+    finally:
+        api.cleanup(sc)
+
+
 def _check_varied(campaign: Campaign, sc) -> None:
     names = {c.name: c for c in sc.components}
     for key in campaign.vary:
+        if key.startswith(f"{events.PREFIX}."):  # an event's field: it must exist
+            events.check_field(sc.events, key.partition(".")[2], f"campaign {campaign.path}: vary")
+            continue
         comp, _, param = key.partition(".")
         if comp not in names:
             raise InputError(
@@ -238,6 +250,7 @@ def run(
     """
     if parameter_sets:
         campaign = replace(campaign, parameter_sets=(*campaign.parameter_sets, *parameter_sets))
+    campaign = replace(campaign, noise_events=noise_events(campaign))
     if campaign.count() > max_runs:
         raise InputError(
             f"campaign {campaign.path} has {campaign.count()} runs, more than "
