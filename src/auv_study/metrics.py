@@ -48,6 +48,8 @@ UNITS: dict[str, str] = {
     },
     **{f"peak_{name}{end}": "1" for name in THRUSTERS for end in ("", "_start", "_window")},
     "fraction_over_limit": "1",
+    "max_position_error": "m",
+    "rms_position_error": "m",
     "rms_position_error_after": "m",
     "max_position_error_after": "m",
     "max_position_error_last": "m",
@@ -56,6 +58,7 @@ UNITS: dict[str, str] = {
     "settling_time": "s",
     "chattering_index": "1/s",
     "control_effort": "s",
+    "recovery_time": "s",
 }
 KEYS = tuple(UNITS)
 #: The keyword arguments of :func:`metrics` a scenario's ``[metrics]`` table may set.
@@ -64,6 +67,8 @@ OPTIONS: dict[str, str] = {
     "start": "finite",
     "tol": "positive",
     "last": "positive",
+    "event_time": "finite",
+    "within": "positive",
 }
 
 
@@ -77,6 +82,23 @@ def settling_time(time: np.ndarray, err: np.ndarray, tol: float = 0.1) -> float:
     return float(time[above[-1] + 1])
 
 
+def _peak(values: np.ndarray) -> float:
+    """The largest of ``values`` (NaN if there are none: a window the rows miss)."""
+    return float(values.max()) if len(values) else math.nan
+
+
+def recovery_time(time: np.ndarray, err: np.ndarray, event_time: float, within: float) -> float:
+    """Time from ``event_time`` until ``err`` stays below ``within`` for the rest of the
+    run: 0 if it never leaves, NaN if it never comes back (or there is no event)."""
+    if not math.isfinite(event_time):
+        return math.nan
+    after = time >= event_time - 1e-9
+    if not after.any():
+        return math.nan
+    settled = settling_time(time[after], err[after], within)
+    return settled - float(time[after][0]) if math.isfinite(settled) else math.nan
+
+
 def metrics(
     df: pd.DataFrame,
     after: float = 20.0,
@@ -84,14 +106,17 @@ def metrics(
     window: tuple[float, float] = (9.5, 11.0),
     tol: float = 0.1,
     last: float = 10.0,
+    event_time: float = math.nan,
+    within: float = 0.5,
 ) -> dict[str, float]:
     """The comparison metrics of one run, from its result table.
 
     ``after`` [s]: RMS and max position error are taken over t >= after; ``start`` [s]: the
     "at the start" peaks are over t <= start; ``window`` [s]: the corner window of the broken
     line for the thrust peaks; ``tol`` [m]: the settling tolerance; ``last`` [s]: the final
-    stretch of ``max_position_error_last``. Keys are listed in
-    ``docs/metrics.md``.
+    stretch of ``max_position_error_last``; ``event_time`` [s] and ``within`` [m]: the
+    recovery after an event (set by a criterion tied to it, :mod:`cosim.criteria`). Keys
+    are listed in ``docs/metrics.md``.
     """
     t = df.time.to_numpy()
     err = position_error(df)
@@ -102,18 +127,18 @@ def metrics(
         k = int(np.argmax(values))
         out[f"peak_{name}"] = float(values[k])
         out[f"t_peak_{name}"] = float(t[k])
-        out[f"peak_{name}_start"] = float(values[early].max())
+        out[f"peak_{name}_start"] = _peak(values[early])
     thrust = np.abs(df[list(THRUSTERS)].to_numpy())
     in_window = (t >= window[0]) & (t <= window[1])
     for i, name in enumerate(THRUSTERS):
         out[f"peak_{name}"] = float(thrust[:, i].max())
-        out[f"peak_{name}_start"] = float(thrust[early, i].max())
-        out[f"peak_{name}_window"] = (
-            float(thrust[in_window, i].max()) if in_window.any() else math.nan
-        )
+        out[f"peak_{name}_start"] = _peak(thrust[early, i])
+        out[f"peak_{name}_window"] = _peak(thrust[in_window, i])
     over = (thrust > 1.0).any(axis=1)
     duration = float(t[-1] - t[0])
     out["fraction_over_limit"] = float(np.mean(over))
+    out["max_position_error"] = float(err.max())
+    out["rms_position_error"] = float(np.sqrt(np.mean(err**2)))
     tail = err[t >= after]  # empty if the run ends before ``after``: NaN
     out["rms_position_error_after"] = float(np.sqrt(np.mean(tail**2))) if len(tail) else math.nan
     out["max_position_error_after"] = float(tail.max()) if len(tail) else math.nan
@@ -125,6 +150,7 @@ def metrics(
     out["chattering_index"] = float(np.abs(np.diff(raw, axis=0)).sum() / duration)
     effort = thrust.sum(axis=1)
     out["control_effort"] = float(np.sum(0.5 * (effort[1:] + effort[:-1]) * np.diff(t)))
+    out["recovery_time"] = recovery_time(t, err, event_time, within)
     return out
 
 

@@ -66,6 +66,11 @@ def _why_nan(metric: str) -> str | None:
         )
     if metric == "settling_time":
         return "the runs never settle within the scenario's metrics.tol (0.1 m unless set)"
+    if metric == "recovery_time":
+        return (
+            "it is measured from an event a criterion names (recovery_time = { event = "
+            '"NAME", within = 0.5 }), and the error never stays within it after'
+        )
     return None
 
 

@@ -16,10 +16,13 @@ A campaign file (TOML, data only) names a scenario and what to vary::
     "velocity.k_v" = { values = [0.25, 0.5, 1.0] }  # grid
     "velocity.A" = { range = [1.0, 4.0, 4] }        # grid: start, stop, count
     "velocity.B" = { same_as = "velocity.D" }       # tied to another varied parameter
+    "events.loss.at" = { uniform = [10.0, 40.0] }   # a field of an event (cosim.events)
 
     [criteria]                     # metric = { max = ... } and/or { min = ... }
     peak_thrust = { max = 1.0 }
     rms_position_error_after = { max = 0.05 }
+    max_position_error = { max = 1.0, after_event = "loss", window = 20.0 }  # cosim.criteria
+    recovery_time = { max = 15.0, event = "loss", within = 0.5 }
 
 Grids are full factorial; run ``i`` draws its distribution samples from
 ``numpy.random.default_rng([seed, i])``, so a run's inputs never depend on which worker
@@ -40,7 +43,9 @@ from typing import Any
 
 import numpy as np
 
-from . import paths, plugins
+from . import paths
+from .criteria import Criterion
+from .criteria import parse as parse_criterion
 from .errors import InputError, ResourceError
 from .parameters import ParameterSet, finite
 from .scenario import positive
@@ -85,7 +90,7 @@ class Campaign:
     seed: int
     stop_time: float | None
     vary: dict[str, dict]
-    criteria: dict[str, dict[str, float]]
+    criteria: dict[str, Criterion]
     baseline: dict[str, str]
     parameter_sets: tuple[ParameterSet, ...] = ()  # --parameters, --set: under the samples
     replace: dict[str, Path] = field(default_factory=dict)  # role -> FMU, as --replace
@@ -150,15 +155,7 @@ class Campaign:
 
     def passed(self, metrics: dict[str, float]) -> bool:
         """Whether a run's metrics meet every criterion (NaN fails)."""
-        for name, bounds in self.criteria.items():
-            value = metrics.get(name, math.nan)
-            if not math.isfinite(value):
-                return False
-            if "max" in bounds and value > bounds["max"]:
-                return False
-            if "min" in bounds and value < bounds["min"]:
-                return False
-        return True
+        return all(c.met(metrics.get(c.column, math.nan)) for c in self.criteria.values())
 
 
 def _kind(spec: dict) -> str:
@@ -260,12 +257,10 @@ def load(path: Path) -> Campaign:
             )
     if not isinstance(data.get("criteria", {}), dict):
         raise InputError(f"{where}: criteria must be a table")
-    criteria = {}
-    for name, bounds in data.get("criteria", {}).items():
-        if not isinstance(bounds, dict) or not bounds or set(bounds) - {"max", "min"}:
-            raise InputError(f"{where}: criteria.{name} must be {{ max = x }} and/or {{ min = x }}")
-        plugins.check_metric(name, f"{where}: criteria")
-        criteria[name] = {k: finite(v, f"{where}: criteria.{name}.{k}") for k, v in bounds.items()}
+    criteria = {
+        str(name): parse_criterion(name, bounds, f"{where}: criteria")
+        for name, bounds in data.get("criteria", {}).items()
+    }
     baseline = data.get("baseline", {})
     if not isinstance(baseline, dict) or not all(isinstance(v, str) for v in baseline.values()):
         raise InputError(f"{where}: baseline must map labels to controller names")

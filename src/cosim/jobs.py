@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from . import api, fingerprint, plugins, results
+from .criteria import Criterion, measured
 from .errors import CosimError, ResourceError
 from .master import Master
 from .parameters import ParameterSet, ParameterValue
@@ -44,6 +45,8 @@ class Job:
     replace: dict[str, Path] = field(default_factory=dict)  # role -> FMU (--replace)
     #: what the run must depend on (cosim.fingerprint.parts), checked before it runs
     expects: Mapping[str, str] = field(default_factory=dict)
+    #: criteria tied to the run's events: their values join the row (cosim.criteria)
+    criteria: tuple[Criterion, ...] = ()
 
     def prepare(self):
         """The scenario of this run, every layer applied (check it before running)."""
@@ -90,7 +93,7 @@ def evaluate(job: Job, root: str | None = None, stop_token: StopToken | None = N
     folder exists here (else below the system's temporary folder).
     """
     return evaluate_prepared(
-        job.run_id, job.prepare, root, stop_token, lambda sc: check_expected(job, sc)
+        job.run_id, job.prepare, root, stop_token, lambda sc: check_expected(job, sc), job.criteria
     )
 
 
@@ -110,8 +113,10 @@ def evaluate_prepared(
     root: str | None = None,
     stop_token: StopToken | None = None,
     check: Callable[[Scenario], None] | None = None,
+    criteria: tuple[Criterion, ...] = (),
 ) -> dict:
-    """:func:`evaluate` of the scenario ``prepare`` returns (``check`` looks at it first)."""
+    """:func:`evaluate` of the scenario ``prepare`` returns (``check`` looks at it first;
+    the values of ``criteria`` tied to events join the metrics)."""
     row: dict = {"run_id": run_id}
     start = time.perf_counter()
     sc = None
@@ -121,6 +126,9 @@ def evaluate_prepared(
             check(sc)
         table = Master(sc, process_pool(root)).run(stop_token=stop_token).to_dataframe()
         row.update(plugins.registry().metrics(table, sc.metric_options))
+        if criteria:
+            times = {e.name: e.at for e in sc.events}
+            row.update(measured(criteria, table, sc.metric_options, times))
         row["error"] = row["error_kind"] = ""
     except Interrupted:
         raise  # not a result: the run reruns when the campaign resumes

@@ -27,6 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from . import __version__, api, fingerprint, plugins
+from .criteria import Criterion
 from .errors import ResourceError
 from .jobs import Job, check_expected, evaluate_prepared, failure_row, process_pool
 from .scenario import Scenario
@@ -52,6 +53,7 @@ class Parcel:
     payload: bytes
     fmus: Mapping[str, str]
     files: Mapping[tuple[str, str], str]
+    criteria: tuple[Criterion, ...] = ()
 
     @property
     def digests(self) -> set[str]:
@@ -95,7 +97,7 @@ class Packer:
                         files[comp.name, name] = self._blob(Path(value))
                 comps.append(dataclass_replace(comp, fmu=Path(fmus[comp.name])))
             shipped = dataclass_replace(sc, components=tuple(comps), extracted=None)
-            return Parcel(job.run_id, pickle.dumps(shipped), fmus, files)
+            return Parcel(job.run_id, pickle.dumps(shipped), fmus, files, job.criteria)
         except Exception as exc:
             return failure_row(job.run_id, exc)
         finally:
@@ -144,7 +146,10 @@ def run(
         }
     unpacked: Parcel = pickle.loads(parcel)
     return evaluate_prepared(
-        run_id, lambda: unpack(unpacked, blobs, process_pool(root).root / "files"), root
+        run_id,
+        lambda: unpack(unpacked, blobs, process_pool(root).root / "files"),
+        root,
+        criteria=unpacked.criteria,
     )
 
 

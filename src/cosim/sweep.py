@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from . import api, events, fingerprint, plugins, progress, results
+from . import api, criteria, events, fingerprint, plugins, progress, results
 from .campaign import MAX_RUNS, Campaign, RunSpec
 from .checks import check_parameters, model_variables
 from .errors import CosimError, InputError
@@ -50,6 +50,9 @@ def check(campaign: Campaign) -> dict[str, str]:
             check_parameters(sc)
             if controller == campaign.controller:
                 _check_varied(campaign, sc)
+                criteria.check_events(
+                    campaign.criteria, {e.name for e in sc.events}, f"campaign {campaign.path}"
+                )
             found.update(fingerprint.parts([sc]))
         finally:
             api.cleanup(sc)
@@ -97,6 +100,7 @@ def job(campaign: Campaign, spec: RunSpec, expects: dict[str, str] | None = None
         "campaign",
         replace=campaign.replace,
         expects=expects or {},
+        criteria=tuple(c for c in campaign.criteria.values() if c.event is not None),
     )
 
 
