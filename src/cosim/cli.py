@@ -19,6 +19,7 @@ import contextlib
 import os
 import signal
 import sys
+import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -426,26 +427,37 @@ def _list() -> int:
 
 @contextmanager
 def _interruptible() -> Iterator[StopToken]:
-    """SIGINT/SIGTERM only request a stop of the token this yields: the FMUs share this
-    interpreter, and an exception raised inside their code would become fmi2Fatal. The step
-    loop and the campaign engines stop at the next boundary; a second signal ends now."""
+    """SIGINT/SIGTERM/SIGHUP only request a stop of the token this yields: the FMUs share
+    this interpreter, and an exception raised inside their code would become fmi2Fatal. The
+    step loop and the campaign engines stop at the next boundary; a second signal ends now.
+    The same signal again within :data:`REPEAT` seconds is the same request delivered
+    twice (once to the process group, once forwarded by :mod:`cosim.process_guard`)."""
 
     token = StopToken()
+    first: list[tuple[int, float]] = []
 
     def handler(signum, frame):
-        if token:  # the second one: the user insists
-            progress.end_line()
+        now = time.monotonic()
+        if token:
+            if first and first[0][0] == signum and now - first[0][1] < REPEAT:
+                return  # a copy of the first
+            progress.end_line()  # the second one: the user insists
             sys.stderr.write("cosim: interrupted again: stopping now\n")
             sys.stderr.flush()
             os._exit(128 + signum)
+        first.append((signum, now))
         token.request(signum)
 
-    old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+    old = {s: signal.signal(s, handler) for s in process_guard.FORWARDED}
     try:
         yield token
     finally:
         for s, h in old.items():
             signal.signal(s, h)
+
+
+#: [s] how soon the same signal again counts as a copy of the first (see _interruptible)
+REPEAT = 1.0
 
 
 def main(argv: list[str] | None = None) -> int:

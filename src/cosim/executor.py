@@ -9,7 +9,8 @@ folder of this executor, removed when it closes, also when workers are killed.
 from __future__ import annotations
 
 import pickle
-from collections.abc import Generator, Sequence
+import time
+from collections.abc import Generator, Iterator, Sequence
 from typing import Any
 
 from . import remote, scratch
@@ -17,7 +18,7 @@ from .errors import InputError
 from .jobs import Job, _close_pool
 from .results import Interrupted
 from .stop import StopToken
-from .supervisor import Supervisor
+from .supervisor import POLL, Supervisor
 
 
 def _dask_row(future: Any, job: Job) -> dict:
@@ -140,7 +141,8 @@ class Executor:
             return
         from distributed import as_completed
 
-        futures, job_of = [], {}
+        done = as_completed()  # fed as the runs are sent: rows are kept while sending
+        job_of: dict[str, Job] = {}
         for job in jobs:  # prepared here; workers get data and bytes, never the client's paths
             if self.stop:
                 break
@@ -158,13 +160,24 @@ class Executor:
                 self.root,
                 pure=False,
             )
-            futures.append(future)
             job_of[future.key] = job
-        for future in as_completed(futures):
-            yield _dask_row(future, job_of[future.key])
-            if self.stop:
-                self.client.cancel(futures)
-                return
+            done.add(future)
+            yield from self._finished(done, job_of)
+        while not self.stop and not done.is_empty():
+            if not done.has_ready():
+                time.sleep(POLL)  # the stop token is looked at in between
+            yield from self._finished(done, job_of)
+        if self.stop:  # the runs that finished are results; the others are cancelled
+            self.client.cancel(list(done.futures))
+            yield from self._finished(done, job_of)
+
+    @staticmethod
+    def _finished(done: Any, job_of: dict[str, Job]) -> Iterator[dict]:
+        """The rows of the runs that finished since the last look (without waiting)."""
+        if done.has_ready():
+            for future in done.next_batch(block=False):
+                if future.status != "cancelled":
+                    yield _dask_row(future, job_of[future.key])
 
     def _send(self, name: str, data: bytes) -> None:
         """Put a file's content on the cluster once (Dask copies it to the workers that

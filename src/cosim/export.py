@@ -11,7 +11,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
-from . import api, results, scratch
+from . import api, fingerprint, results, scratch
 from .checks import check_parameters
 from .errors import InputError
 from .parameters import ParameterValue, ssv_bytes, typed_text
@@ -51,7 +51,10 @@ def _write_ssp(sc: Scenario, out: Path) -> Path:
     if not out.name or out.name in (".", ".."):
         raise InputError(f"output {out} must name a file")
     applied = applied_parameters(sc)
-    xml = ET.tostring(system_structure(sc, applied), encoding="UTF-8", xml_declaration=True)
+    carried = _carried_files(applied)
+    xml = ET.tostring(
+        system_structure(sc, applied, tuple(carried)), encoding="UTF-8", xml_declaration=True
+    )
     lock, tmp = scratch.TargetLock(out), None
     try:
         out.parent.mkdir(parents=True, exist_ok=True)
@@ -64,6 +67,8 @@ def _write_ssp(sc: Scenario, out: Path) -> Path:
             archive.writestr("SystemStructure.ssd", xml)
             for fmu in dict.fromkeys(c.fmu for c in sc.components):
                 archive.write(fmu, f"resources/{fmu.name}")
+            for name, source in dict(carried.values()).items():
+                archive.write(source, name)
             for name, values in applied.items():
                 if values:
                     archive.writestr(
@@ -80,6 +85,24 @@ def _write_ssp(sc: Scenario, out: Path) -> Path:
     finally:
         lock.release()
     return out
+
+
+def _carried_files(
+    applied: dict[str, dict[str, ParameterValue]],
+) -> dict[tuple[str, str], tuple[str, Path]]:
+    """The string parameters that name a file here: each goes into the archive, under
+    ``resources/files/`` by content, and its value becomes that name (``applied`` is
+    changed in place). Returns (component, parameter) -> (name in the archive, file)."""
+    carried = {}
+    for component, values in applied.items():
+        for parameter, value in values.items():
+            if isinstance(value, str) and value and fingerprint.is_file(Path(value)):
+                source = Path(value)
+                digest = fingerprint.file_digest(source)[:16]
+                name = f"resources/files/{digest}-{source.name}"
+                carried[component, parameter] = (name, source)
+                values[parameter] = name
+    return carried
 
 
 def _acquire(lock: scratch.TargetLock, out: Path) -> None:
@@ -110,6 +133,12 @@ def export_osp(scenario, out: Path, warnings: list[str] | None = None, **options
             warnings.append(
                 f"warning: the {len(sc.events)} events are not exported: an "
                 "OspSystemStructure has no place for them"
+            )
+        named = [f"{c}.{p}" for c, p in _carried_files(applied_parameters(sc))]
+        if named and warnings is not None:
+            warnings.append(
+                f"warning: {', '.join(named)} name files: the OSP structure keeps their paths "
+                "on this machine (an SSP archive carries them: export-ssp)"
             )
         out = Path(out)
         if out.exists() and not out.is_dir():

@@ -30,21 +30,32 @@ def model_description(
     try:
         with zipfile.ZipFile(path) as archive:
             size = archive.getinfo("modelDescription.xml").file_size
-        if size > MAX_DESCRIPTION_BYTES:
+            if size > MAX_DESCRIPTION_BYTES:
+                raise error(
+                    f"{label}: its modelDescription.xml of {size / 2**20:.0f} MiB is larger "
+                    f"than {MAX_DESCRIPTION_BYTES // 2**20} MiB; refused"
+                )
+            with archive.open("modelDescription.xml") as xml:
+                declared = _count(xml, b"<ScalarVariable")
+        if declared > MAX_VARIABLES:
             raise error(
-                f"{label}: its modelDescription.xml of {size / 2**20:.0f} MiB is larger "
-                f"than {MAX_DESCRIPTION_BYTES // 2**20} MiB; refused"
+                f"{label} declares {declared} variables, more than {MAX_VARIABLES}; refused"
             )
         md = read_model_description(str(path), validate=False)
     except CosimError:
         raise
     except Exception as exc:  # fmpy raises plain Exceptions for broken archives
         raise error(f"{label} is not a readable FMU: {exc}") from None
-    if len(md.modelVariables) > MAX_VARIABLES:
-        raise error(
-            f"{label} declares {len(md.modelVariables)} variables, more than "
-            f"{MAX_VARIABLES}; refused"
-        )
     if md.fmiVersion != "2.0" or md.coSimulation is None:
         raise error(f"{label} is not an FMI 2.0 co-simulation FMU")
     return md
+
+
+def _count(stream, token: bytes, chunk: int = 2**20) -> int:
+    """How often ``token`` occurs in ``stream``, read in chunks (before any parse)."""
+    found, tail = 0, b""
+    while block := stream.read(chunk):
+        data = tail + block
+        found += data.count(token)
+        tail = data[-(len(token) - 1) :]  # too short to hold a token: none counted twice
+    return found

@@ -290,12 +290,31 @@ def _strings(value: Any, where: str) -> tuple[str, ...]:
     return tuple(_string(v, f"{where}[{i}]") for i, v in enumerate(value))
 
 
-def _parameters(value: Any, where: str, base: Path) -> dict[str, ParameterValue]:
-    table = dict(_table(value, where))
-    for key, item in table.items():
-        if isinstance(item, dict) and set(item) == {"file"}:
-            table[key] = _file_parameter(item["file"], f"{where}.{key}", base)
-    return values_table(table, where)
+def _parameters(value: Any, where: str) -> dict[str, ParameterValue]:
+    return values_table(_table(value, where), where)
+
+
+def _resolve_files(data: dict, path: Path) -> None:
+    """Each ``{ file = ... }`` parameter of one scenario file (before it is merged with
+    its base) as the absolute path of that file, checked against the folder of the file
+    that names it."""
+    tables: list[tuple[str, Any]] = []
+    components = data.get("components")
+    if isinstance(components, dict):
+        for name, spec in components.items():
+            if isinstance(spec, dict):
+                tables.append((f"components.{name}.parameters", spec.get("parameters")))
+    controllers = data.get("controllers")
+    if isinstance(controllers, dict):
+        for ctrl, overrides in controllers.items():
+            if isinstance(overrides, dict):
+                tables += [(f"controllers.{ctrl}.{c}", t) for c, t in overrides.items()]
+    for where, table in tables:
+        if not isinstance(table, dict):
+            continue
+        for key, item in table.items():
+            if isinstance(item, dict) and set(item) == {"file"}:
+                table[key] = _file_parameter(item["file"], f"{path}: {where}.{key}", path.parent)
 
 
 def _file_parameter(value: Any, where: str, base: Path) -> str:
@@ -407,6 +426,7 @@ def _read(path: Path, digest, chain: tuple[Path, ...] = ()) -> dict:
         raise InputError(f"{path}: not valid TOML: {exc}") from None
     except RecursionError:
         raise InputError(f"{path}: not valid TOML: nested too deeply") from None
+    _resolve_files(data, path)
     if "base" not in data:
         return data
     name = data.pop("base")
@@ -469,7 +489,7 @@ def load(reference: str | Path) -> Scenario:
             raise InputError(f"{cwhere}: missing key 'fmu'")
         if cname in (PARAMETER_SET_KEY, events.PREFIX):
             raise InputError(f"{cwhere}: {cname!r} is a reserved name")
-        params = _parameters(spec.get("parameters", {}), f"{cwhere}.parameters", path.parent)
+        params = _parameters(spec.get("parameters", {}), f"{cwhere}.parameters")
         role = _string(spec["role"], f"{cwhere}.role") if "role" in spec else None
         components[cname] = Component(
             cname,
@@ -530,7 +550,7 @@ def load(reference: str | Path) -> Scenario:
         for comp, params in overrides.items():
             if comp not in components:
                 raise InputError(f"{cw}: unknown component {comp!r}")
-            controllers[ctrl][comp] = _parameters(params, f"{cw}.{comp}", path.parent)
+            controllers[ctrl][comp] = _parameters(params, f"{cw}.{comp}")
     default = data.get("default_controller")
     if default is not None and default not in controllers:
         raise InputError(f"{where}: default_controller {default!r} is not in controllers")

@@ -97,21 +97,40 @@ def temporary_file(target: Path) -> tuple[int, Path]:
     fcntl.flock(fd, fcntl.LOCK_EX)
     path = Path(name).with_suffix(".tmp")
     os.rename(name, path)
-    for report in _REPORTS:  # the process guard removes it if this process crashes
-        try:
-            os.write(report, f"{target.resolve()}\n".encode())
-        except OSError:
-            pass
+    _report(target)
     return fd, path
 
 
 _REPORTS: list[int] = []
+_REPORTED: set[str] = set()
 
 
 def report_temporaries(fd: int) -> None:
-    """Write the target of every temporary file made from now on to ``fd``, one per line
-    (:mod:`cosim.process_guard`)."""
+    """Write to ``fd`` the target of every temporary file and lock made from now on, once
+    each, one per line (:mod:`cosim.process_guard` removes them if this process crashes)."""
     _REPORTS[:] = [fd]
+    _REPORTED.clear()
+
+
+def _report(target: Path) -> None:
+    name = str(Path(target).resolve())
+    if not _REPORTS or name in _REPORTED:
+        return
+    _REPORTED.add(name)
+    try:
+        os.write(_REPORTS[0], f"{name}\n".encode())
+    except OSError:  # a full pipe: that target's leftovers wait for its next writer
+        pass
+
+
+def remove_stale_lock(target: Path) -> None:
+    """Remove the lock beside ``target`` if nobody holds it (its writer is gone)."""
+    lock = TargetLock(target)
+    try:
+        lock.acquire()
+    except OSError:
+        return
+    lock.release()
 
 
 def remove_stale_temporaries(target: Path) -> None:
@@ -145,6 +164,7 @@ class TargetLock:
     """
 
     def __init__(self, target: Path) -> None:
+        self.target = target
         self.path = target.with_name(f".{target.name}.lock")
         self._fd: int | None = None
 
@@ -163,6 +183,7 @@ class TargetLock:
                 same = False
             if same:
                 self._fd = fd
+                _report(self.target)
                 return
             os.close(fd)  # removed by its last holder in between: take the new one
         raise BlockingIOError(f"{self.path} keeps changing")

@@ -61,10 +61,14 @@ def _sub(parent, prefix, tag, **attrib):
 
 
 def system_structure(
-    sc: Scenario, applied: dict[str, dict[str, ParameterValue]] | None = None
+    sc: Scenario,
+    applied: dict[str, dict[str, ParameterValue]] | None = None,
+    files: tuple[tuple[str, str], ...] = (),
 ) -> ET.Element:
     """The ``SystemStructure.ssd`` tree of a prepared scenario (FMUs under resources/);
-    a component with ``applied`` values binds its parameter file."""
+    a component with ``applied`` values binds its parameter file. ``files`` are the
+    (component, parameter) whose value is a file the archive carries (under
+    ``resources/files/``, named relative to the archive's root)."""
     applied = applied_parameters(sc) if applied is None else applied
     root = ET.Element(_q("ssd", "SystemStructureDescription"), {"version": "1.0", "name": sc.name})
     system = _sub(root, "ssd", "System", name=sc.name, description=sc.description)
@@ -121,6 +125,8 @@ def system_structure(
             _sub(master, "cosim", "Role", component=comp.name, role=comp.role)
     for key, value in sc.metric_options.items():
         _sub(master, "cosim", "MetricOption", name=key, value=repr(value))
+    for component, parameter in files:  # relative to the archive: our loader resolves it
+        _sub(master, "cosim", "File", component=component, parameter=parameter)
     for e in sc.events:  # cosim.events; other tools ignore them (export warns)
         attrib = {"name": e.name, "at": repr(e.at), "target": e.target, "action": e.action}
         if e.until is not None:
@@ -309,6 +315,7 @@ def _parse_ssd(path: Path, target: Path) -> Scenario:
     if unknown:
         raise InputError(f"{path}: a role is given to {unknown[0]!r}, no component of the system")
     components = [replace(c, role=roles.get(c.name)) for c in components]
+    components = _carried_files(root, components, target, path)
     metric_options = metric_table(
         {
             m.get("name"): _number(m.get("value"), f"{path}: metric option {m.get('name')}")
@@ -343,6 +350,28 @@ def _parse_ssd(path: Path, target: Path) -> Scenario:
         metric_options=metric_options,
     ).with_events(scheduled)
     return sc.with_options()  # checks the time grid
+
+
+def _carried_files(
+    root: ET.Element, components: list[Component], target: Path, path: Path
+) -> list[Component]:
+    """The components with each ``cosim:File`` parameter's value (a path relative to the
+    archive) as the path of that file where the archive is extracted."""
+    by_name = {c.name: c for c in components}
+    for item in root.findall(".//cosim:File", NS):
+        comp, param = item.get("component") or "", item.get("parameter") or ""
+        value = by_name[comp].parameters.get(param) if comp in by_name else None
+        if not isinstance(value, str):
+            raise InputError(
+                f"{path}: file parameter {comp}.{param} names no string parameter of a component"
+            )
+        file = (target / value).resolve()
+        if target.resolve() not in file.parents or not file.is_file():
+            raise InputError(f"{path}: file parameter {comp}.{param} is not a file in the archive")
+        by_name[comp] = replace(
+            by_name[comp], parameters={**by_name[comp].parameters, param: str(file)}
+        )
+    return [by_name[c.name] for c in components]
 
 
 def _event(element: ET.Element, where: str) -> events.Event:

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import time
+import zipfile
 from pathlib import Path
 
 import pandas as pd
@@ -194,3 +195,39 @@ def test_a_file_parameter_out_of_the_scenarios_folder_is_refused(fmu_dir, tmp_pa
     line = _bad(run_cli("run", str(scenario), "--stop", "1", "--out", str(tmp_path / "t.csv")))
     assert message in line and "reference.parameters.table_file" in line
     assert not (tmp_path / "t.csv").exists()
+
+
+def test_a_file_parameter_of_a_base_is_read_from_the_bases_folder(fmu_dir, tmp_path, monkeypatch):
+    base = _table_scenario(tmp_path / "other", '{ file = "line.csv" }')
+    base.rename(base.with_name("_line-base.toml"))
+    monkeypatch.setenv("COSIM_SCENARIO_DIR", str(tmp_path / "other"))
+    child = tmp_path / "case" / "child.toml"
+    child.parent.mkdir()
+    child.write_text('base = "_line-base.toml"\nname = "child"\n')
+    (child.parent / "line.csv").write_text("time,x_d\n0,0\n")  # not this one
+    out = tmp_path / "t.csv"
+    done = run_cli("run", str(child), "--stop", "10", "--out", str(out))
+    assert done.returncode == 0, done.stderr
+    at = pd.read_csv(out).set_index("time").loc[5.0]
+    assert at["x_d"] == pytest.approx(2.0, abs=0.4 * 0.01 * 1.01)
+
+
+def test_an_ssp_archive_carries_the_files_its_parameters_name(fmu_dir, tmp_path):
+    """The table goes into the archive (resources/files/, by content) and the archive runs
+    where the table is gone, like the scenario did."""
+    scenario = _table_scenario(tmp_path / "case", '{ file = "line.csv" }')
+    ssp = tmp_path / "t.ssp"
+    assert run_cli("export-ssp", str(scenario), "--out", str(ssp)).returncode == 0
+    direct = tmp_path / "direct.csv"
+    assert run_cli("run", str(scenario), "--stop", "5", "--out", str(direct)).returncode == 0
+    (tmp_path / "case" / "line.csv").unlink()
+    archived = tmp_path / "archived.csv"
+    done = run_cli("run", str(ssp), "--stop", "5", "--out", str(archived))
+    assert done.returncode == 0, done.stderr
+    assert pd.read_csv(archived).equals(pd.read_csv(direct))
+    names = zipfile.ZipFile(ssp).namelist()
+    assert any(n.startswith("resources/files/") and n.endswith("-line.csv") for n in names)
+    assert (
+        str(tmp_path)
+        not in zipfile.ZipFile(ssp).read("resources/parameters/reference.ssv").decode()
+    )

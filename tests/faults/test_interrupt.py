@@ -120,3 +120,75 @@ def test_an_interrupt_while_a_large_campaigns_runs_are_made_ends_it_at_once(fmu_
     assert took < 2.0, took
     log = tmp_path / "out" / "runs.jsonl"
     assert not log.exists() or log.read_text() == ""
+
+
+def _child_of(pid: int) -> int:
+    """The guarded command's process (:mod:`cosim.process_guard`), a child of ``pid``."""
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                stat = (entry / "stat").read_text()
+            except OSError:
+                continue
+            if int(stat.rpartition(")")[2].split()[1]) == pid:
+                return int(entry.name)
+    raise AssertionError(f"no child of {pid}")
+
+
+@pytest.mark.parametrize("how", ["hangup", "both-processes"])
+def test_a_hangup_or_a_signal_to_both_processes_stops_at_a_step_boundary(fmu_dir, tmp_path, how):
+    """SIGHUP (a closed terminal) stops like SIGTERM; a SIGTERM sent to the parent and its
+    child at once (pkill, a cgroup kill) counts once. The child stays in the parent's
+    process group, the terminal's foreground (job control, ``stty tostop``)."""
+    proc = _start("run", "helix", "--stop", "3600", "--out", "out.csv", "--quiet", cwd=tmp_path)
+    _wait_for(lambda: any(tmp_path.glob(".out.csv.*.tmp")))
+    child = _child_of(proc.pid)
+    assert os.getpgid(child) == os.getpgid(proc.pid)
+    time.sleep(0.5)
+    if how == "hangup":
+        os.kill(proc.pid, signal.SIGHUP)
+        status = 128 + signal.SIGHUP
+    else:
+        os.kill(proc.pid, signal.SIGTERM)
+        os.kill(child, signal.SIGTERM)
+        status = 128 + signal.SIGTERM
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == status, err
+    assert "interrupted at t = " in err and "again" not in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        "out.incomplete.csv",
+        "out.incomplete.json",
+        "tmp",
+    ]
+
+
+@pytest.mark.slow
+def test_a_dask_campaign_keeps_rows_while_it_sends_runs_and_on_interrupt(fmu_dir, tmp_path):
+    """20000 short runs take about 30 s to send to Dask: rows are recorded as they finish
+    meanwhile, and an interrupt keeps every finished one."""
+    campaign = _campaign(tmp_path, runs=20_000)
+    campaign.write_text(campaign.read_text().replace("runs = ", "stop_time = 0.05\nruns = "))
+    log = tmp_path / "out" / "runs.jsonl"
+    proc = _start(
+        "sweep",
+        str(campaign),
+        "--out",
+        "out",
+        "--dask",
+        "local",
+        "--workers",
+        "2",
+        "--quiet",
+        cwd=tmp_path,
+    )
+    try:
+        _wait_for(lambda: log.is_file() and len(log.read_text().splitlines()) >= 5, timeout=25)
+        os.kill(proc.pid, signal.SIGINT)
+        _, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130, err
+    rows = log.read_text().splitlines()
+    assert f"campaign interrupted: {len(rows)} of 20000 runs" in err, err
+    assert len(rows) >= 5 and all(json.loads(r)["error"] == "" for r in rows)
