@@ -29,6 +29,7 @@ def pushed(fmu_dir, tmp_path):
     return tmp_path
 
 
+@pytest.mark.slow
 def test_event_criteria_are_measured_from_each_runs_event(pushed):
     done = run_cli("sweep", str(pushed / "c.toml"), "--out", str(pushed / "o"), "--quiet")
     assert done.returncode == 0, done.stderr

@@ -243,6 +243,7 @@ def test_a_bad_event_option_is_one_line(probe_fmus, tmp_path, text, message):
     assert message in line, line
 
 
+@pytest.mark.slow
 def test_a_campaign_samples_event_fields_and_draws_noise_seeds(probe_fmus, tmp_path):
     """Event fields are campaign variables; a noise event without a seed gets one per run,
     drawn from [seed, run index] after the other samples (a column of the table)."""
