@@ -46,6 +46,7 @@ FMUS = {
     "NeuroVelocityController": "neuro_velocity_controller.py",
     "AdaptiveSMC": "adaptive_smc.py",
     "ThrusterAllocation": "thruster_allocation.py",
+    "ThrusterHealth": "thruster_health.py",
     "AUVPlant": "auv_plant.py",
     "AUVPlantCurrent": "auv_plant_current.py",
     "AUVPlantCoupled": "auv_plant_coupled.py",

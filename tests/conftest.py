@@ -20,6 +20,7 @@ MODEL_IDS = (
     "NeuroVelocityController",
     "AdaptiveSMC",
     "ThrusterAllocation",
+    "ThrusterHealth",
     "AUVPlant",
     "AUVPlantCurrent",
     "AUVPlantCoupled",

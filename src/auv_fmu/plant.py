@@ -14,10 +14,12 @@ from operator import attrgetter
 
 import numpy as np
 
+from auv.allocation import HEALTHY, delivered
+from auv.components import clip_unit
 from auv.parameters import ThrusterParameters, VehicleParameters
 from auv.variants import Current, CurrentPlant
 
-from .rows import VEHICLE, thruster_parameters, vehicle_parameters
+from .rows import HEALTH, VEHICLE, health, thruster_parameters, vehicle_parameters
 from .slave import ModelSlave, Var, inputs, nonnegative
 
 POSE = ("x0", "y0", "z0", "psi0")
@@ -30,6 +32,7 @@ PLANT_VARIABLES = (
     *inputs(
         "T1", "T2", "T3", "T4", unit="1", description="normalized command of thruster {name}, T/Tm"
     ),
+    *HEALTH,
     Var("X_ext", "input", "N", "external surge force, body frame"),
     Var("Z_ext", "input", "N", "external heave force, body frame"),
     Var("N_ext", "input", "N.m", "external yaw moment, body frame"),
@@ -85,8 +88,16 @@ class PlantSlave(ModelSlave):
         self.put(OUTPUTS, self.model.outputs())
 
     def commands(self) -> tuple[tuple[float, ...], tuple[float, ...]]:
-        """``(T_bar, tau_ext)`` from the inputs."""
-        return thruster_commands(self), disturbance(self)
+        """``(T_bar, tau_ext)`` from the inputs: each command as its thruster delivers it
+        (saturated first if the plant saturates, then scaled by its health: a lost
+        thruster delivers nothing, whatever it is commanded)."""
+        t_bar: tuple[float, ...] = thruster_commands(self)
+        h = health(self)
+        if h != HEALTHY:
+            if getattr(self, "thrust_saturation", False):
+                t_bar = clip_unit(t_bar)
+            t_bar = delivered(t_bar, h)
+        return t_bar, disturbance(self)
 
     def save_state(self) -> dict:
         return {"state": [float(v) for v in self.model.state]}

@@ -37,7 +37,7 @@ ROLES: tuple[Role, ...] = (
             "m11 m22 m33 d11 d22 d33 d11q d22q d33q",
             "K R Tm thrust_saturation",
         ),
-        optional=_names("X_ext Z_ext N_ext"),
+        optional=_names("X_ext Z_ext N_ext h1 h2 h3 h4"),
     ),
     Role(
         "velocity",
@@ -53,6 +53,12 @@ ROLES: tuple[Role, ...] = (
         "AdaptiveSMC",
         _names("u_c w_c r_c u_c_dot w_c_dot r_c_dot u w r", "tau_X tau_Z tau_N"),
     ),
-    Role("allocation", "ThrusterAllocation", _names("tau_X tau_Z tau_N", "T1 T2 T3 T4", "K R Tm")),
+    Role(
+        "allocation",
+        "ThrusterAllocation",
+        _names("tau_X tau_Z tau_N", "T1 T2 T3 T4", "K R Tm"),
+        optional=_names("h1 h2 h3 h4"),
+    ),
+    Role("health", "ThrusterHealth", _names("h1 h2 h3 h4")),
     Role("reference", "ReferenceTrajectory", _names("x_d y_d z_d psi_d u_d w_d r_d")),
 )

@@ -3,6 +3,8 @@ plant's, and the SMC's model estimates of them, ``*_hat``) and the thrusters' ``
 
 from __future__ import annotations
 
+from operator import attrgetter
+
 from auv import parameters as P
 
 from .slave import Var, nonnegative
@@ -42,3 +44,18 @@ def thruster_parameters(purpose: str = "") -> tuple[Var, ...]:
         nonnegative("R", "m", f"yaw moment arm R of the horizontal thrusters, eq 7{tail}", P.R_ARM),
         nonnegative("Tm", "N", f"maximum force of one thruster{tail}", P.T_MAX),
     )
+
+
+#: Thruster health inputs of the allocation and the plants: 1 healthy, 0 lost, in between
+#: the fraction a thruster delivers (auv.allocation).
+HEALTH = tuple(
+    Var(
+        f"h{i}",
+        "input",
+        "1",
+        f"health of thruster {i}: 1 healthy, 0 lost, in between the fraction it delivers",
+        1.0,
+    )
+    for i in range(1, 5)
+)
+health = attrgetter("h1", "h2", "h3", "h4")

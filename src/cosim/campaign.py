@@ -76,7 +76,7 @@ class RunSpec:
     run_id: str
     label: str
     controller: str | None
-    inputs: dict[str, float]
+    inputs: dict[str, Any]
 
 
 @dataclass(frozen=True)
@@ -97,6 +97,8 @@ class Campaign:
     run_timeout: float | None = None  # [s] a run taking longer is an error row
     #: the scenario's noise events without a seed: each run draws one (``events.NAME.noise.seed``)
     noise_events: tuple[str, ...] = ()
+    #: ``controller = [...]``: the grid runs for each (the first is :attr:`controller`)
+    controllers: tuple[str, ...] = ()
 
     def count(self) -> int:
         """How many runs :meth:`specs` gives, counted without making them."""
@@ -107,7 +109,7 @@ class Campaign:
                 points *= len(spec["values"])
             elif kind == "range":
                 points *= int(spec["range"][2])
-        return points * self.runs + len(self.baseline)
+        return points * self.runs * max(len(self.controllers), 1) + len(self.baseline)
 
     def specs(self) -> list[RunSpec]:
         """Every run of the campaign, in a fixed order (baselines last)."""
@@ -118,28 +120,38 @@ class Campaign:
         grid_keys = [k for k, v in self.vary.items() if _kind(v) in GRIDS]
         grid_values = [_grid(self.vary[k]) for k in grid_keys]
         i = -1
-        for point in itertools.product(*grid_values) if grid_keys else [()]:
-            for repeat in range(self.runs):
-                i += 1
-                rng = np.random.default_rng([self.seed, i])
-                inputs = dict(zip(grid_keys, (float(v) for v in point)))
-                for key, spec in self.vary.items():
-                    kind = _kind(spec)
-                    if kind == "uniform":
-                        inputs[key] = float(rng.uniform(*spec["uniform"]))
-                    elif kind == "normal":
-                        inputs[key] = float(rng.normal(*spec["normal"]))
-                for key, spec in self.vary.items():
-                    if _kind(spec) == "same_as":
-                        inputs[key] = inputs[spec["same_as"]]
-                for name in self.noise_events:  # drawn last: the other samples stay the same
-                    key = f"events.{name}.noise.seed"
-                    if key not in inputs:
-                        inputs[key] = int(rng.integers(0, 2**31 - 1))
-                yield self._spec(i, "run", self.controller, inputs, repeat)
+        points = list(itertools.product(*grid_values)) if grid_keys else [()]
+        for controller in self.controllers or (self.controller,):
+            sample = -1  # the same samples for every controller
+            for point in points:
+                for repeat in range(self.runs):
+                    i, sample = i + 1, sample + 1
+                    inputs = self._inputs(grid_keys, point, sample)
+                    yield self._spec(i, "run", controller, inputs, repeat)
         for label, controller in self.baseline.items():
             i += 1
             yield self._spec(i, label, controller, {}, 0)
+
+    def _inputs(self, grid_keys: list[str], point: tuple, sample: int) -> dict[str, Any]:
+        """The inputs of grid ``point``'s run drawing sample ``sample``."""
+        rng = np.random.default_rng([self.seed, sample])
+        inputs: dict[str, Any] = {
+            k: v if isinstance(v, str) else float(v) for k, v in zip(grid_keys, point)
+        }
+        for key, spec in self.vary.items():
+            kind = _kind(spec)
+            if kind == "uniform":
+                inputs[key] = float(rng.uniform(*spec["uniform"]))
+            elif kind == "normal":
+                inputs[key] = float(rng.normal(*spec["normal"]))
+        for key, spec in self.vary.items():
+            if _kind(spec) == "same_as":
+                inputs[key] = inputs[spec["same_as"]]
+        for name in self.noise_events:  # drawn last: the other samples stay the same
+            key = f"events.{name}.noise.seed"
+            if key not in inputs:
+                inputs[key] = int(rng.integers(0, 2**31 - 1))
+        return inputs
 
     def _spec(
         self, i: int, label: str, controller: str | None, inputs: dict, repeat: int
@@ -186,6 +198,10 @@ def _check_vary(key: str, spec, where: str, keys: set[str]) -> dict:
         raise InputError(f"{w}: unknown kind {kind!r}")
     if not isinstance(args, list) or not args:
         raise InputError(f"{w}: {kind} needs a non-empty list")
+    if kind == "values" and key.startswith("events.") and key.endswith(".target"):
+        if not all(isinstance(a, str) and a for a in args):
+            raise InputError(f"{w}: an event's target is a string (a variable or a connection)")
+        return {kind: list(args)}
     nums = [finite(a, w) for a in args]
     if kind == "uniform" and (len(nums) != 2 or nums[0] > nums[1]):
         raise InputError(f"{w}: uniform needs [low, high] with low <= high")
@@ -265,8 +281,15 @@ def load(path: Path) -> Campaign:
     if not isinstance(baseline, dict) or not all(isinstance(v, str) for v in baseline.values()):
         raise InputError(f"{where}: baseline must map labels to controller names")
     controller = data.get("controller")
-    if controller is not None and not isinstance(controller, str):
-        raise InputError(f"{where}: controller must be a name")
+    controllers: tuple[str, ...] = ()
+    if isinstance(controller, list):  # every run of the grid for each, on the same samples
+        if not controller or not all(isinstance(c, str) for c in controller):
+            raise InputError(f"{where}: controller must be a name or a list of names")
+        if len(set(controller)) != len(controller):
+            raise InputError(f"{where}: controller lists a name twice")
+        controllers, controller = tuple(controller), controller[0]
+    elif controller is not None and not isinstance(controller, str):
+        raise InputError(f"{where}: controller must be a name or a list of names")
     return Campaign(
         path,
         scenario,
@@ -279,6 +302,7 @@ def load(path: Path) -> Campaign:
         baseline,
         replace=_replace(data.get("replace", {}), path, where),
         run_timeout=run_timeout(data.get("run_timeout"), f"{where}: run_timeout"),
+        controllers=controllers,
     )
 
 

@@ -38,7 +38,9 @@ def check(campaign: Campaign) -> dict[str, str]:
     scenario and the parameter sets give is of the right type; fail before any run. Return
     what the runs depend on (:func:`cosim.fingerprint.parts`)."""
     found: dict[str, str] = {}
-    for controller in (campaign.controller, *campaign.baseline.values()):
+    for controller in dict.fromkeys(
+        (campaign.controller, *campaign.controllers, *campaign.baseline.values())
+    ):
         sc = api.prepare(
             campaign.scenario,
             controller=controller,

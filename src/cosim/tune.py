@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from . import api, fingerprint, plugins, progress, results
+from . import api, events, fingerprint, plugins, progress, results
 from .checks import check_parameters, coerce_value, model_variables
 from .errors import CosimError, InputError
 from .executor import Executor
@@ -96,6 +96,9 @@ def _check_domains(spec: TuneSpec, sc) -> dict[str, str]:
         *spec.inputs({k: _probe_value(s) for k, s in spec.search.items() if "same_as" not in s}),
     ]:
         comp, _, name = key.partition(".")
+        if comp == events.PREFIX:  # an event's field: a number (checked as the job was made)
+            types[key] = "Real"
+            continue
         var = model_variables(sc.component(comp))[name]
         types[key] = var.type
         search = spec.search.get(key)

@@ -141,8 +141,8 @@ def test_a_run_whose_csv_would_be_huge_is_refused_before_its_first_step(fmu_dir,
     start = time.monotonic()
     line = _bad(
         run_cli("helix", "--step", "1e-6", "--out", str(tmp_path / "big.csv")),
-        "would be about 50.3 GiB, more than 10 GiB",
-        "--max-output 50.3",
+        "would be about 53.6 GiB, more than 10 GiB",
+        "--max-output 53.7",
     )
     assert time.monotonic() - start < 30 and "60000001 rows" in line
     assert not list(tmp_path.iterdir())

@@ -18,7 +18,7 @@ from cosim.api import prepare, simulate
 from cosim.errors import InputError
 from faults.helpers import ROOT, scenario_with
 
-DOUBLED = "self.put(COMMANDS, [2.0 * v for v in self.model.outputs(tau(self))])"
+DOUBLED = "self.put(COMMANDS, [2.0 * v for v in commands])"
 
 
 @pytest.fixture(scope="module")
@@ -27,7 +27,7 @@ def doubled(tmp_path_factory) -> Path:
     where = tmp_path_factory.mktemp("doubled")
     script = where / "thruster_allocation.py"
     text = (ROOT / "fmus" / "thruster_allocation.py").read_text()
-    original = "self.put(COMMANDS, self.model.outputs(tau(self)))"
+    original = "self.put(COMMANDS, commands)"
     assert original in text
     script.write_text(text.replace(original, DOUBLED))
     subprocess.run(
