@@ -59,7 +59,7 @@ def run_variants(
         except CosimError as exc:
             kind = InputError if isinstance(exc, InputError) else SimulationError
             raise kind(f"scenario {name}, {label}: {_without(str(exc), name)}") from None
-        runs[label] = pd.read_csv(path)
+        runs[label] = figures.read_run(path)
     return runs
 
 

@@ -6,6 +6,7 @@ Backstepping is drawn blue dotted and the hybrid red solid, as in the paper.
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import pandas as pd
@@ -23,6 +24,47 @@ OTHERS = ["tab:green", "tab:purple", "tab:orange", "tab:brown", "tab:gray"]
 def style(label: str, index: int) -> dict:
     """Line style of a controller: the paper's for its two, distinct colours otherwise."""
     return STYLES.get(label, dict(color=OTHERS[index % len(OTHERS)], linestyle="-", linewidth=1.1))
+
+
+def read_run(path: Path) -> pd.DataFrame:
+    """A run's CSV, with the events its sidecar lists in ``attrs["events"]`` (the figures
+    mark them on the time axis)."""
+    table = pd.read_csv(path)
+    try:
+        sidecar = json.loads(Path(path).with_suffix(".json").read_text())
+    except (OSError, ValueError):
+        sidecar = {}
+    table.attrs["events"] = sidecar.get("events", []) if isinstance(sidecar, dict) else []
+    return table
+
+
+def mark_events(axes, runs: dict[str, pd.DataFrame]) -> None:
+    """A line at each event of the runs (one per name and time), its window shaded."""
+    seen: dict[tuple[str, float], float | None] = {}
+    for df in runs.values():
+        for e in df.attrs.get("events", []):
+            if isinstance(e, dict) and isinstance(e.get("applied_at"), int | float):
+                seen.setdefault(
+                    (str(e.get("name", "")), float(e["applied_at"])), e.get("restored_at")
+                )
+    for ax in axes:
+        for (_name, at), until in seen.items():
+            ax.axvline(at, color="black", linewidth=0.9, linestyle="-.", alpha=0.7)
+            if isinstance(until, int | float):
+                ax.axvspan(at, float(until), color="gold", alpha=0.15)
+    names: dict[float, list[str]] = {}
+    for name, at in seen:
+        names.setdefault(at, []).append(name)
+    for at, listed in names.items():  # one label per time: events together read together
+        axes[0].annotate(
+            ", ".join(listed),
+            (at, 1.0),
+            xycoords=("data", "axes fraction"),
+            fontsize=7,
+            rotation=90,
+            va="top",
+            ha="right",
+        )
 
 
 def trajectory(runs: dict[str, pd.DataFrame], path: Path, title: str = "") -> Path:
@@ -70,6 +112,7 @@ def errors(runs: dict[str, pd.DataFrame], path: Path, title: str = "") -> Path:
     axes[-1].set_xlabel("time [s]")
     for ax in axes:
         ax.grid(alpha=0.3)
+    mark_events(axes, runs)
     return save_figure(fig, path)
 
 
@@ -95,6 +138,7 @@ def velocities(runs: dict[str, pd.DataFrame], path: Path, title: str = "") -> Pa
     axes[-1].set_xlabel("time [s]")
     for ax in axes:
         ax.grid(alpha=0.3)
+    mark_events(axes, runs)
     return save_figure(fig, path)
 
 
@@ -112,6 +156,7 @@ def thrusters(runs: dict[str, pd.DataFrame], path: Path, title: str = "") -> Pat
     axes[0].set_title(title or "normalized thruster commands (demanded)")
     axes[0].legend()
     axes[-1].set_xlabel("time [s]")
+    mark_events(axes, runs)
     return save_figure(fig, path)
 
 

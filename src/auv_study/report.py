@@ -17,8 +17,6 @@ import sys
 import tempfile
 from pathlib import Path
 
-import pandas as pd
-
 from cosim import __version__, api
 from cosim.errors import CosimError
 from cosim.results import Interrupted, sidecar_path, write_text
@@ -42,6 +40,7 @@ SETS = (
     ("helix", ("switching",)),
     ("broken-line-robust", ROBUST),
     ("helix-robust", ROBUST),
+    ("helix-thruster-loss", (*PAPER, "hybrid-blind")),  # an event on the time axis
 )
 SHOWN = (
     "peak_u_c_start",
@@ -82,7 +81,7 @@ def _run_set(
         except CosimError as exc:
             failures[ctrl] = str(exc)
             continue
-        runs[ctrl] = pd.read_csv(path)
+        runs[ctrl] = figures.read_run(path)
         meta[ctrl] = json.loads(sidecar_path(path).read_text())
     return runs, failures, meta
 
