@@ -89,6 +89,17 @@ def test_compare_draws_a_fault_scenarios_figures(fmu_dir, tmp_path):
     assert (tmp_path / "c" / "errors.png").stat().st_size > 10_000
 
 
+def test_compare_takes_events_from_the_command_line(fmu_dir, tmp_path):
+    from auv_study import figures
+
+    jam = "at=20,target=allocation.T3 -> plant.T3,stuck=0"
+    done = run_cli("compare", "helix", "--stop", "30", "--out", str(tmp_path), "--event", jam)
+    assert done.returncode == 0, done.stderr
+    for controller in ("backstepping", "hybrid"):
+        run = figures.read_run(tmp_path / f"helix-{controller}.csv")
+        assert [e["target"] for e in run.attrs["events"]] == ["allocation.T3 -> plant.T3"]
+
+
 def test_a_campaign_runs_its_grid_for_each_controller_and_any_event_target(fmu_dir, tmp_path):
     """controller = [...] runs every grid point for each controller on the same samples; an
     event's target is a campaign variable too (values of strings)."""

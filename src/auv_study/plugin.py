@@ -100,6 +100,7 @@ def _compare_arguments(cmp: argparse.ArgumentParser) -> None:
     cmp.add_argument("--stop", type=float, help="stop time [s]")
     cmp.add_argument("--quiet", action="store_true", help="no progress bar")
     cli.parameter_options(cmp)
+    cli.event_option(cmp)
 
 
 def _compare(args: argparse.Namespace) -> int:
@@ -123,6 +124,7 @@ def _compare(args: argparse.Namespace) -> int:
         step=args.step,
         stop=args.stop,
         parameter_sets=cli.parameter_sets(args),
+        events=cli.scheduled(args),
         stop_token=args.stop_token,
     )
     print(compare.format_table(table))
@@ -161,6 +163,7 @@ def _plants_arguments(cpl: argparse.ArgumentParser) -> None:
     cpl.add_argument("--stop", type=float, help="stop time [s]")
     cpl.add_argument("--quiet", action="store_true", help="no progress bar")
     cli.parameter_options(cpl)
+    cli.event_option(cpl)
 
 
 def _compare_plants(args: argparse.Namespace) -> int:
@@ -179,6 +182,7 @@ def _compare_plants(args: argparse.Namespace) -> int:
         controller=args.controller,
         stop=args.stop,
         parameter_sets=cli.parameter_sets(args),
+        events=cli.scheduled(args),
         stop_token=args.stop_token,
     )
     print(compare.format_table(table, compare.PLANT_KEYS))
