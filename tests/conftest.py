@@ -76,10 +76,11 @@ def fmu_dir(tmp_path_factory) -> Path:
 
 @pytest.fixture(scope="session")
 def probe_fmus(tmp_path_factory) -> Path:
-    """Folder with the probe FMUs of ``tests/probes``: ``Clock`` (its output is its time)
-    and ``Echo`` (its outputs are the inputs and parameters it was given)."""
+    """Folder with the probe FMUs of ``tests/probes``: ``Clock`` (its output is its time),
+    ``Echo`` (its outputs are the inputs and parameters it was given) and ``Sleeper`` (a
+    clock whose step at ``sleep_at`` takes ``sleep_s`` longer)."""
     out = tmp_path_factory.mktemp("probes")
-    for model_id in ("Clock", "Echo"):
+    for model_id in ("Clock", "Echo", "Sleeper"):
         script = ROOT / "tests" / "probes" / f"{model_id.lower()}.py"
         subprocess.run(
             [sys.executable, str(ROOT / "build.py"), "--script", str(script)]

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import json
 import os
 import signal
 import sys
@@ -171,10 +172,36 @@ def _parser() -> argparse.ArgumentParser:
         help="refuse a run whose CSV would exceed GIB GiB (default 10)",
     )
     run.add_argument("--stop", type=float, help="stop time [s]")
+    run.add_argument(
+        "--realtime",
+        type=float,
+        metavar="FACTOR",
+        help="pace the communication points to the wall clock, FACTOR times real time "
+        "(1: real time); the sidecar and one line report misses, lateness, step times",
+    )
+    run.add_argument(
+        "--stream",
+        metavar="udp://HOST:PORT",
+        help="send each communication point as a UDP datagram of flat JSON (PlotJuggler)",
+    )
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     parameter_options(run)
     event_option(run)
     sub.add_parser("list", help="list the scenarios of the scenario folders")
+    tim = sub.add_parser(
+        "timing",
+        help="each FMU's step time against h, and a chain's (unpaced)",
+        description="Run SCENARIO unpaced, time every fmi2DoStep and print each FMU's "
+        "step-time distribution (p50, p99, p99.9, max) against the step size h, and that "
+        "of a chain of components (default: all but the one playing the role plant).",
+    )
+    tim.add_argument("scenario", help="scenario name or path")
+    tim.add_argument("--runs", type=int, default=3, help="runs to time (default 3)")
+    tim.add_argument("--components", help="the chain: component names, comma-separated")
+    tim.add_argument("--controller", help="a controller table of the scenario")
+    tim.add_argument("--stop", type=float, help="stop time [s]")
+    tim.add_argument("--out", type=Path, help="also write the figures as JSON to this file")
+    parameter_options(tim)
     chk = sub.add_parser(
         "check",
         help="does an FMU honour a role's interface contract?",
@@ -282,7 +309,15 @@ def progress_bar(label: str):
 
 
 def _run(args: argparse.Namespace) -> int:
+    from .pacing import Pacing, summary
+    from .stream import UdpStream
+
     label = Path(str(args.scenario)).stem
+    watching: list = []
+    if args.realtime is not None:
+        watching.append(Pacing(args.realtime))
+    if args.stream is not None:
+        watching.append(UdpStream(args.stream))
     path, warnings = api.run_to_csv(
         args.scenario,
         args.out,
@@ -295,9 +330,13 @@ def _run(args: argparse.Namespace) -> int:
         events=scheduled(args),
         stop_token=args.stop_token,
         max_output=scenarios.positive(args.max_output, "--max-output") * 2**30,
+        observers=watching,
     )
     for line in warnings:
         sys.stderr.write(line + "\n")
+    if args.realtime is not None:
+        sidecar = json.loads(path.with_suffix(".json").read_text())
+        sys.stderr.write(summary(sidecar["realtime"]) + "\n")
     args.produced = path
     print(path)
     return 0
@@ -401,6 +440,27 @@ def _tune(args: argparse.Namespace) -> int:
     return 0
 
 
+def _timing(args: argparse.Namespace) -> int:
+    from . import results, timing
+
+    chain = (
+        [c.strip() for c in args.components.split(",") if c.strip()] if args.components else None
+    )
+    found = timing.measure(
+        args.scenario,
+        args.runs,
+        chain,
+        controller=args.controller,
+        stop=args.stop,
+        parameter_sets=parameter_sets(args),
+    )
+    if args.out is not None:
+        results.write_text(args.out, json.dumps(results.json_safe(found), indent=2) + "\n")
+        args.produced = args.out
+    print(timing.table(found), end="")
+    return 0
+
+
 def _check(args: argparse.Namespace) -> int:
     from . import contracts
 
@@ -483,6 +543,7 @@ def _main(argv: list[str] | None, stop: StopToken) -> int:
             "run": _run,
             "list": lambda a: _list(),
             "check": _check,
+            "timing": _timing,
             "export-ssp": _export,
             "export-osp": _export,
             "sweep": _sweep,

@@ -33,7 +33,7 @@ from .errors import InputError
 
 GROUP = "cosim.plugins"
 #: The engine's own subcommands: never a plugin's.
-ENGINE_COMMANDS = ("run", "list", "check", "export-ssp", "export-osp", "sweep", "tune")
+ENGINE_COMMANDS = ("run", "list", "check", "export-ssp", "export-osp", "sweep", "tune", "timing")
 #: A metric function: (result table, the scenario's [metrics] options) -> {key: value}.
 MetricFunction = Callable[..., Mapping[str, float]]
 
