@@ -44,7 +44,7 @@ def test_degraded_thrusters_still_produce_the_demand(x, z, n, h1, h2, h3, h4):
 def test_heave_is_spread_by_the_weighted_pseudo_inverse(z, h3, h4):
     """min sum(T_i^2 / h_i) under the heave equation: T_i proportional to h_i^2."""
     (_, _, t3, t4), _ = allocate_with_health((0.0, z, 0.0), P, (1.0, 1.0, h3, h4))
-    if z:
+    if abs(z) > 1e-6:  # not a denormal that underflows
         assert t3 / t4 == pytest.approx(h3**2 / h4**2)
     # no other split with the same heave has a smaller weighted norm
     for shift in (-0.1, 0.1):

@@ -82,6 +82,10 @@ def test_recovery_time_counts_from_the_event_until_the_error_stays_small():
             "give after_event or event, not both",
         ),
         ('recovery_time = { max = 8.0, event = "push", wihtin = 0.1 }', "unknown key 'wihtin'"),
+        (
+            "settling_time = { max = 8.0, tol = 0.05 }",
+            "tol applies to a criterion tied to an event",
+        ),
     ],
 )
 def test_a_bad_event_criterion_is_one_line(pushed, criteria, message):

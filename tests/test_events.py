@@ -219,12 +219,16 @@ def test_a_bad_event_is_one_line_before_the_run(probe_fmus, tmp_path, event, mes
     assert not list(tmp_path.glob("out*"))
 
 
-def test_windows_of_one_input_that_do_not_overlap_are_fine(probe_fmus, tmp_path):
-    events = _event(0.5, "echo.u1", "set = 1.0", 1.0, name="a") + _event(
-        1.0, "clock.s -> echo.u1", "bias = 100.0", name="b"
-    )
+@pytest.mark.parametrize("later_first", [False, True])
+def test_windows_of_one_input_that_do_not_overlap_are_fine(probe_fmus, tmp_path, later_first):
+    """One ends where the other begins: the first is undone before the second acts,
+    whichever the file lists first."""
+    first = _event(0.5, "echo.u1", "set = 1.0", 1.0, name="a")
+    second = _event(1.0, "clock.s -> echo.u1", "bias = 100.0", name="b")
+    events = second + first if later_first else first + second
     fed = _fed(_run(_scenario(tmp_path, probe_fmus, events)))
     assert (fed[5:10] == 1.0).all() and fed[10] == pytest.approx(101.1)
+    assert fed[-1] == pytest.approx(102.0)
 
 
 @pytest.mark.parametrize(

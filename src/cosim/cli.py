@@ -523,7 +523,12 @@ REPEAT = 1.0
 def main(argv: list[str] | None = None) -> int:
     """Entry point; returns the exit status."""
     with _interruptible() as stop:
-        code = _main(argv, stop)
+        try:
+            code = _main(argv, stop)
+        finally:
+            from .pool import release_shared
+
+            release_shared()  # the command's extracted FMUs: nothing stays in TMPDIR
         if stop and code != 2:  # a command without a step loop finished anyway
             return 128 + (stop.signum or 2)
         return code

@@ -84,6 +84,11 @@ def parse(name: Any, table: Any, where: str) -> Criterion:
             listed = ", ".join([*BOUNDS, *EVENT_KEYS, *known])
             raise InputError(f"{where}: unknown key {key!r} (keys: {listed})")
         options[key] = finite(value, f"{where}.{key}")
+    if options and event is None:
+        raise InputError(
+            f"{where}: {', '.join(options)} applies to a criterion tied to an event "
+            "(after_event or event); for the whole run set it in the scenario's [metrics]"
+        )
     return Criterion(metric, bounds, event, "after_event" in table, window, options)
 
 

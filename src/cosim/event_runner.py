@@ -50,18 +50,22 @@ class Events(Observer):
         self.system = system
         variables = {i.name: i.variables for i in system.instances}
         steps = check_events(system.scenario, variables)
-        self.schedule: dict[int, list[Callable[[float], None]]] = {}
+        # at one step, the windows that end are undone before those that begin act
+        self.ends: dict[int, list[Callable[[float], None]]] = {}
+        self.begins: dict[int, list[Callable[[float], None]]] = {}
         self.applied: list[dict[str, Any]] = []
         system.metadata["events"] = self.applied  # the same list: filled as they act
         for e in self.events:
             k_at, k_until, delay = steps[e.name]
             undo: list[Callable[[], None]] = []
-            self.schedule.setdefault(k_at, []).append(self._apply(e, delay, undo))
+            self.begins.setdefault(k_at, []).append(self._apply(e, delay, undo))
             if k_until is not None and k_until < n_steps:
-                self.schedule.setdefault(k_until, []).append(self._restore(e, undo))
+                self.ends.setdefault(k_until, []).append(self._restore(e, undo))
 
     def before_step(self, k: int, t: float) -> None:
-        for action in self.schedule.get(k, ()):
+        for action in self.ends.get(k, ()):
+            action(t)
+        for action in self.begins.get(k, ()):
             action(t)
 
     def _apply(self, e: Event, delay: int, undo: list) -> Callable[[float], None]:

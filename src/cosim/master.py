@@ -14,7 +14,6 @@ from contextlib import ExitStack
 
 import numpy as np
 
-from . import scratch
 from .algorithms import ALGORITHMS
 from .errors import SimulationError
 from .event_runner import Events
@@ -30,7 +29,7 @@ from .observers import (
     StopCheck,
     hooks,
 )
-from .pool import InstancePool
+from .pool import InstancePool, shared
 from .results import Result, RunFailed
 from .scenario import Scenario
 from .stop import StopToken
@@ -41,7 +40,8 @@ class Master:
     """Runs a scenario's FMUs in a fixed-step loop.
 
     With a :class:`InstancePool` the FMUs are extracted and instantiated once per process
-    and reset between runs (campaign workers); without one every run extracts and frees.
+    and reset between runs (campaign workers); without one the process's shared pool
+    (:func:`cosim.pool.shared`) extracts each FMU once and every run instantiates and frees.
     """
 
     def __init__(self, scenario: Scenario, pool: InstancePool | None = None) -> None:
@@ -75,12 +75,8 @@ class Master:
         watching += list(observers)
         n, t0, h = sc.n_steps, sc.start_time, sc.step_size
         with ExitStack() as stack:
-            root = None
-            if self.pool is None:  # this run's extractions, in a folder a kill cannot leave
-                folder = scratch.Folder("cosim-run-")
-                stack.callback(folder.close)
-                root = folder.path
-            system = System(sc, self.pool, stack, self.warnings, root)
+            pool = self.pool if self.pool is not None else shared()  # extracted once
+            system = System(sc, pool, stack, self.warnings)
             system.open()
             system.instantiate()
             system.initialize()

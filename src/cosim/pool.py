@@ -9,6 +9,7 @@ must outlive it; after ``fmi2Fatal`` an instance is never called again, not even
 
 from __future__ import annotations
 
+import atexit
 import ctypes
 import shutil
 import tempfile
@@ -27,7 +28,7 @@ from fmpy.fmi2 import (
 from fmpy.logging import addLoggerProxy
 from fmpy.model_description import ModelDescription
 
-from . import paths
+from . import paths, scratch
 from .archives import safe_extract
 from .errors import ResourceError
 from .fmu_files import model_description
@@ -118,7 +119,11 @@ class InstancePool:
 
     def archive(self, component: Component) -> tuple[ModelDescription, str]:
         """The FMU's model description and its extraction folder (extracted once)."""
-        key = self._file_key(component.fmu)
+        try:
+            key = self._file_key(component.fmu)
+        except OSError:
+            component_description(component)  # names what is wrong (not found: build)
+            raise
         if key not in self._archives:
             self._archives[key] = extract(component, self.root)
         return self._archives[key]
@@ -163,3 +168,32 @@ class InstancePool:
             forget_resources(unzipdir)
         self._archives.clear()
         shutil.rmtree(self.root, ignore_errors=True)
+
+
+_SHARED: list[InstancePool] = []
+
+
+def shared() -> InstancePool:
+    """This process's archives, extracted once per FMU file (path, size and time: a rebuilt
+    FMU is extracted anew) into a locked temporary folder, for the runs that bring no pool
+    of their own (``cosim.run_scenario`` called again and again). Instances are made and
+    freed per run. :func:`release_shared` removes it (the command line does when a command
+    ends; else at exit, or the next process if this one is killed)."""
+    if not _SHARED or not _SHARED[0].root.is_dir():
+        scratch.remove_abandoned("cosim-")  # of killed processes, of every kind
+        _SHARED[:] = [InstancePool(scratch.hold("cosim-fmus-"), reuse=False)]
+        if len(_REGISTERED) == 0:
+            atexit.register(release_shared)
+            _REGISTERED.append(True)
+    return _SHARED[0]
+
+
+_REGISTERED: list[bool] = []
+
+
+def release_shared() -> None:
+    """Free the shared pool's instances and remove its extracted archives."""
+    while _SHARED:
+        pool = _SHARED.pop()
+        pool.close()
+        scratch.release(pool.root.parent)

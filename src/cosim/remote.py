@@ -19,6 +19,7 @@ from __future__ import annotations
 import hashlib
 import os
 import pickle
+import tempfile
 import types
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
@@ -111,8 +112,9 @@ def unpack(parcel: Parcel, blobs: Mapping[str, bytes], folder: Path) -> Scenario
     for name in parcel.digests:
         target = folder / name
         if not target.is_file():
-            temporary = folder / f".{name}.{os.getpid()}.tmp"
-            temporary.write_bytes(blobs[name])
+            fd, temporary = tempfile.mkstemp(dir=folder, prefix=f".{name}.", suffix=".tmp")
+            with os.fdopen(fd, "wb") as handle:
+                handle.write(blobs[name])
             os.replace(temporary, target)  # atomic: another thread may read it at once
     sc: Scenario = pickle.loads(parcel.payload)
     comps = []
