@@ -11,6 +11,14 @@ from conftest import SCENARIOS, run_cli
 STATE = ["x", "y", "z", "psi", "u", "w", "r"]
 
 
+def _pushed_helix(folder, stop: float) -> None:
+    """``folder/h.toml``: the helix to ``stop`` with a surge force of 20 N from 1 s."""
+    (folder / "h.toml").write_text(
+        f'base = "helix.toml"\nname = "h"\nstop_time = {stop}\n[[events]]\nname = "push"\n'
+        'at = 1.0\ntarget = "plant.X_ext"\nset = 20.0\n'
+    )
+
+
 def _run(tmp_path, scenario, *extra) -> pd.DataFrame:
     out = tmp_path / f"{len(list(tmp_path.glob('*.csv')))}.csv"
     done = run_cli("run", str(scenario), "--out", str(out), "--quiet", *extra)
@@ -103,10 +111,7 @@ def test_compare_takes_events_from_the_command_line(fmu_dir, tmp_path):
 def test_a_campaign_runs_its_grid_for_each_controller_and_any_event_target(fmu_dir, tmp_path):
     """controller = [...] runs every grid point for each controller on the same samples; an
     event's target is a campaign variable too (values of strings)."""
-    (tmp_path / "h.toml").write_text(
-        'base = "helix.toml"\nname = "h"\nstop_time = 4.0\n[[events]]\nname = "push"\nat = 1.0\n'
-        'target = "plant.X_ext"\nset = 20.0\n'
-    )
+    _pushed_helix(tmp_path, stop=4.0)
     (tmp_path / "c.toml").write_text(
         'scenario = "h.toml"\ncontroller = ["hybrid", "backstepping"]\nruns = 2\nseed = 3\n'
         '[vary]\n"plant.x0" = { uniform = [-1.0, 0.0] }\n'
@@ -152,10 +157,7 @@ def test_the_fault_tables_summarize_a_campaign(fmu_dir, tmp_path):
 
 def test_a_tune_searches_an_events_field(fmu_dir, tmp_path):
     """The tune's search names an event's field like a parameter; the best set carries it."""
-    (tmp_path / "h.toml").write_text(
-        'base = "helix.toml"\nname = "h"\nstop_time = 5.0\n[[events]]\nname = "push"\n'
-        'at = 1.0\ntarget = "plant.X_ext"\nset = 20.0\n'
-    )
+    _pushed_helix(tmp_path, stop=5.0)
     (tmp_path / "t.toml").write_text(
         'scenarios = ["h.toml"]\ncontrollers = ["hybrid"]\ntrials = 3\nseed = 1\n'
         'startup_trials = 3\n[search]\n"events.push.set" = { uniform = [-30.0, 30.0] }\n'

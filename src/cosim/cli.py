@@ -314,8 +314,9 @@ def _run(args: argparse.Namespace) -> int:
 
     label = Path(str(args.scenario)).stem
     watching: list = []
-    if args.realtime is not None:
-        watching.append(Pacing(args.realtime))
+    pacing = Pacing(args.realtime) if args.realtime is not None else None
+    if pacing is not None:
+        watching.append(pacing)
     if args.stream is not None:
         watching.append(UdpStream(args.stream))
     path, warnings = api.run_to_csv(
@@ -334,9 +335,8 @@ def _run(args: argparse.Namespace) -> int:
     )
     for line in warnings:
         sys.stderr.write(line + "\n")
-    if args.realtime is not None:
-        sidecar = json.loads(path.with_suffix(".json").read_text())
-        sys.stderr.write(summary(sidecar["realtime"]) + "\n")
+    if pacing is not None:
+        sys.stderr.write(summary(pacing.figures) + "\n")
     args.produced = path
     print(path)
     return 0

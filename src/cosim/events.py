@@ -31,12 +31,12 @@ from __future__ import annotations
 
 import math
 import re
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
 from .errors import InputError
+from .parameters import toml_value
 
 VARIABLE_ACTIONS = ("set", "add", "scale")
 CONNECTION_ACTIONS = ("stuck", "bias", "scale", "noise", "hold", "delay")
@@ -98,7 +98,11 @@ def parse(value: Any, where: str) -> tuple[Event, ...]:
     """The ``[[events]]`` of a scenario: a list of tables, each checked (names unique)."""
     if not isinstance(value, list):
         raise InputError(f"{where} must be an array of tables ([[events]])")
-    events = tuple(event(item, f"{where}[{i}]") for i, item in enumerate(value))
+    return unique(tuple(event(item, f"{where}[{i}]") for i, item in enumerate(value)), where)
+
+
+def unique(events: tuple[Event, ...], where: str) -> tuple[Event, ...]:
+    """``events`` if no two share a name, else an :class:`InputError` naming it."""
     names = [e.name for e in events]
     for name in names:
         if names.count(name) > 1:
@@ -202,10 +206,7 @@ def from_assignment(text: str, index: int) -> Event:
         key = key.strip()
         if not eq or not key:
             raise InputError(f"--event {text!r}: write key=value pairs separated by commas")
-        try:
-            value: Any = tomllib.loads(f"v = {raw.strip()}")["v"]
-        except (tomllib.TOMLDecodeError, ValueError, RecursionError):
-            value = raw.strip()  # a bare word: a target, a name
+        value: Any = toml_value(raw)  # or a bare word: a target, a name
         if key.startswith("noise."):
             table.setdefault("noise", {})[key.partition(".")[2]] = value
         else:
@@ -246,14 +247,3 @@ def check_field(events: tuple[Event, ...], key: str, layer: str) -> str:
             f"(fields: {', '.join(fields)})"
         )
     return name
-
-
-def split(values: Mapping[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
-    """``values`` as (component parameters, event fields without the ``events.`` prefix)."""
-    params, fields = {}, {}
-    for key, value in values.items():
-        if key.startswith(PREFIX + "."):
-            fields[key[len(PREFIX) + 1 :]] = value
-        else:
-            params[key] = value
-    return params, fields

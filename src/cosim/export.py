@@ -95,13 +95,11 @@ def _carried_files(
     changed in place). Returns (component, parameter) -> (name in the archive, file)."""
     carried = {}
     for component, values in applied.items():
-        for parameter, value in values.items():
-            if isinstance(value, str) and value and fingerprint.is_file(Path(value)):
-                source = Path(value)
-                digest = fingerprint.file_digest(source)[:16]
-                name = f"resources/files/{digest}-{source.name}"
-                carried[component, parameter] = (name, source)
-                values[parameter] = name
+        for parameter, source in fingerprint.named_files(values):
+            digest = fingerprint.file_digest(source)[:16]
+            name = f"resources/files/{digest}-{source.name}"
+            carried[component, parameter] = (name, source)
+            values[parameter] = name
     return carried
 
 

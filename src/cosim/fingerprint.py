@@ -79,9 +79,8 @@ def parts(scenarios: list[Scenario]) -> dict[str, str]:
         found[f"scenario {sc.path.name}"] = sc.sha256
         for comp in sc.components:
             found[f"FMU {_where(comp.fmu, sc)} ({comp.name})"] = fmu_digest(comp.fmu)
-            for name, value in comp.parameters.items():  # a file a parameter names: a table
-                if isinstance(value, str) and value and is_file(Path(value)):
-                    found[f"file {value} ({comp.name}.{name})"] = file_digest(Path(value))
+            for name, file in named_files(comp.parameters):  # a table, say
+                found[f"file {comp.parameters[name]} ({comp.name}.{name})"] = file_digest(file)
     return found
 
 
@@ -91,6 +90,16 @@ def _where(fmu: Path, sc: Scenario) -> str:
     if sc.extracted is not None and fmu.is_relative_to(sc.extracted):
         return f"{sc.path.name}:{fmu.relative_to(sc.extracted)}"
     return str(fmu)
+
+
+def named_files(parameters: Mapping[str, object]) -> list[tuple[str, Path]]:
+    """The parameters whose value is a string naming a regular file here, with the file:
+    what a run reads besides its FMUs (fingerprinted, sent to Dask, carried by SSP)."""
+    return [
+        (name, Path(value))
+        for name, value in parameters.items()
+        if isinstance(value, str) and value and is_file(Path(value))
+    ]
 
 
 def is_file(path: Path) -> bool:

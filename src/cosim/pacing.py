@@ -98,7 +98,7 @@ class Pacing(StepTiming):
         late = self.lateness[: self.done]
         wall = self.last - self.wall0
         simulated = (self.t_last - self.t0) if self.done else 0.0
-        self.system.metadata["realtime"] = {
+        self.figures = self.system.metadata["realtime"] = {
             "factor": self.factor,
             "steps": int(self.done),
             "deadline_misses": self.missed,

@@ -20,6 +20,7 @@ import tomllib
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 from xml.etree import ElementTree as ET
 
 from .errors import InputError, ResourceError
@@ -144,15 +145,20 @@ def parse_assignment(assignment: str) -> tuple[str, ParameterValue]:
     if not eq or not raw.strip():
         raise InputError(f"{where}: write component.parameter=value")
     split_name(name, where)
-    try:
-        value = tomllib.loads(f"v = {raw.strip()}")["v"]
-    except (tomllib.TOMLDecodeError, ValueError, RecursionError):
-        value = raw.strip(_XML_SPACE)  # a bare word: a string (helix, broken_line)
+    value = toml_value(raw)  # or a bare word: a string (helix, broken_line)
     if isinstance(value, int) and not isinstance(value, bool):
         value = finite(value, f"--set {name}")  # Real, as in scenario files
     if isinstance(value, bool | str | float):
         return name, checked(value, f"--set {name}")
     raise InputError(f"{where}: the value must be a number, true/false or text")
+
+
+def toml_value(raw: str) -> Any:
+    """``raw`` read as a TOML value (0.5, true, "text"), else the bare word it is."""
+    try:
+        return tomllib.loads(f"v = {raw.strip()}")["v"]
+    except (tomllib.TOMLDecodeError, ValueError, RecursionError):
+        return raw.strip(_XML_SPACE)
 
 
 def from_assignments(texts: Iterable[str]) -> ParameterSet:

@@ -182,13 +182,7 @@ def shared() -> InstancePool:
     if not _SHARED or not _SHARED[0].root.is_dir():
         scratch.remove_abandoned("cosim-")  # of killed processes, of every kind
         _SHARED[:] = [InstancePool(scratch.hold("cosim-fmus-"), reuse=False)]
-        if len(_REGISTERED) == 0:
-            atexit.register(release_shared)
-            _REGISTERED.append(True)
     return _SHARED[0]
-
-
-_REGISTERED: list[bool] = []
 
 
 def release_shared() -> None:
@@ -197,3 +191,6 @@ def release_shared() -> None:
         pool = _SHARED.pop()
         pool.close()
         scratch.release(pool.root.parent)
+
+
+atexit.register(release_shared)

@@ -93,9 +93,8 @@ class Packer:
             fmus, files, comps = {}, {}, []
             for comp in sc.components:
                 fmus[comp.name] = self._blob(comp.fmu)
-                for name, value in comp.parameters.items():
-                    if isinstance(value, str) and value and fingerprint.is_file(Path(value)):
-                        files[comp.name, name] = self._blob(Path(value))
+                for name, file in fingerprint.named_files(comp.parameters):
+                    files[comp.name, name] = self._blob(file)
                 comps.append(dataclass_replace(comp, fmu=Path(fmus[comp.name])))
             shipped = dataclass_replace(sc, components=tuple(comps), extracted=None)
             return Parcel(job.run_id, pickle.dumps(shipped), fmus, files, job.criteria)

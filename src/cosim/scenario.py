@@ -180,11 +180,7 @@ class Scenario:
 
     def with_events(self, more: Iterable[Event]) -> Scenario:
         """This scenario with ``more`` events too (names unique)."""
-        added = (*self.events, *more)
-        names = [e.name for e in added]
-        for name in names:
-            if names.count(name) > 1:
-                raise InputError(f"scenario {self.name}: two events are called {name!r}")
+        added = events.unique((*self.events, *more), f"scenario {self.name}")
         return dataclass_replace(self, events=added)
 
     def with_parameters(self, pset: ParameterSet) -> Scenario:

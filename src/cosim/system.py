@@ -47,15 +47,9 @@ class System:
     """
 
     def __init__(
-        self,
-        scenario: Scenario,
-        pool: InstancePool | None,
-        stack: ExitStack,
-        warnings: list[str],
-        root: Path | None = None,
+        self, scenario: Scenario, pool: InstancePool | None, stack: ExitStack, warnings: list[str]
     ) -> None:
         self.scenario, self.pool, self.stack, self.warnings = scenario, pool, stack, warnings
-        self.root = root  # where the FMUs are extracted without a pool
         self.instances: list[Instance] = []
         self.ok = False  # set once the run ended well: pooled instances go back then
 
@@ -85,7 +79,7 @@ class System:
         if self.pool is not None:
             md, unzipdir = self.pool.archive(component)
         else:
-            md, unzipdir = extract(component, self.root)
+            md, unzipdir = extract(component, None)
             self.stack.callback(shutil.rmtree, unzipdir, True)
             self.stack.callback(guards.forget_resources, unzipdir)
         library = f"{md.coSimulation.modelIdentifier}{LIBRARY_SUFFIX}"
