@@ -153,3 +153,51 @@ def test_timing_reports_each_component_and_the_chain(probe_fmus, tmp_path):
     assert "| chain: echo |" in done.stdout
     bad = run_cli("timing", str(path), "--components", "nosuch")
     assert bad.returncode == 2 and "no component 'nosuch'" in bad.stderr
+
+
+def test_an_interrupt_ends_a_slowly_paced_run_at_once(probe_fmus, tmp_path):
+    """At FACTOR 0.001 one 10 ms step is held for 10 s: SIGINT still ends the run within
+    about a second, with its partial result."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    path = _scenario(tmp_path, probe_fmus)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "cosim", "run", str(path), "--realtime", "0.001"]
+        + ["--out", str(tmp_path / "slow.csv"), "--quiet"],
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+    time.sleep(4.0)  # loaded and initialized: inside the first step's 10 s wait
+    sent = time.monotonic()
+    os.killpg(proc.pid, signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert time.monotonic() - sent < 3.0
+    assert (tmp_path / "slow.incomplete.csv").is_file()
+
+
+def test_a_stream_whose_datagrams_could_not_fit_is_refused_before_the_run(
+    probe_fmus, tmp_path, monkeypatch
+):
+    """The cap lowered here (65507 bytes would need thousands of columns)."""
+    from cosim import stream
+
+    monkeypatch.setattr(stream, "MAX_DATAGRAM", 100)
+    out = tmp_path / "out.csv"
+    done = run_cli(
+        "run",
+        str(_scenario(tmp_path, probe_fmus)),
+        "--out",
+        str(out),
+        "--stream",
+        "udp://127.0.0.1:9",
+    )
+    assert done.returncode == 2
+    (line,) = done.stderr.strip().splitlines()
+    assert "more than UDP's 100: record fewer columns" in line
+    assert not out.exists()

@@ -314,7 +314,7 @@ def _run(args: argparse.Namespace) -> int:
 
     label = Path(str(args.scenario)).stem
     watching: list = []
-    pacing = Pacing(args.realtime) if args.realtime is not None else None
+    pacing = Pacing(args.realtime, args.stop_token) if args.realtime is not None else None
     if pacing is not None:
         watching.append(pacing)
     if args.stream is not None:

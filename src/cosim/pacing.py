@@ -20,7 +20,10 @@ import numpy as np
 
 from .errors import InputError
 from .observers import Observer
+from .stop import StopToken
 from .system import System
+
+SLICE = 0.1  # [s] the longest sleep between looks at the stop token
 
 
 def quantiles(values: np.ndarray) -> dict[str, float | None]:
@@ -70,10 +73,11 @@ class StepTiming(Observer):
 class Pacing(StepTiming):
     """Communication points paced at ``factor`` times real time (1: real time)."""
 
-    def __init__(self, factor: float) -> None:
+    def __init__(self, factor: float, stop_token: StopToken | None = None) -> None:
         if not factor > 0:
             raise InputError(f"--realtime {factor!r}: give a factor > 0 (1 is real time)")
         self.factor = float(factor)
+        self.stop = stop_token  # a wait ends when it is set (the step loop then stops)
 
     def start(self, system: System, n_steps: int) -> None:
         super().start(system, n_steps)
@@ -86,8 +90,9 @@ class Pacing(StepTiming):
         deadline = self.wall0 + (t - self.t0) / self.factor
         now = time.perf_counter()
         if now < deadline:
-            time.sleep(deadline - now)
-            now = time.perf_counter()
+            while now < deadline and not self.stop:  # in slices: an interrupt is seen
+                time.sleep(min(deadline - now, SLICE))
+                now = time.perf_counter()
         else:  # the step ended late: a miss; the next deadline stays on the grid
             self.missed += 1
         self.lateness[k - 1] = max(now - deadline, 0.0)  # on time: the sleep's overshoot
