@@ -4,14 +4,19 @@ Each FMU bundles its wrapper script from ``fmus/``, the modules of the math (``a
 the FMU kit (``auv_fmu``) it imports, directly or not, and pythonfmu, so it runs without
 this repository. pythonfmu FMUs loaded into one process share one interpreter and
 ``sys.modules`` (pythonfmu issue #228), so the bundled script and packages get module names
-unique to the FMU and to the code's content hash. The model description is then completed
-with units (from the ``Var`` rows) and checked, and ``contracts.json`` beside the FMUs
-records every FMU's variables and the roles (``auv_fmu.roles``): the file ``python -m
-cosim check`` reads, and the source of ``docs/interface.md`` and the README's table.
+unique to the FMU, its FMI version and the code's content hash. The model description is
+then completed with units (from the ``Var`` rows) and checked, and ``contracts.json``
+beside the FMUs records every FMU's variables and the roles (``auv_fmu.roles``): the file
+``python -m cosim check`` reads, and the source of ``docs/interface.md`` and the README's
+table.
 
-Usage: ``python build.py [--out DIR]`` (default: ``$COSIM_FMU_DIR``, else ``build/fmus``);
-a variant of one FMU (say, a plant with other dynamics, importing ``auv`` and ``auv_fmu``
-like the scripts in ``fmus/``):
+``--fmi-version 3`` builds the same wrappers as FMI 3.0 co-simulation FMUs with
+pythonfmu3 (default folder ``build/fmus3``): the bundled copy of ``auv_fmu/target.py``
+says 3, so the kit maps the same ``Var`` rows to pythonfmu3 (:mod:`auv_fmu.fmi3`).
+
+Usage: ``python build.py [--out DIR] [--fmi-version 2|3]`` (default: ``$COSIM_FMU_DIR``,
+else ``build/fmus``; FMI 3.0: ``build/fmus3``); a variant of one FMU (say, a plant with
+other dynamics, importing ``auv`` and ``auv_fmu`` like the scripts in ``fmus/``):
 ``python build.py --script my_plant.py --model-id AUVPlant --out variants/``
 """
 
@@ -34,11 +39,17 @@ ROOT = Path(__file__).resolve().parent
 SOURCE = ROOT / "src"
 #: The packages an FMU may bundle (what its wrapper imports of them).
 BUNDLED = ("auv", "auv_fmu")
+#: The kit's module for each FMI version: an FMU bundles its own version's only.
+FACES = {2: "auv_fmu.fmi2", 3: "auv_fmu.fmi3"}
+#: The kit's module that says which FMI version it runs as, and its line in the source.
+TARGET = SOURCE / "auv_fmu" / "target.py"
+TARGET_LINE = "FMI_VERSION = 2"
 DEFAULT_OUT = (
     Path(os.environ["COSIM_FMU_DIR"])
     if os.environ.get("COSIM_FMU_DIR")
     else (ROOT / "build" / "fmus")
 )
+DEFAULT_OUT3 = ROOT / "build" / "fmus3"
 
 #: modelIdentifier -> wrapper script in fmus/
 FMUS = {
@@ -85,11 +96,12 @@ def _imports(path: Path, module: str) -> set[str]:
     return {name for name in found if _module_file(name) is not None}
 
 
-def bundled_files(script: Path) -> list[Path]:
-    """The files of ``auv`` and ``auv_fmu`` the wrapper needs: what it imports, what those
-    import, and each package's ``__init__``, sorted."""
+def bundled_files(script: Path, version: int = 2) -> list[Path]:
+    """The files of ``auv`` and ``auv_fmu`` the wrapper needs for FMI ``version``: what it
+    imports, what those import (but the other version's face), and each package's
+    ``__init__``, sorted."""
     todo = sorted(_imports(script, "__wrapper__"))
-    seen: set[str] = set()
+    seen: set[str] = {face for v, face in FACES.items() if v != version}
     while todo:
         name = todo.pop()
         if name in seen:
@@ -99,37 +111,66 @@ def bundled_files(script: Path) -> list[Path]:
         parents = [".".join(parts[:i]) for i in range(1, len(parts))]
         todo += [p for p in parents if p not in seen]
         todo += sorted(_imports(_module_file(name), name) - seen)
-    return sorted({_module_file(n) for n in seen})
+    other = {face for v, face in FACES.items() if v != version}
+    return sorted({_module_file(n) for n in seen - other})
 
 
-def content_hash(script: Path) -> str:
-    """Hash of the wrapper, the modules it bundles and pythonfmu's version."""
+def _builder(version: int):
+    """pythonfmu (FMI 2.0) or pythonfmu3 (FMI 3.0)."""
     import pythonfmu
+    import pythonfmu3
 
-    digest = hashlib.sha256(pythonfmu.__version__.encode())
+    return pythonfmu if version == 2 else pythonfmu3
+
+
+def content_hash(script: Path, version: int = 2) -> str:
+    """Hash of the wrapper, the modules it bundles, the FMI version and its builder's
+    version: an FMI 2.0 and an FMI 3.0 build of one wrapper never share module names."""
+    builder = _builder(version)
+    digest = hashlib.sha256(f"{builder.__name__} {builder.__version__} {version}".encode())
     digest.update(script.read_bytes())
-    for path in bundled_files(script):
+    for path in bundled_files(script, version):
         digest.update(path.relative_to(SOURCE).as_posix().encode())
         digest.update(path.read_bytes())
     return digest.hexdigest()[:12]
 
 
-def stage(model_id: str, script: Path, where: Path) -> tuple[Path, Path]:
+def stage(model_id: str, script: Path, where: Path, version: int = 2) -> tuple[Path, Path]:
     """Copy the wrapper and the modules it needs, under one package whose name is unique to
-    the FMU and its content, into ``where``; imports of them are rewritten to match."""
-    tag = content_hash(script)
+    the FMU, its FMI version and its content, into ``where``; imports of them are rewritten
+    to match. For FMI 3.0 the copy of ``auv_fmu/target.py`` says 3, and the script ends
+    with the line by which pythonfmu3 finds the FMU's class."""
+    tag = content_hash(script, version)
     package_name = f"auv_{model_id.lower()}_{tag}"
     package_dir = where / package_name
     package_dir.mkdir()
     (package_dir / "__init__.py").write_text("")
-    for path in bundled_files(script):
+    for path in bundled_files(script, version):
         target = package_dir / path.relative_to(SOURCE)
         target.parent.mkdir(parents=True, exist_ok=True)
-        target.write_text(IMPORT.sub(rf"\1\2 {package_name}.\3", path.read_text()))
+        text = IMPORT.sub(rf"\1\2 {package_name}.\3", path.read_text())
+        if path == TARGET:
+            assert text.count(TARGET_LINE) == 1, f"{TARGET} must hold {TARGET_LINE!r} once"
+            text = text.replace(TARGET_LINE, f"FMI_VERSION = {version}")
+        target.write_text(text)
     source = IMPORT.sub(rf"\1\2 {package_name}.\3", script.read_text())
+    if version == 3:
+        source += fmi3_entry(model_id)
     staged = where / f"{script.stem}_{tag}.py"
     staged.write_text(source)
     return staged, package_dir
+
+
+def fmi3_entry(model_id: str) -> str:
+    """What an FMI 3.0 wrapper ends with: pythonfmu3 takes the FMU's class from the first
+    line ``class NAME(... Fmi3Slave ...):`` of the script, so the class is declared again
+    under its own name with that base named (it has it already: the MRO is unchanged)."""
+    return (
+        "\n\n# Added by build.py: pythonfmu3 finds the FMU's class by this line.\n"
+        "from pythonfmu3 import Fmi3Slave  # noqa: E402\n\n\n"
+        f"class {model_id}({model_id}, Fmi3Slave):\n"
+        f"    __doc__ = {model_id}.__doc__\n"
+    )
 
 
 def add_units(fmu: Path, variables, units: dict[str, dict[str, int]]) -> None:
@@ -169,17 +210,29 @@ def add_units(fmu: Path, variables, units: dict[str, dict[str, int]]) -> None:
     tmp.replace(fmu)
 
 
-def build_fmu(script: Path, model_id: str, out: Path) -> Path:
-    """Build the FMU whose wrapper class ``model_id`` is in ``script`` into ``out``."""
-    from pythonfmu import FmuBuilder
-
+def build_fmu(script: Path, model_id: str, out: Path, version: int = 2) -> Path:
+    """Build the FMU whose wrapper class ``model_id`` is in ``script`` into ``out``, for
+    FMI ``version`` (2 or 3)."""
+    builder = _builder(version)
+    FmuBuilder = builder.FmuBuilder  # noqa: N806 (the builders' class)
     if not FmuBuilder.has_binary():  # e.g. an FMU's bundled pythonfmu shadows the real one
         raise SystemExit(
-            f"build.py: pythonfmu at {FmuBuilder.__module__} has no binaries; "
+            f"build.py: {builder.__name__} at {FmuBuilder.__module__} has no binaries; "
             "build in a fresh process"
         )
     with tempfile.TemporaryDirectory(prefix="auv-cosim-build-") as tmp:
-        staged, package_dir = stage(model_id, script, Path(tmp))
+        staged, package_dir = stage(model_id, script, Path(tmp), version)
+        if version == 3:
+            fmu = FmuBuilder.build_FMU(
+                staged,
+                dest=out,
+                project_files=[package_dir],
+                needsExecutionTool=False,
+                canHandleVariableCommunicationStepSize=True,
+                canGetAndSetFMUState=True,
+                canSerializeFMUState=True,
+            )
+            return check_fmi3(Path(fmu))
         fmu = FmuBuilder.build_FMU(
             staged,
             dest=out / f"{model_id}.fmu",
@@ -193,6 +246,16 @@ def build_fmu(script: Path, model_id: str, out: Path) -> Path:
     units = sys.modules[f"{package_dir.name}.auv_fmu.slave"].UNITS
     add_units(Path(fmu), variables, units)
     return Path(fmu)
+
+
+def check_fmi3(fmu: Path) -> Path:
+    """``fmu``, once its model description says FMI 3.0 co-simulation with state."""
+    with zipfile.ZipFile(fmu) as archive:
+        root = ET.fromstring(archive.read("modelDescription.xml"))
+    cs = root.find("CoSimulation")
+    if root.get("fmiVersion") != "3.0" or cs is None or cs.get("canGetAndSetFMUState") != "true":
+        raise SystemExit(f"build.py: {fmu} is not the FMI 3.0 co-simulation FMU expected")
+    return fmu
 
 
 def _wrapper_class(model_id: str, script: Path):
@@ -340,8 +403,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--out",
         type=Path,
-        default=DEFAULT_OUT,
-        help=f"output folder (default {DEFAULT_OUT}: $COSIM_FMU_DIR if set)",
+        help=f"output folder (default {DEFAULT_OUT}: $COSIM_FMU_DIR if set; "
+        f"FMI 3.0: {DEFAULT_OUT3})",
+    )
+    parser.add_argument(
+        "--fmi-version",
+        type=int,
+        choices=(2, 3),
+        default=2,
+        help="FMI 2.0 (pythonfmu, the default) or 3.0 co-simulation FMUs (pythonfmu3)",
     )
     parser.add_argument(
         "--interface",
@@ -355,6 +425,8 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--model-id", help="class name in --script (its modelIdentifier)")
     args = parser.parse_args(argv)
+    if args.out is None:
+        args.out = DEFAULT_OUT3 if args.fmi_version == 3 else DEFAULT_OUT
     if args.interface:
         document = contract()
         args.interface.write_text(interface_markdown(document))
@@ -367,11 +439,12 @@ def main(argv: list[str] | None = None) -> int:
     if args.script or args.model_id:
         if not (args.script and args.model_id):
             parser.error("--script and --model-id go together")
-        print(f"built {build_fmu(args.script.resolve(), args.model_id, args.out)}")
+        built = build_fmu(args.script.resolve(), args.model_id, args.out, args.fmi_version)
+        print(f"built {built}")
         return 0
     args.out.mkdir(parents=True, exist_ok=True)
     for model_id in FMUS:
-        path = build_fmu(ROOT / "fmus" / FMUS[model_id], model_id, args.out)
+        path = build_fmu(ROOT / "fmus" / FMUS[model_id], model_id, args.out, args.fmi_version)
         print(f"built {path}")
     print(f"wrote {write_contract(args.out, contract())}")
     return 0

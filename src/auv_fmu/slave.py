@@ -1,29 +1,33 @@
-"""FMI interface declared once, as data, and the pythonfmu base class of the FMUs.
+"""The base class of the FMUs, on pythonfmu (FMI 2.0) or pythonfmu3 (FMI 3.0).
 
 Each FMU script in ``fmus/`` lists its variables as :class:`Var` rows; :class:`ModelSlave`
-registers them with pythonfmu, keeps the parameter objects in sync with the parameter
-values, and implements the stepping convention of :mod:`auv.components`:
+registers them with pythonfmu or pythonfmu3 (:mod:`auv_fmu.target` says which; the faces
+:mod:`auv_fmu.fmi2` and :mod:`auv_fmu.fmi3` map the rows), keeps the parameter objects in
+sync with the parameter values, and implements the stepping convention of
+:mod:`auv.components`:
 
 * outputs are a function of the inputs and the state, recomputed when read after a set
   (direct feedthrough, also during initialization mode);
 * ``do_step(t, h)`` advances the state from t to t + h with the inputs held, then computes
   the outputs at t + h.
 
-``get_real``/``set_real`` are faster than pythonfmu's (one Python getter or setter call per
-variable): the variables are plain instance attributes, read and written through the
-instance dictionary in one pass, with the same FMI semantics (a reference that is not a
-Real still raises pythonfmu's error).
+``get_real``/``set_real`` (FMI 3.0: ``get_float64``/``set_float64``) are faster than
+pythonfmu's (one Python getter or setter call per variable): the variables are plain
+instance attributes, read and written through the instance dictionary in one pass, with the
+same FMI semantics (a reference that is not a Real raises ``TypeError``).
 
-Bad data never raises: pythonfmu 0.7 turns any exception escaping an FMU call into
-``fmi2Fatal`` and a ``do_step`` returning False into ``fmi2Discard``. So a non-finite Real
-set as input or parameter, a failure while computing outputs (the math runs on plain
-floats, which raise on a zero mass or an overflow; the outputs become NaN) or while
+Bad data never raises: pythonfmu 0.7 and pythonfmu3 turn any exception escaping an FMU call
+into ``fmi2Fatal``/``fmi3Fatal`` and a ``do_step`` returning False into a discard. So a
+non-finite Real set as input or parameter, a failure while computing outputs (the math runs
+on plain floats, which raise on a zero mass or an overflow; the outputs become NaN) or while
 configuring (an unknown trajectory name), is logged as an error naming the variable and
 value, and the next ``do_step`` is refused. ``do_step`` also refuses a step size that is not
 positive, a communication point that is not the FMU's time (within
 :data:`TIME_TOLERANCE`), and any failure of the step itself, each with its reason logged.
 
-``build.py`` reads the same rows to add units to the model description.
+pythonfmu3 0.3.4 never passes the start time of ``fmi3EnterInitializationMode`` to Python:
+an FMU that was never told its start time takes the first step's communication point as
+its time (with a warning if that is not 0, the time its initial outputs were computed at).
 """
 
 from __future__ import annotations
@@ -31,86 +35,25 @@ from __future__ import annotations
 import ctypes
 import sys
 from collections.abc import Iterable
-from dataclasses import dataclass
 from math import isfinite
-from typing import ClassVar, Literal
+from typing import ClassVar
 
-from pythonfmu import (
-    Boolean,
-    DefaultExperiment,
-    Fmi2Causality,
-    Fmi2Slave,
-    Fmi2Variability,
-    Real,
-    String,
-)
-from pythonfmu.enums import Fmi2Initial, Fmi2Status
+from .target import FMI_VERSION
+from .variables import UNITS, Var, inputs, nonnegative
 
-Causality = Literal["input", "output", "parameter", "local"]
+if FMI_VERSION == 3:
+    from . import fmi3 as face
+else:
+    from . import fmi2 as face  # type: ignore[no-redef]
+
+__all__ = ["UNITS", "ModelSlave", "Var", "inputs", "nonnegative"]
 #: A communication point matches the FMU's clock within this much, relative to max(1, |t|)
 #: (ecos accumulates its time as t += h).
 TIME_TOLERANCE = 1e-9
 _INTERNAL = "__auv_cosim_internal__"
 
 
-@dataclass(frozen=True)
-class Var:
-    """One FMU variable: name, causality, unit (SI symbol, '1' for none), description, start.
-
-    The FMI type follows from the start value (bool -> Boolean, str -> String, else Real).
-    ``fixed`` parameters can only change before the end of initialization.
-    """
-
-    name: str
-    causality: Causality
-    unit: str
-    description: str
-    start: float | bool | str = 0.0
-    fixed: bool = False
-    min: float | None = None  # only where the value can never leave the range
-    max: float | None = None
-
-    @property
-    def type_name(self) -> str:
-        """FMI type: 'Real', 'Boolean' or 'String'."""
-        if isinstance(self.start, bool):
-            return "Boolean"
-        if isinstance(self.start, str):
-            return "String"
-        return "Real"
-
-    def described(self) -> str:
-        """Description, with the unit appended for Reals (for tools that ignore units)."""
-        return f"{self.description} [{self.unit}]" if self.type_name == "Real" else self.description
-
-    def to_pythonfmu(self) -> Real | Boolean | String:
-        """The pythonfmu variable object for this row."""
-        cls = {"Real": Real, "Boolean": Boolean, "String": String}[self.type_name]
-        causality = Fmi2Causality[self.causality]
-        kwargs: dict = {"causality": causality, "description": self.described()}
-        if self.causality == "parameter":
-            kwargs["variability"] = Fmi2Variability.fixed if self.fixed else Fmi2Variability.tunable
-        else:
-            discrete = self.type_name != "Real"
-            kwargs["variability"] = (
-                Fmi2Variability.discrete if discrete else Fmi2Variability.continuous
-            )
-            if self.causality in ("output", "local"):
-                kwargs["initial"] = Fmi2Initial.exact
-        return cls(self.name, **kwargs)
-
-
-def nonnegative(name: str, unit: str, description: str, start: float) -> Var:
-    """A Real parameter that is physically >= 0 (mass, drag, gain, size): ``min = 0``."""
-    return Var(name, "parameter", unit, description, start, min=0.0)
-
-
-def inputs(*names: str, unit: str, description: str) -> tuple[Var, ...]:
-    """Several Real inputs sharing a unit; ``description`` may contain ``{name}``."""
-    return tuple(Var(n, "input", unit, description.format(name=n)) for n in names)
-
-
-class ModelSlave(Fmi2Slave):
+class ModelSlave(face.Base):
     """Base of the FMU wrappers: registers ``VARIABLES`` and runs the stepping convention.
 
     Subclasses implement :meth:`configure` (build the math objects from the parameter
@@ -122,24 +65,31 @@ class ModelSlave(Fmi2Slave):
     author = "auv-cosim"
     license = "MIT"
     #: The paper's longer scenario (helix): 60 s at h = 0.01 s.
-    default_experiment = DefaultExperiment(start_time=0.0, stop_time=60.0, step_size=0.01)
+    default_experiment = face.Experiment(start_time=0.0, stop_time=60.0, step_size=0.01)
 
     def __init_subclass__(cls, **kwargs) -> None:
         super().__init_subclass__(**kwargs)
-        _keep_module_alive(cls.__module__)
+        if face.RERUNS_SCRIPT:
+            _keep_module_alive(cls.__module__)
 
     def __init__(self, **kwargs) -> None:
         super().__init__(**kwargs)
+        for name in ("author", "license", "default_experiment"):  # pythonfmu3 sets None
+            setattr(self, name, getattr(type(self), name))
         self.description = (self.__class__.__doc__ or type(self).__name__).strip().splitlines()[0]
         for var in self.VARIABLES:
             setattr(self, var.name, var.start)
-            self.register_variable(var.to_pythonfmu())
+            self.register_variable(face.variable(var))
         self._parameter_refs = frozenset(
-            vr for vr, v in self.vars.items() if v.causality == Fmi2Causality.parameter
+            vr for vr, v in self.vars.items() if v.causality == face.PARAMETER
         )
-        self._real_names = {vr: v.name for vr, v in self.vars.items() if isinstance(v, Real)}
+        self._real_names = {vr: v.name for vr, v in self.vars.items() if isinstance(v, face.FLOAT)}
         self._outputs = tuple(v.name for v in self.VARIABLES if v.causality == "output")
+        face.declare_time(self)  # FMI 3.0's independent variable, after the rows'
+        units = used_units(self.VARIABLES) + face.TIME_UNITS
+        face.declare_units(self, {u: UNITS[u] for u in sorted(set(units))})
         self.time = 0.0
+        self._clock_set = False  # has the master told this FMU its start time?
         self._refused: str | None = None  # why the next do_step is refused
         self._initializing = True
         self._params_dirty = True
@@ -170,6 +120,7 @@ class ModelSlave(Fmi2Slave):
         state = super()._get_fmu_state()  # every variable's value, by name
         state[_INTERNAL] = {
             "time": self.time,
+            "clock_set": self._clock_set,
             "initializing": self._initializing,
             "model": self.save_state(),
         }
@@ -182,6 +133,7 @@ class ModelSlave(Fmi2Slave):
         self.configure()  # parameters came back through the setters
         self._params_dirty = False
         self.time = internal["time"]
+        self._clock_set = internal["clock_set"]
         self._initializing = internal["initializing"]
         self.restore_state(internal["model"])
         self.compute_outputs()
@@ -199,14 +151,14 @@ class ModelSlave(Fmi2Slave):
 
     def _refuse(self, reason: str) -> bool:
         """Log ``reason`` as an error and refuse the step (pythonfmu: fmi2Discard)."""
-        self.log(reason, Fmi2Status.error)
+        self.log(reason, face.ERROR)
         return False
 
     def _defer(self, reason: str) -> None:
         """Log ``reason`` as an error now; the next ``do_step`` is refused with it."""
         if self._refused is None:
             self._refused = reason
-            self.log(reason, Fmi2Status.error)
+            self.log(reason, face.ERROR)
 
     def _check_finite(self, vrs, values) -> None:
         if isfinite(sum(values)):  # one pass; inf - inf and NaN both give NaN
@@ -238,8 +190,9 @@ class ModelSlave(Fmi2Slave):
         if not self._params_dirty and not self._parameter_refs.isdisjoint(vrs):
             self._params_dirty = True
 
-    def setup_experiment(self, start_time, stop_time, tolerance) -> None:
+    def setup_experiment(self, start_time, stop_time=None, tolerance=None) -> None:
         self.time = float(start_time)
+        self._clock_set = True
 
     def exit_initialization_mode(self) -> None:
         self._refresh()
@@ -253,6 +206,15 @@ class ModelSlave(Fmi2Slave):
             return self._refuse(
                 f"step size {step_size!r} at t = {current_time!r}: it must be a positive number"
             )
+        if not self._clock_set:  # pythonfmu3 passes no start time: the first step's it is
+            self._clock_set = True
+            if current_time != self.time:
+                self.log(
+                    f"start time {current_time!r} taken from the first step: the outputs "
+                    f"during initialization were those at t = {self.time!r}",
+                    face.WARNING,
+                )
+                self.time = float(current_time)
         if not abs(current_time - self.time) <= TIME_TOLERANCE * max(1.0, abs(self.time)):
             return self._refuse(
                 f"communication point t = {current_time!r} does not match "
@@ -279,7 +241,7 @@ class ModelSlave(Fmi2Slave):
         try:
             self.__dict__.update(zip(map(self._real_names.__getitem__, vrs), values))
         except KeyError:
-            super().set_real(vrs, values)  # pythonfmu's error for a reference not a Real
+            raise TypeError(_not_real(vrs, self._real_names)) from None
         self._check_finite(vrs, values)
         self._mark(vrs)
 
@@ -297,7 +259,26 @@ class ModelSlave(Fmi2Slave):
         try:
             return list(map(self.__dict__.__getitem__, map(self._real_names.__getitem__, vrs)))
         except KeyError:
-            return super().get_real(vrs)  # pythonfmu's error for a reference not a Real
+            raise TypeError(_not_real(vrs, self._real_names)) from None
+
+    # FMI 3.0 names of the same calls (pythonfmu3)
+    set_float64 = set_real
+    get_float64 = get_real
+
+
+def used_units(variables: Iterable[Var]) -> list[str]:
+    """The unit symbols of the Real ``variables``, sorted; one missing from
+    :data:`~auv_fmu.variables.UNITS` is a ``KeyError`` naming it."""
+    used = sorted({v.unit for v in variables if v.type_name == "Real"})
+    missing = [u for u in used if u not in UNITS]
+    if missing:
+        raise KeyError(f"unit(s) {', '.join(missing)} missing from auv_fmu.variables.UNITS")
+    return used
+
+
+def _not_real(vrs, reals: dict[int, str]) -> str:
+    bad = next(vr for vr in vrs if vr not in reals)
+    return f"Variable with valueReference={bad} is not of type Real!"
 
 
 def _keep_module_alive(name: str) -> None:
@@ -320,25 +301,3 @@ def _keep_module_alive(name: str) -> None:
 def _reason(exc: Exception) -> str:
     text = str(exc)
     return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
-
-
-#: SI base-unit exponents of every unit symbol the FMUs use (FMI 2.0 ``BaseUnit``).
-UNITS: dict[str, dict[str, int]] = {
-    "1": {},
-    "s": {"s": 1},
-    "1/s": {"s": -1},
-    "m": {"m": 1},
-    "rad": {"rad": 1},
-    "m/s": {"m": 1, "s": -1},
-    "rad/s": {"rad": 1, "s": -1},
-    "m/s2": {"m": 1, "s": -2},
-    "rad/s2": {"rad": 1, "s": -2},
-    "kg": {"kg": 1},
-    "kg.m2": {"kg": 1, "m": 2},
-    "kg/s": {"kg": 1, "s": -1},
-    "kg/m": {"kg": 1, "m": -1},
-    "N": {"kg": 1, "m": 1, "s": -2},
-    "N/m": {"kg": 1, "s": -2},
-    "N.m": {"kg": 1, "m": 2, "s": -2},
-    "N.m.s": {"kg": 1, "m": 2, "s": -1},
-}

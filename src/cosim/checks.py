@@ -11,6 +11,7 @@ from fmpy.model_description import ScalarVariable
 
 from .errors import InputError
 from .events import CONNECTION
+from .fmi import is_real, kind
 from .parameters import ParameterValue
 from .pool import component_description
 from .scenario import Component, Connection, Scenario
@@ -18,19 +19,20 @@ from .scenario import Component, Connection, Scenario
 
 def coerce_value(var: ScalarVariable, value: Any, where: str) -> ParameterValue:
     """``value`` as the variable's type, or an :class:`InputError` saying ``where``."""
-    if var.type == "Real":
+    type_ = kind(var)
+    if type_ == "Real":
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise InputError(f"{where} is Real: give a number, not {value!r}")
         return float(value)
-    if var.type == "Boolean":
+    if type_ == "Boolean":
         if not isinstance(value, bool):
             raise InputError(f"{where} is Boolean: give true or false, not {value!r}")
         return value
-    if var.type == "String":
+    if type_ == "String":
         if not isinstance(value, str):
             raise InputError(f"{where} is a String: give text, not {value!r}")
         return value
-    if var.type in ("Integer", "Enumeration"):
+    if type_ in ("Integer", "Enumeration"):
         if (
             not isinstance(value, int | float)
             or isinstance(value, bool)
@@ -82,12 +84,12 @@ def connection_error(
     inp: ScalarVariable | None,
 ) -> str | None:
     """Why ``conn`` cannot join ``out`` (of ``source``) to ``inp`` (of ``target``), or None."""
-    if out is None or out.causality != "output" or out.type != "Real":
+    if out is None or out.causality != "output" or not is_real(out):
         return (
             f"connection {conn}: {conn.source} ({source.fmu.name}) has no Real output "
             f"{conn.source_var!r}"
         )
-    if inp is None or inp.causality != "input" or inp.type != "Real":
+    if inp is None or inp.causality != "input" or not is_real(inp):
         return (
             f"connection {conn}: {conn.target} ({target.fmu.name}) has no Real input "
             f"{conn.target_var!r}"
@@ -102,7 +104,7 @@ def record_error(
     Real output of ``component``, or None."""
     var = item.partition(".")[2]
     found = variables.get(var)
-    if var == "*" or (found is not None and found.causality == "output" and found.type == "Real"):
+    if var == "*" or (found is not None and found.causality == "output" and is_real(found)):
         return None
     return (
         f"record entry {item!r}: {component.name} ({component.fmu.name}) has no Real output {var!r}"
@@ -206,7 +208,7 @@ def _check_variable(
     var = variables[component].get(variable)
     if var is None:
         raise InputError(f"{where}: {component} has no variable {variable!r}")
-    if var.type != "Real":
+    if not is_real(var):
         raise InputError(f"{where}: {component}.{variable} is {var.type}; events change Reals")
     if var.causality == "input" or connected:
         return

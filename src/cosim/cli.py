@@ -26,7 +26,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from . import __version__, api, plugins, process_guard, progress
+from . import __version__, api, paths, plugins, process_guard, progress
 from . import scenario as scenarios
 from .errors import CosimError, InputError
 from .stop import StopToken
@@ -63,6 +63,14 @@ def _engine_options(parser: argparse.ArgumentParser) -> None:
 
 
 def parameter_options(parser: argparse.ArgumentParser) -> None:
+    """The options that say what a scenario runs with: FMU folder, parameter sets, --set."""
+    parser.add_argument(
+        "--fmu-dir",
+        type=Path,
+        metavar="DIR",
+        help="take the FMUs a scenario names (e.g. AUVPlant) from DIR, not the build folder "
+        "(e.g. build/fmus3, the FMI 3.0 builds); as COSIM_FMU_DIR",
+    )
     parser.add_argument(
         "--parameters",
         type=Path,
@@ -554,18 +562,8 @@ def _main(argv: list[str] | None, stop: StopToken) -> int:
             "sweep": _sweep,
             "tune": _tune,
         }.get(args.command)
-        if engine is not None:
-            code = engine(args)
-            produced = getattr(args, "produced", None)
-            for option in plugins.registry().options:
-                if code == 0 and option.command == args.command and option.finish and produced:
-                    option.finish(args, produced)
-            return code
-        registered = plugins.registry().commands.get(args.command)
-        if registered is not None:
-            return registered.run(args)
-        _parser().print_help()
-        return 2
+        with paths.fmu_dir_of(getattr(args, "fmu_dir", None)):
+            return _dispatch(args, engine)
     except CosimError as exc:
         progress.end_line()
         message = _one_line(str(exc))
@@ -578,6 +576,22 @@ def _main(argv: list[str] | None, stop: StopToken) -> int:
         progress.end_line()
         sys.stderr.write("cosim: interrupted\n")
         return 130
+
+
+def _dispatch(args: argparse.Namespace, engine) -> int:
+    """Run the parsed command: one of the engine's, or one a plugin registered."""
+    if engine is not None:
+        code = engine(args)
+        produced = getattr(args, "produced", None)
+        for option in plugins.registry().options:
+            if code == 0 and option.command == args.command and option.finish and produced:
+                option.finish(args, produced)
+        return code
+    registered = plugins.registry().commands.get(args.command)
+    if registered is not None:
+        return registered.run(args)
+    _parser().print_help()
+    return 2
 
 
 def _one_line(message: str) -> str:

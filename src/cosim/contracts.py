@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from . import paths
+from . import fmi, paths
 from .errors import InputError
 from .fmu_files import model_description
 
@@ -115,13 +115,13 @@ def problems(fmu: Path, role: RoleContract) -> tuple[list[str], list[str]]:
             found.append(f"missing {causality} {name} ({kind})")
         elif var.causality != causality:
             found.append(f"{name} is {var.causality}, expected {causality}")
-        elif var.type != kind:
+        elif fmi.kind(var) != kind:
             found.append(f"{name} is {var.type}, expected {kind}")
     optional = []
     for name, (causality, kind) in role.optional.items():
         var = have.get(name)
         if var is None:
             optional.append(f"no {causality} {name} ({kind}): left unconnected")
-        elif var.causality != causality or var.type != kind:
+        elif var.causality != causality or fmi.kind(var) != kind:
             found.append(f"{name} is {var.causality} {var.type}, expected {causality} {kind}")
     return found, optional

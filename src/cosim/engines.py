@@ -25,6 +25,7 @@ import pandas as pd
 
 from .api import prepare
 from .errors import SimulationError
+from .fmi import is_real
 from .fmu_files import model_description
 from .results import Result
 from .scenario import Scenario
@@ -48,7 +49,7 @@ def _outputs(variables: dict[str, dict]) -> list[tuple[str, str]]:
         (comp, name)
         for comp, vs in variables.items()
         for name, v in vs.items()
-        if v.causality == "output" and v.type == "Real"
+        if v.causality == "output" and is_real(v)
     ]
 
 

@@ -1,4 +1,5 @@
-"""Reading an FMU file's model description: the one check that a file is a usable FMU."""
+"""Reading an FMU file's model description: the one check that a file is a usable FMU
+(FMI 2.0 or 3.0 co-simulation, with nothing this master cannot run: :mod:`cosim.fmi`)."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ from fmpy import read_model_description
 from fmpy.model_description import ModelDescription
 
 from .errors import CosimError, ResourceError
+from .fmi import unsupported
 
 #: The largest model description read (the shipped FMUs': 4 KiB to 14 KiB) and the most
 #: variables an FMU may declare (theirs: 10 to 49), so that a hostile or broken FMU cannot
@@ -20,8 +22,9 @@ MAX_VARIABLES = 100_000
 def model_description(
     path: Path, error: type[CosimError] = ResourceError, owner: str = ""
 ) -> ModelDescription:
-    """The model description of the FMI 2.0 co-simulation FMU at ``path``, or ``error``
-    naming why not (missing, unreadable, another FMI version or kind). ``owner`` (e.g.
+    """The model description of the FMI 2.0 or 3.0 co-simulation FMU at ``path``, or
+    ``error`` naming why not (missing, unreadable, another FMI version or kind, or what an
+    FMI 3.0 FMU needs that the master lacks). ``owner`` (e.g.
     ``of component 'x'``) goes into the message."""
     path = Path(path)
     label = f"FMU {path}" + (f" {owner}" if owner else "")
@@ -36,26 +39,36 @@ def model_description(
                     f"than {MAX_DESCRIPTION_BYTES // 2**20} MiB; refused"
                 )
             with archive.open("modelDescription.xml") as xml:
-                declared = _count(xml, b"<ScalarVariable")
+                scalars, references = _count(xml, (b"<ScalarVariable", b"valueReference="))
+        # FMI 2.0 has one ScalarVariable per variable; FMI 3.0 names the types, and its
+        # structure refers to variables by valueReference as well: both are bounded.
+        declared, what = (scalars, "variables") if scalars else (references, "value references")
         if declared > MAX_VARIABLES:
-            raise error(
-                f"{label} declares {declared} variables, more than {MAX_VARIABLES}; refused"
-            )
+            raise error(f"{label} declares {declared} {what}, more than {MAX_VARIABLES}; refused")
         md = read_model_description(str(path), validate=False)
     except CosimError:
         raise
     except Exception as exc:  # fmpy raises plain Exceptions for broken archives
         raise error(f"{label} is not a readable FMU: {exc}") from None
-    if md.fmiVersion != "2.0" or md.coSimulation is None:
-        raise error(f"{label} is not an FMI 2.0 co-simulation FMU")
+    if md.fmiVersion not in ("2.0", "3.0"):
+        raise error(
+            f"{label} is FMI {md.fmiVersion}: the master runs FMI 2.0 and 3.0 co-simulation FMUs"
+        )
+    problem = unsupported(md)
+    if problem:
+        raise error(f"{label} is FMI {md.fmiVersion} but {problem}")
     return md
 
 
-def _count(stream, token: bytes, chunk: int = 2**20) -> int:
-    """How often ``token`` occurs in ``stream``, read in chunks (before any parse)."""
-    found, tail = 0, b""
+def _count(stream, tokens: tuple[bytes, ...], chunk: int = 2**20) -> list[int]:
+    """How often each of ``tokens`` occurs in ``stream``, read in chunks (before any
+    parse)."""
+    found, tail = [0] * len(tokens), b""
+    keep = max(map(len, tokens)) - 1
     while block := stream.read(chunk):
         data = tail + block
-        found += data.count(token)
-        tail = data[-(len(token) - 1) :]  # too short to hold a token: none counted twice
+        for i, token in enumerate(tokens):
+            # a token ending in the kept tail was counted with the block before
+            found[i] += data.count(token) - tail.count(token)
+        tail = data[-keep:]  # too short to hold the longest token
     return found

@@ -1,10 +1,11 @@
 """One FMU instance of a run: its model description, its exchange buffers and its calls.
 
 Each FMU gets one ``fmi2SetReal`` (all its inputs), one ``fmi2DoStep`` and one
-``fmi2GetReal`` (all its outputs) per macro step, called through the typed ctypes function
-pointers (each status checked) with preallocated arrays: an FMU's ``fmi2GetReal`` writes
-straight into its slice of the one output buffer, its inputs are gathered from that buffer
-with one ``numpy.take``. Nothing here allocates per step.
+``fmi2GetReal`` (all its outputs) per macro step (FMI 3.0: ``fmi3SetFloat64``,
+``fmi3DoStep``, ``fmi3GetFloat64``), called through the typed ctypes function pointers
+(each status checked) with preallocated arrays and arguments: an FMU's get writes straight
+into its slice of the one output buffer, its inputs are gathered from that buffer with one
+``numpy.take``. Nothing here allocates per step.
 """
 
 from __future__ import annotations
@@ -16,10 +17,11 @@ from typing import Any
 
 import numpy as np
 from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import FMU2Slave, fmi2Real, fmi2ValueReference
+from fmpy.fmi2 import fmi2Real, fmi2ValueReference
 from fmpy.model_description import ModelDescription, ScalarVariable
 
 from .errors import SimulationError
+from .fmi import Api, api
 from .scenario import Component
 
 
@@ -43,7 +45,7 @@ class Instance:
     unzipdir: str
     variables: dict[str, ScalarVariable]
     outputs: list[ScalarVariable]
-    slave: FMU2Slave | None = None
+    slave: Any = None  # fmpy's FMU2Slave or FMU3Slave
     log: list[str] = field(default_factory=list)
     errors: list[str] = field(default_factory=list)  # messages logged with status >= error
     fatal: bool = False  # the FMU returned fmi2Fatal: no further call on its instances
@@ -56,6 +58,11 @@ class Instance:
     @property
     def name(self) -> str:
         return self.component.name
+
+    @property
+    def api(self) -> Api:
+        """The calls of this FMU's FMI version."""
+        return api(self.md)
 
     def bind(self, inputs: list[int], sources: list[int], out_start: int) -> None:
         """Preallocate the set/get arrays: ``inputs`` vrs fed from buffer ``sources``."""
@@ -72,9 +79,14 @@ class Instance:
             ctypes.byref(buffer, 8 * self.out_start), ctypes.POINTER(fmi2Real)
         )
         assert self.slave is not None
-        dll = self.slave.dll
+        calls, dll = self.api, self.slave.dll
         self.handle = self.slave.component
-        self.c_set, self.c_step, self.c_get = (dll.fmi2SetReal, dll.fmi2DoStep, dll.fmi2GetReal)
+        self.names = (calls.set_real, calls.do_step, calls.get_real)
+        self.c_set, self.c_step, self.c_get = (getattr(dll, n) for n in self.names)
+        self.set_tail, self.get_tail = calls.value_tail(self.n_in), calls.value_tail(self.n_out)
+        self.step_tail = calls.step_tail()
+        #: FMI 3.0's terminateSimulation flag, set by the FMU in a step
+        self.terminate_flag = self.step_tail[2]._obj if len(self.step_tail) > 1 else None
 
     def set_inputs(self, view: np.ndarray) -> None:
         """Gather the inputs from the output buffer ``view`` and set them (one call)."""
@@ -83,22 +95,32 @@ class Instance:
             if self.forced:
                 for position, feed in self.forced.items():
                     self.in_view[position] = feed(float(self.in_view[position]))
-            status = self.c_set(self.handle, self.in_vr, self.n_in, self.in_values)
+            status = self.c_set(self.handle, self.in_vr, self.n_in, self.in_values, *self.set_tail)
             if status > 1:
-                raise FMICallException("fmi2SetReal", status)
+                raise FMICallException(self.names[0], status)
 
     def get_outputs(self) -> None:
         """Read every output into its slice of the buffer (one call)."""
         if self.n_out:
-            status = self.c_get(self.handle, self.out_vr, self.n_out, self.out_ptr)
+            status = self.c_get(self.handle, self.out_vr, self.n_out, self.out_ptr, *self.get_tail)
             if status > 1:
-                raise FMICallException("fmi2GetReal", status)
+                raise FMICallException(self.names[2], status)
 
     def step(self, t: float, h: float) -> None:
-        """``fmi2DoStep`` from ``t`` over ``h``."""
-        status = self.c_step(self.handle, t, h, 1)
+        """``fmi2DoStep``/``fmi3DoStep`` from ``t`` over ``h``."""
+        status = self.c_step(self.handle, t, h, *self.step_tail)
         if status > 1:
-            raise FMICallException("fmi2DoStep", status)
+            raise FMICallException(self.names[1], status)
+        if self.terminate_flag is not None and self.terminate_flag.value:
+            raise TerminateRequested(self.names[1])
+
+
+class TerminateRequested(FMICallException):
+    """An FMI 3.0 step returned ``terminateSimulation = true``: the run ends there."""
+
+    def __init__(self, function: str) -> None:
+        super().__init__(function, 0)
+        self.args = (f"{function} asked to end the simulation (terminateSimulation)",)
 
 
 class StepFailed(Exception):

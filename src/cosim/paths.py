@@ -10,10 +10,13 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
+from collections.abc import Iterator
 from pathlib import Path
 
 from . import plugins
+from .errors import InputError
 
 #: The source checkout this package runs from, if it does (``src/cosim`` in it).
 CHECKOUT = Path(__file__).resolve().parents[2]
@@ -33,6 +36,27 @@ def fmu_dir() -> Path:
     if (CHECKOUT / "build.py").is_file() and (CHECKOUT / "src" / "cosim").is_dir():
         return CHECKOUT / "build" / "fmus"
     return Path("build") / "fmus"
+
+
+@contextlib.contextmanager
+def fmu_dir_of(folder: Path | None) -> Iterator[None]:
+    """Within: the built FMUs are those of ``folder`` (``--fmu-dir``), for this process and
+    the workers it starts (as ``COSIM_FMU_DIR``); None changes nothing. A folder that is not
+    there is an :class:`~cosim.errors.InputError`."""
+    if folder is None:
+        yield
+        return
+    if not folder.is_dir():
+        raise InputError(f"--fmu-dir {folder}: no such folder")
+    before = os.environ.get("COSIM_FMU_DIR")
+    os.environ["COSIM_FMU_DIR"] = str(folder.resolve())
+    try:
+        yield
+    finally:
+        if before is None:
+            os.environ.pop("COSIM_FMU_DIR", None)
+        else:
+            os.environ["COSIM_FMU_DIR"] = before
 
 
 def results_dir() -> Path:

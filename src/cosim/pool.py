@@ -19,7 +19,6 @@ from typing import Any
 from fmpy import calloc, free
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (
-    FMU2Slave,
     fmi2CallbackAllocateMemoryTYPE,
     fmi2CallbackFreeMemoryTYPE,
     fmi2CallbackFunctions,
@@ -31,6 +30,7 @@ from fmpy.model_description import ModelDescription
 from . import paths, scratch
 from .archives import safe_extract
 from .errors import ResourceError
+from .fmi import Logger, free_instance
 from .fmu_files import model_description
 from .instance import Instance
 from .pythonfmu_guards import forget_resources
@@ -46,7 +46,8 @@ def keep_forever(thing: Any) -> None:
 
 
 class Callbacks:
-    """fmi2CallbackFunctions whose logger keeps each instance's messages.
+    """fmi2CallbackFunctions whose logger keeps each instance's messages, and FMI 3.0's
+    per-instance log callbacks (:meth:`logger`) that do the same.
 
     ``instances`` (instance name to :class:`Instance`) may be replaced between runs: an
     FMU keeps the callback pointer it was instantiated with, so pooled instances share one.
@@ -56,18 +57,26 @@ class Callbacks:
         self.instances = instances
 
         def logger(env, name, status, category, message):
-            inst = self.instances.get(name.decode(errors="replace") if name else "")
-            if inst is not None:
-                text = message.decode(errors="replace") if message else ""
-                inst.log.append(text)
-                if status >= 3:  # fmi2Error, fmi2Fatal
-                    inst.errors.append(text)
+            text = message.decode(errors="replace") if message else ""
+            self.keep(name.decode(errors="replace") if name else "", status, text)
 
         self.functions = fmi2CallbackFunctions()
         self.functions.logger = fmi2CallbackLoggerTYPE(logger)
         self.functions.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         self.functions.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
         addLoggerProxy(ctypes.byref(self.functions))
+
+    def keep(self, name: str, status: int, text: str) -> None:
+        """Keep a message of the instance ``name`` (of this run) on it."""
+        inst = self.instances.get(name)
+        if inst is not None:
+            inst.log.append(text)
+            if status >= 3:  # error, fatal
+                inst.errors.append(text)
+
+    def logger(self, name: str) -> Logger:
+        """The log callback of the FMI 3.0 instance ``name`` (FMI 3.0 passes no name)."""
+        return lambda status, text: self.keep(name, status, text)
 
 
 def component_description(component: Component) -> ModelDescription:
@@ -108,7 +117,7 @@ class InstancePool:
         self.reuse = reuse  # False: archives extracted once, instances made and freed per run
         self.callbacks = Callbacks({})
         self._archives: dict[tuple, tuple[ModelDescription, str]] = {}
-        self._idle: dict[tuple, list[FMU2Slave]] = {}
+        self._idle: dict[tuple, list[Any]] = {}  # fmpy slaves
         self.instantiated = 0
         self.reused = 0
 
@@ -128,7 +137,7 @@ class InstancePool:
             self._archives[key] = extract(component, self.root)
         return self._archives[key]
 
-    def take(self, inst: Instance) -> FMU2Slave | None:
+    def take(self, inst: Instance) -> Any:
         """An idle instance for ``inst``, already reset, or None."""
         idle = self._idle.get(self._key(inst))
         if not idle:
@@ -137,18 +146,18 @@ class InstancePool:
         try:
             slave.reset()
         except FMICallException as exc:
-            if exc.status < 4:  # after fmi2Fatal: no call at all, not even a free
-                slave.fmi2FreeInstance(slave.component)
+            if exc.status < 4:  # after fatal: no call at all, not even a free
+                free_instance(slave)
             return None
         self.reused += 1
         return slave
 
-    def give_back(self, inst: Instance, slave: FMU2Slave) -> None:
+    def give_back(self, inst: Instance, slave: Any) -> None:
         """Keep ``slave`` (terminated) for the next run (free it if not reusing)."""
         if self.reuse:
             self._idle.setdefault(self._key(inst), []).append(slave)
         else:
-            slave.fmi2FreeInstance(slave.component)
+            free_instance(slave)
 
     def _key(self, inst: Instance) -> tuple:
         return (inst.unzipdir, inst.name)
@@ -162,7 +171,7 @@ class InstancePool:
         """Free every idle instance; remove the extracted archives."""
         for idle in self._idle.values():
             for slave in idle:
-                slave.fmi2FreeInstance(slave.component)
+                free_instance(slave)
         self._idle.clear()
         for _, unzipdir in self._archives.values():
             forget_resources(unzipdir)

@@ -28,6 +28,7 @@ from . import events, scratch
 from .archives import safe_extract
 from .checks import model_variables, typed_parameters
 from .errors import InputError
+from .fmi import kind
 from .parameters import ParameterValue, finite, parameters_of, split_name, ssv_root
 from .scenario import (
     ALGORITHMS,
@@ -84,16 +85,14 @@ def system_structure(
         )
         connectors = _sub(element, "ssd", "Connectors")
         for v in model_variables(comp).values():
-            if v.causality in ("input", "output", "parameter") and v.type in (
+            type_ = kind(v)  # SSP 1.0 has FMI 2.0's types: FMI 3.0's Float64 is Real
+            if v.causality in ("input", "output", "parameter") and type_ in (
                 "Real",
                 "Boolean",
                 "String",
             ):
-                kind = {"input": "input", "output": "output", "parameter": "parameter"}
-                connector = _sub(
-                    connectors, "ssd", "Connector", name=v.name, kind=kind[v.causality]
-                )
-                _sub(connector, "ssc", v.type)
+                connector = _sub(connectors, "ssd", "Connector", name=v.name, kind=v.causality)
+                _sub(connector, "ssc", type_)
         if applied.get(comp.name):
             bindings = _sub(element, "ssd", "ParameterBindings")
             _sub(bindings, "ssd", "ParameterBinding", source=parameter_file(comp.name))

@@ -28,6 +28,7 @@ from .campaign import MAX_RUNS, Campaign, RunSpec
 from .checks import check_parameters, model_variables
 from .errors import CosimError, InputError
 from .executor import Executor
+from .fmi import is_real
 from .jobs import Job
 from .parameters import ParameterSet
 from .stop import StopToken
@@ -82,7 +83,7 @@ def _check_varied(campaign: Campaign, sc) -> None:
                 f"campaign {campaign.path}: vary.{key}: no component {comp!r} in scenario {sc.name}"
             )
         var = model_variables(names[comp]).get(param)
-        if var is None or var.causality not in ("parameter", "input") or var.type != "Real":
+        if var is None or var.causality not in ("parameter", "input") or not is_real(var):
             raise InputError(
                 f"campaign {campaign.path}: vary.{key}: "
                 f"{names[comp].fmu.name} has no Real parameter {param!r}"

@@ -18,25 +18,21 @@ from typing import Any
 
 import numpy as np
 from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import FMU2Slave, fmi2Real
+from fmpy.fmi2 import fmi2Real
 from fmpy.model_description import ScalarVariable
 
 from . import pythonfmu_guards as guards
 from .checks import connection_error, record_error, typed_parameters
 from .errors import InputError, ResourceError, SimulationError
+from .fmi import api, call, free_instance, is_real
 from .instance import Instance, fmi_error, last_log
 from .parameters import ParameterValue
 from .pool import Callbacks, InstancePool, extract, keep_forever
 from .scenario import Component, Scenario
 
 MAX_INIT_PASSES = 20
-#: The binaries this master loads, by platform: FMI 2.0 folder name and library suffix.
-PLATFORMS = {
-    "linux": ("linux64", ".so"),
-    "win32": ("win64", ".dll"),
-    "darwin": ("darwin64", ".dylib"),
-}
-PLATFORM, LIBRARY_SUFFIX = PLATFORMS.get(sys.platform, PLATFORMS["linux"])
+#: The suffix of the libraries this master loads, by platform.
+LIBRARY_SUFFIX = {"win32": ".dll", "darwin": ".dylib"}.get(sys.platform, ".so")
 
 
 class System:
@@ -82,15 +78,17 @@ class System:
             md, unzipdir = extract(component, None)
             self.stack.callback(shutil.rmtree, unzipdir, True)
             self.stack.callback(guards.forget_resources, unzipdir)
+        platform = api(md).platform
         library = f"{md.coSimulation.modelIdentifier}{LIBRARY_SUFFIX}"
-        binary = Path(unzipdir) / "binaries" / PLATFORM / library
+        binary = Path(unzipdir) / "binaries" / platform / library
         if not binary.is_file():
             found = sorted(p.name for p in (Path(unzipdir) / "binaries").glob("*")) or ["none"]
             raise ResourceError(
-                f"FMU {component.fmu} has no binary for {PLATFORM} (it has: {', '.join(found)})"
+                f"FMU {component.fmu} (FMI {md.fmiVersion}) has no binary for {platform} "
+                f"(it has: {', '.join(found)})"
             )
         variables = {v.name: v for v in md.modelVariables}
-        outputs = [v for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
+        outputs = [v for v in md.modelVariables if v.causality == "output" and is_real(v)]
         return Instance(component, md, unzipdir, variables, outputs)
 
     def _wire(self) -> tuple[list[tuple[str, str]], np.ndarray, dict[tuple[str, str], int]]:
@@ -148,6 +146,7 @@ class System:
                 i.name: {
                     "file": str(i.component.fmu),
                     "modelIdentifier": i.md.coSimulation.modelIdentifier,
+                    "fmiVersion": i.md.fmiVersion,
                     "guid": i.md.guid,
                     "version": i.md.version,
                     "generationTool": i.md.generationTool,
@@ -185,17 +184,13 @@ class System:
                     "one interpreter, so it would run that code: rebuild one of them with unique "
                     "module names (build.py does) or run them in separate processes"
                 )
-            cs = inst.md.coSimulation
-            slave = FMU2Slave(
-                guid=inst.md.guid,
-                unzipDirectory=inst.unzipdir,
-                modelIdentifier=cs.modelIdentifier,
-                instanceName=inst.name,
-            )
+            calls = inst.api
+            slave = calls.slave(inst.md, inst.unzipdir, inst.name)
             try:
-                slave.instantiate(callbacks=callbacks.functions, loggingOn=True)
+                calls.instantiate(slave, callbacks.functions, callbacks.logger(inst.name))
             except Exception as exc:
-                raise SimulationError(f"{inst.name}: fmi2Instantiate failed: {exc}") from None
+                name = call(calls, "fmi2Instantiate", "fmi3InstantiateCoSimulation")
+                raise SimulationError(f"{inst.name}: {name} failed: {exc}") from None
             if self.pool is not None:
                 self.pool.instantiated += 1
             guards.mark_loaded(inst.unzipdir)
@@ -203,9 +198,7 @@ class System:
         inst.slave = slave
         self.stack.callback(self._release, inst, slave)
         try:
-            slave.setupExperiment(
-                startTime=self.scenario.start_time, stopTime=self.scenario.stop_time
-            )
+            inst.api.setup(slave, self.scenario.start_time, self.scenario.stop_time)
         except FMICallException as exc:
             self.failed(inst, exc)
             raise fmi_error(inst, exc, self.scenario.start_time) from None
@@ -213,11 +206,7 @@ class System:
     def set(self, inst: Instance, var: ScalarVariable, value: ParameterValue) -> None:
         """Set one variable of one instance (any type); a failure names both."""
         assert inst.slave is not None
-        setter = {
-            "Real": inst.slave.setReal,
-            "Boolean": inst.slave.setBoolean,
-            "String": inst.slave.setString,
-        }.get(var.type, inst.slave.setInteger)
+        setter = inst.api.setter(inst.slave, var)
         try:
             setter([var.valueReference], [value])
         except FMICallException as exc:
@@ -256,40 +245,48 @@ class System:
         An error an FMU logs here (our FMUs log bad parameters instead of failing the call)
         stops the run, naming the call.
         """
-        t = self.scenario.start_time
+        t, stop = self.scenario.start_time, self.scenario.stop_time
         view, instances = self.view, self.instances
         inst = instances[0]
 
-        def each(call: str, action) -> None:
+        def each(names: tuple[str, str], action) -> None:
             nonlocal inst
             for inst in instances:
                 action(inst)
                 if inst.errors:
                     raise SimulationError(
-                        f"{inst.name}: {call} at t = {t!r} logged an error: "
+                        f"{inst.name}: {call(inst.api, *names)} at t = {t!r} logged an error: "
                         f"{' '.join(inst.errors[0].split())}"
                     )
 
+        enter = ("fmi2EnterInitializationMode", "fmi3EnterInitializationMode")
+        get = ("fmi2GetReal", "fmi3GetFloat64")
         try:
-            each("fmi2EnterInitializationMode", lambda i: i.slave.enterInitializationMode())
-            each("fmi2GetReal", Instance.get_outputs)
+            each(enter, lambda i: i.api.enter_initialization(i.slave, t, stop))
+            each(get, Instance.get_outputs)
             for _ in range(MAX_INIT_PASSES):
                 before = view.copy()
-                each("fmi2SetReal/fmi2GetReal", lambda i: (i.set_inputs(view), i.get_outputs()))
+                each(
+                    ("fmi2SetReal/fmi2GetReal", "fmi3SetFloat64/fmi3GetFloat64"),
+                    lambda i: (i.set_inputs(view), i.get_outputs()),
+                )
                 if np.array_equal(before, view, equal_nan=True):
                     break
             else:
                 raise SimulationError(
                     f"initial outputs did not settle in {MAX_INIT_PASSES} passes (algebraic loop?)"
                 )
-            each("fmi2ExitInitializationMode", lambda i: i.slave.exitInitializationMode())
-            each("fmi2GetReal", Instance.get_outputs)
+            each(
+                ("fmi2ExitInitializationMode", "fmi3ExitInitializationMode"),
+                lambda i: i.slave.exitInitializationMode(),
+            )
+            each(get, Instance.get_outputs)
         except FMICallException as exc:
             self.failed(inst, exc)
             raise fmi_error(inst, exc, t) from None
 
     def terminate(self, t: float) -> None:
-        """``fmi2Terminate`` every instance; the run ended well."""
+        """``fmi2Terminate``/``fmi3Terminate`` every instance; the run ended well."""
         inst = self.instances[0]
         try:
             for inst in self.instances:
@@ -302,11 +299,13 @@ class System:
 
     # --------------------------------------------------------------------- failures --
     def failed(self, inst: Instance, exc: FMICallException) -> None:
-        """After fmi2Fatal no function of that FMU may be called (FMI 2.0, 2.1.3)."""
+        """After fatal no function of that FMU may be called (FMI 2.0, 2.1.3; FMI 3.0,
+        2.3.1): its instances and their log callbacks are kept, never freed."""
         if exc.status >= 4:
             for other in self.instances:  # inst among them
                 if other.md.guid == inst.md.guid:
                     other.fatal = True
+                    keep_forever(other.slave)
             if self.pool is not None:
                 self.pool.abandon(inst.unzipdir)
             keep_forever(self.callbacks)
@@ -322,12 +321,12 @@ class System:
             f"{float(row[bad])!r}" + (f" ({'; '.join(said)})" if said else "")
         )
 
-    def _release(self, inst: Instance, slave: FMU2Slave) -> None:
-        # fmi2FreeInstance only: unloading a pythonfmu library while the shared interpreter
-        # still holds objects it made corrupted the heap at exit (about 1 run in 100).
+    def _release(self, inst: Instance, slave: Any) -> None:
+        # Free only: unloading a pythonfmu library while the shared interpreter still holds
+        # objects it made corrupted the heap at exit (about 1 run in 100).
         if inst.fatal:
-            return  # abandoned: the standard allows no call, not even fmi2FreeInstance
+            return  # abandoned: the standard allows no call, not even a free
         if self.pool is not None and self.ok:
             self.pool.give_back(inst, slave)
         else:
-            slave.fmi2FreeInstance(slave.component)
+            free_instance(slave)

@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from . import api, events, fingerprint, plugins, progress, results
+from . import api, events, fingerprint, fmi, plugins, progress, results
 from .checks import check_parameters, coerce_value, model_variables
 from .errors import CosimError, InputError
 from .executor import Executor
@@ -100,7 +100,7 @@ def _check_domains(spec: TuneSpec, sc) -> dict[str, str]:
             types[key] = "Real"
             continue
         var = model_variables(sc.component(comp))[name]
-        types[key] = var.type
+        types[key] = fmi.kind(var)
         search = spec.search.get(key)
         if search is None:
             continue  # fixed: checked with the scenario
@@ -110,7 +110,7 @@ def _check_domains(spec: TuneSpec, sc) -> dict[str, str]:
         if kind == "values":
             for value in args:
                 coerce_value(var, value, f"{where}: {name} = {value!r}")
-        elif var.type != "Real":
+        elif not fmi.is_real(var):
             raise InputError(
                 f"{where}: {name} is {var.type}, not Real: search it with values = [...]"
             )

@@ -1,0 +1,164 @@
+"""The FMI versions the master runs, 2.0 and 3.0 co-simulation, behind one set of calls.
+
+Everything that differs between the two is here: the binaries folder, the fmpy class and
+how it is instantiated (FMI 2.0 takes one callback struct, FMI 3.0 one log callback per
+instance), where the start time goes, the setter of each type, the raw per-step calls and
+their extra arguments, and what an FMI 3.0 FMU may declare that this master cannot run.
+The rest of the engine asks :func:`kind` for a variable's type: FMI 3.0's ``Float64`` is
+the engine's ``Real``, its integer types ``Integer``.
+"""
+
+from __future__ import annotations
+
+import ctypes
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import fmpy
+from fmpy.fmi2 import FMU2Slave
+from fmpy.fmi3 import FMU3Slave, fmi3Boolean, fmi3Float64
+from fmpy.model_description import ModelDescription, ScalarVariable
+
+#: The FMI 3.0 types the engine treats as its own: the master exchanges ``Float64`` as Real.
+_KINDS = {"Float64": "Real"} | {
+    t: "Integer" for t in ("Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32", "Int64", "UInt64")
+}
+
+#: Per-instance log callback: (status, message) -> None.
+Logger = Callable[[int, str], None]
+
+
+def kind(var: ScalarVariable) -> str:
+    """The variable's type as the engine names it: Real, Integer, Boolean, String,
+    Enumeration (FMI 2.0's names; FMI 3.0's ``Float64`` is Real), else FMI 3.0's own."""
+    return _KINDS.get(var.type, var.type)
+
+
+def is_real(var: ScalarVariable | None) -> bool:
+    """Whether ``var`` is a Real (FMI 3.0: Float64) the master can exchange."""
+    return var is not None and kind(var) == "Real"
+
+
+@dataclass(frozen=True)
+class Api:
+    """What the master calls on an FMU of one FMI version."""
+
+    version: str  # "2.0" or "3.0"
+    platform: str  # the binaries folder of this platform
+    get_real: str  # the raw per-step functions of the library
+    set_real: str
+    do_step: str
+
+    def slave(self, md: ModelDescription, unzipdir: str, name: str) -> Any:
+        """The fmpy object of one instance (not yet instantiated)."""
+        cls = FMU2Slave if self.version == "2.0" else FMU3Slave
+        return cls(
+            guid=md.guid,
+            unzipDirectory=unzipdir,
+            modelIdentifier=md.coSimulation.modelIdentifier,
+            instanceName=name,
+        )
+
+    def instantiate(self, slave: Any, functions: Any, logger: Logger) -> None:
+        """Instantiate with logging on: FMI 2.0 through the shared callback struct
+        ``functions``, FMI 3.0 through ``logger`` (kept on ``slave``, alive as it is)."""
+        if self.version == "2.0":
+            slave.instantiate(callbacks=functions, loggingOn=True)
+            return
+
+        def log(env, status, category, message) -> None:
+            logger(int(status), message.decode(errors="replace") if message else "")
+
+        slave.instantiate(
+            loggingOn=True, eventModeUsed=False, earlyReturnAllowed=False, logMessage=log
+        )
+
+    def setup(self, slave: Any, start: float, stop: float) -> None:
+        """FMI 2.0's ``fmi2SetupExperiment``; FMI 3.0 gives the times on entering
+        initialization."""
+        if self.version == "2.0":
+            slave.setupExperiment(startTime=start, stopTime=stop)
+
+    def enter_initialization(self, slave: Any, start: float, stop: float) -> None:
+        if self.version == "2.0":
+            slave.enterInitializationMode()
+        else:
+            slave.enterInitializationMode(startTime=start, stopTime=stop)
+
+    def setter(self, slave: Any, var: ScalarVariable) -> Callable[[list, list], Any]:
+        """The fmpy setter of ``var``'s type."""
+        if self.version == "2.0":
+            names = {"Real": "setReal", "Boolean": "setBoolean", "String": "setString"}
+            return getattr(slave, names.get(var.type, "setInteger"))
+        name = "Int64" if var.type == "Enumeration" else var.type
+        return getattr(slave, f"set{name}")
+
+    def step_tail(self) -> tuple:
+        """The arguments of the raw ``doStep`` after (instance, t, h), preallocated, and
+        read back by :meth:`terminated`."""
+        if self.version == "2.0":
+            return (1,)  # noSetFMUStatePriorToCurrentPoint
+        flags = [fmi3Boolean() for _ in range(3)]  # event, terminate, early return
+        return (True, *map(ctypes.byref, flags), ctypes.byref(fmi3Float64()))
+
+    def value_tail(self, n: int) -> tuple:
+        """The arguments of the raw get/set after (instance, vrs, n, values): FMI 3.0's
+        value count."""
+        return () if self.version == "2.0" else (n,)
+
+
+FMI2 = Api("2.0", fmpy.platform, "fmi2GetReal", "fmi2SetReal", "fmi2DoStep")
+FMI3 = Api("3.0", fmpy.platform_tuple, "fmi3GetFloat64", "fmi3SetFloat64", "fmi3DoStep")
+VERSIONS = {api.version: api for api in (FMI2, FMI3)}
+
+
+def api(md: ModelDescription) -> Api:
+    """The calls for the FMU described by ``md`` (read by :func:`cosim.fmu_files.model_description`,
+    which refused every other version)."""
+    return VERSIONS[md.fmiVersion]
+
+
+def free_instance(slave: Any) -> None:
+    """Free the instance (either version), keeping its library loaded: unloading a
+    pythonfmu library while the shared interpreter still holds objects it made corrupted
+    the heap at exit."""
+    name = "fmi3FreeInstance" if isinstance(slave, FMU3Slave) else "fmi2FreeInstance"
+    getattr(slave, name)(slave.component)
+
+
+def call(inst_api: Api, fmi2: str, fmi3: str) -> str:
+    """The name of one FMI call in the version of ``inst_api`` (for messages)."""
+    return fmi2 if inst_api.version == "2.0" else fmi3
+
+
+def unsupported(md: ModelDescription) -> str | None:
+    """What the FMU needs that this master cannot do, or None: co-simulation (not only
+    Model Exchange or Scheduled Execution), and in FMI 3.0 no clocks and no arrays."""
+    if md.coSimulation is None:
+        offered = [
+            label
+            for label, part in (
+                ("Model Exchange", md.modelExchange),
+                ("Scheduled Execution", md.scheduledExecution),
+            )
+            if part is not None
+        ]
+        return (
+            f"offers only {' and '.join(offered) or 'no interface'}; the master runs "
+            "co-simulation FMUs"
+        )
+    clocks = [v.name for v in md.modelVariables if v.type == "Clock" or v.clocks]
+    if clocks:
+        return (
+            f"declares clocks ({_some(clocks)}): they need event mode, which the master does "
+            "not run"
+        )
+    arrays = [v.name for v in md.modelVariables if v.dimensions]
+    if arrays:
+        return f"declares arrays ({_some(arrays)}); the master exchanges scalars only"
+    return None
+
+
+def _some(names: list[str]) -> str:
+    return ", ".join(names[:3]) + (f" and {len(names) - 3} more" if len(names) > 3 else "")
