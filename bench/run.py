@@ -19,6 +19,9 @@ its repeats. Targets are in the README, never asserted in tests.
   trials) against the sum of its runs' own wall times: what the optimizer, its SQLite
   storage and the executor add (target <= 1.1); ``tune_trial_overhead_ms`` the same per
   trial.
+* ``fmi3_vs_fmi2``: the helix with the FMI 3.0 builds (``build.py --fmi-version 3``, made
+  into a temporary folder first) against the FMI 2.0 builds (target <= 1.1: the same code
+  behind another API).
 * ``instantiate_ms`` / ``reset_ms``: extracting and instantiating one FMU, against
   ``fmi2Reset`` of an instance (the campaign workers reset).
 
@@ -50,7 +53,7 @@ from auv import composition  # noqa: E402
 from auv.components import AdaptiveSMC, Plant, ThrusterAllocation, VelocityController  # noqa: E402
 from auv.reference import Helix  # noqa: E402
 from cosim import campaign as campaigns  # noqa: E402
-from cosim import sweep  # noqa: E402
+from cosim import paths, sweep  # noqa: E402
 from cosim.api import prepare, simulate  # noqa: E402
 
 HELIX = ROOT / "scenarios" / "helix.toml"
@@ -236,11 +239,36 @@ def tune_overhead(trials: int) -> tuple[float, float]:
         shutil.rmtree(out, ignore_errors=True)
 
 
+def fmi3_helix(folder: Path):
+    """The helix on the FMI 3.0 builds in ``folder``."""
+
+    def run() -> None:
+        with paths.fmu_dir_of(folder):
+            simulate(HELIX)
+
+    return run
+
+
+def build_fmi3(root: Path) -> Path:
+    """Build the FMI 3.0 FMUs into ``root/fmus3``."""
+    import subprocess
+
+    out = root / "fmus3"
+    subprocess.run(
+        [sys.executable, str(ROOT / "build.py"), "--fmi-version", "3", "--out", str(out)],
+        check=True,
+        capture_output=True,
+    )
+    return out
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="fewer repeats and runs")
     parser.add_argument(
-        "--only", choices=("master_vs_raw_ctypes",), help="measure only this figure (with step_us)"
+        "--only",
+        choices=("master_vs_raw_ctypes", "fmi3_vs_fmi2"),
+        help="measure only this figure (with step_us)",
     )
     parser.add_argument("--repeats", type=int, help="pairs per ratio (default 9, --quick 3)")
     args = parser.parse_args()
@@ -256,6 +284,12 @@ def main() -> None:
     def raw() -> None:
         raw_loop.run(HELIX)
 
+    if args.only == "fmi3_vs_fmi2":
+        with tempfile.TemporaryDirectory(prefix="bench-fmi3-") as tmp:
+            vs_fmi2, three_s, _ = paired(fmi3_helix(build_fmi3(Path(tmp))), master, repeats)
+        line("fmi3_vs_fmi2", vs_fmi2)
+        line("step_us", three_s / prepare(HELIX).n_steps * 1e6)
+        return
     vs_raw, master_s, _ = paired(master, raw, repeats)
     if args.only == "master_vs_raw_ctypes":
         line("master_vs_raw_ctypes", vs_raw)
@@ -274,6 +308,9 @@ def main() -> None:
     line("math_us", compose_s / sc.n_steps * 1e6)
     line("fmu_python_us", fmu_python_us(repeats))
     line("fmi_call_floor_us", floor * CALLS_PER_STEP)
+    with tempfile.TemporaryDirectory(prefix="bench-fmi3-") as tmp:
+        vs_fmi2, _, _ = paired(fmi3_helix(build_fmi3(Path(tmp))), master, repeats)
+    line("fmi3_vs_fmi2", vs_fmi2)
     new_ms, reset_ms = instantiate_and_reset_ms(repeats)
     line("instantiate_ms", new_ms)
     line("reset_ms", reset_ms)

@@ -75,6 +75,19 @@ def fmu_dir(tmp_path_factory) -> Path:
 
 
 @pytest.fixture(scope="session")
+def fmu3_dir(tmp_path_factory) -> Path:
+    """Folder with the same FMUs built as FMI 3.0 co-simulation FMUs (``build.py
+    --fmi-version 3``), for this session."""
+    out = tmp_path_factory.mktemp("fmus3")
+    subprocess.run(
+        [sys.executable, str(ROOT / "build.py"), "--fmi-version", "3", "--out", str(out)],
+        check=True,
+        capture_output=True,
+    )
+    return out
+
+
+@pytest.fixture(scope="session")
 def probe_fmus(tmp_path_factory) -> Path:
     """Folder with the probe FMUs of ``tests/probes``: ``Clock`` (its output is its time),
     ``Echo`` (its outputs are the inputs and parameters it was given) and ``Sleeper`` (a

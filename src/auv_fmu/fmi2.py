@@ -23,6 +23,8 @@ PARAMETER = Fmi2Causality.parameter
 FLOAT = Real
 #: pythonfmu 0.7 runs the wrapper script again on every instantiation (slave.py).
 RERUNS_SCRIPT = True
+#: What ``do_step`` returns: pythonfmu 0.7 reads a bool (False: fmi2Discard).
+STEP_OK, STEP_DISCARD = True, False
 
 
 def variable(var: Var) -> Any:

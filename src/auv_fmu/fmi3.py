@@ -11,7 +11,7 @@ from __future__ import annotations
 from typing import Any
 from xml.etree.ElementTree import Element
 
-from pythonfmu3 import Boolean, DefaultExperiment, Float64, Fmi3Slave
+from pythonfmu3 import Boolean, DefaultExperiment, Float64, Fmi3Slave, Fmi3StepResult
 from pythonfmu3 import String as _String
 from pythonfmu3.enums import Fmi3Causality, Fmi3Initial, Fmi3Status, Fmi3Variability
 from pythonfmu3.unit import Unit
@@ -27,19 +27,24 @@ PARAMETER = Fmi3Causality.parameter
 FLOAT = Float64
 #: pythonfmu3 imports the wrapper script once, by name (``PyImport_ImportModule``).
 RERUNS_SCRIPT = False
+#: What ``do_step`` returns, made once: pythonfmu3 reads ``status`` and
+#: ``terminateSimulation`` off it (a bool lacks both: two failed lookups per step).
+STEP_OK = Fmi3StepResult(Fmi3Status.ok)
+STEP_DISCARD = Fmi3StepResult(Fmi3Status.discard)
 
 
 class _Float64(Float64):
-    """A ``Float64`` that writes its start in full precision and its bounds."""
+    """A ``Float64`` that writes its row's start (pythonfmu3 writes the value it reads at
+    build time, 16 digits) in full precision, and its bounds."""
 
-    def __init__(self, name: str, bounds: dict[str, float], **kwargs: Any) -> None:
-        super().__init__(name, **kwargs)
-        self._bounds = bounds
+    def __init__(self, row: Var, bounds: dict[str, float], **kwargs: Any) -> None:
+        super().__init__(row.name, **kwargs)
+        self._row, self._bounds = row, bounds
 
     def to_xml(self) -> Element:
         node = super().to_xml()
-        if self.start is not None:
-            node.set("start", repr(float(self.start)))
+        if node.get("start") is not None:
+            node.set("start", repr(float(self._row.start)))
         for key, value in self._bounds.items():
             node.set(key, repr(float(value)))
         return node
@@ -56,7 +61,7 @@ def variable(var: Var) -> Any:
         kwargs["initial"] = Fmi3Initial[var.initial]
     if var.type_name == "Real":
         bounds = {b: getattr(var, b) for b in ("min", "max") if getattr(var, b) is not None}
-        return _Float64(var.name, bounds, unit=var.unit, **kwargs)
+        return _Float64(var, bounds, unit=var.unit, **kwargs)
     cls = Boolean if var.type_name == "Boolean" else _String
     return cls(var.name, **kwargs)
 

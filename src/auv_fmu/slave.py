@@ -36,7 +36,7 @@ import ctypes
 import sys
 from collections.abc import Iterable
 from math import isfinite
-from typing import ClassVar
+from typing import Any, ClassVar
 
 from .target import FMI_VERSION
 from .variables import UNITS, Var, inputs, nonnegative
@@ -149,10 +149,10 @@ class ModelSlave(face.Base):
             if isinstance(getattr(self, name), float):
                 setattr(self, name, nan)
 
-    def _refuse(self, reason: str) -> bool:
+    def _refuse(self, reason: str) -> Any:
         """Log ``reason`` as an error and refuse the step (pythonfmu: fmi2Discard)."""
         self.log(reason, face.ERROR)
-        return False
+        return face.STEP_DISCARD
 
     def _defer(self, reason: str) -> None:
         """Log ``reason`` as an error now; the next ``do_step`` is refused with it."""
@@ -198,7 +198,7 @@ class ModelSlave(face.Base):
         self._refresh()
         self._initializing = False
 
-    def do_step(self, current_time: float, step_size: float) -> bool:
+    def do_step(self, current_time: float, step_size: float) -> Any:
         if self._refused is not None:
             reason, self._refused = self._refused, None
             return self._refuse(f"step from t = {current_time!r} refused: {reason}")
@@ -235,7 +235,7 @@ class ModelSlave(face.Base):
             )
         self.time = current_time + step_size
         self._outputs_dirty = False
-        return True
+        return face.STEP_OK
 
     def set_real(self, vrs, values) -> None:
         try:

@@ -4,13 +4,15 @@ Both load the FMUs built here, unchanged, wire them by the scenario's connection
 parameters; the result is a table with one column per ``component.variable`` output, one row
 per communication point, as :func:`recorded` of our own master's result gives it.
 
-* libcosim (``libcosimpy``): fixed-step Jacobi, time in integer nanoseconds. It initializes
+* libcosim (``libcosimpy``): FMI 1.0 and 2.0 only (it crashes on an FMI 3.0 FMU, so
+  those are refused first); fixed-step Jacobi, time in integer nanoseconds. It initializes
   (iterating the connections until the outputs settle) inside its first step, so its
   observer has no values at t0: that row is NaN.
-* ecos (``ecospy``): fixed-step Jacobi; time accumulates as ``t += h`` in floating point. It
-  reads outputs after it has passed the new values along the connections, so FMUs with
-  direct feedthrough (the controllers, the allocation) show outputs recomputed for their new
-  inputs; the plant and the reference, which have none, show the same values as ours.
+* ecos (``ecospy``): FMI 2.0 and 3.0 (through fmi4c); fixed-step Jacobi; time accumulates
+  as ``t += h`` in floating point. It reads outputs after it has passed the new values
+  along the connections, so FMUs with direct feedthrough (the controllers, the allocation)
+  show outputs recomputed for their new inputs; the plant and the reference, which have
+  none, show the same values as ours.
 """
 
 from __future__ import annotations
@@ -24,7 +26,7 @@ import numpy as np
 import pandas as pd
 
 from .api import prepare
-from .errors import SimulationError
+from .errors import InputError, SimulationError
 from .fmi import is_real
 from .fmu_files import model_description
 from .results import Result
@@ -60,6 +62,7 @@ def run_libcosim(scenario, **options) -> pd.DataFrame:
 
     _quiet_libcosim()
     sc = prepare(scenario, **options)
+    _refuse_fmi3(sc)
     variables = _variables(sc)
     execution = CosimExecution.from_step_size(step_size=int(round(sc.step_size * 1e9)))
     for comp in sc.components:
@@ -90,12 +93,25 @@ def run_libcosim_file(path: Path, sc: Scenario) -> pd.DataFrame:
     from libcosimpy.CosimExecution import CosimExecution
 
     _quiet_libcosim()
+    _refuse_fmi3(sc)
     path = Path(path)
     if path.name == "OspSystemStructure.xml":
         execution = CosimExecution.from_osp_config_file(str(path))
     else:
         execution = CosimExecution.from_ssp_file(str(path))
     return _libcosim_record(execution, sc, _variables(sc))
+
+
+def _refuse_fmi3(sc: Scenario) -> None:
+    """libcosim cannot load FMI 3.0 FMUs (open-simulation-platform/libcosim#741): it
+    crashed on them, so they are refused before it sees one."""
+    for comp in sc.components:
+        md = model_description(comp.fmu)
+        if md.fmiVersion != "2.0":
+            raise InputError(
+                f"libcosim runs FMI 1.0 and 2.0 FMUs only: {comp.name} ({comp.fmu.name}) is "
+                f"FMI {md.fmiVersion}"
+            )
 
 
 def _quiet_libcosim() -> None:
