@@ -183,7 +183,9 @@ def add_units(fmu: Path, variables, units: dict[str, dict[str, int]]) -> None:
     used = sorted({v.unit for v in variables if v.type_name == "Real"})
     missing = [u for u in used if u not in units]
     if missing:
-        raise SystemExit(f"build.py: unit(s) {', '.join(missing)} missing from auv_fmu.slave.UNITS")
+        raise SystemExit(
+            f"build.py: unit(s) {', '.join(missing)} missing from auv_fmu.variables.UNITS"
+        )
     definitions = ET.Element("UnitDefinitions")
     for name in used:
         unit = ET.SubElement(definitions, "Unit", name=name)

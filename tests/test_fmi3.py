@@ -5,13 +5,15 @@ from __future__ import annotations
 
 import json
 import shutil
+import subprocess
+import sys
 import zipfile
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import MODEL_IDS, SCENARIOS, helix_text, run_cli
+from conftest import MODEL_IDS, ROOT, SCENARIOS, helix_text, run_cli
 from fmpy import read_model_description, simulate_fmu
 from fmpy.validation import validate_fmu
 
@@ -343,3 +345,28 @@ def test_a_run_from_another_start_time_equals_fmi2_from_its_first_step(fmu_dir, 
     assert two.time.iloc[0] == three.time.iloc[0] == 2.0
     assert _deviation(two.iloc[1:], three.iloc[1:]) == 0.0
     assert three.psi_d.iloc[0] == 0.0 and two.psi_d.iloc[0] == pytest.approx(1.0)
+
+
+def test_a_step_asking_to_end_the_simulation_ends_the_run(fmu_dir, tmp_path):
+    """``terminateSimulation = true`` from a step: the run stops there as a failure."""
+    script = Path(__file__).parent / "probes" / "quitter.py"
+    subprocess.run(
+        [sys.executable, str(ROOT / "build.py"), "--script", str(script), "--model-id"]
+        + ["Quitter", "--fmi-version", "3", "--out", str(tmp_path)],
+        check=True,
+        capture_output=True,
+    )
+    path = tmp_path / "quit.toml"
+    path.write_text(
+        'name = "quit"\nstop_time = 1.0\nstep_size = 0.01\n'
+        'connections = []\n[components.q]\nfmu = "Quitter.fmu"\nparameters = { quit_at = 0.05 }\n'
+    )
+    done = run_cli("run", str(path), "--out", str(tmp_path / "o.csv"), "--quiet")
+    assert done.returncode == 1
+    assert done.stderr.strip() == (
+        "cosim: error: q: fmi3DoStep asked to end the simulation (terminateSimulation) at "
+        f"t = 0.04; partial result in {tmp_path / 'o.incomplete.csv'}"
+    )
+    rows = pd.read_csv(tmp_path / "o.incomplete.csv")
+    assert rows.time.iloc[-1] == pytest.approx(0.04)
+    assert not (tmp_path / "o.csv").exists()

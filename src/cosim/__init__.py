@@ -1,4 +1,4 @@
-"""auv-cosim's generic FMI 2.0 co-simulation master and command line.
+"""auv-cosim's generic FMI 2.0 and 3.0 co-simulation master and command line.
 
 The names below load on first use (PEP 562), so that ``python -m cosim`` starts by
 installing its signal handling before numpy and fmpy are imported.

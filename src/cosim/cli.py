@@ -199,7 +199,7 @@ def _parser() -> argparse.ArgumentParser:
     tim = sub.add_parser(
         "timing",
         help="each FMU's step time against h, and a chain's (unpaced)",
-        description="Run SCENARIO unpaced, time every fmi2DoStep and print each FMU's "
+        description="Run SCENARIO unpaced, time every doStep and print each FMU's "
         "step-time distribution (p50, p99, p99.9, max) against the step size h, and that "
         "of a chain of components (default: all but the one playing the role plant).",
     )

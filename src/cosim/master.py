@@ -1,4 +1,4 @@
-"""A generic fixed-step co-simulation master for FMI 2.0 co-simulation FMUs, on fmpy.
+"""A generic fixed-step co-simulation master for FMI 2.0 and 3.0 co-simulation FMUs, on fmpy.
 
 The master knows nothing about the models: a :class:`~cosim.system.System` opens, wires,
 instantiates and initializes the scenario's FMUs; an algorithm of

@@ -1,6 +1,6 @@
 """Real time: each FMU's step timed, and communication points paced to the wall clock.
 
-:class:`StepTiming` times every instance's ``fmi2DoStep`` (wall clock, ``perf_counter``)
+:class:`StepTiming` times every instance's ``doStep`` (wall clock, ``perf_counter``)
 by wrapping its step for the run only: a run without it pays nothing. :class:`Pacing`
 (which times the steps too) holds each communication point ``t_k`` until its absolute
 deadline ``t_wall(0) + (t_k - t_0) / factor``, counted from the first communication point
@@ -35,7 +35,7 @@ def quantiles(values: np.ndarray) -> dict[str, float | None]:
 
 
 class StepTiming(Observer):
-    """The wall time of every ``fmi2DoStep`` of every instance, in ``times[name]`` [s]."""
+    """The wall time of every ``doStep`` of every instance, in ``times[name]`` [s]."""
 
     def start(self, system: System, n_steps: int) -> None:
         self.system = system

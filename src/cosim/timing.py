@@ -1,9 +1,10 @@
 """``python -m cosim timing``: each FMU's step time against the step size h, unpaced.
 
-Every ``fmi2DoStep`` is timed (:class:`~cosim.pacing.StepTiming`) over ``runs`` runs of a
-scenario. A *chain* of components (default: every component that does not play the role
-``plant``: what a controller must compute within a step) gets the sum of its members'
-times per macro step: its worst case against h is the margin a real-time claim rests on.
+Every ``doStep`` (FMI 2.0 or 3.0) is timed (:class:`~cosim.pacing.StepTiming`) over
+``runs`` runs of a scenario. A *chain* of components (default: every component that does
+not play the role ``plant``: what a controller must compute within a step) gets the sum of
+its members' times per macro step: its worst case against h is the margin a real-time
+claim rests on.
 """
 
 from __future__ import annotations
