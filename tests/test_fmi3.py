@@ -92,7 +92,7 @@ def test_fmi3_runs_equal_fmi2_runs(fmu_dir, fmu3_dir, tmp_path, scenario, contro
     common = (scenario, "--controller", controller)
     two = _run(tmp_path, "two", *common)
     three = _run(tmp_path, "three", *common, "--fmu-dir", str(fmu3_dir))
-    assert _deviation(two, three) <= 1e-12
+    assert _deviation(two, three) == 0.0  # the issue asks 1e-12: they are the same
     assert float(three["x"].abs().max()) > 0.5  # the vehicle moved
     meta = json.loads((tmp_path / "three.json").read_text())
     assert {f["fmiVersion"] for f in meta["fmus"].values()} == {"3.0"}
@@ -107,7 +107,7 @@ def test_a_mixed_scenario_equals_the_fmi2_run(fmu_dir, fmu3_dir, tmp_path):
         *("--replace", f"plant={fmu3_dir / 'AUVPlant.fmu'}"),
         *("--replace", f"smc={fmu3_dir / 'AdaptiveSMC.fmu'}"),
     )
-    assert _deviation(two, mixed) <= 1e-12
+    assert _deviation(two, mixed) == 0.0
     meta = json.loads((tmp_path / "mixed.json").read_text())["fmus"]
     versions = {name: f["fmiVersion"] for name, f in meta.items()}
     assert versions == {
@@ -117,6 +117,31 @@ def test_a_mixed_scenario_equals_the_fmi2_run(fmu_dir, fmu3_dir, tmp_path):
         "allocation": "2.0",
         "plant": "3.0",
     }
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("scenario", ["helix-current-step", "helix-thruster-loss"])
+def test_events_act_on_fmi3_fmus_as_on_fmi2_ones(fmu_dir, fmu3_dir, tmp_path, scenario):
+    """Events on a parameter and on an unconnected input (read back, then set)."""
+    two = _run(tmp_path, "two", scenario)
+    three = _run(tmp_path, "three", scenario, "--fmu-dir", str(fmu3_dir))
+    assert _deviation(two, three) == 0.0
+    applied = json.loads((tmp_path / "three.json").read_text())["events"]
+    assert applied and all("applied_at" in e for e in applied)
+
+
+def test_fmi3_integer_values_are_checked_against_their_type():
+    """The master sets FMI 3.0 integers through C types that would wrap a value out of
+    range (300 as a UInt8 is 44): such values are refused."""
+    from fmpy.model_description import ModelVariable
+
+    from cosim.checks import coerce_value
+    from cosim.errors import InputError
+
+    assert coerce_value(ModelVariable(name="n", type="UInt8"), 255, "n") == 255
+    for kind, value in (("UInt8", 300), ("UInt8", -1), ("Int16", 40000), ("Int32", 2**31)):
+        with pytest.raises(InputError, match=f"is an {kind}: give"):
+            coerce_value(ModelVariable(name="n", type=kind), value, "n")
 
 
 def _twin_scenario(folder: Path, fmu3_dir: Path) -> Path:
@@ -188,9 +213,10 @@ def test_export_ssp_carries_fmi3_fmus_and_runs_them_back(fmu_dir, fmu3_dir, tmp_
             assert b'fmiVersion="3.0"' in fmu.read("modelDescription.xml")
     back = _run(tmp_path, "back", str(archive), "--stop", "10")
     direct = _run(tmp_path, "direct", "helix", "--stop", "10")
-    assert _deviation(back, direct) <= 1e-12
+    assert _deviation(back, direct) == 0.0
 
 
+@pytest.mark.slow
 def test_sweep_and_tune_accept_the_fmi3_builds(fmu_dir, fmu3_dir, tmp_path):
     campaign = SCENARIOS / "campaigns" / "helix-monte-carlo.toml"
     tables = {}
@@ -240,7 +266,7 @@ def test_ecos_runs_the_fmi3_builds_as_it_runs_the_fmi2_ones(fmu_dir, fmu3_dir, t
             text = text.replace(f'fmu = "{model_id}"', f'fmu = "{model_id}.fmu"')
     scenario3.write_text(text)
     three = run_ecos(scenario3, stop=10.0)
-    assert _deviation(two, three) <= 1e-12
+    assert _deviation(two, three) == 0.0
 
 
 @pytest.mark.parametrize("model_id", ["AUVPlant", "ReferenceTrajectory"])

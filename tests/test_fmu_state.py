@@ -95,7 +95,8 @@ class Host:
         while self.k * h < t_end - 1e-9:
             for name, slave in self.slaves.items():
                 self._set_inputs(name)
-                slave.doStep(currentCommunicationPoint=self.k * h, communicationStepSize=h)
+                # False: the host goes back to earlier states (FMI 2.0 4.2.4, 3.0 4.2.1)
+                slave.doStep(self.k * h, h, noSetFMUStatePriorToCurrentPoint=False)
                 self._get_outputs(name)
             self.k += 1
             rows.append([self.values[key] for key in sorted(self.values)])
@@ -176,6 +177,17 @@ def test_reset_starts_afresh(host):
     host.reset()
     assert host.k == 0
     assert np.array_equal(first, host.run_to(10.0))
+
+
+def test_fmi3_time_is_the_fmus_time(fmu3_dir):
+    """FMI 3.0's independent variable ``time`` reads as the FMU's time."""
+    host = Host(fmu3_dir, 3)
+    try:
+        host.run_to(1.0)
+        for name, slave in host.slaves.items():
+            assert host.get_real(slave, [host.vrs[name]["time"]]) == [pytest.approx(1.0)]
+    finally:
+        host.close()
 
 
 def test_fmi3_state_replays_the_fmi2_run(fmu_dir, fmu3_dir):

@@ -1,4 +1,5 @@
-"""FMU instances reused across runs (campaign workers): fmi2Reset gives fresh instances."""
+"""FMU instances reused across runs (campaign workers): fmi2Reset (FMI 3.0: fmi3Reset)
+gives fresh instances."""
 
 from __future__ import annotations
 
@@ -8,6 +9,7 @@ import numpy as np
 import pytest
 from conftest import SCENARIOS
 
+from cosim import paths
 from cosim.api import prepare
 from cosim.errors import SimulationError
 from cosim.master import Master
@@ -24,14 +26,18 @@ def _with(sc, component: str, **parameters):
     )
 
 
-def test_reset_instances_give_the_results_of_fresh_ones(fmu_dir):
-    a = prepare(SCENARIOS / "helix.toml", stop=5.0)
-    b = _with(
-        prepare(SCENARIOS / "helix.toml", controller="backstepping", stop=5.0),
-        "plant",
-        x0=1.0,
-        m11=100.0,
-    )
+@pytest.mark.parametrize("version", [2, 3], ids=["fmi2", "fmi3"])
+def test_reset_instances_give_the_results_of_fresh_ones(request, fmu_dir, version):
+    folder = fmu_dir if version == 2 else request.getfixturevalue("fmu3_dir")
+    with paths.fmu_dir_of(folder):
+        a = prepare(SCENARIOS / "helix.toml", stop=5.0)
+        b = _with(
+            prepare(SCENARIOS / "helix.toml", controller="backstepping", stop=5.0),
+            "plant",
+            x0=1.0,
+            m11=100.0,
+        )
+    assert {c.fmu.parent for c in a.components} == {folder.resolve()}
     fresh_a, fresh_b = Master(a).run().data, Master(b).run().data
     pool = InstancePool()
     try:

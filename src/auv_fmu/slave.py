@@ -80,12 +80,12 @@ class ModelSlave(face.Base):
         for var in self.VARIABLES:
             setattr(self, var.name, var.start)
             self.register_variable(face.variable(var))
+        face.declare_time(self)  # FMI 3.0's independent variable, after the rows'
         self._parameter_refs = frozenset(
             vr for vr, v in self.vars.items() if v.causality == face.PARAMETER
         )
         self._real_names = {vr: v.name for vr, v in self.vars.items() if isinstance(v, face.FLOAT)}
         self._outputs = tuple(v.name for v in self.VARIABLES if v.causality == "output")
-        face.declare_time(self)  # FMI 3.0's independent variable, after the rows'
         units = used_units(self.VARIABLES) + face.TIME_UNITS
         face.declare_units(self, {u: UNITS[u] for u in sorted(set(units))})
         self.time = 0.0

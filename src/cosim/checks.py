@@ -11,7 +11,7 @@ from fmpy.model_description import ScalarVariable
 
 from .errors import InputError
 from .events import CONNECTION
-from .fmi import is_real, kind
+from .fmi import integer_range, is_real, kind
 from .parameters import ParameterValue
 from .pool import component_description
 from .scenario import Component, Connection, Scenario
@@ -39,6 +39,9 @@ def coerce_value(var: ScalarVariable, value: Any, where: str) -> ParameterValue:
             or not float(value).is_integer()
         ):
             raise InputError(f"{where} is an {var.type}: give a whole number, not {value!r}")
+        low, high = integer_range(var)
+        if not low <= int(value) <= high:
+            raise InputError(f"{where} is an {var.type}: give {low} to {high}, not {value!r}")
         return int(value)
     raise InputError(f"{where} has unsupported type {var.type}")
 

@@ -80,7 +80,7 @@ class Events(Observer):
             else:
                 var = inst.variables[variable]
                 assert inst.slave is not None
-                before = float(inst.slave.getReal([var.valueReference])[0])
+                before = float(inst.api.get_reals(inst.slave, [var.valueReference])[0])
                 after = {"set": e.value, "add": before + e.value, "scale": before * e.value}
                 system.set(inst, var, after[e.action])
                 undo.append(lambda: system.set(inst, var, before))

@@ -14,6 +14,7 @@ from xml.etree import ElementTree as ET
 from . import api, fingerprint, results, scratch
 from .checks import check_parameters
 from .errors import InputError
+from .fmu_files import model_description
 from .parameters import ParameterValue, ssv_bytes, typed_text
 from .scenario import Scenario
 from .ssp import PARAMETER_SET, applied_parameters, parameter_file, system_structure
@@ -132,6 +133,12 @@ def export_osp(scenario, out: Path, warnings: list[str] | None = None, **options
                 f"warning: the {len(sc.events)} events are not exported: an "
                 "OspSystemStructure has no place for them"
             )
+        fmi3 = [f"{c.name} ({c.fmu.name})" for c in sc.components if _fmi3(c.fmu)]
+        if fmi3 and warnings is not None:
+            warnings.append(
+                f"warning: {', '.join(fmi3)} {'is' if len(fmi3) == 1 else 'are'} FMI 3.0: "
+                "libcosim, which reads OspSystemStructure.xml, runs FMI 1.0 and 2.0 FMUs only"
+            )
         named = [f"{c}.{p}" for c, p in _carried_files(applied_parameters(sc))]
         if named and warnings is not None:
             warnings.append(
@@ -147,6 +154,10 @@ def export_osp(scenario, out: Path, warnings: list[str] | None = None, **options
         files = {fmu.name: fmu for fmu in dict.fromkeys(c.fmu for c in sc.components)}
         _write_folder(out, files, {"OspSystemStructure.xml": xml})
         return out / "OspSystemStructure.xml"
+
+
+def _fmi3(fmu: Path) -> bool:
+    return model_description(fmu).fmiVersion != "2.0"
 
 
 def _write_folder(out: Path, copies: dict[str, Path], texts: dict[str, bytes]) -> None:

@@ -35,6 +35,17 @@ def kind(var: ScalarVariable) -> str:
     return _KINDS.get(var.type, var.type)
 
 
+def integer_range(var: ScalarVariable) -> tuple[int, int]:
+    """The values an integer variable's type can hold, which the C types would wrap
+    otherwise: FMI 2.0's Integer and any Enumeration 32 bits (FMI 3.0's are 64, set as
+    such), FMI 3.0's integer types by their names."""
+    name = {"Integer": "Int32", "Enumeration": "Int32"}.get(var.type, var.type)
+    bits = int(name.removeprefix("U").removeprefix("Int"))
+    if name.startswith("U"):
+        return 0, 2**bits - 1
+    return -(2 ** (bits - 1)), 2 ** (bits - 1) - 1
+
+
 def is_real(var: ScalarVariable | None) -> bool:
     """Whether ``var`` is a Real (FMI 3.0: Float64) the master can exchange."""
     return var is not None and kind(var) == "Real"
@@ -86,6 +97,10 @@ class Api:
         else:
             slave.enterInitializationMode(startTime=start, stopTime=stop)
 
+    def get_reals(self, slave: Any, vrs: list[int]) -> list[float]:
+        """Read Reals (FMI 3.0: Float64s) outside the step loop's preallocated calls."""
+        return (slave.getReal if self.version == "2.0" else slave.getFloat64)(vrs)
+
     def setter(self, slave: Any, var: ScalarVariable) -> Callable[[list, list], Any]:
         """The fmpy setter of ``var``'s type."""
         if self.version == "2.0":
@@ -110,13 +125,21 @@ class Api:
 
 FMI2 = Api("2.0", fmpy.platform, "fmi2GetReal", "fmi2SetReal", "fmi2DoStep")
 FMI3 = Api("3.0", fmpy.platform_tuple, "fmi3GetFloat64", "fmi3SetFloat64", "fmi3DoStep")
-VERSIONS = {api.version: api for api in (FMI2, FMI3)}
+
+
+def major(md: ModelDescription) -> str | None:
+    """ "2.0" or "3.0" for an FMI 2.0 or 3.x model description (FMI 3.0's schema allows
+    ``3.0.1`` or ``3.0-rc1``), else None."""
+    version = md.fmiVersion or ""
+    if version == "2.0":
+        return "2.0"
+    return "3.0" if version.split(".")[0].split("-")[0] == "3" else None
 
 
 def api(md: ModelDescription) -> Api:
-    """The calls for the FMU described by ``md`` (read by :func:`cosim.fmu_files.model_description`,
-    which refused every other version)."""
-    return VERSIONS[md.fmiVersion]
+    """The calls for the FMU described by ``md`` (read by
+    :func:`cosim.fmu_files.model_description`, which refused every other version)."""
+    return FMI2 if major(md) == "2.0" else FMI3
 
 
 def free_instance(slave: Any) -> None:

@@ -10,7 +10,7 @@ from fmpy import read_model_description
 from fmpy.model_description import ModelDescription
 
 from .errors import CosimError, ResourceError
-from .fmi import unsupported
+from .fmi import major, unsupported
 
 #: The largest model description read (the shipped FMUs': 4 KiB to 14 KiB) and the most
 #: variables an FMU may declare (theirs: 10 to 49), so that a hostile or broken FMU cannot
@@ -39,7 +39,7 @@ def model_description(
                     f"than {MAX_DESCRIPTION_BYTES // 2**20} MiB; refused"
                 )
             with archive.open("modelDescription.xml") as xml:
-                scalars, references = _count(xml, (b"<ScalarVariable", b"valueReference="))
+                scalars, references = _count(xml, (b"<ScalarVariable", b"valueReference"))
         # FMI 2.0 has one ScalarVariable per variable; FMI 3.0 names the types, and its
         # structure refers to variables by valueReference as well: both are bounded.
         declared, what = (scalars, "variables") if scalars else (references, "value references")
@@ -50,7 +50,7 @@ def model_description(
         raise
     except Exception as exc:  # fmpy raises plain Exceptions for broken archives
         raise error(f"{label} is not a readable FMU: {exc}") from None
-    if md.fmiVersion not in ("2.0", "3.0"):
+    if major(md) is None:
         raise error(
             f"{label} is FMI {md.fmiVersion}: the master runs FMI 2.0 and 3.0 co-simulation FMUs"
         )

@@ -85,7 +85,9 @@ def component_description(component: Component) -> ModelDescription:
     path = component.fmu
     if not path.is_file():
         built_here = path.parent.resolve() == paths.fmu_dir().resolve()
-        hint = ": run python build.py" if built_here else ""
+        hint = (
+            ": run python build.py (with --fmi-version 3 for FMI 3.0 builds)" if built_here else ""
+        )
         raise ResourceError(f"FMU {path} of component {component.name!r} not found{hint}")
     return model_description(path)
 
@@ -146,8 +148,11 @@ class InstancePool:
         try:
             slave.reset()
         except FMICallException as exc:
-            if exc.status < 4:  # after fatal: no call at all, not even a free
+            if exc.status < 4:
                 free_instance(slave)
+            else:  # after fatal: no call at all, not even a free; it may still log
+                keep_forever(slave)
+                self.abandon(inst.unzipdir)
             return None
         self.reused += 1
         return slave

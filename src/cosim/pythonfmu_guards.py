@@ -137,11 +137,16 @@ def _resources(unzipdir: str) -> str:
 
 
 def dedupe_resources(unzipdir: str) -> None:
-    """Keep one ``sys.path`` entry for the FMU's resources (pythonfmu adds one per instance)."""
+    """Keep one ``sys.path`` entry for the FMU's resources, last: pythonfmu appends one
+    per instance, and pythonfmu3 puts one first, where the FMU's bundled modules would
+    shadow those the host imports later (its own modules are in ``sys.modules`` by now)."""
     mine = _resources(unzipdir)
     hits = [i for i, p in enumerate(sys.path) if os.path.normpath(p) == mine]
-    for i in reversed(hits[1:]):
-        del sys.path[i]
+    if hits:
+        entry = sys.path[hits[0]]
+        for i in reversed(hits):
+            del sys.path[i]
+        sys.path.append(entry)
 
 
 def forget_resources(unzipdir: str) -> None:
