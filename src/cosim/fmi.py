@@ -109,13 +109,15 @@ class Api:
         name = "Int64" if var.type == "Enumeration" else var.type
         return getattr(slave, f"set{name}")
 
-    def step_tail(self) -> tuple:
+    def step_tail(self) -> tuple[tuple, Any]:
         """The arguments of the raw ``doStep`` after (instance, t, h), preallocated, and
-        read back by :meth:`terminated`."""
+        the flag an FMI 3.0 step sets to ask the master to end (``terminateSimulation``;
+        None in FMI 2.0)."""
         if self.version == "2.0":
-            return (1,)  # noSetFMUStatePriorToCurrentPoint
-        flags = [fmi3Boolean() for _ in range(3)]  # event, terminate, early return
-        return (True, *map(ctypes.byref, flags), ctypes.byref(fmi3Float64()))
+            return (1,), None  # noSetFMUStatePriorToCurrentPoint
+        event, terminate, early = fmi3Boolean(), fmi3Boolean(), fmi3Boolean()
+        pointers = map(ctypes.byref, (event, terminate, early, fmi3Float64()))
+        return (True, *pointers), terminate
 
     def value_tail(self, n: int) -> tuple:
         """The arguments of the raw get/set after (instance, vrs, n, values): FMI 3.0's

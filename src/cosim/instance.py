@@ -84,9 +84,8 @@ class Instance:
         self.names = (calls.set_real, calls.do_step, calls.get_real)
         self.c_set, self.c_step, self.c_get = (getattr(dll, n) for n in self.names)
         self.set_tail, self.get_tail = calls.value_tail(self.n_in), calls.value_tail(self.n_out)
-        self.step_tail = calls.step_tail()
-        #: FMI 3.0's terminateSimulation flag, set by the FMU in a step
-        self.terminate_flag = self.step_tail[2]._obj if len(self.step_tail) > 1 else None
+        #: and FMI 3.0's terminateSimulation flag, set by the FMU in a step
+        self.step_tail, self.terminate_flag = calls.step_tail()
 
     def set_inputs(self, view: np.ndarray) -> None:
         """Gather the inputs from the output buffer ``view`` and set them (one call)."""
