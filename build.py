@@ -117,10 +117,7 @@ def bundled_files(script: Path, version: int = 2) -> list[Path]:
 
 def _builder(version: int):
     """pythonfmu (FMI 2.0) or pythonfmu3 (FMI 3.0)."""
-    import pythonfmu
-    import pythonfmu3
-
-    return pythonfmu if version == 2 else pythonfmu3
+    return importlib.import_module("pythonfmu" if version == 2 else "pythonfmu3")
 
 
 def content_hash(script: Path, version: int = 2) -> str:
