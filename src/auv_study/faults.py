@@ -66,10 +66,13 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     for folder in folders:
         table_file = folder / "table.csv"
+        if not table_file.is_file() and (folder / "table.parquet").is_file():
+            table_file = folder / "table.parquet"
         if not table_file.is_file():
             sys.stderr.write(f"auv_study.faults: error: {table_file} not found (run the sweep)\n")
             return 2
-        print(f"### {folder.name}\n\n{summary(pd.read_csv(table_file))}")
+        read = pd.read_parquet if table_file.suffix == ".parquet" else pd.read_csv
+        print(f"### {folder.name}\n\n{summary(read(table_file))}")
     return 0
 
 

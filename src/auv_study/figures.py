@@ -12,6 +12,7 @@ from pathlib import Path
 import pandas as pd
 
 from auv.angles import wrap_angles
+from cosim.errors import InputError
 from cosim.plots import plt, save_figure
 
 STYLES = {
@@ -26,15 +27,38 @@ def style(label: str, index: int) -> dict:
     return STYLES.get(label, dict(color=OTHERS[index % len(OTHERS)], linestyle="-", linewidth=1.1))
 
 
+#: The columns of a run the figures (and the animation) read: the contract's recorded
+#: signals, whichever plant played the role.
+COLUMNS = (
+    *("time", "x", "y", "z", "psi", "u", "w", "r"),
+    *("x_d", "y_d", "z_d", "psi_d", "u_c", "w_c", "r_c"),
+    *("T1", "T2", "T3", "T4"),
+)
+
+
 def read_run(path: Path) -> pd.DataFrame:
-    """A run's CSV, with the events its sidecar lists in ``attrs["events"]`` (the figures
-    mark them on the time axis)."""
-    table = pd.read_csv(path)
+    """A run's CSV (or Parquet file), with the events its sidecar lists in
+    ``attrs["events"]`` (the figures mark them on the time axis). A file that is not there,
+    cannot be read or lacks a column of :data:`COLUMNS` is an :class:`InputError`."""
+    path = Path(path)
+    try:
+        table = pd.read_parquet(path) if path.suffix == ".parquet" else pd.read_csv(path)
+    except (OSError, ValueError) as exc:
+        raise InputError(f"{path}: cannot be read as a run: {exc}") from None
+    missing = [c for c in COLUMNS if c not in table.columns]
+    if missing:
+        raise InputError(
+            f"{path} lacks the column{'s' if len(missing) > 1 else ''} "
+            f"{', '.join(missing[:6])}{' ...' if len(missing) > 6 else ''} of a run of the "
+            "AUV contract (python -m cosim run writes them)"
+        )
     try:
         sidecar = json.loads(Path(path).with_suffix(".json").read_text())
     except (OSError, ValueError):
         sidecar = {}
-    table.attrs["events"] = sidecar.get("events", []) if isinstance(sidecar, dict) else []
+    sidecar = sidecar if isinstance(sidecar, dict) else {}
+    table.attrs["events"] = sidecar.get("events", [])
+    table.attrs["controller"] = sidecar.get("controller")
     return table
 
 
@@ -150,7 +174,13 @@ def thrusters(runs: dict[str, pd.DataFrame], path: Path, title: str = "") -> Pat
             ax.plot(df.time, df[name], label=label, **style(label, i))
     for ax, name in zip(axes, ("T1", "T2", "T3", "T4")):
         for limit in (-1.0, 1.0):
-            ax.axhline(limit, color="black", linewidth=0.8, linestyle="--")
+            ax.axhline(
+                limit,
+                color="black",
+                linewidth=0.8,
+                linestyle="--",
+                label="±1 limit" if limit > 0 else None,
+            )
         ax.set_ylabel(f"{name} [1]")
         ax.grid(alpha=0.3)
     axes[0].set_title(title or "normalized thruster commands (demanded)")

@@ -40,6 +40,7 @@ def register(registry: Registry) -> None:
     for command in COMMANDS:
         registry.add_command(command)
     registry.add_option(Option("run", _plant_option, _plant_to_replace))
+    registry.add_option(Option("run", _plot_option, finish=_plot_run))
     registry.add_scenarios(scenario_folder())
 
 
@@ -83,6 +84,26 @@ def _plant_option(parser: argparse.ArgumentParser) -> None:
 def _plant_to_replace(args: argparse.Namespace) -> None:
     if args.plant is not None:
         args.replace = [*args.replace, f"plant={args.plant}"]
+
+
+def _plot_option(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--plot",
+        action="store_true",
+        help="also write the four figures (trajectory, errors, velocities, thrusters) beside "
+        "the result, as NAME-trajectory.png ...",
+    )
+
+
+def _plot_run(args: argparse.Namespace, produced: Path) -> None:
+    if not args.plot:
+        return
+    from .figures import FIGURES, read_run
+
+    table = read_run(produced)
+    runs = {table.attrs.get("controller") or "run": table}
+    for name, make in FIGURES.items():
+        print(make(runs, produced.with_name(f"{produced.stem}-{name}"), produced.stem))
 
 
 # ------------------------------------------------------------------------ subcommands --

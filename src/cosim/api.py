@@ -9,6 +9,7 @@ from typing import Any
 
 from . import results, scratch
 from . import scenario as scenarios
+from .errors import InputError
 from .events import Event
 from .master import Master
 from .observers import Observer, OutputLimit, Progress
@@ -29,12 +30,14 @@ def prepare(
     replace: Mapping[str, str | Path] | None = None,
     step: float | None = None,
     stop: float | None = None,
+    algorithm: str | None = None,
     parameter_sets: Sequence[ParameterSet] = (),
     events: Sequence[Event] = (),
 ) -> scenarios.Scenario:
     """Load a scenario (name, path or loaded) and apply the run options.
 
-    ``replace`` maps a role (or a component's name) to the FMU that plays it instead.
+    ``replace`` maps a role (or a component's name) to the FMU that plays it instead;
+    ``algorithm`` (``gauss-seidel`` or ``jacobi``) overrides the scenario's coupling.
 
     ``parameter_sets`` (``--parameters`` files, then ``--set``) go on top of the scenario's
     and the controller's values, in order; ``events`` (``--event``) join the scenario's
@@ -52,6 +55,7 @@ def prepare(
             replace={k: Path(v) for k, v in (replace or {}).items()},
             step=step,
             stop=stop,
+            algorithm=algorithm,
         )
         for pset in parameter_sets:
             sc = sc.with_parameters(pset)
@@ -122,21 +126,32 @@ def run_scenario(scenario: str | Path | scenarios.Scenario, **options):
     return result.to_dataframe()
 
 
-def output_path(out: str | Path | None, sc: scenarios.Scenario) -> Path:
-    """Where a run's CSV goes: ``out``, or :func:`default_output`'s name in the folder
-    ``out`` names (an existing folder, or a path ending in ``/``)."""
+def output_path(out: str | Path | None, sc: scenarios.Scenario, suffix: str = ".csv") -> Path:
+    """Where a run's CSV (or ``suffix`` file) goes: ``out``, or :func:`default_output`'s
+    name in the folder ``out`` names (an existing folder, or a path ending in ``/``)."""
     if out is None:
-        return default_output(sc)
+        return default_output(sc, suffix)
     text = str(out)
     if text.endswith(("/", os.sep)) or Path(text).is_dir():
-        return Path(text) / default_output(sc).name
+        return Path(text) / default_output(sc, suffix).name
     return Path(text)
 
 
-def default_output(sc: scenarios.Scenario) -> Path:
-    """``results/<scenario>-<controller>.csv``."""
-    suffix = f"-{sc.controller}" if sc.controller else ""
-    return results_dir() / f"{sc.name}{suffix}.csv"
+def default_output(sc: scenarios.Scenario, suffix: str = ".csv") -> Path:
+    """``results/<scenario>-<controller>.csv`` (or ``suffix``)."""
+    controller = f"-{sc.controller}" if sc.controller else ""
+    return results_dir() / f"{sc.name}{controller}{suffix}"
+
+
+def choose_format(out: str | Path | None, chosen: str | None) -> str:
+    """The format of a run's result: ``chosen`` (``--format``), else the one ``out``'s
+    suffix names, else CSV; a suffix naming the other format is an :class:`InputError`."""
+    named = {".csv": "csv", ".parquet": "parquet"}.get(Path(str(out or "")).suffix)
+    if chosen is not None and chosen not in results.FORMATS:
+        raise InputError(f"--format must be one of {', '.join(results.FORMATS)}")
+    if chosen is not None and named is not None and named != chosen:
+        raise InputError(f"--format {chosen}: the output {out} names a {named} file")
+    return chosen or named or "csv"
 
 
 def run_to_csv(
@@ -147,6 +162,7 @@ def run_to_csv(
     stop_token: StopToken | None = None,
     observers: Sequence[Observer] = (),
     max_output: float = MAX_CSV_BYTES,
+    result_format: str | None = None,
     **options,
 ) -> tuple[Path, list[str]]:
     """Run and write the CSV and sidecar; if the run fails write ``<name>.incomplete.csv``.
@@ -157,13 +173,16 @@ def run_to_csv(
     second run writing the same file at the same time is refused, and so is, before its
     first step, a run whose CSV would exceed ``max_output`` bytes. A successful run removes
     the ``.incomplete.csv`` an earlier failed run left; a failed one removes the result of
-    an earlier run, so that only the ``.incomplete.csv`` stays.
+    an earlier run, so that only the ``.incomplete.csv`` stays. ``result_format``
+    ``"parquet"`` writes Parquet instead (:func:`choose_format`), with the same sidecar.
     """
+    chosen = choose_format(out, result_format)
+    writer, suffix = results.FORMATS[chosen]
     sc = prepare(scenario, **options)
     stream = None
     try:
-        out = output_path(out, sc)
-        stream = results.CsvStream(out)
+        out = output_path(out, sc, suffix)
+        stream = writer(out)
         master = Master(sc)
         try:
             result = master.run(

@@ -91,6 +91,17 @@ def parameter_options(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def algorithm_option(parser: argparse.ArgumentParser) -> None:
+    """``--algorithm gauss-seidel|jacobi`` on ``parser``: the coupling, over the scenario's."""
+    parser.add_argument(
+        "--algorithm",
+        choices=scenarios.ALGORITHMS,
+        help="co-simulation coupling (default: the scenario's algorithm): Gauss-Seidel "
+        "steps the components in order, each fed the newest outputs; Jacobi feeds every "
+        "component the outputs at the start of the step",
+    )
+
+
 def event_option(parser: argparse.ArgumentParser) -> None:
     """``--event 'at=20,target=plant.X_ext,set=30'`` (repeatable) on ``parser``."""
     parser.add_argument(
@@ -193,9 +204,21 @@ def _parser() -> argparse.ArgumentParser:
         help="send each communication point as a UDP datagram of flat JSON (PlotJuggler)",
     )
     run.add_argument("--quiet", action="store_true", help="no progress bar")
+    run.add_argument(
+        "--format",
+        choices=("csv", "parquet"),
+        help="result file format (default: the --out suffix's, else csv); Parquet "
+        "(pyarrow, zstd) is smaller and faster to read; the sidecar is the same",
+    )
+    algorithm_option(run)
     parameter_options(run)
     event_option(run)
-    sub.add_parser("list", help="list the scenarios of the scenario folders")
+    lst = sub.add_parser("list", help="list the scenarios of the scenario folders")
+    lst.add_argument(
+        "--controllers",
+        action="store_true",
+        help="each scenario's controllers instead of its description (* the default)",
+    )
     tim = sub.add_parser(
         "timing",
         help="each FMU's step time against h, and a chain's (unpaced)",
@@ -209,6 +232,7 @@ def _parser() -> argparse.ArgumentParser:
     tim.add_argument("--controller", help="a controller table of the scenario")
     tim.add_argument("--stop", type=float, help="stop time [s]")
     tim.add_argument("--out", type=Path, help="also write the figures as JSON to this file")
+    algorithm_option(tim)
     parameter_options(tim)
     chk = sub.add_parser(
         "check",
@@ -236,6 +260,7 @@ def _parser() -> argparse.ArgumentParser:
         exp.add_argument("--out", type=Path, required=True, help="file or folder to write")
         exp.add_argument("--controller", help="controller variant (default: the scenario's)")
         replace_option(exp)
+        algorithm_option(exp)
         parameter_options(exp)
         event_option(exp)
     swp = sub.add_parser(
@@ -266,6 +291,12 @@ def _parser() -> argparse.ArgumentParser:
         action="store_true",
         help="rerun the finished runs of DIR that were made with other inputs "
         "(scenario content, FMUs, engine version) instead of refusing them",
+    )
+    swp.add_argument(
+        "--format",
+        choices=("csv", "parquet"),
+        default="csv",
+        help="the table's format: table.csv (default) or table.parquet (pyarrow)",
     )
     _engine_options(swp)
     parameter_options(swp)
@@ -334,6 +365,8 @@ def _run(args: argparse.Namespace) -> int:
         replace=replacements(args),
         step=args.step,
         stop=args.stop,
+        algorithm=args.algorithm,
+        result_format=args.format,
         progress=None if args.quiet else progress_bar(label),
         parameter_sets=parameter_sets(args),
         events=scheduled(args),
@@ -361,6 +394,7 @@ def _export(args: argparse.Namespace) -> int:
         warnings,
         controller=args.controller,
         replace=replacements(args),
+        algorithm=args.algorithm,
         parameter_sets=parameter_sets(args),
         events=scheduled(args),
     )
@@ -396,13 +430,14 @@ def _sweep(args: argparse.Namespace) -> int:
         stop_token=args.stop_token,
         rerun_changed=args.rerun_changed,
         max_runs=args.max_runs,
+        table_format=args.format,
     )
     info = sweep.summary(table)
     print(
         f"{info['passed']}/{info['runs']} runs passed ({info['pass_rate']:.1%}), "
         f"{info['failed_with_error']} with an error"
     )
-    args.produced = args.out / "table.csv"
+    args.produced = args.out / f"table.{args.format}"
     print(args.produced)
     kinds: Any = table["error_kind"] if "error_kind" in table else []
     unrun = int(sum(kind == "environment" for kind in kinds))
@@ -460,6 +495,7 @@ def _timing(args: argparse.Namespace) -> int:
         chain,
         controller=args.controller,
         stop=args.stop,
+        algorithm=args.algorithm,
         parameter_sets=parameter_sets(args),
     )
     if args.out is not None:
@@ -483,10 +519,15 @@ def _check(args: argparse.Namespace) -> int:
     return 1 if found else 0
 
 
-def _list() -> int:
+def _list(args: argparse.Namespace) -> int:
     for name in scenarios.available():
         try:
-            description = scenarios.load(name).description
+            sc = scenarios.load(name)
+            if args.controllers:
+                marked = [c + ("*" if c == sc.default_controller else "") for c in sc.controllers]
+                description = ", ".join(marked) or "(no controllers)"
+            else:
+                description = sc.description
         except CosimError as exc:
             description = f"(invalid: {exc})"
         print(f"{name:20s} {description}")
@@ -554,7 +595,7 @@ def _main(argv: list[str] | None, stop: StopToken) -> int:
                 option.apply(args)
         engine = {
             "run": _run,
-            "list": lambda a: _list(),
+            "list": _list,
             "check": _check,
             "timing": _timing,
             "export-ssp": _export,

@@ -115,6 +115,60 @@ def write_text(path: Path, text: str) -> None:
         raise
 
 
+def write_table(stem: Path, table: Any, table_format: str = "csv") -> Path:
+    """Write the DataFrame ``table`` atomically as ``stem.csv`` (numbers in shortest
+    round-trip form) or ``stem.parquet`` (pyarrow, zstd); return the path."""
+    if table_format == "parquet":
+        import io
+
+        path = stem.with_suffix(".parquet")
+        buffer = io.BytesIO()
+        _numeric_where_possible(table).to_parquet(buffer, index=False, compression="zstd")
+        write_bytes(path, buffer.getvalue())
+        return path
+    path = stem.with_suffix(".csv")
+    write_text(path, table.to_csv(index=False))
+    return path
+
+
+def _numeric_where_possible(table: Any) -> Any:
+    """``table`` with its object columns of numbers and None (a metric missing from some
+    rows, or from all) as float columns, None as NaN: what reading the CSV back gives."""
+    import pandas as pd
+
+    out = table.copy()
+    for name in out.columns:
+        column = out[name]
+        if column.dtype == object and all(
+            v is None or (isinstance(v, int | float) and not isinstance(v, bool)) for v in column
+        ):
+            out[name] = pd.to_numeric(column).astype(float)
+    return out
+
+
+def write_bytes(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` atomically, as :func:`write_text` does text."""
+    check_writable(path)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = scratch.temporary_file(path)
+    except OSError as exc:
+        raise InputError(f"cannot write {path}: {exc.strerror or exc}") from None
+    try:
+        with os.fdopen(fd, "wb") as handle:
+            handle.write(data)
+            handle.flush()
+            os.fsync(handle.fileno())
+            os.chmod(tmp, 0o666 & ~_UMASK)
+            os.replace(tmp, path)
+    except OSError as exc:
+        Path(tmp).unlink(missing_ok=True)
+        raise InputError(f"cannot write {path}: {exc.strerror or exc}") from None
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
 def csv_rows(rows: np.ndarray) -> str:
     """CSV lines of ``rows``, numbers in shortest round-trip form."""
     return "".join([",".join(map(repr, row)) + "\n" for row in rows.tolist()])
@@ -148,6 +202,10 @@ class CsvStream:
             raise InputError(f"output {self.path} is being written by another run") from None
         except OSError as exc:
             raise InputError(f"cannot write {self.path}: {exc.strerror or exc}") from None
+        return self._start(fd, columns)
+
+    def _start(self, fd: int, columns: list[str]) -> Any:
+        """The open file of descriptor ``fd``, its header written."""
         handle = os.fdopen(fd, "w", encoding="utf-8", newline="\n")
         handle.write(",".join(columns) + "\n")
         return handle
@@ -200,6 +258,52 @@ class CsvStream:
         self.lock.release()
 
 
+class ParquetStream(CsvStream):
+    """The same result as Parquet (pyarrow, zstd): one row group per block of rows, float64
+    columns under the CSV's headers; the sidecar is the CSV's. Smaller and faster to read
+    than the CSV."""
+
+    def _start(self, fd: int, columns: list[str]) -> Any:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        handle = os.fdopen(fd, "wb")
+        self.schema = pa.schema([(c, pa.float64()) for c in columns])
+        self.writer = pq.ParquetWriter(handle, self.schema, compression="zstd")
+        return handle
+
+    def write(self, columns: list[str], rows: np.ndarray) -> None:
+        import pyarrow as pa
+
+        if self.handle is None:
+            self.handle = self._open(columns)
+        try:
+            arrays = [pa.array(rows[:, i]) for i in range(rows.shape[1])]
+            table = pa.Table.from_arrays(arrays, schema=self.schema)
+            self.writer.write_table(table)
+        except OSError as exc:
+            self.discard()
+            raise InputError(f"cannot write {self.path}: {exc.strerror or exc}") from None
+        self.rows += len(rows)
+
+    def finish(self, result: Result, target: Path | None = None) -> Path:
+        if self.handle is None:
+            self.handle = self._open(result.columns)
+        try:
+            self.writer.close()  # the footer; the file stays open, and locked
+        except OSError as exc:
+            self.discard()
+            raise InputError(f"cannot write {self.path}: {exc.strerror or exc}") from None
+        return super().finish(result, target)
+
+
+#: The result formats of a run, by name: (writer, file suffix).
+FORMATS: dict[str, tuple[type[CsvStream], str]] = {
+    "csv": (CsvStream, ".csv"),
+    "parquet": (ParquetStream, ".parquet"),
+}
+
+
 def sidecar_path(csv_path: Path) -> Path:
     """``name.json`` beside ``name.csv``."""
     return csv_path.with_suffix(".json")
@@ -216,6 +320,7 @@ def remove(csv_path: Path) -> None:
 
 
 def incomplete_path(csv_path: Path) -> Path:
-    """``name.incomplete.csv`` beside the requested ``name.csv``."""
+    """``name.incomplete.csv`` beside the requested ``name.csv`` (``.parquet``: the same)."""
     csv_path = Path(csv_path)
-    return csv_path.with_name(f"{csv_path.stem}.incomplete.csv")
+    suffix = csv_path.suffix if csv_path.suffix in (".csv", ".parquet") else ".csv"
+    return csv_path.with_name(f"{csv_path.stem}.incomplete{suffix}")

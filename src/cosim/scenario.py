@@ -127,9 +127,14 @@ class Scenario:
         replace: Mapping[str, Path] | None = None,
         step: float | None = None,
         stop: float | None = None,
+        algorithm: str | None = None,
     ) -> Scenario:
         """Apply the command-line options; each is checked like the file itself."""
         out = self
+        if algorithm is not None:
+            if algorithm not in ALGORITHMS:
+                raise InputError(f"--algorithm must be one of {', '.join(ALGORITHMS)}")
+            out = dataclass_replace(out, algorithm=algorithm)
         if step is not None:
             out = dataclass_replace(out, step_size=positive(step, "--step"))
         if stop is not None:

@@ -241,8 +241,10 @@ def run(
     stop_token: StopToken | None = None,
     rerun_changed: bool = False,
     max_runs: int = MAX_RUNS,
+    table_format: str = "csv",
 ) -> pd.DataFrame:
-    """Run (or resume) the campaign into ``out``; return the table, one row per run.
+    """Run (or resume) the campaign into ``out``; return the table, one row per run
+    (written as ``table.csv``, or ``table.parquet`` with ``table_format="parquet"``).
 
     Engines: serial (``workers == 1``), a local process pool (``workers > 1``), or Dask
     (``dask="local"`` for a LocalCluster of ``workers`` processes, or ``scheduler``).
@@ -333,7 +335,7 @@ def run(
             }
         )
     table = pd.DataFrame(rows)
-    results.write_text(out / "table.csv", table.to_csv(index=False, float_format="%.17g"))
+    results.write_table(out / "table", table, table_format)
     results.write_text(out / "summary.json", json.dumps(summary(table), indent=2) + "\n")
     plot(table, out / "metrics.png")
     return table
@@ -367,8 +369,9 @@ def summary(table: pd.DataFrame) -> dict:
 
 
 def plot(table: pd.DataFrame, path: Path) -> Path:
-    """Histograms of the registered headline metrics, and the registered (error, cost) pair
-    against each other with its Pareto front (:class:`cosim.plugins.MetricSet`)."""
+    """Histograms of the registered headline metrics (passed runs green, failed red,
+    stacked), and the registered (error, cost) pair against each other with its Pareto front
+    (:class:`cosim.plugins.MetricSet`)."""
     from .plots import plt, save_figure
 
     registry = plugins.registry()
@@ -381,26 +384,31 @@ def plot(table: pd.DataFrame, path: Path) -> Path:
     )
     fig, axes = plt.subplots(1, len(keys) + 1, figsize=(4 * (len(keys) + 1), 3.6), squeeze=False)
     panels = list(axes[0])
+    passed = runs.passed.astype(bool)
     for ax, key in zip(panels, keys):
         values = pd.to_numeric(runs[key], errors="coerce")
-        values = values[np.isfinite(values)]
+        finite = np.isfinite(values)
+        groups = [values[finite & passed], values[finite & ~passed]]
+        colors = dict(color=["tab:green", "tab:red"], label=["passed", "failed"], alpha=0.8)
         try:
-            ax.hist(values, bins=20, color="tab:red", alpha=0.8)
+            ax.hist(groups, bins=20, stacked=True, **colors)
         except ValueError:  # values so large that 20 bins around them are not finite-sized
-            lo, hi = float(values.min()), float(values.max())
+            lo, hi = float(values[finite].min()), float(values[finite].max())
             span = 0.01 * max(abs(lo), abs(hi))
-            ax.hist(values, bins=[lo - span, hi + span], color="tab:red", alpha=0.8)
+            ax.hist(groups, bins=[lo - span, hi + span], stacked=True, **colors)
         ax.ticklabel_format(axis="x", useOffset=False)
         ax.locator_params(axis="x", nbins=4)
         ax.tick_params(axis="x", labelrotation=20)
         ax.set_xlabel(f"{key} [{units.get(key, '1')}]")
         ax.set_ylabel("runs")
+    if keys:
+        panels[0].legend(fontsize="small")
     ax = panels[-1]
     if pair is not None:
         x, y = pair
-        ok = runs.passed.astype(bool)
-        ax.scatter(runs[x][ok], runs[y][ok], s=12, color="tab:red", label="passed")
-        ax.scatter(runs[x][~ok], runs[y][~ok], s=12, color="gray", label="failed")
+        ok = passed
+        ax.scatter(runs[x][ok], runs[y][ok], s=12, color="tab:green", label="passed")
+        ax.scatter(runs[x][~ok], runs[y][~ok], s=12, color="tab:red", label="failed")
         front = pareto(runs, x, y)
         ax.plot(front[x], front[y], color="black", linewidth=1, label="Pareto front")
         for _, base in table[table.label != "run"].iterrows():

@@ -553,7 +553,7 @@ def write(spec: TuneSpec, study, out: Path, identity: str, types: dict[str, str]
     trials = _finished(study)
     best = _best(spec, trials)
     frame = table(spec, trials)
-    results.write_text(out / "trials.csv", frame.to_csv(index=False, float_format="%.17g"))
+    results.write_text(out / "trials.csv", frame.to_csv(index=False))
     feasible = best is not None and _feasible(best)
     info = (
         None
