@@ -160,3 +160,13 @@ class AUVPlant(PlantSlave):
     nominal = run_scenario("helix-robust", controller="hybrid-saturated", stop=2.0)
     assert swapped.x.iloc[0] == nominal.x.iloc[0] == -0.5  # x0 was set on the variant
     assert np.max(np.abs(swapped.u - nominal.u)) > 1e-3  # and it is another plant
+
+
+def test_a_prepared_scenario_keeps_its_controller_when_run(fmu_dir):
+    """``simulate(prepare(..., controller=C))`` runs C, not the default controller again."""
+    from cosim.api import prepare, simulate
+
+    sc = prepare(SCENARIOS / "helix.toml", controller="backstepping", stop=1.0)
+    result, _ = simulate(sc)
+    assert result.metadata["controller"] == "backstepping"
+    assert result.metadata["fmus"]["velocity"]["parameters"]["neurodynamics"] is False

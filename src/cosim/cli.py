@@ -234,6 +234,31 @@ def _parser() -> argparse.ArgumentParser:
     tim.add_argument("--out", type=Path, help="also write the figures as JSON to this file")
     algorithm_option(tim)
     parameter_options(tim)
+    cvg = sub.add_parser(
+        "converge",
+        help="is the step small enough? runs at h, h/2, h/4 and with the other coupling",
+        description="Run SCENARIO at its step h, h/2 and h/4, and at h with the other "
+        "coupling; print per recorded signal the differences, the observed order and the "
+        "Richardson estimate of the error at h, as a table; write converge.json and "
+        "converge.png into --out. Exit 1 if a signal's estimate is above --tol.",
+    )
+    cvg.add_argument("scenario", help="scenario name or path")
+    cvg.add_argument("--controller", help="a controller table of the scenario")
+    cvg.add_argument(
+        "--tol", type=float, help="the largest error at h allowed, in each signal's own unit"
+    )
+    cvg.add_argument("--signals", help="judge only these signals (comma-separated names)")
+    cvg.add_argument("--step", type=float, help="h [s] (default: the scenario's)")
+    cvg.add_argument("--stop", type=float, help="stop time [s]")
+    cvg.add_argument(
+        "--out",
+        type=Path,
+        help="folder for converge.json and converge.png (default results/<scenario>-converge)",
+    )
+    cvg.add_argument("--quiet", action="store_true", help="no progress")
+    algorithm_option(cvg)
+    replace_option(cvg)
+    parameter_options(cvg)
     chk = sub.add_parser(
         "check",
         help="does an FMU honour a role's interface contract?",
@@ -505,6 +530,33 @@ def _timing(args: argparse.Namespace) -> int:
     return 0
 
 
+def _converge(args: argparse.Namespace) -> int:
+    from . import converge, results
+
+    names = [n.strip() for n in args.signals.split(",") if n.strip()] if args.signals else None
+    if args.tol is not None:
+        scenarios.positive(args.tol, "--tol")
+    found = converge.measure(
+        args.scenario,
+        progress=None if args.quiet else progress_bar("converge"),
+        controller=args.controller,
+        replace=replacements(args),
+        step=args.step,
+        stop=args.stop,
+        algorithm=args.algorithm,
+        parameter_sets=parameter_sets(args),
+    )
+    converge.chosen(found, names)  # an unknown name: one line, before anything is written
+    out = args.out or Path("results") / f"{found['scenario']}-converge"
+    found["tol"], found["judged"] = args.tol, names
+    results.write_text(out / "converge.json", json.dumps(results.json_safe(found), indent=2) + "\n")
+    converge.plot(found, out / "converge.png", args.tol)
+    print(converge.table(found, args.tol), end="")
+    print(converge.verdict(found, args.tol, names))
+    args.produced = out / "converge.json"
+    return 1 if args.tol is not None and not converge.meets(found, args.tol, names) else 0
+
+
 def _check(args: argparse.Namespace) -> int:
     from . import contracts
 
@@ -598,6 +650,7 @@ def _main(argv: list[str] | None, stop: StopToken) -> int:
             "list": _list,
             "check": _check,
             "timing": _timing,
+            "converge": _converge,
             "export-ssp": _export,
             "export-osp": _export,
             "sweep": _sweep,

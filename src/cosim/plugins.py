@@ -33,7 +33,10 @@ from .errors import InputError
 
 GROUP = "cosim.plugins"
 #: The engine's own subcommands: never a plugin's.
-ENGINE_COMMANDS = ("run", "list", "check", "export-ssp", "export-osp", "sweep", "tune", "timing")
+ENGINE_COMMANDS = (
+    *("run", "list", "check", "export-ssp", "export-osp", "sweep", "tune", "timing"),
+    "converge",
+)
 #: A metric function: (result table, the scenario's [metrics] options) -> {key: value}.
 MetricFunction = Callable[..., Mapping[str, float]]
 

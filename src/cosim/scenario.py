@@ -121,15 +121,10 @@ class Scenario:
                 return c
         raise InputError(f"scenario {self.name}: no component named {name!r}")
 
-    def with_options(
-        self,
-        controller: str | None = None,
-        replace: Mapping[str, Path] | None = None,
-        step: float | None = None,
-        stop: float | None = None,
-        algorithm: str | None = None,
+    def with_grid(
+        self, step: float | None = None, stop: float | None = None, algorithm: str | None = None
     ) -> Scenario:
-        """Apply the command-line options; each is checked like the file itself."""
+        """The same scenario with another step, stop time or coupling (each checked)."""
         out = self
         if algorithm is not None:
             if algorithm not in ALGORITHMS:
@@ -140,7 +135,20 @@ class Scenario:
         if stop is not None:
             out = dataclass_replace(out, stop_time=finite(stop, "--stop"))
         _check_grid(out.start_time, out.stop_time, out.step_size, f"scenario {out.name}")
-        chosen = controller or out.default_controller
+        return out
+
+    def with_options(
+        self,
+        controller: str | None = None,
+        replace: Mapping[str, Path] | None = None,
+        step: float | None = None,
+        stop: float | None = None,
+        algorithm: str | None = None,
+    ) -> Scenario:
+        """Apply the command-line options; each is checked like the file itself. A scenario
+        whose controller was applied already keeps it unless another is named."""
+        out = self.with_grid(step, stop, algorithm)
+        chosen = controller or (out.default_controller if out.controller is None else None)
         if chosen is not None:
             if chosen not in out.controllers:
                 known = ", ".join(sorted(out.controllers)) or "none"
