@@ -223,7 +223,54 @@ def _claims(args: argparse.Namespace) -> int:
     return claims.run(args)
 
 
+def _xcheck_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("scenario", help="scenario name or path")
+    parser.add_argument("--controller", help="a controller table of the scenario")
+    parser.add_argument(
+        "--tol",
+        type=float,
+        default=1e-9,
+        help="the largest difference allowed between two engines (default 1e-9)",
+    )
+    parser.add_argument("--stop", type=float, help="stop time [s]")
+    parser.add_argument("--out", type=Path, help="also write the figures as JSON to this file")
+    cli.parameter_options(parser)
+
+
+def _xcheck(args: argparse.Namespace) -> int:
+    import json
+
+    from cosim import results
+    from cosim.scenario import positive
+
+    from .xcheck import table, verdict, xcheck
+
+    tol = positive(args.tol, "--tol")
+    found = xcheck(
+        args.scenario,
+        controller=args.controller,
+        stop=args.stop,
+        parameter_sets=cli.parameter_sets(args),
+    )
+    if args.out is not None:
+        results.write_text(args.out, json.dumps(results.json_safe(found), indent=2) + "\n")
+    print(table(found, tol), end="")
+    print(found["note"])
+    line = verdict(found, tol)
+    print(line)
+    return 0 if line.endswith(f"within --tol {tol:g}") else 1
+
+
 COMMANDS = (
+    Command(
+        "xcheck",
+        "one exported SSP archive in our master, libcosim and ecos: the differences",
+        "Export SCENARIO as SSP and run the archive in our master (Jacobi), libcosim and "
+        "ecos; print the largest difference of the plant's and the reference's outputs per "
+        "engine pair, from t1 on. Exit 1 above --tol; FMI 3.0 FMUs and events are refused.",
+        _xcheck_arguments,
+        _xcheck,
+    ),
     Command(
         "compare",
         "run a scenario with several controllers; metrics and figures",
