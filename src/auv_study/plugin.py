@@ -120,6 +120,12 @@ def _compare_arguments(cmp: argparse.ArgumentParser) -> None:
     cmp.add_argument("--step", type=float, help="communication step size [s]")
     cmp.add_argument("--stop", type=float, help="stop time [s]")
     cmp.add_argument("--quiet", action="store_true", help="no progress bar")
+    cmp.add_argument(
+        "--animate",
+        metavar="FILE.mp4|FILE.gif",
+        type=Path,
+        help="also write the runs side by side as an animation (see the animate command)",
+    )
     cli.parameter_options(cmp)
     cli.event_option(cmp)
 
@@ -150,6 +156,13 @@ def _compare(args: argparse.Namespace) -> int:
     )
     print(compare.format_table(table))
     print(out)
+    if args.animate is not None:
+        from .animate import animate_files
+
+        name = api.scenario_name(args.scenario)
+        paths = [Path(out) / f"{name}-{c}.csv" for c in controllers]
+        show = None if args.quiet else cli.progress_bar("animate")
+        print(animate_files(paths, args.animate, 20, 4.0, show))
     return 0
 
 
@@ -223,6 +236,29 @@ def _claims(args: argparse.Namespace) -> int:
     return claims.run(args)
 
 
+def _animate_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "results", type=Path, nargs="+", help="run CSV (or Parquet) files; several: side by side"
+    )
+    parser.add_argument("--out", type=Path, required=True, help="run.mp4 or run.gif")
+    parser.add_argument("--fps", type=int, default=20, help="frames per second (default 20)")
+    parser.add_argument(
+        "--speed",
+        type=float,
+        default=1.0,
+        help="simulated seconds per second of video (default 1: real time)",
+    )
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def _animate(args: argparse.Namespace) -> int:
+    from .animate import animate_files
+
+    show = None if args.quiet else cli.progress_bar(f"animate {args.out.name}")
+    print(animate_files(args.results, args.out, args.fps, args.speed, show))
+    return 0
+
+
 def _xcheck_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("scenario", help="scenario name or path")
     parser.add_argument("--controller", help="a controller table of the scenario")
@@ -262,6 +298,16 @@ def _xcheck(args: argparse.Namespace) -> int:
 
 
 COMMANDS = (
+    Command(
+        "animate",
+        "a run as an MP4 or GIF: the vehicle on its path, the thrust demands, events",
+        "Animate RESULT (a run CSV of the AUV contract, any plant): the vehicle (a hull "
+        "pointed by psi) moving along the reference path with its trail, the four thrust "
+        "demands against the +-1 limits, a time readout and the run's events. Several "
+        "results go side by side.",
+        _animate_arguments,
+        _animate,
+    ),
     Command(
         "xcheck",
         "one exported SSP archive in our master, libcosim and ecos: the differences",
