@@ -1,10 +1,13 @@
-"""``python -m cosim report``: rendered in a real browser; failures marked, never half-written."""
+"""``python -m cosim report``: rendered in a real browser with no network request leaving the
+file; failures marked, never half-written."""
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import subprocess
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -42,6 +45,44 @@ def chromium(*args: str, profile) -> subprocess.CompletedProcess:
     )
 
 
+def page_requests(netlog: Path) -> list[str]:
+    """The URLs the page asked for, from Chromium's NetLog: the requests with an initiator
+    (the browser's own, such as its update checks, have none: "not an origin")."""
+    log = json.loads(netlog.read_text())
+    names = {v: k for k, v in log["constants"]["logEventTypes"].items()}
+    urls, from_page = {}, set()
+    for event in log["events"]:
+        params, source = event.get("params", {}), event["source"]["id"]
+        if "url" in params:
+            urls.setdefault(source, params["url"])
+        if names[event["type"]] == "URL_REQUEST_START_JOB":
+            if params.get("initiator", "not an origin") != "not an origin":
+                from_page.add(source)
+    return sorted(urls[s] for s in from_page if s in urls)
+
+
+def rendered(url: str, folder: Path) -> tuple[str, list[str]]:
+    """The DOM of ``url`` after its scripts ran (20 s of virtual time), and the URLs the page
+    requested."""
+    netlog = folder / "netlog.json"
+    done = chromium(
+        f"--log-net-log={netlog}", "--virtual-time-budget=20000", "--dump-dom", url,
+        profile=folder / "profile",
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    return done.stdout, page_requests(netlog)
+
+
+def test_the_request_recorder_sees_a_page_that_leaves_its_file(tmp_path):
+    page = tmp_path / "leak.html"
+    page.write_text(
+        '<html><body><img src="http://example.invalid/x.png">'
+        '<script src="https://cdn.invalid/plotly.min.js"></script></body></html>'
+    )
+    _, requests = rendered(page.as_uri(), tmp_path)
+    assert requests == ["http://example.invalid/x.png", "https://cdn.invalid/plotly.min.js"]
+
+
 @pytest.fixture(scope="module")
 def built(fmu_dir, tmp_path_factory):
     out = tmp_path_factory.mktemp("report") / "report"
@@ -61,15 +102,23 @@ def test_report_runs_everything_and_prints_its_path(built):
     assert page.count('<td class="text">AUVPlantRealistic</td>') == 6  # 3 scenarios x 2
 
 
-def test_report_renders_in_chromium_with_the_claims_table(built, tmp_path):
+def test_report_renders_offline_in_chromium_with_the_claims_table(built, tmp_path):
     _, out = built
     url = (out / "index.html").as_uri()
-    dom = chromium("--dump-dom", url, profile=tmp_path / "p1")
-    assert dom.returncode == 0, dom.stderr
-    assert '<table id="claims">' in dom.stdout
+    dom, requests = rendered(url, tmp_path)
+    assert requests == []  # nothing leaves the file: plotly.js is in it
+    assert '<table id="claims">' in dom
     for claim in ("C1", "C2", "C3", "C4", "C5a", "C5b"):
-        assert f"<td>{claim}</td>" in dom.stdout
-    assert dom.stdout.count("data:image/png;base64,") >= 4 * len(report.SETS)
+        assert f"<td>{claim}</td>" in dom
+    figures = 4 * len(report.SETS)
+    assert dom.count('class="plotly-graph-div') == figures
+    assert dom.count('class="main-svg"') >= figures  # plotly drew them: its SVG is there
+    assert dom.count("gl-container") >= len(report.SETS)  # the 3-D scenes (WebGL)
+    size = (out / "index.html").stat().st_size
+    assert size < 10.5e6, f"the page is {size / 1e6:.1f} MB"  # the budget: about 10 MB
+    pngs = sorted(out.rglob("*.png"))
+    assert len(pngs) == figures  # the matplotlib figures stay, linked from the page
+    assert all(f'href="{p.relative_to(out).as_posix()}"' in dom for p in pngs)
     shot = tmp_path / "shot.png"
     done = chromium("--window-size=1280,1600", f"--screenshot={shot}", url, profile=tmp_path / "p2")
     assert done.returncode == 0 and shot.is_file(), done.stderr
@@ -83,7 +132,7 @@ def test_a_failed_run_is_marked_and_the_report_goes_on(fmu_dir, tmp_path):
     page = report.build(tmp_path / "r", sets=(("helix", ("nosuch", "switching")),))
     text = page.read_text()
     assert "nosuch failed" in text and "claims not evaluated" in text
-    assert text.count("data:image/png;base64,") == 4  # the run that worked is plotted
+    assert text.count('class="plotly-graph-div') == 4  # the run that worked is plotted
 
 
 def test_an_interrupted_report_leaves_nothing(fmu_dir, tmp_path, monkeypatch):

@@ -91,7 +91,7 @@ def animate(
         fig, draw, frames=len(times), init_func=lambda: [], blit=False, repeat=False
     )
     if writer_name == "ffmpeg":
-        import imageio_ffmpeg  # type: ignore[import-untyped]
+        import imageio_ffmpeg
 
         plt.rcParams["animation.ffmpeg_path"] = imageio_ffmpeg.get_ffmpeg_exe()
         writer: animation.AbstractMovieWriter = animation.FFMpegWriter(fps=fps)

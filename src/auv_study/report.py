@@ -1,15 +1,16 @@
 """``python -m cosim report``: run the paper's scenarios and the robustness set, write HTML.
 
-The report is one self-contained ``index.html`` (figures embedded as PNG data) with the claims
-table and its marks, the metrics of every run, and the parameters and FMU versions used; the
-CSVs and figures also stay beside it. It is built in a temporary folder next to the target
-and moved into place at the end, so a failed or interrupted report leaves no half-written
-folder. A run that fails is shown as failed; the report goes on.
+The report is one self-contained ``index.html`` with the claims table and its marks, the
+metrics of every run, interactive figures (plotly, its library embedded once: the page works
+with no network; :mod:`auv_study.interactive`) and the parameters and FMU versions used; the
+CSVs and the PNG figures (matplotlib, for papers) stay beside it, linked. It is built in a
+temporary folder next to the target and moved into place at the end, so a failed or
+interrupted report leaves no half-written folder. A run that fails is shown as failed; the
+report goes on.
 """
 
 from __future__ import annotations
 
-import base64
 import html
 import json
 import shutil
@@ -21,7 +22,7 @@ from cosim import __version__, api
 from cosim.errors import CosimError
 from cosim.results import Interrupted, sidecar_path, write_text
 
-from . import claims, figures
+from . import claims, figures, interactive
 from .compare import PAPER
 from .metrics import metrics
 
@@ -63,6 +64,8 @@ th { background: #eee; } td.text { text-align: left; }
 .reproduced { background: #c8f0c8; } .direction { background: #fff1b8; }
 .not { background: #f6c6c6; } .failed { background: #f6c6c6; }
 img { max-width: 48%; margin: 0.3em; border: 1px solid #ddd; }
+.figure { border: 1px solid #ddd; margin: 0.5em 0; }
+.pngs a { margin-right: 1em; }
 """
 
 
@@ -103,11 +106,6 @@ def _real_table(rows: list[dict]) -> str:
         for r in rows
     )
     return f"<table>{head}{body}</table>"
-
-
-def _png(path: Path) -> str:
-    data = base64.b64encode(path.read_bytes()).decode()
-    return f'<img alt="{html.escape(path.stem)}" src="data:image/png;base64,{data}">'
 
 
 def _metrics_table(found: dict[str, dict[str, float]], failures: dict[str, str]) -> str:
@@ -208,7 +206,13 @@ def build(out: Path, log=None, sets=SETS, stop_token=None) -> Path:
             images = ""
             if runs:
                 pngs = figures.all_figures(runs, folder / "-".join(ctrls)[:60], title)
-                images = "".join(_png(p) for p in pngs)
+                links = " ".join(
+                    f'<a href="{html.escape(p.relative_to(tmp).as_posix())}">{p.stem}.png</a>'
+                    for p in pngs
+                )
+                images = interactive.all_divs(runs, title) + (
+                    f'<p class="pngs">PNG (matplotlib): {links}</p>'
+                )
             sections.append(
                 f"<h2>{html.escape(title)}</h2>{_metrics_table(measured, failures)}"
                 f"{images}{_provenance(meta)}"
@@ -231,7 +235,8 @@ def build(out: Path, log=None, sets=SETS, stop_token=None) -> Path:
             claims_html = '<p class="failed">claims not evaluated: a paper run failed</p>'
         page = (
             f'<!DOCTYPE html><html><head><meta charset="utf-8"><title>auv-cosim report'
-            f"</title><style>{CSS}</style></head><body><h1>auv-cosim validation report</h1>"
+            f"</title><style>{CSS}</style>{interactive.library()}</head><body>"
+            "<h1>auv-cosim validation report</h1>"
             f"<p>auv-cosim {__version__}; Python {sys.version.split()[0]}. Marks: "
             "reproduced (both bounds of the paper met), direction only (hybrid at most half "
             "of backstepping, bounds not met), not reproduced. See docs/paper-claims.md."
