@@ -1,5 +1,5 @@
 """Interactive figures for the HTML pages (plotly), offline: the library is embedded once
-per page (:func:`library`), each figure is a ``<div>`` of data (:func:`div`).
+per page (:func:`cosim.pages.library`), each figure is a ``<div>`` of data.
 
 The time series are the PNG figures' (errors, velocities, thrust demands with the ±1
 limits), zoomable with hover and the run's events marked; the 3-D trajectory rotates. A
@@ -10,33 +10,19 @@ visible at a page's width. Numbers travel as float32 typed arrays.
 
 from __future__ import annotations
 
-import functools
-
 import numpy as np
 import pandas as pd
 import plotly.graph_objects as go
 from plotly.subplots import make_subplots
 
 from auv.angles import wrap_angles
+from cosim.pages import div
 
 #: Slices of a run per trace (each gives its minimum and maximum).
 BUCKETS = 400
 #: The paper's styles: backstepping blue dotted, the hybrid red solid.
 STYLES = {"backstepping": ("#1f77b4", "dot"), "hybrid": ("#d62728", "solid")}
 OTHERS = ("#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#7f7f7f")
-
-
-@functools.cache
-def library() -> str:
-    """The plotly.js library as one ``<script>`` element (about 4.8 MB): no network."""
-    from plotly.offline import get_plotlyjs
-
-    return f'<script type="text/javascript">{get_plotlyjs()}</script>'
-
-
-def div(fig: go.Figure) -> str:
-    """The figure as an HTML ``<div>`` that draws itself with :func:`library`."""
-    return fig.to_html(full_html=False, include_plotlyjs=False, config={"responsive": True})
 
 
 def decimated(t: np.ndarray, y: np.ndarray, buckets: int = BUCKETS) -> tuple[np.ndarray, ...]:

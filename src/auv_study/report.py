@@ -18,7 +18,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from cosim import __version__, api
+from cosim import __version__, api, pages
 from cosim.errors import CosimError
 from cosim.results import Interrupted, sidecar_path, write_text
 
@@ -235,7 +235,7 @@ def build(out: Path, log=None, sets=SETS, stop_token=None) -> Path:
             claims_html = '<p class="failed">claims not evaluated: a paper run failed</p>'
         page = (
             f'<!DOCTYPE html><html><head><meta charset="utf-8"><title>auv-cosim report'
-            f"</title><style>{CSS}</style>{interactive.library()}</head><body>"
+            f"</title><style>{CSS}</style>{pages.library()}</head><body>"
             "<h1>auv-cosim validation report</h1>"
             f"<p>auv-cosim {__version__}; Python {sys.version.split()[0]}. Marks: "
             "reproduced (both bounds of the paper met), direction only (hybrid at most half "

@@ -30,6 +30,7 @@ from .errors import CosimError, InputError
 from .executor import Executor
 from .fmi import is_real
 from .jobs import Job
+from .pages import campaign_page, pareto
 from .parameters import ParameterSet
 from .stop import StopToken
 
@@ -338,6 +339,7 @@ def run(
     results.write_table(out / "table", table, table_format)
     results.write_text(out / "summary.json", json.dumps(summary(table), indent=2) + "\n")
     plot(table, out / "metrics.png")
+    campaign_page(table, out / "index.html", f"campaign {campaign.path.stem}")
     return table
 
 
@@ -418,14 +420,3 @@ def plot(table: pd.DataFrame, path: Path) -> Path:
         ax.legend(fontsize="small")
     fig.tight_layout()
     return save_figure(fig, path)
-
-
-def pareto(runs: pd.DataFrame, x: str, y: str) -> pd.DataFrame:
-    """Runs not dominated in (``x``, ``y``), both minimized, sorted by ``x``."""
-    data = runs.dropna(subset=[x, y]).sort_values([x, y])
-    keep, best = [], math.inf
-    for i, row in data.iterrows():
-        if row[y] < best:
-            keep.append(i)
-            best = row[y]
-    return data.loc[keep]

@@ -43,7 +43,7 @@ from .stop import StopToken
 from .tune_spec import TuneSpec, scenario_label
 
 STUDY = "tune"
-OUTPUTS = ("tune.db", "trials.csv", "best.ssv", "summary.json", "tune.png")
+OUTPUTS = ("tune.db", "trials.csv", "best.ssv", "summary.json", "tune.png", "index.html")
 RESULT = "result"  # the user attribute holding a trial's worst values, where, error, time
 
 
@@ -546,6 +546,28 @@ def _ssv(spec: TuneSpec, trial, feasible: bool, types: dict[str, str]) -> bytes:
     )
 
 
+def page(frame: pd.DataFrame, spec: TuneSpec, path: Path) -> Path:
+    """The tune's page: the objective of every trial (feasible green, infeasible red) and
+    the sortable table of trials (:func:`cosim.pages.campaign_page`)."""
+    import plotly.graph_objects as go
+
+    from .pages import FAILED, PASSED, campaign_page
+
+    objective = f"objective:{spec.objective.metric}"
+    fig = go.Figure()
+    for ok, colour, name in ((True, PASSED, "feasible"), (False, FAILED, "infeasible")):
+        chosen = frame[frame.feasible.astype(bool) == ok] if len(frame) else frame
+        fig.add_trace(
+            go.Scatter(x=chosen.trial if len(chosen) else [], y=chosen[objective]
+                       if len(chosen) else [], mode="markers", name=name,
+                       marker={"color": colour, "size": 7})
+        )  # fmt: skip
+    fig.update_layout(
+        title="objective by trial", height=420, xaxis_title="trial", yaxis_title=objective
+    )
+    return campaign_page(frame, path, f"tune {spec.path.stem}", "feasible", (fig,))
+
+
 def write(spec: TuneSpec, study, out: Path, identity: str, types: dict[str, str]) -> Outcome:
     """``trials.csv``, ``best.ssv``, ``summary.json`` and ``tune.png``; the outcome."""
     from optuna.trial import TrialState
@@ -587,6 +609,7 @@ def write(spec: TuneSpec, study, out: Path, identity: str, types: dict[str, str]
         results.write_text(out / "best.ssv", _ssv(spec, best, feasible, types).decode("utf-8"))
     results.write_text(out / "summary.json", json.dumps(summary, indent=2) + "\n")
     plot(frame, spec, out / "tune.png")
+    page(frame, spec, out / "index.html")
     if best is None:
         return Outcome(False, "no trial finished", info)
     if not math.isfinite(best.value) and (
