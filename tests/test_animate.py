@@ -110,3 +110,11 @@ def test_a_csv_without_the_contract_columns_is_one_line(fmu_dir, tmp_path):
         "contract (python -m cosim run writes them)"
     )
     assert not (tmp_path / "o.gif").exists()
+
+
+def test_an_unwritable_output_is_one_line(short_run, tmp_path):
+    (tmp_path / "afile").write_text("")
+    done = run_cli("animate", str(short_run), "--out", str(tmp_path / "afile" / "a.gif"))
+    assert done.returncode == 2
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"cosim: error: cannot write {tmp_path}")

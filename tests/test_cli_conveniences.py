@@ -163,5 +163,21 @@ def test_passed_runs_are_green_in_campaign_plots(monkeypatch, tmp_path):
     green, red = mcolors.to_rgba("tab:green"), mcolors.to_rgba("tab:red")
     assert tuple(scatter["passed"].get_facecolor()[0]) == green
     assert tuple(scatter["failed"].get_facecolor()[0]) == red
-    bars = shown[0].axes[0].patches
-    assert {tuple(b.get_facecolor()[:3]) for b in bars} <= {green[:3], red[:3]}
+    bars = [b for b in shown[0].axes[0].patches if b.get_height() > 0]
+    assert {tuple(b.get_facecolor()[:3]) for b in bars} == {green[:3], red[:3]}
+
+
+def test_a_csv_and_a_parquet_of_one_name_never_share_a_sidecar(fmu_dir, tmp_path):
+    csv = _run(tmp_path, "h.csv", "helix", "--stop", "1")
+    done = run_cli("run", "helix", "--stop", "1", "--out", str(tmp_path / "h.parquet"))
+    assert done.returncode == 2
+    assert done.stderr.strip() == (
+        f"cosim: error: output {tmp_path / 'h.parquet'}: h.csv beside it would share its "
+        "sidecar h.json: remove it or choose another name"
+    )
+    assert csv.with_suffix(".json").is_file() and not (tmp_path / "h.parquet").exists()
+
+
+def test_export_osp_takes_no_algorithm(fmu_dir, tmp_path):
+    done = run_cli("export-osp", "helix", "--out", str(tmp_path / "o"), "--algorithm", "jacobi")
+    assert done.returncode == 2 and "unrecognized arguments: --algorithm jacobi" in done.stderr

@@ -76,3 +76,17 @@ def test_bad_converge_input_is_one_line(fmu_dir, tmp_path, extra, needle):
     assert done.returncode == 2, done.stderr
     assert len(done.stderr.strip().splitlines()) == 1 and needle in done.stderr, done.stderr
     assert not (tmp_path / "converge.json").exists()
+
+
+def test_a_signal_that_does_not_converge_never_meets_tol():
+    rows = [
+        dict(name="a", unit="m", d_h=1e-3, d_h2=5e-4, order=1.0, error_h=2e-3, coupling=0.0),
+        dict(name="b", unit="m", d_h=1e-3, d_h2=2e-3, order=-1.0, error_h=1e-3, coupling=0.0),
+    ]
+    found = {"scenario": "s", "step_size": 0.01, "algorithm": "gauss-seidel",
+             "other_algorithm": "jacobi", "signals": rows}  # fmt: skip
+    assert converge.meets(found, 0.01, ["a"]) and not converge.meets(found, 0.01)
+    line = converge.verdict(found, 0.01)
+    assert "not converging at this h: b" in line and line.endswith("(b)")
+    table = converge.table(found, 0.01, ["a"]).splitlines()
+    assert table[2].endswith("| yes |") and table[3].endswith("|  |")

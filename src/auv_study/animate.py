@@ -12,7 +12,9 @@ default ``speed = 1`` the video runs in real time.
 
 from __future__ import annotations
 
+import contextlib
 import math
+import subprocess
 from collections.abc import Callable
 from pathlib import Path
 
@@ -71,6 +73,10 @@ def animate(
     writer_name = WRITERS.get(out.suffix.lower())
     if writer_name is None:
         raise InputError(f"--out {out}: give a .gif or .mp4 file")
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"cannot write {out}: {exc.strerror or exc}") from None
     first = next(iter(runs.values()))
     times = frame_times(float(first.time.iloc[0]), float(first.time.iloc[-1]), fps, speed)
     fig = plt.figure(figsize=(5.2 * len(runs), 7.5))
@@ -97,13 +103,15 @@ def animate(
         writer: animation.AbstractMovieWriter = animation.FFMpegWriter(fps=fps)
     else:
         writer = animation.PillowWriter(fps=fps)
-    out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(f".{out.stem}.partial{out.suffix}")
     try:
         movie.save(tmp, writer=writer)
         tmp.replace(out)  # a killed run leaves no half-written video under the name
+    except (OSError, subprocess.CalledProcessError) as exc:
+        raise InputError(f"cannot write {out}: {getattr(exc, 'strerror', None) or exc}") from None
     finally:
-        tmp.unlink(missing_ok=True)
+        with contextlib.suppress(OSError):  # its folder may be what could not be made
+            tmp.unlink(missing_ok=True)
         plt.close(fig)
     return out
 

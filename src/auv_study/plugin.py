@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from cosim import cli
+from cosim.errors import InputError
 from cosim.paths import results_dir
 from cosim.plugins import Command, MetricSet, Option, Registry
 
@@ -124,7 +125,8 @@ def _compare_arguments(cmp: argparse.ArgumentParser) -> None:
         "--animate",
         metavar="FILE.mp4|FILE.gif",
         type=Path,
-        help="also write the runs side by side as an animation (see the animate command)",
+        help="also write the runs side by side as an animation (20 frames per second, 4 "
+        "simulated seconds per second; the animate command sets both)",
     )
     cli.parameter_options(cmp)
     cli.event_option(cmp)
@@ -135,6 +137,8 @@ def _compare(args: argparse.Namespace) -> int:
 
     from . import compare
 
+    if args.animate is not None and args.animate.suffix.lower() not in (".gif", ".mp4"):
+        raise InputError(f"--animate {args.animate}: give a .gif or .mp4 file")
     if args.controllers:
         controllers = tuple(c.strip() for c in args.controllers.split(",") if c.strip())
     else:

@@ -182,6 +182,13 @@ def run_to_csv(
     stream = None
     try:
         out = output_path(out, sc, suffix)
+        for other, (_, its_suffix) in results.FORMATS.items():
+            twin = out.with_suffix(its_suffix)
+            if other != chosen and (twin.exists() or results.incomplete_path(twin).exists()):
+                raise InputError(
+                    f"output {out}: {twin.name} beside it would share its sidecar "
+                    f"{results.sidecar_path(out).name}: remove it or choose another name"
+                )
         stream = writer(out)
         master = Master(sc)
         try:

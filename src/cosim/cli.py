@@ -285,7 +285,8 @@ def _parser() -> argparse.ArgumentParser:
         exp.add_argument("--out", type=Path, required=True, help="file or folder to write")
         exp.add_argument("--controller", help="controller variant (default: the scenario's)")
         replace_option(exp)
-        algorithm_option(exp)
+        if name == "export-ssp":  # the archive keeps it; an OSP structure has no place for it
+            algorithm_option(exp)
         parameter_options(exp)
         event_option(exp)
     swp = sub.add_parser(
@@ -419,7 +420,7 @@ def _export(args: argparse.Namespace) -> int:
         warnings,
         controller=args.controller,
         replace=replacements(args),
-        algorithm=args.algorithm,
+        algorithm=getattr(args, "algorithm", None),  # export-ssp only
         parameter_sets=parameter_sets(args),
         events=scheduled(args),
     )
@@ -551,7 +552,7 @@ def _converge(args: argparse.Namespace) -> int:
     found["tol"], found["judged"] = args.tol, names
     results.write_text(out / "converge.json", json.dumps(results.json_safe(found), indent=2) + "\n")
     converge.plot(found, out / "converge.png", args.tol)
-    print(converge.table(found, args.tol), end="")
+    print(converge.table(found, args.tol, names), end="")
     print(converge.verdict(found, args.tol, names))
     args.produced = out / "converge.json"
     return 1 if args.tol is not None and not converge.meets(found, args.tol, names) else 0

@@ -49,8 +49,14 @@ class Signal:
     error_h: float
     coupling: float  # largest |Gauss-Seidel - Jacobi| at h
 
+    @property
+    def bounded(self) -> bool:
+        """Whether the estimate bounds the error: the signal is exact, or converges (p > 0)."""
+        return math.isnan(self.order) or (0 < self.order < math.inf)
+
     def meets(self, tol: float) -> bool:
-        return self.error_h <= tol
+        """The estimate bounds the error and is within ``tol``."""
+        return self.bounded and self.error_h <= tol
 
 
 def measure(scenario: str | Path, progress=None, **options: Any) -> dict[str, Any]:
@@ -151,18 +157,23 @@ def chosen(found: dict[str, Any], names: Sequence[str] | None) -> list[Signal]:
 def verdict(found: dict[str, Any], tol: float | None, names: Sequence[str] | None = None) -> str:
     """One line: the observed order, the largest estimated error at h, where, and whether
     every signal (of ``names``) meets ``tol``."""
-    rows = [s for s in chosen(found, names) if math.isfinite(s.error_h)]
-    worst = max(rows, key=lambda s: s.error_h)
+    judged = chosen(found, names)
+    rows = [s for s in judged if math.isfinite(s.error_h)]
     orders = [s.order for s in rows if math.isfinite(s.order) and s.d_h > 0]
     median = float(np.median(orders)) if orders else math.nan
     line = (
         f"h = {found['step_size']!r} s: observed order {median:.2f} (median over "
-        f"{len(orders)} signals); largest estimated error at h {worst.error_h:.3g} "
-        f"{worst.unit} ({worst.name})"
+        f"{len(orders)} signals)"
     )
+    if rows:
+        worst = max(rows, key=lambda s: s.error_h)
+        line += f"; largest estimated error at h {worst.error_h:.3g} {worst.unit} ({worst.name})"
+    unbounded = [s.name for s in judged if not s.bounded]
+    if unbounded:
+        line += f"; not converging at this h: {', '.join(unbounded[:5])}"
     if tol is None:
         return line
-    failing = [s.name for s in rows if not s.meets(tol)]
+    failing = [s.name for s in judged if not s.meets(tol)]
     if not failing:
         return f"{line}: meets --tol {tol!r}"
     return f"{line}: {len(failing)} signals above --tol {tol!r} ({', '.join(failing[:5])})"
@@ -173,8 +184,12 @@ def meets(found: dict[str, Any], tol: float, names: Sequence[str] | None = None)
     return all(s.meets(tol) for s in chosen(found, names))
 
 
-def table(found: dict[str, Any], tol: float | None = None) -> str:
-    """The figures as a Markdown table, one row per signal."""
+def table(
+    found: dict[str, Any], tol: float | None = None, names: Sequence[str] | None = None
+) -> str:
+    """The figures as a Markdown table, one row per signal; with ``tol``, whether each
+    signal judged (``names``, default all) meets it."""
+    judged = set(names) if names else None
     lines = [
         f"| signal | unit | d(h, h/2) | d(h/2, h/4) | order | error at h | "
         f"{found['algorithm']} - {found['other_algorithm']} |" + (" meets tol |" if tol else ""),
@@ -191,7 +206,10 @@ def table(found: dict[str, Any], tol: float | None = None) -> str:
             f"{s.coupling:.3g}",
         ]
         if tol:
-            cells.append("yes" if s.meets(tol) else "**no**")
+            if judged is not None and s.name not in judged:
+                cells.append("")
+            else:
+                cells.append("yes" if s.meets(tol) else "**no**")
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 

@@ -286,6 +286,14 @@ class ParquetStream(CsvStream):
             raise InputError(f"cannot write {self.path}: {exc.strerror or exc}") from None
         self.rows += len(rows)
 
+    def discard(self) -> None:
+        if self.handle is not None:
+            try:
+                self.writer.close()  # else its finalizer writes to the closed file
+            except (OSError, ValueError):
+                pass
+        super().discard()
+
     def finish(self, result: Result, target: Path | None = None) -> Path:
         if self.handle is None:
             self.handle = self._open(result.columns)
