@@ -3,7 +3,10 @@ file; failures marked, never half-written."""
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
+import pandas as pd
 import pytest
 from browser import chromium, rendered
 from conftest import run_cli
@@ -42,6 +45,14 @@ def test_report_runs_everything_and_prints_its_path(built):
     page = (out / "index.html").read_text()
     assert "<h2>Real thrusters</h2>" in page and "not measured" not in page
     assert page.count('<td class="text">AUVPlantRealistic</td>') == 6  # 3 scenarios x 2
+    # the campaign section: the shipped Monte Carlo, one marked row per run, sortable
+    table = pd.read_csv(out / "campaign" / "table.csv")
+    assert "<h2>Validation campaign: helix-monte-carlo</h2>" in page
+    section = page[page.index("Validation campaign") :]
+    body = section[section.index("<tbody>") : section.index("</tbody>")]
+    marks = re.findall(r'<tr class="(passed|failed)">', body)
+    assert marks == ["passed" if p else "failed" for p in table.passed] and len(marks) == 20
+    assert page.rstrip().endswith("</script></body></html>")  # the sorter, last
 
 
 def test_report_renders_offline_in_chromium_with_the_claims_table(built, tmp_path):
@@ -53,12 +64,12 @@ def test_report_renders_offline_in_chromium_with_the_claims_table(built, tmp_pat
     for claim in ("C1", "C2", "C3", "C4", "C5a", "C5b"):
         assert f"<td>{claim}</td>" in dom
     figures = 4 * len(report.SETS)
-    assert dom.count('class="plotly-graph-div') == figures
+    assert dom.count('class="plotly-graph-div') == figures + 2  # + the campaign's two
     assert dom.count('class="main-svg"') >= figures  # plotly drew them: its SVG is there
     assert dom.count("gl-container") >= len(report.SETS)  # the 3-D scenes (WebGL)
     size = (out / "index.html").stat().st_size
     assert size < 10.5e6, f"the page is {size / 1e6:.1f} MB"  # the budget: about 10 MB
-    pngs = sorted(out.rglob("*.png"))
+    pngs = sorted(p for p in out.rglob("*.png") if p.parent.name != "campaign")
     assert len(pngs) == figures  # the matplotlib figures stay, linked from the page
     assert all(f'href="{p.relative_to(out).as_posix()}"' in dom for p in pngs)
     shot = tmp_path / "shot.png"
@@ -71,7 +82,7 @@ def test_report_renders_offline_in_chromium_with_the_claims_table(built, tmp_pat
 
 
 def test_a_failed_run_is_marked_and_the_report_goes_on(fmu_dir, tmp_path):
-    page = report.build(tmp_path / "r", sets=(("helix", ("nosuch", "switching")),))
+    page = report.build(tmp_path / "r", sets=(("helix", ("nosuch", "switching")),), campaign=None)
     text = page.read_text()
     assert "nosuch failed" in text and "claims not evaluated" in text
     assert text.count('class="plotly-graph-div') == 4  # the run that worked is plotted
@@ -83,5 +94,5 @@ def test_an_interrupted_report_leaves_nothing(fmu_dir, tmp_path, monkeypatch):
 
     monkeypatch.setattr(report.figures, "all_figures", boom)
     with pytest.raises(KeyboardInterrupt):
-        report.build(tmp_path / "r", sets=(("helix", ("switching",)),))
+        report.build(tmp_path / "r", sets=(("helix", ("switching",)),), campaign=None)
     assert list(tmp_path.iterdir()) == []

@@ -25,6 +25,7 @@ from cosim.results import Interrupted, sidecar_path, write_text
 from . import claims, figures, interactive
 from .compare import PAPER
 from .metrics import metrics
+from .plugin import scenario_folder
 
 ROBUST = (
     "backstepping",
@@ -43,6 +44,8 @@ SETS = (
     ("helix-robust", ROBUST),
     ("helix-thruster-loss", (*PAPER, "hybrid-blind")),  # an event on the time axis
 )
+#: The campaign the report sweeps: the helix Monte Carlo (20 runs, about 15 s).
+CAMPAIGN = scenario_folder() / "campaigns" / "helix-monte-carlo.toml"
 SHOWN = (
     "peak_u_c_start",
     "peak_w_c_start",
@@ -106,6 +109,24 @@ def _real_table(rows: list[dict]) -> str:
         for r in rows
     )
     return f"<table>{head}{body}</table>"
+
+
+def _campaign(path: Path, folder: Path, stop_token) -> str:
+    """The campaign ``path`` swept into ``folder`` (serially), as a report section."""
+    from cosim import campaign, sweep
+
+    title = f"<h2>Validation campaign: {html.escape(path.stem)}</h2>"
+    try:
+        table = sweep.run(campaign.load(path), folder, quiet=True, stop_token=stop_token)
+    except CosimError as exc:
+        if stop_token:  # interrupted: the report ends, as for a run
+            raise
+        return f'{title}<p class="failed">campaign not run: {html.escape(str(exc))}</p>'
+    return (
+        f"{title}<p>The shipped campaign <code>scenarios/campaigns/{html.escape(path.name)}"
+        '</code>: its criteria decide pass or fail; <a href="campaign/index.html">its own '
+        'page</a>, <a href="campaign/table.csv">table.csv</a>.</p>' + pages.campaign_body(table)
+    )
 
 
 def _metrics_table(found: dict[str, dict[str, float]], failures: dict[str, str]) -> str:
@@ -174,10 +195,13 @@ def _require_fmus(sets) -> None:
             api.cleanup(sc)
 
 
-def build(out: Path, log=None, sets=SETS, stop_token=None) -> Path:
+def build(
+    out: Path, log=None, sets=SETS, stop_token=None, campaign: Path | None = CAMPAIGN
+) -> Path:
     """Write the report into ``out`` (replacing an earlier one); return ``out/index.html``.
 
-    ``sets`` lists ``(scenario, controllers)`` to run; ``log`` gets one line per run;
+    ``sets`` lists ``(scenario, controllers)`` to run; ``campaign`` (None: none) is swept
+    into ``out/campaign`` and shown as a campaign section; ``log`` gets one line per run;
     ``stop_token`` stops the run under way (and the report) at its next step.
     """
     out = Path(out).resolve()
@@ -228,6 +252,10 @@ def build(out: Path, log=None, sets=SETS, stop_token=None) -> Path:
             real_html = (
                 f'<p class="failed">real thrusters not measured: {html.escape(str(exc))}</p>'
             )
+        campaign_html = ""
+        if campaign is not None:
+            log(f"campaign {campaign.stem}")
+            campaign_html = _campaign(campaign, tmp / "campaign", stop_token)
         needed = {(c.scenario, ctrl) for c in claims.CLAIMS for ctrl in PAPER}
         if all(ctrl in found.get(s, {}) for s, ctrl in needed):
             claims_html = _claims_table(claims.evaluate(found))
@@ -244,8 +272,8 @@ def build(out: Path, log=None, sets=SETS, stop_token=None) -> Path:
             "<h2>Real thrusters</h2><p>Thrust clipped to [-1, 1] on the paper's plant, and "
             "the realistic plant (limits, 0.2 s lag, mass x1.3, drag x1.5, 0.1 m/s current); "
             "bounds in docs/real-thrusters.md.</p>"
-            f"{real_html}{''.join(sections)}"
-            "</body></html>\n"
+            f"{real_html}{campaign_html}{''.join(sections)}"
+            f"{pages.SORT_JS}</body></html>\n"
         )
         write_text(tmp / "index.html", page)
         if out.exists():

@@ -120,6 +120,16 @@ def campaign_page(
 ) -> Path:
     """Write the campaign page of ``table`` (one row per run, ``verdict`` its pass/fail
     column) to ``path``, with ``figures`` (plotly) after the registered ones."""
+    body = f"<h1>{html.escape(title)}</h1>" + campaign_body(table, verdict, figures)
+    write_text(path, page(title, body))
+    return path
+
+
+def campaign_body(
+    table: pd.DataFrame, verdict: str = "passed", figures: tuple[Any, ...] = ()
+) -> str:
+    """The HTML of a campaign (the pass count, the figures, the sortable table of runs) for
+    a page that has :func:`library` and ends with :data:`SORT_JS`."""
     import plotly.graph_objects as go
     from plotly.subplots import make_subplots
 
@@ -128,7 +138,7 @@ def campaign_page(
     runs = table[table.label == "run"] if "label" in table else table
     passed = runs[verdict].astype(bool) if verdict in runs else pd.Series(True, index=runs.index)
     keys = [k for s in registry.metric_sets for k in s.histograms if k in runs]
-    parts = [f"<h1>{html.escape(title)}</h1>"]
+    parts = []
     said = "runs passed" if verdict == "passed" else verdict
     parts.append(
         f"<p>{int(passed.sum())} of {len(runs)} {said} ({passed.mean():.1%}); passed runs "
@@ -178,6 +188,5 @@ def campaign_page(
         )
         parts.append(f'<div class="figure">{div(fig)}</div>')
     parts += [f'<div class="figure">{div(fig)}</div>' for fig in figures]
-    parts.append("<h2>Runs</h2><p>Click a header to sort.</p>" + sortable_table(table, verdict))
-    write_text(path, page(title, "".join(parts)))
-    return path
+    parts.append("<h3>Runs</h3><p>Click a header to sort.</p>" + sortable_table(table, verdict))
+    return "".join(parts)
