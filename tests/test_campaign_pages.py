@@ -62,3 +62,25 @@ def test_the_tune_page_marks_feasible_trials(fmu_dir, tmp_path):
     rows = _rows(page)
     assert [r.split('"')[1] for r in rows] == ["passed" if f else "failed" for f in trials.feasible]
     assert f"{int(trials.feasible.sum())} of {len(trials)} feasible" in page
+
+
+@pytest.mark.slow
+def test_a_click_on_a_header_sorts_the_runs(swept, tmp_path):
+    """The page's own sorter, run by Chromium: a click on a metric's header orders the rows
+    by that metric, a second click reverses them."""
+    table = pd.read_csv(swept / "table.csv")
+    column = list(table.columns).index("final_position_error") + 1
+    page = (swept / "index.html").read_text()
+    click = f'document.querySelector("table.sortable th:nth-child({column})").click();'
+    for clicks, order in ((1, "ascending"), (2, "descending")):
+        probe = tmp_path / f"sorted-{clicks}.html"
+        probe.write_text(page.replace("</body>", f"<script>{click * clicks}</script></body>"))
+        dom, requests = rendered(probe.as_uri(), tmp_path / str(clicks))
+        assert requests == []
+        body = dom[dom.index("<tbody>") : dom.index("</tbody>")]
+        cells = [
+            float(re.findall(r"<td[^>]*>([^<]*)</td>", row)[column - 1])
+            for row in re.findall(r"<tr[^>]*>(.*?)</tr>", body)
+        ]
+        expected = sorted(cells, reverse=order == "descending")
+        assert cells == expected and len(cells) == len(table), order
