@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from cosim.errors import InputError
+from cosim.errors import CosimError, InputError
 from cosim.plots import plt
 
 from .figures import read_run, style
@@ -64,9 +64,11 @@ def animate(
     fps: int = 20,
     speed: float = 1.0,
     progress: Callable[[int, int], None] | None = None,
+    stop_token=None,
 ) -> Path:
     """Write the animation of ``runs`` (label -> table of :func:`read_run`) to ``out``
-    (.gif or .mp4), one column per run; return ``out``."""
+    (.gif or .mp4), one column per run; return ``out``. Once ``stop_token`` is set the
+    next frame ends it: nothing is written."""
     from matplotlib import animation
 
     out = Path(out)
@@ -85,6 +87,8 @@ def animate(
     updates = [_column(fig, grid, i, label, df) for i, (label, df) in enumerate(runs.items())]
 
     def draw(k: int):
+        if stop_token:
+            raise CosimError(f"animation interrupted at frame {k + 1} of {len(times)}")
         t = times[k]
         readout.set_text(f"t = {t:6.2f} s")
         for update in updates:
@@ -186,11 +190,13 @@ def _events(df: pd.DataFrame) -> list[tuple[str, float, float | None]]:
     return found
 
 
-def animate_files(paths: list[Path], out: Path, fps: int, speed: float, progress=None) -> Path:
+def animate_files(
+    paths: list[Path], out: Path, fps: int, speed: float, progress=None, stop_token=None
+) -> Path:
     """:func:`animate` of the run files ``paths`` (CSV or Parquet), labelled by controller."""
     runs = {}
     for path in paths:
         table = read_run(path)
         label = str(table.attrs.get("controller") or Path(path).stem)
         runs[label if label not in runs else f"{label} ({Path(path).stem})"] = table
-    return animate(runs, out, fps, speed, progress)
+    return animate(runs, out, fps, speed, progress, stop_token)

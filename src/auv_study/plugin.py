@@ -166,7 +166,7 @@ def _compare(args: argparse.Namespace) -> int:
         name = api.scenario_name(args.scenario)
         paths = [Path(out) / f"{name}-{c}.csv" for c in controllers]
         show = None if args.quiet else cli.progress_bar("animate")
-        print(animate_files(paths, args.animate, 20, 4.0, show))
+        print(animate_files(paths, args.animate, 20, 4.0, show, args.stop_token))
     return 0
 
 
@@ -259,7 +259,7 @@ def _animate(args: argparse.Namespace) -> int:
     from .animate import animate_files
 
     show = None if args.quiet else cli.progress_bar(f"animate {args.out.name}")
-    print(animate_files(args.results, args.out, args.fps, args.speed, show))
+    print(animate_files(args.results, args.out, args.fps, args.speed, show, args.stop_token))
     return 0
 
 

@@ -540,6 +540,7 @@ def _converge(args: argparse.Namespace) -> int:
     found = converge.measure(
         args.scenario,
         progress=None if args.quiet else progress_bar("converge"),
+        stop_token=args.stop_token,
         controller=args.controller,
         replace=replacements(args),
         step=args.step,

@@ -59,10 +59,11 @@ class Signal:
         return self.bounded and self.error_h <= tol
 
 
-def measure(scenario: str | Path, progress=None, **options: Any) -> dict[str, Any]:
+def measure(scenario: str | Path, progress=None, stop_token=None, **options: Any) -> dict[str, Any]:
     """Run ``scenario`` at h, h/2, h/4 and with the other coupling at h; the figures of
     every recorded signal, as JSON-ready values. ``options`` as :func:`cosim.api.prepare`
-    (``step`` sets h); ``progress(done, total)`` is called after each run."""
+    (``step`` sets h); ``progress(done, total)`` is called after each run; ``stop_token``
+    ends the run under way at its next step, and the measurement."""
     sc = api.prepare(scenario, **options)
     try:
         h, algorithm = sc.step_size, sc.algorithm
@@ -74,7 +75,7 @@ def measure(scenario: str | Path, progress=None, **options: Any) -> dict[str, An
                 variant = sc.with_grid(step=step, algorithm=coupling)
             except InputError as exc:
                 raise InputError(f"converge: no run at h = {step!r}: {exc}") from None
-            result, _ = api.simulate(variant)
+            result, _ = api.simulate(variant, stop_token=stop_token)
             tables.append(result)
             if progress is not None:
                 progress(i + 1, len(plan))
