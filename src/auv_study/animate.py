@@ -24,7 +24,7 @@ import pandas as pd
 from cosim.errors import CosimError, InputError
 from cosim.plots import plt
 
-from .figures import read_run, style
+from .figures import events_of, read_run, style
 
 #: Hull outline in the body frame [m]: a pointed ellipse, nose along +x.
 HULL_LENGTH = 0.6
@@ -176,18 +176,8 @@ def _column(fig, grid, i: int, label: str, df: pd.DataFrame) -> Callable[[float]
 
 
 def _events(df: pd.DataFrame) -> list[tuple[str, float, float | None]]:
-    found = []
-    for e in df.attrs.get("events", []):
-        if isinstance(e, dict) and isinstance(e.get("applied_at"), int | float):
-            until = e.get("restored_at")
-            found.append(
-                (
-                    str(e.get("name", "event")),
-                    float(e["applied_at"]),
-                    float(until) if isinstance(until, int | float) else None,
-                )
-            )
-    return found
+    """The run's events as (name, applied at, restored at or None)."""
+    return [(name, at, until) for (name, at), until in events_of({"": df}).items()]
 
 
 def animate_files(

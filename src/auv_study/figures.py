@@ -62,15 +62,24 @@ def read_run(path: Path) -> pd.DataFrame:
     return table
 
 
-def mark_events(axes, runs: dict[str, pd.DataFrame]) -> None:
-    """A line at each event of the runs (one per name and time), its window shaded."""
+def events_of(runs: dict[str, pd.DataFrame]) -> dict[tuple[str, float], float | None]:
+    """The events the runs' sidecars list (:func:`read_run`), one per name and time: the
+    time each was restored at, or None."""
     seen: dict[tuple[str, float], float | None] = {}
     for df in runs.values():
         for e in df.attrs.get("events", []):
             if isinstance(e, dict) and isinstance(e.get("applied_at"), int | float):
+                until = e.get("restored_at")
                 seen.setdefault(
-                    (str(e.get("name", "")), float(e["applied_at"])), e.get("restored_at")
+                    (str(e.get("name", "")), float(e["applied_at"])),
+                    float(until) if isinstance(until, int | float) else None,
                 )
+    return seen
+
+
+def mark_events(axes, runs: dict[str, pd.DataFrame]) -> None:
+    """A line at each event of the runs (one per name and time), its window shaded."""
+    seen = events_of(runs)
     for ax in axes:
         for (_name, at), until in seen.items():
             ax.axvline(at, color="black", linewidth=0.9, linestyle="-.", alpha=0.7)

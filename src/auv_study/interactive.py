@@ -18,6 +18,8 @@ from plotly.subplots import make_subplots
 from auv.angles import wrap_angles
 from cosim.pages import div
 
+from .figures import events_of
+
 #: Slices of a run per trace (each gives its minimum and maximum).
 BUCKETS = 400
 #: The paper's styles: backstepping blue dotted, the hybrid red solid.
@@ -49,21 +51,8 @@ def _style(label: str, i: int) -> dict:
     return {"color": colour, "dash": dash, "width": 1.4}
 
 
-def _events(runs: dict[str, pd.DataFrame]) -> dict[tuple[str, float], float | None]:
-    seen: dict[tuple[str, float], float | None] = {}
-    for df in runs.values():
-        for e in df.attrs.get("events", []):
-            if isinstance(e, dict) and isinstance(e.get("applied_at"), int | float):
-                until = e.get("restored_at")
-                seen.setdefault(
-                    (str(e.get("name", "")), float(e["applied_at"])),
-                    float(until) if isinstance(until, int | float) else None,
-                )
-    return seen
-
-
 def _mark_events(fig: go.Figure, runs: dict[str, pd.DataFrame]) -> None:
-    for (name, at), until in _events(runs).items():
+    for (name, at), until in events_of(runs).items():
         fig.add_vline(x=at, line={"color": "black", "dash": "dashdot", "width": 1})
         if until is not None:
             fig.add_vrect(x0=at, x1=until, fillcolor="gold", opacity=0.15, line_width=0)
