@@ -4,11 +4,15 @@ from it, at the event time each run samples."""
 from __future__ import annotations
 
 import math
+import shutil
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import helix_text, run_cli
+from conftest import ROOT, helix_text, run_cli
 
 from auv_study.metrics import metrics, position_error
 
@@ -97,3 +101,47 @@ def test_a_bad_event_criterion_is_one_line(pushed, criteria, message):
     assert done.returncode == 2, done.stderr
     (line,) = done.stderr.strip().splitlines()
     assert message in line, line
+
+
+@pytest.fixture(scope="module")
+def quitter(tmp_path_factory) -> Path:
+    """The Quitter probe (FMI 2.0): its step to ``quit_at`` asks to end the run."""
+    out = tmp_path_factory.mktemp("quitter")
+    script = Path(__file__).parent / "probes" / "quitter.py"
+    subprocess.run(
+        [sys.executable, str(ROOT / "build.py"), "--script", str(script)]
+        + ["--model-id", "Quitter", "--out", str(out)],
+        check=True,
+        capture_output=True,
+    )
+    return out / "Quitter.fmu"
+
+
+def test_a_run_an_fmu_ends_early_is_marked_and_its_late_window_not_judged(
+    fmu_dir, quitter, tmp_path
+):
+    shutil.copy(quitter, tmp_path / "Quitter.fmu")
+    (tmp_path / "h.toml").write_text(
+        helix_text().replace("stop_time = 60.0", "stop_time = 40.0")
+        + '[components.q]\nfmu = "Quitter.fmu"\nparameters = { quit_at = 100.0 }\n'
+        + PUSH
+    )
+    (tmp_path / "c.toml").write_text(
+        'scenario = "h.toml"\nruns = 1\n[vary]\n"q.quit_at" = { values = [25.0, 100.0] }\n'
+        "[criteria]\n"
+        'max_position_error = { max = 5.0, after_event = "push", window = 10.0 }\n'
+        "final_position_error = { max = 5.0 }\n"
+    )
+    done = run_cli("sweep", str(tmp_path / "c.toml"), "--out", str(tmp_path / "o"), "--quiet")
+    assert done.returncode == 0, done.stderr
+    table = pd.read_csv(tmp_path / "o" / "table.csv").set_index("q.quit_at")
+    early, full = table.loc[25.0], table.loc[100.0]
+    end = 2499 * 0.01  # t_k of the step that asked (not taken): the grid's 24.99
+    assert early["ended_early"] == f"q at t = {end!r}"
+    assert early["not_judged"] == (
+        f"max_position_error@push: its window to t = 30.0 lies past the run's end at t = {end!r}"
+    )
+    assert math.isnan(early["max_position_error@push"]) and bool(early["passed"])
+    assert early["final_position_error"] <= 5.0  # judged on the run as it ended
+    assert pd.isna(full["ended_early"]) and pd.isna(full["not_judged"])
+    assert full["max_position_error@push"] <= 5.0 and bool(full["passed"])

@@ -373,26 +373,38 @@ def test_a_run_from_another_start_time_equals_fmi2_from_its_first_step(fmu_dir, 
     assert three.psi_d.iloc[0] == 0.0 and two.psi_d.iloc[0] == pytest.approx(1.0)
 
 
-def test_a_step_asking_to_end_the_simulation_ends_the_run(fmu_dir, tmp_path):
-    """``terminateSimulation = true`` from a step: the run stops there as a failure."""
+@pytest.mark.parametrize("version", ["2", "3"])
+def test_a_step_asking_to_end_the_simulation_ends_the_run_normally(version, tmp_path):
+    """FMI 3.0's ``terminateSimulation`` from the step to 0.05 (completed): the last row is
+    0.05. FMI 2.0's ``fmi2Discard`` with ``fmi2Terminated`` from pythonfmu (the step not
+    taken, its last successful time 0.04): the last row is 0.04. Exit 0, one line."""
     script = Path(__file__).parent / "probes" / "quitter.py"
     subprocess.run(
         [sys.executable, str(ROOT / "build.py"), "--script", str(script), "--model-id"]
-        + ["Quitter", "--fmi-version", "3", "--out", str(tmp_path)],
+        + ["Quitter", "--fmi-version", version, "--out", str(tmp_path)],
         check=True,
         capture_output=True,
     )
     path = tmp_path / "quit.toml"
     path.write_text(
         'name = "quit"\nstop_time = 1.0\nstep_size = 0.01\n'
-        'connections = []\n[components.q]\nfmu = "Quitter.fmu"\nparameters = { quit_at = 0.05 }\n'
+        '[components.q]\nfmu = "Quitter.fmu"\nparameters = { quit_at = 0.05 }\n'
     )
     done = run_cli("run", str(path), "--out", str(tmp_path / "o.csv"), "--quiet")
-    assert done.returncode == 1
-    assert done.stderr.strip() == (
-        "cosim: error: q: fmi3DoStep asked to end the simulation (terminateSimulation) at "
-        f"t = 0.04; partial result in {tmp_path / 'o.incomplete.csv'}"
+    assert done.returncode == 0, done.stderr
+    last = 0.05 if version == "3" else 0.04
+    how = (
+        "in its step to t = 0.05 (fmi3DoStep returned terminateSimulation = true)"
+        if version == "3"
+        else "without completing its step from t = 0.04 (fmi2DoStep returned fmi2Discard "
+        "with fmi2Terminated)"
     )
-    rows = pd.read_csv(tmp_path / "o.incomplete.csv")
-    assert rows.time.iloc[-1] == pytest.approx(0.04)
-    assert not (tmp_path / "o.csv").exists()
+    assert done.stderr.strip() == f"q asked to end the run {how}: the run ended there, normally"
+    rows = pd.read_csv(tmp_path / "o.csv")
+    assert rows.time.iloc[-1] == pytest.approx(last) and len(rows) == round(last / 0.01) + 1
+    sidecar = json.loads((tmp_path / "o.json").read_text())
+    assert sidecar["complete"] is True and sidecar["rows"] == len(rows)
+    assert sidecar["ended_early"]["component"] == "q"
+    assert sidecar["ended_early"]["time"] == pytest.approx(last)
+    assert sidecar["ended_early"]["step_completed"] is (version == "3")
+    assert not (tmp_path / "o.incomplete.csv").exists()

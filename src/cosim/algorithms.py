@@ -5,6 +5,10 @@ Gauss-Seidel (default) the components step in the scenario's order; at macro ste
 component's inputs are set from the newest outputs: those at ``t_{k+1}`` of components
 earlier in the order, those at ``t_k`` of the others (feedback). In Jacobi every input at
 step k sees outputs at ``t_k``.
+
+An FMU that asks to end the simulation in its step (:class:`~cosim.instance.TerminateRequested`)
+does not cut the step short: every component completes step k, then :class:`EndRequested`
+tells the master that ``t_{k+1}`` is the last communication point.
 """
 
 from __future__ import annotations
@@ -14,7 +18,15 @@ from collections.abc import Sequence
 import numpy as np
 from fmpy.fmi1 import FMICallException
 
-from .instance import Instance, StepFailed
+from .instance import Instance, StepFailed, TerminateRequested
+
+
+class EndRequested(Exception):
+    """Raised after a completed macro step in which ``instance`` asked to end the run."""
+
+    def __init__(self, instance: Instance, request: TerminateRequested) -> None:
+        super().__init__(str(request))
+        self.instance, self.request = instance, request
 
 
 class GaussSeidel:
@@ -29,13 +41,19 @@ class GaussSeidel:
         """One macro step from ``t`` over ``h``; a failed call is :class:`StepFailed`."""
         view = self.view
         inst = self.instances[0]
+        asked: EndRequested | None = None
         try:
             for inst in self.instances:
                 inst.set_inputs(view)
-                inst.step(t, h)
+                try:
+                    inst.step(t, h)
+                except TerminateRequested as request:
+                    asked = asked or EndRequested(inst, request)
                 inst.get_outputs()
         except FMICallException as exc:
             raise StepFailed(inst, exc) from None
+        if asked is not None:
+            raise asked
 
 
 class Jacobi(GaussSeidel):
@@ -46,15 +64,21 @@ class Jacobi(GaussSeidel):
     def step(self, t: float, h: float) -> None:
         view = self.view
         inst = self.instances[0]
+        asked: EndRequested | None = None
         try:
             for inst in self.instances:
                 inst.set_inputs(view)
             for inst in self.instances:
-                inst.step(t, h)
+                try:
+                    inst.step(t, h)
+                except TerminateRequested as request:
+                    asked = asked or EndRequested(inst, request)
             for inst in self.instances:
                 inst.get_outputs()
         except FMICallException as exc:
             raise StepFailed(inst, exc) from None
+        if asked is not None:
+            raise asked
 
 
 ALGORITHMS: dict[str, type[GaussSeidel]] = {a.name: a for a in (GaussSeidel, Jacobi)}

@@ -11,6 +11,7 @@ from . import results, scratch
 from . import scenario as scenarios
 from .errors import InputError
 from .events import Event
+from .inputs import InputTable
 from .master import Master
 from .observers import Observer, OutputLimit, Progress
 from .parameters import ParameterSet
@@ -33,6 +34,7 @@ def prepare(
     algorithm: str | None = None,
     parameter_sets: Sequence[ParameterSet] = (),
     events: Sequence[Event] = (),
+    inputs: Sequence[InputTable] = (),
 ) -> scenarios.Scenario:
     """Load a scenario (name, path or loaded) and apply the run options.
 
@@ -41,7 +43,7 @@ def prepare(
 
     ``parameter_sets`` (``--parameters`` files, then ``--set``) go on top of the scenario's
     and the controller's values, in order; ``events`` (``--event``) join the scenario's
-    (:mod:`cosim.events`).
+    (:mod:`cosim.events`), and so do ``inputs`` (``--input`` tables, :mod:`cosim.inputs`).
     """
     if isinstance(scenario, scenarios.Scenario):
         sc = scenario
@@ -61,6 +63,8 @@ def prepare(
             sc = sc.with_parameters(pset)
         if events:
             sc = sc.with_events(events)
+        if inputs:
+            sc = sc.with_inputs(inputs)
     except BaseException:
         if not isinstance(scenario, scenarios.Scenario):
             cleanup(sc)
@@ -189,6 +193,7 @@ def run_to_csv(
                     f"output {out}: {twin.name} beside it would share its sidecar "
                     f"{results.sidecar_path(out).name}: remove it or choose another name"
                 )
+        _refuse_overwriting_inputs(out, sc)
         stream = writer(out)
         master = Master(sc)
         try:
@@ -214,3 +219,19 @@ def run_to_csv(
         if stream is not None:
             stream.close()
         cleanup(sc)
+
+
+def _refuse_overwriting_inputs(out: Path, sc: scenarios.Scenario) -> None:
+    """An output (the result, its sidecar, its partial result) never replaces a table the
+    run reads."""
+    read = {table.path: table.source for table in sc.inputs}
+    for written in (out, results.sidecar_path(out), results.incomplete_path(out)):
+        try:
+            target = written.resolve()
+        except (OSError, RuntimeError):
+            continue
+        if target in read:
+            raise InputError(
+                f"output {out}: writing {written.name} would replace the input table "
+                f"{read[target]} this run reads; choose another name"
+            )

@@ -36,7 +36,7 @@ import itertools
 import json
 import math
 import tomllib
-from collections.abc import Iterator
+from collections.abc import Iterator, Set
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -165,9 +165,13 @@ class Campaign:
             key += json.dumps([[p.layer, sorted(p.values.items())] for p in self.parameter_sets])
         return RunSpec(i, hashlib.sha256(key.encode()).hexdigest()[:16], label, controller, inputs)
 
-    def passed(self, metrics: dict[str, float]) -> bool:
-        """Whether a run's metrics meet every criterion (NaN fails)."""
-        return all(c.met(metrics.get(c.column, math.nan)) for c in self.criteria.values())
+    def passed(self, metrics: dict[str, float], not_judged: Set[str] = frozenset()) -> bool:
+        """Whether a run's metrics meet every criterion it can judge (NaN fails; the
+        columns ``not_judged``, past the end of a run that ended early, are left out)."""
+        return all(
+            c.column in not_judged or c.met(metrics.get(c.column, math.nan))
+            for c in self.criteria.values()
+        )
 
 
 def _kind(spec: dict) -> str:

@@ -1,6 +1,6 @@
 """A scenario against its FMUs' model descriptions, before any run: each parameter must exist
 with the value's type, each connection must join a Real output to a Real input, each
-recorded column must be a Real output."""
+recorded column must be an output of a recorded type (any but String and Binary)."""
 
 from __future__ import annotations
 
@@ -10,8 +10,10 @@ from typing import Any
 from fmpy.model_description import ScalarVariable
 
 from .errors import InputError
-from .events import CONNECTION
-from .fmi import integer_range, is_real, kind
+from .events import CONNECTION, Event
+from .fmi import integer_range, is_real, kind, recordable
+from .input_feed import signals
+from .inputs import InputTable
 from .parameters import ParameterValue
 from .pool import component_description
 from .scenario import Component, Connection, Scenario
@@ -20,9 +22,9 @@ from .scenario import Component, Connection, Scenario
 def coerce_value(var: ScalarVariable, value: Any, where: str) -> ParameterValue:
     """``value`` as the variable's type, or an :class:`InputError` saying ``where``."""
     type_ = kind(var)
-    if type_ == "Real":
+    if type_ in ("Real", "Float32"):
         if isinstance(value, bool) or not isinstance(value, int | float):
-            raise InputError(f"{where} is Real: give a number, not {value!r}")
+            raise InputError(f"{where} is {var.type}: give a number, not {value!r}")
         return float(value)
     if type_ == "Boolean":
         if not isinstance(value, bool):
@@ -104,14 +106,17 @@ def record_error(
     item: str, component: Component, variables: dict[str, ScalarVariable]
 ) -> str | None:
     """Why the record entry ``item`` (``component.output`` or ``component.*``) names no
-    Real output of ``component``, or None."""
+    recorded output of ``component``, or None."""
     var = item.partition(".")[2]
     found = variables.get(var)
-    if var == "*" or (found is not None and found.causality == "output" and is_real(found)):
+    if var == "*" or (found is not None and found.causality == "output" and recordable(found)):
         return None
-    return (
-        f"record entry {item!r}: {component.name} ({component.fmu.name}) has no Real output {var!r}"
-    )
+    if found is not None and found.causality == "output":
+        return (
+            f"record entry {item!r}: {component.name}.{var} is a {found.type} output; "
+            "String and Binary outputs are not recorded"
+        )
+    return f"record entry {item!r}: {component.name} ({component.fmu.name}) has no output {var!r}"
 
 
 def check_parameters(sc: Scenario) -> list[str]:
@@ -139,7 +144,56 @@ def check_parameters(sc: Scenario) -> list[str]:
         if problem:
             raise InputError(problem)
     check_events(sc, variables)
+    for table, fed, chosen in input_columns(sc, variables):  # and each value's type
+        signals(table, chosen, component_description(by_name[fed]).fmiVersion)
     return warnings
+
+
+def input_columns(
+    sc: Scenario, variables: Mapping[str, Mapping[str, ScalarVariable]]
+) -> list[tuple[InputTable, str, list[ScalarVariable]]]:
+    """Check ``sc.inputs`` against the FMUs (``variables``: each component's by name);
+    return (table, component, the inputs it drives there) for each component a table
+    feeds. Each column must be an input of one of the table's components (not a
+    parameter: FMPy's ``Input`` would set a tunable one too), of a type a table sets (not
+    String or Binary: ``Input`` has no setter for them), fed by no connection, no event and
+    no other table."""
+    fed = {(c.target, c.target_var) for c in sc.connections}
+    evented = {e.acted_on for e in sc.events}
+    tabled: dict[tuple[str, str], str] = {}
+    found: list[tuple[InputTable, str, list[ScalarVariable]]] = []
+    for table in sc.inputs:
+        where = f"input table {table.source}"
+        fed_here: dict[str, list[ScalarVariable]] = {comp: [] for comp in table.to}
+        for name in table.columns:
+            takers = [comp for comp in table.to if name in variables[comp]]
+            if not takers:
+                raise InputError(
+                    f"{where}: column {name!r} is no variable of {', '.join(table.to)}"
+                )
+            for comp in takers:
+                var = variables[comp][name]
+                what = f"{where}: column {name!r}: {comp}.{name}"
+                if var.causality != "input":
+                    raise InputError(
+                        f"{what} is a {var.causality}, not an input; tables drive inputs "
+                        "(set parameters with --set or an event)"
+                    )
+                if var.type in ("String", "Binary"):
+                    raise InputError(
+                        f"{what} is a {var.type} input; tables set numbers and Booleans "
+                        "(FMPy's Input has no String or Binary setter)"
+                    )
+                if (comp, name) in fed:
+                    raise InputError(f"{what} is fed by a connection; a table drives free inputs")
+                if (comp, name) in evented:
+                    raise InputError(f"{what} is the target of an event; a table drives it")
+                if (comp, name) in tabled:
+                    raise InputError(f"{what} is driven by {tabled[comp, name]} too")
+                tabled[comp, name] = where
+                fed_here[comp].append(var)
+        found += [(table, comp, chosen) for comp, chosen in fed_here.items() if chosen]
+    return found
 
 
 def check_events(
@@ -177,6 +231,7 @@ def check_events(
                 raise InputError(f"{where}: no connection {e.target} in scenario {sc.name}")
         else:
             _check_variable(where, component, variable, variables, (component, variable) in fed)
+            _check_event_value(where, e, variables[component][variable])
         for k_from, until_time, other in windows.get((component, variable), []):
             if k_from < (k_until if k_until is not None else n + 1) and k_at < until_time:
                 raise InputError(
@@ -188,6 +243,27 @@ def check_events(
         )
         steps[e.name] = (k_at, k_until, delay)
     return steps
+
+
+def _check_event_value(where: str, e: Event, var: ScalarVariable) -> None:
+    """The event's action and value fit the variable's type: any action on a Real or a
+    Float32; ``set`` and ``add`` of whole numbers on an integer or an enumeration (a set
+    value within its range); only ``set`` of true/false (1/0) on a Boolean."""
+    type_ = kind(var)
+    if type_ in ("Real", "Float32"):
+        return
+    name = f"{e.acted_on[0]}.{e.acted_on[1]}"
+    if type_ == "Boolean":
+        if e.action != "set" or e.value not in (0.0, 1.0):
+            raise InputError(f"{where}: {name} is a Boolean: give set = true or false")
+        return
+    if e.action not in ("set", "add") or not e.value.is_integer():
+        raise InputError(
+            f"{where}: {name} is an {var.type}: give set or add with a whole number, "
+            f"not {e.action} = {e.value!r}"
+        )
+    if e.action == "set":
+        coerce_value(var, e.value, f"{where}: {name}")
 
 
 def _grid_step(t: float, t0: float, h: float, where: str) -> int:
@@ -211,8 +287,10 @@ def _check_variable(
     var = variables[component].get(variable)
     if var is None:
         raise InputError(f"{where}: {component} has no variable {variable!r}")
-    if not is_real(var):
-        raise InputError(f"{where}: {component}.{variable} is {var.type}; events change Reals")
+    if var.type in ("String", "Binary", "Clock"):
+        raise InputError(
+            f"{where}: {component}.{variable} is a {var.type}; events change numbers and Booleans"
+        )
     if var.causality == "input" or connected:
         return
     if var.causality == "parameter" and var.variability == "tunable":

@@ -133,6 +133,27 @@ def parameter_sets(args: argparse.Namespace) -> list:
     return sets
 
 
+def input_option(parser: argparse.ArgumentParser) -> None:
+    """``--input COMPONENT=FILE`` (repeatable) on ``parser``."""
+    parser.add_argument(
+        "--input",
+        action="append",
+        default=[],
+        dest="inputs",
+        metavar="COMPONENT=FILE",
+        help="drive inputs of COMPONENT (or of several, comma-separated) from a CSV of "
+        "time and input columns, as FMPy's Input does (continuous Reals linear, the rest "
+        "held); the file from the working folder; repeatable",
+    )
+
+
+def input_tables(args: argparse.Namespace) -> list:
+    """The ``--input`` arguments as input tables."""
+    from .inputs import from_option
+
+    return [from_option(text) for text in getattr(args, "inputs", [])]
+
+
 def replace_option(parser: argparse.ArgumentParser) -> None:
     """``--replace NAME=FMU`` (repeatable) on ``parser``."""
     parser.add_argument(
@@ -213,6 +234,7 @@ def _parser() -> argparse.ArgumentParser:
     algorithm_option(run)
     parameter_options(run)
     event_option(run)
+    input_option(run)
     lst = sub.add_parser("list", help="list the scenarios of the scenario folders")
     lst.add_argument(
         "--controllers",
@@ -396,6 +418,7 @@ def _run(args: argparse.Namespace) -> int:
         progress=None if args.quiet else progress_bar(label),
         parameter_sets=parameter_sets(args),
         events=scheduled(args),
+        inputs=input_tables(args),
         stop_token=args.stop_token,
         max_output=scenarios.positive(args.max_output, "--max-output") * 2**30,
         observers=watching,

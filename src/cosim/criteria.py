@@ -128,3 +128,31 @@ def measured(
             registry.metrics(rows, opts).get(c.metric, math.nan) if len(rows) else math.nan
         )
     return out
+
+
+def unjudged(
+    criteria: tuple[Criterion, ...], times: Mapping[str, float], end: float
+) -> dict[str, str]:
+    """The criteria tied to events that a run which ended early at ``end`` cannot judge,
+    by column, with the reason: the window (or the event) lies past the end. A criterion
+    over the whole run judges the run as it ended."""
+    out: dict[str, str] = {}
+    for c in criteria:
+        t_event = times.get(c.event) if c.event is not None else None
+        if t_event is None:
+            continue
+        tol = 1e-9 * max(1.0, abs(end))
+        if t_event > end + tol:
+            out[c.column] = f"the event at t = {t_event!r} lies past the run's end at t = {end!r}"
+        elif c.windowed and c.window is not None and t_event + c.window > end + tol:
+            out[c.column] = (
+                f"its window to t = {t_event + c.window!r} lies past the run's end at t = {end!r}"
+            )
+    return out
+
+
+def not_judged_columns(text: object) -> set[str]:
+    """The columns a row's ``not_judged`` text names (``COLUMN: reason; ...``)."""
+    if not isinstance(text, str) or not text:
+        return set()
+    return {part.split(": ", 1)[0] for part in text.split("; ")}

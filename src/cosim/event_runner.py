@@ -8,9 +8,11 @@ from typing import Any
 
 import numpy as np
 
-from .checks import check_events
+from .checks import check_events, coerce_value
+from .errors import InputError
 from .events import Event
-from .observers import Observer
+from .fmi import kind
+from .observers import Observer, Stop
 from .system import System
 
 
@@ -37,6 +39,20 @@ def _feed(e: Event, held: float, delay: int) -> Callable[[float], float]:
         return line.popleft()
 
     return delayed
+
+
+def _changed(e: Event, var: Any, before: Any) -> Any:
+    """The variable's value after the event, of its own type (an integer stays exact; a
+    result out of its range stops the run)."""
+    if var.type == "Boolean":
+        return bool(e.value)
+    if kind(var) in ("Real", "Float32"):
+        return {"set": e.value, "add": before + e.value, "scale": before * e.value}[e.action]
+    after = int(e.value) if e.action == "set" else int(before) + int(e.value)
+    try:
+        return coerce_value(var, after, f"event {e.name!r}: {e.target}")
+    except InputError as exc:
+        raise Stop(str(exc)) from None
 
 
 class Events(Observer):
@@ -80,9 +96,9 @@ class Events(Observer):
             else:
                 var = inst.variables[variable]
                 assert inst.slave is not None
-                before = float(inst.api.get_reals(inst.slave, [var.valueReference])[0])
-                after = {"set": e.value, "add": before + e.value, "scale": before * e.value}
-                system.set(inst, var, after[e.action])
+                before = inst.api.getter(inst.slave, var)([var.valueReference])[0]
+                after = _changed(e, var, before)
+                system.set(inst, var, after)
                 undo.append(lambda: system.set(inst, var, before))
             self.applied.append({**e.fields(), "applied_at": t})
 

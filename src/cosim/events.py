@@ -169,6 +169,8 @@ def event(table: Any, where: str) -> Event:
         if raw is not True:
             raise InputError(f"{where}.hold must be true")
         value = 0.0
+    elif action == "set" and isinstance(raw, bool):  # a Boolean input or parameter
+        value = float(raw)
     else:
         value = _number(raw, f"{where}.{action}")
         if action == "delay" and not value > 0:

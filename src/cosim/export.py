@@ -30,6 +30,13 @@ def _prepared(scenario, options: dict, warnings: list[str] | None) -> Iterator[S
         if warnings is not None:
             warnings.extend(found)
         _distinct_files(sc)
+        if sc.inputs:
+            raise InputError(
+                f"scenario {sc.name} drives inputs from tables ("
+                + ", ".join(t.source for t in sc.inputs)
+                + "): SSP and OSP archives carry no input tables here; export the scenario "
+                "without its [[inputs]] and give them with run --input"
+            )
         yield sc
     finally:
         api.cleanup(sc)

@@ -2,11 +2,12 @@
 results of other inputs.
 
 A run depends on its scenario's files (the ``base`` chain and the parameter sets a
-controller names: :attr:`~cosim.scenario.Scenario.sha256`), on the FMUs it runs, on the
-parameter sets given on the command line (they are in the run's id) and on this engine's
-version. An FMU is fingerprinted by its content: every entry of the archive, with the
-model description's ``guid`` and ``generationDateAndTime`` left out, because every build
-writes new ones; an FMU rebuilt from the same code has the same fingerprint.
+controller names: :attr:`~cosim.scenario.Scenario.sha256`), on the FMUs it runs, on its
+input tables (:mod:`cosim.inputs`), on the parameter sets given on the command line (they
+are in the run's id) and on this engine's version. An FMU is fingerprinted by its content:
+every entry of the archive, with the model description's ``guid`` and
+``generationDateAndTime`` left out, because every build writes new ones; an FMU rebuilt from
+the same code has the same fingerprint.
 """
 
 from __future__ import annotations
@@ -81,6 +82,8 @@ def parts(scenarios: list[Scenario]) -> dict[str, str]:
             found[f"FMU {_where(comp.fmu, sc)} ({comp.name})"] = fmu_digest(comp.fmu)
             for name, file in named_files(comp.parameters):  # a table, say
                 found[f"file {comp.parameters[name]} ({comp.name}.{name})"] = file_digest(file)
+        for table in sc.inputs:  # read when the scenario was: the content it runs with
+            found[f"input table {table.source} ({', '.join(table.to)})"] = table.sha256
     return found
 
 

@@ -16,9 +16,27 @@ from dataclasses import dataclass
 from typing import Any
 
 import fmpy
-from fmpy.fmi2 import FMU2Slave
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import FMU2Slave, fmi2LastSuccessfulTime, fmi2Terminated
 from fmpy.fmi3 import FMU3Slave, fmi3Boolean, fmi3Float64
 from fmpy.model_description import ModelDescription, ScalarVariable
+
+#: The C type each FMI 3.0 type is read into (FMI 3.0's Enumeration is an Int64).
+_FMI3_CTYPES: dict[str, Any] = {
+    "Float32": ctypes.c_float,
+    "Int8": ctypes.c_int8,
+    "UInt8": ctypes.c_uint8,
+    "Int16": ctypes.c_int16,
+    "UInt16": ctypes.c_uint16,
+    "Int32": ctypes.c_int32,
+    "UInt32": ctypes.c_uint32,
+    "Int64": ctypes.c_int64,
+    "UInt64": ctypes.c_uint64,
+    "Boolean": fmi3Boolean,
+    "Enumeration": ctypes.c_int64,
+}
+#: The types that are exchanged as text or bytes: never recorded (one warning names them).
+UNRECORDED_TYPES = ("String", "Binary")
 
 #: The FMI 3.0 types the engine treats as its own: the master exchanges ``Float64`` as Real.
 _KINDS = {"Float64": "Real"} | {
@@ -44,6 +62,21 @@ def integer_range(var: ScalarVariable) -> tuple[int, int]:
     if name.startswith("U"):
         return 0, 2**bits - 1
     return -(2 ** (bits - 1)), 2 ** (bits - 1) - 1
+
+
+def typed_getter(version: str, type_: str) -> tuple[str, Any]:
+    """The raw getter of an FMI type other than Real (FMI 3.0: Float64) and the C type it
+    fills: ``fmi2GetInteger``/``fmi2GetBoolean`` (both ``int``) in FMI 2.0, one
+    ``fmi3GetXxx`` per type in FMI 3.0 (an Enumeration is read as Int64)."""
+    if version == "2.0":
+        return ("fmi2GetBoolean" if type_ == "Boolean" else "fmi2GetInteger"), ctypes.c_int
+    name = "Int64" if type_ == "Enumeration" else type_
+    return f"fmi3Get{name}", _FMI3_CTYPES[type_]
+
+
+def recordable(var: ScalarVariable) -> bool:
+    """Whether an output of this type is recorded: every type but String and Binary."""
+    return var.type not in UNRECORDED_TYPES and var.type != "Clock"
 
 
 def is_real(var: ScalarVariable | None) -> bool:
@@ -101,6 +134,37 @@ class Api:
         """Read Reals (FMI 3.0: Float64s) outside the step loop's preallocated calls."""
         return (slave.getReal if self.version == "2.0" else slave.getFloat64)(vrs)
 
+    def getter(self, slave: Any, var: ScalarVariable) -> Callable[[list], list]:
+        """The fmpy getter of ``var``'s type (outside the step loop)."""
+        if self.version == "2.0":
+            names = {"Real": "getReal", "Boolean": "getBoolean", "String": "getString"}
+            return getattr(slave, names.get(var.type, "getInteger"))
+        name = "Int64" if var.type == "Enumeration" else var.type
+        return getattr(slave, f"get{name}")
+
+    def asked_to_end(self, slave: Any, status: int, flag: Any) -> bool:
+        """Whether a step that returned ``status`` asked to end the run: FMI 2.0's
+        ``fmi2Discard`` with ``fmi2GetBooleanStatus(fmi2Terminated)`` true (FMPy's
+        ``simulateCS`` asks so), FMI 3.0's ``terminateSimulation`` (``flag``)."""
+        if self.version != "2.0":
+            return bool(flag.value)
+        if status != 2:
+            return False
+        try:
+            return bool(slave.getBooleanStatus(fmi2Terminated))
+        except FMICallException:  # an FMU that cannot say did not ask
+            return False
+
+    def last_successful_time(self, slave: Any, reported: Any, fallback: float) -> float:
+        """After a discarded step that asked to end: the time the FMU reached (FMI 2.0's
+        ``fmi2LastSuccessfulTime``, FMI 3.0's ``lastSuccessfulTime``), else ``fallback``."""
+        if self.version != "2.0":
+            return float(reported.value)
+        try:
+            return float(slave.getRealStatus(fmi2LastSuccessfulTime))
+        except FMICallException:
+            return fallback
+
     def setter(self, slave: Any, var: ScalarVariable) -> Callable[[list, list], Any]:
         """The fmpy setter of ``var``'s type."""
         if self.version == "2.0":
@@ -109,15 +173,20 @@ class Api:
         name = "Int64" if var.type == "Enumeration" else var.type
         return getattr(slave, f"set{name}")
 
-    def step_tail(self) -> tuple[tuple, Any]:
-        """The arguments of the raw ``doStep`` after (instance, t, h), preallocated, and
-        the flag an FMI 3.0 step sets to ask the master to end (``terminateSimulation``;
-        None in FMI 2.0)."""
+    def step_tail(self) -> tuple[tuple, Any, Any]:
+        """The arguments of the raw ``doStep`` after (instance, t, h), preallocated, the
+        flag an FMI 3.0 step sets to ask the master to end (``terminateSimulation``) and
+        the time it says it reached (``lastSuccessfulTime``); both None in FMI 2.0."""
         if self.version == "2.0":
-            return (1,), None  # noSetFMUStatePriorToCurrentPoint
-        event, terminate, early = fmi3Boolean(), fmi3Boolean(), fmi3Boolean()
-        pointers = map(ctypes.byref, (event, terminate, early, fmi3Float64()))
-        return (True, *pointers), terminate
+            return (1,), None, None  # noSetFMUStatePriorToCurrentPoint
+        event, terminate, early, reached = (
+            fmi3Boolean(),
+            fmi3Boolean(),
+            fmi3Boolean(),
+            fmi3Float64(),
+        )
+        pointers = map(ctypes.byref, (event, terminate, early, reached))
+        return (True, *pointers), terminate, reached
 
     def value_tail(self, n: int) -> tuple:
         """The arguments of the raw get/set after (instance, vrs, n, values): FMI 3.0's

@@ -17,6 +17,13 @@ from .fmi import major, unsupported
 #: take the memory of a campaign before its first step.
 MAX_DESCRIPTION_BYTES = 64 * 2**20
 MAX_VARIABLES = 100_000
+#: Layered standards (``extra/<name>/``) whose FMUs this master cannot run, and why.
+UNSUPPORTED_LAYERED = {
+    "org.fmi-standard.fmi-ls-dae": (
+        "implements the DAE layered standard (extra/org.fmi-standard.fmi-ls-dae): its "
+        "algebraic variables need a DAE solver in the importer, which this master is not"
+    )
+}
 
 
 def model_description(
@@ -40,6 +47,14 @@ def model_description(
                 )
             with archive.open("modelDescription.xml") as xml:
                 scalars, references = _count(xml, (b"<ScalarVariable", b"valueReference"))
+            layered = sorted(
+                {
+                    n.split("/")[1]
+                    for n in archive.namelist()
+                    if n.startswith("extra/") and n.count("/") > 1
+                }
+                & set(UNSUPPORTED_LAYERED)
+            )
         # FMI 2.0 has one ScalarVariable per variable; FMI 3.0 names the types, and its
         # structure refers to variables by valueReference as well: both are bounded.
         declared, what = (scalars, "variables") if scalars else (references, "value references")
@@ -57,6 +72,8 @@ def model_description(
     problem = unsupported(md)
     if problem:
         raise error(f"{label} is FMI {md.fmiVersion} but {problem}")
+    if layered:
+        raise error(f"{label} is FMI {md.fmiVersion} but {UNSUPPORTED_LAYERED[layered[0]]}")
     return md
 
 

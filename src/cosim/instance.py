@@ -6,6 +6,10 @@ Each FMU gets one ``fmi2SetReal`` (all its inputs), one ``fmi2DoStep`` and one
 (each status checked) with preallocated arrays and arguments: an FMU's get writes straight
 into its slice of the one output buffer, its inputs are gathered from that buffer with one
 ``numpy.take``. Nothing here allocates per step.
+
+Outputs of the other types (FMI 2.0's Integer, Boolean and Enumeration; FMI 3.0's Float32,
+integers, Boolean and Enumeration) are read for the record only, after the step, with one
+typed get per type into their slices of the system's typed buffers (:meth:`get_typed`).
 """
 
 from __future__ import annotations
@@ -36,8 +40,8 @@ def _real_buffers(n: int, vrs: list[int]) -> tuple[Any, Any, np.ndarray]:
 class Instance:
     """One FMU instance and its preallocated exchange buffers.
 
-    ``outputs`` are the Real outputs the master exchanges and records (every other output
-    type is recorded by no one: results hold Real signals only).
+    ``outputs`` are the Real outputs the master exchanges and records; ``typed`` the
+    outputs of the other recorded types (read after each step for the record only).
     """
 
     component: Component
@@ -54,6 +58,9 @@ class Instance:
     forced: dict[int, Callable[[float], float]] = field(default_factory=dict)
     #: connected input name -> its position among the connected inputs
     input_positions: dict[str, int] = field(default_factory=dict)
+    typed: list[ScalarVariable] = field(default_factory=list)
+    #: (raw getter, vrs, count, pointer into a typed buffer, value tail) per typed getter
+    typed_reads: list[tuple[Any, Any, int, Any, tuple]] = field(default_factory=list)
 
     @property
     def name(self) -> str:
@@ -84,8 +91,33 @@ class Instance:
         self.names = (calls.set_real, calls.do_step, calls.get_real)
         self.c_set, self.c_step, self.c_get = (getattr(dll, n) for n in self.names)
         self.set_tail, self.get_tail = calls.value_tail(self.n_in), calls.value_tail(self.n_out)
-        #: and FMI 3.0's terminateSimulation flag, set by the FMU in a step
-        self.step_tail, self.terminate_flag = calls.step_tail()
+        #: and FMI 3.0's terminateSimulation flag and lastSuccessfulTime, set in a step
+        self.step_tail, self.terminate_flag, self.reached = calls.step_tail()
+
+    def attach_typed(self, groups: list[tuple[str, list[int], ctypes.Array, int]]) -> None:
+        """Bind the typed reads: per getter, its value references and the typed buffer
+        (with the offset) its values go to."""
+        assert self.slave is not None
+        dll, calls = self.slave.dll, self.api
+        self.typed_reads = []
+        for getter, vrs, buffer, start in groups:
+            ctype = buffer._type_
+            pointer = ctypes.cast(
+                ctypes.byref(buffer, ctypes.sizeof(ctype) * start), ctypes.POINTER(ctype)
+            )
+            vr = (fmi2ValueReference * len(vrs))(*vrs)
+            self.typed_reads.append(
+                (getattr(dll, getter), vr, len(vrs), pointer, calls.value_tail(len(vrs)))
+            )
+        self.typed_names = [g[0] for g in groups]
+
+    def get_typed(self) -> None:
+        """Read the outputs of the other types into their typed buffers (one call per
+        getter)."""
+        for i, (c_get, vr, n, pointer, tail) in enumerate(self.typed_reads):
+            status = c_get(self.handle, vr, n, pointer, *tail)
+            if status > 1:
+                raise FMICallException(self.typed_names[i], status)
 
     def set_inputs(self, view: np.ndarray) -> None:
         """Gather the inputs from the output buffer ``view`` and set them (one call)."""
@@ -108,18 +140,42 @@ class Instance:
     def step(self, t: float, h: float) -> None:
         """``fmi2DoStep``/``fmi3DoStep`` from ``t`` over ``h``."""
         status = self.c_step(self.handle, t, h, *self.step_tail)
-        if status > 1:
+        if status > 1 or (self.terminate_flag is not None and self.terminate_flag.value):
+            self._asked_or_failed(status, t, h)
+
+    def _asked_or_failed(self, status: int, t: float, h: float) -> None:
+        """A step that did not simply succeed: :class:`TerminateRequested` if the FMU asked
+        to end the run (saying whether it completed the step), else the failed call. A
+        discard whose FMU logged an error as its last message is a failure even if it also
+        says terminated (pythonfmu says so after every discard): the error says why."""
+        calls = self.api
+        said_error = bool(self.errors) and bool(self.log) and self.log[-1] is self.errors[-1]
+        if not calls.asked_to_end(self.slave, status, self.terminate_flag) or (
+            status > 1 and said_error  # it discarded because of the error it just logged
+        ):
             raise FMICallException(self.names[1], status)
-        if self.terminate_flag is not None and self.terminate_flag.value:
-            raise TerminateRequested(self.names[1])
+        end = t + h
+        reached = end if status <= 1 else calls.last_successful_time(self.slave, self.reached, end)
+        how = (
+            "returned fmi2Discard with fmi2Terminated"
+            if calls.version == "2.0"
+            else "returned terminateSimulation = true" + (" with fmi3Discard" if status > 1 else "")
+        )
+        completed = reached >= end - 1e-9 * max(1.0, abs(end))
+        raise TerminateRequested(self.names[1], how, completed, reached)
 
 
 class TerminateRequested(FMICallException):
-    """An FMI 3.0 step returned ``terminateSimulation = true``: the run ends there."""
+    """A step asked the master to end the simulation: FMI 2.0's ``fmi2Discard`` with
+    ``fmi2Terminated`` true, FMI 3.0's ``terminateSimulation``. Not a failure: the run ends
+    normally after the communication step it came in. ``completed``: the FMU reached the
+    step's end (its last successful time, ``reached``); pythonfmu's ``do_step`` returning
+    False asks to end without taking the step."""
 
-    def __init__(self, function: str) -> None:
+    def __init__(self, function: str, how: str, completed: bool = True, reached: float = 0.0):
         super().__init__(function, 0)
-        self.args = (f"{function} asked to end the simulation (terminateSimulation)",)
+        self.function, self.how, self.completed, self.reached = function, how, completed, reached
+        self.args = (f"{function} {how}",)
 
 
 class StepFailed(Exception):

@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from . import api, fingerprint, plugins, results
-from .criteria import Criterion, measured
+from .criteria import Criterion, measured, unjudged
 from .errors import CosimError, ResourceError
 from .master import Master
 from .parameters import ParameterSet, ParameterValue
@@ -124,11 +124,19 @@ def evaluate_prepared(
         sc = prepare()
         if check is not None:
             check(sc)
-        table = Master(sc, process_pool(root)).run(stop_token=stop_token).to_dataframe()
+        result = Master(sc, process_pool(root)).run(stop_token=stop_token)
+        table = result.to_dataframe()
         row.update(plugins.registry().metrics(table, sc.metric_options))
+        ended = result.metadata.get("ended_early")
+        times = {e.name: e.at for e in sc.events}
         if criteria:
-            times = {e.name: e.at for e in sc.events}
             row.update(measured(criteria, table, sc.metric_options, times))
+        if ended is not None:  # the run ended normally, asked by an FMU, before its stop time
+            row["ended_early"] = f"{ended['component']} at t = {ended['time']!r}"
+            reasons = unjudged(criteria, times, float(ended["time"]))
+            if reasons:  # no value of a window cut short: it would read as a measurement
+                row.update(dict.fromkeys(reasons, None))
+                row["not_judged"] = "; ".join(f"{c}: {why}" for c, why in reasons.items())
         row["error"] = row["error_kind"] = ""
     except Interrupted:
         raise  # not a result: the run reruns when the campaign resumes

@@ -14,12 +14,13 @@ from contextlib import ExitStack
 
 import numpy as np
 
-from .algorithms import ALGORITHMS
+from .algorithms import ALGORITHMS, EndRequested
 from .errors import SimulationError
 from .event_runner import Events
 from .instance import StepFailed, fmi_error
 from .observers import (
     DivergenceCheck,
+    InputTables,
     Observer,
     Progress,
     ProgressReport,
@@ -71,6 +72,7 @@ class Master:
         watching: list[Observer] = [recorder, DivergenceCheck()]
         watching += [StopCheck(stop_token)] if stop_token is not None else []
         watching += [ProgressReport(progress)] if progress is not None else []
+        watching += [InputTables()] if sc.inputs else []
         watching += [Events(sc.events)] if sc.events else []
         watching += list(observers)
         n, t0, h = sc.n_steps, sc.start_time, sc.step_size
@@ -84,7 +86,7 @@ class Master:
             before, after = hooks(watching, "before_step"), hooks(watching, "after_step")
             # the divergence check sums the outputs: quiet when that overflows
             stack.enter_context(np.errstate(over="ignore", invalid="ignore"))
-            t = t0
+            t, ended = t0, None
             try:
                 for observer in watching:
                     observer.start(system, n)
@@ -92,10 +94,19 @@ class Master:
                     t = t0 + k * h  # t_k = t0 + k h, as numpy's t0 + arange(n + 1) * h
                     for hook in before:
                         hook(k, t)
-                    step(t, h)
+                    try:
+                        step(t, h)
+                    except EndRequested as asked:  # every component stepped: the last step
+                        ended = asked
+                        if not asked.request.completed:  # the asking FMU did not reach t_k+1
+                            self._ended(system, ended, t)
+                            break
                     t = t0 + (k + 1) * h
                     for hook in after:
                         hook(k + 1, t)
+                    if ended is not None:
+                        self._ended(system, ended, t)
+                        break
             except Stop as stopped:
                 raise stopped.kind(str(stopped), self._end(watching, recorder)) from None
             except StepFailed as failed:
@@ -107,6 +118,22 @@ class Master:
             except SimulationError as exc:
                 raise RunFailed(str(exc), self._end(watching, recorder)) from None
         return self._end(watching, recorder, complete=True)
+
+    def _ended(self, system: System, asked: EndRequested, t: float) -> None:
+        """Note in the sidecar and in one warning which component ended the run, when."""
+        name, request = asked.instance.name, asked.request
+        system.metadata["ended_early"] = {
+            "component": name,
+            "time": t,
+            "call": request.function,
+            "how": request.how,
+            "step_completed": request.completed,
+        }
+        step = "in its step to" if request.completed else "without completing its step from"
+        self.warnings.append(
+            f"{name} asked to end the run {step} t = {t!r} ({request.function} "
+            f"{request.how}): the run ended there, normally"
+        )
 
     @staticmethod
     def _end(watching: list[Observer], recorder: Recorder, complete: bool = False) -> Result:

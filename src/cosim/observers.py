@@ -19,15 +19,18 @@ import math
 from collections.abc import Callable
 
 import numpy as np
+from fmpy.fmi1 import FMICallException
 
 from .errors import InputError
+from .instance import StepFailed
 from .results import Divergence, Interrupted, Result, RunFailed
 from .stop import StopToken
 from .system import System
 
 Progress = Callable[[int, int], None]
-#: A sink takes the headers and a block of rows (time first), as the run produces them.
-Sink = Callable[[list[str], np.ndarray], None]
+#: A sink takes the headers, a block of rows of the Real columns (time first) and the
+#: block's typed columns (one array each, after the Real ones), as the run produces them.
+Sink = Callable[[list[str], np.ndarray, list[np.ndarray]], None]
 MAX_RECORD_BYTES = 4 * 2**30
 
 
@@ -67,17 +70,21 @@ class Recorder(Observer):
 
     Without a sink all rows stay in memory (refused beyond :data:`MAX_RECORD_BYTES`); with
     one, a block of ``block`` rows goes to the sink when full, and at the end the rows left.
+    Real columns go into one float64 block; the typed ones (integers, Booleans, Float32)
+    into one block per C type, exact, handed over as one array per column.
     """
 
     def __init__(self, sink: Sink | None = None, block: int = 4096) -> None:
         self.sink, self.block = sink, block
         self.filled = 0
+        self.typed_blocks: dict[str, np.ndarray] = {}
 
     def start(self, system: System, n_steps: int) -> None:
         self.headers, self.units, self.metadata = system.headers, system.units, system.metadata
-        self.columns = system.columns
-        width = len(self.headers)
-        size = (n_steps + 1) * width * 8
+        self.types = system.types
+        self.columns = system.columns + system.typed_columns
+        width = len(system.columns) + 1
+        size = (n_steps + 1) * len(self.headers) * 8
         if self.sink is None and size > MAX_RECORD_BYTES:
             raise InputError(
                 f"recording {n_steps} steps of {width} columns needs "
@@ -87,24 +94,55 @@ class Recorder(Observer):
         self.data = np.empty((rows, width))
         self.cap = len(self.data)
         self.view, self.index = system.view, system.record_index
+        self.system = system
+        keys = [key for key, _ in system.typed_record]
+        #: per C type: the typed view, the indices to gather, the block
+        self.typed = [
+            (
+                system.typed_views[key],
+                np.array([i for k, i in system.typed_record if k == key], dtype=np.intp),
+                self.typed_blocks.setdefault(
+                    key, np.empty((rows, keys.count(key)), system.typed_views[key].dtype)
+                ),
+            )
+            for key in dict.fromkeys(keys)
+        ]
+        #: per typed column: its block, its column there, whether it is a Boolean
+        self.typed_out = [
+            (self.typed_blocks[key], keys[:n].count(key), system.types[header] == "Boolean")
+            for n, ((key, _), header) in enumerate(zip(system.typed_record, self.headers[width:]))
+        ]
         self.after_step(0, system.scenario.start_time)
 
     def after_step(self, k: int, t: float) -> None:
         if self.filled == self.cap:  # only when streaming
             assert self.sink is not None
-            self.sink(self.headers, self.data)
+            self.sink(self.headers, self.data, self._typed(self.filled))
             self.filled = 0
         row = self.data[self.filled]
         row[0] = t
         np.take(self.view, self.index, out=row[1:])
+        if self.typed:
+            self.system.read_typed()
+            for view, index, block in self.typed:
+                np.take(view, index, out=block[self.filled])
         self.filled += 1
+
+    def _typed(self, rows: int) -> list[np.ndarray]:
+        """The first ``rows`` rows of each typed column, in header order (Booleans as
+        bool: FMI 2.0's are C ints)."""
+        return [
+            block[:rows, j] != 0 if boolean else block[:rows, j]
+            for block, j, boolean in getattr(self, "typed_out", [])
+        ]
 
     def result(self, complete: bool) -> Result:
         """The rows recorded (none if they went to the sink), as a :class:`Result`."""
         done = self.data[: self.filled] if hasattr(self, "data") else np.empty((0, 0))
+        typed = self._typed(self.filled)
         if self.sink is not None and hasattr(self, "data"):
-            self.sink(self.headers, done)
-            done = done[:0]
+            self.sink(self.headers, done, typed)
+            done, typed = done[:0], [column[:0] for column in typed]
         self.filled = 0
         data = done if complete and self.sink is None else done.copy()
         return Result(
@@ -114,6 +152,8 @@ class Recorder(Observer):
             getattr(self, "metadata", {}),
             complete=complete,
             signals=getattr(self, "columns", []),
+            typed=[column.copy() for column in typed],
+            types=getattr(self, "types", {}),
         )
 
 
@@ -174,3 +214,20 @@ class ProgressReport(Observer):
     def after_step(self, k: int, t: float) -> None:
         if k % self.every == 0 or k == self.n:
             self.progress(k, self.n)
+
+
+class InputTables(Observer):
+    """Applies the run's input tables (:mod:`cosim.input_feed`) before every step, at
+    ``t_k`` with ``after_event`` (as FMPy's ``simulateCS``)."""
+
+    def start(self, system: System, n_steps: int) -> None:
+        self.feeds = system.feeds
+
+    def before_step(self, k: int, t: float) -> None:
+        feed = None
+        try:
+            for feed in self.feeds:
+                feed.apply(t, after_event=True)
+        except FMICallException as exc:
+            assert feed is not None
+            raise StepFailed(feed.inst, exc) from None

@@ -123,14 +123,25 @@ def checked(value: ParameterValue, where: str) -> ParameterValue:
     return finite(value, where)
 
 
+def number(value: int | float, where: str) -> int | float:
+    """A TOML number as a parameter value: a float, but an integer that a float cannot hold
+    exactly (beyond 2**53: a 64-bit Int64 or UInt64) stays an exact int."""
+    if isinstance(value, int) and abs(value) > 2**53:
+        if not -(2**63) <= value < 2**64:
+            raise InputError(f"{where} is too large for any FMI integer: {_short(value)}")
+        return value
+    return finite(value, where)
+
+
 def values_table(table: Mapping, where: str) -> dict[str, ParameterValue]:
-    """The values of a TOML table of parameters (numbers as float), each checked."""
+    """The values of a TOML table of parameters (numbers as float but integers beyond
+    2**53, :func:`number`), each checked."""
     out: dict[str, ParameterValue] = {}
     for key, value in table.items():
         if isinstance(value, bool | str):
             out[key] = checked(value, f"{where}.{key}")
         elif isinstance(value, int | float):
-            out[key] = finite(value, f"{where}.{key}")
+            out[key] = number(value, f"{where}.{key}")
         else:
             raise InputError(f"{where}.{key} must be a number, true/false or text")
     return out
@@ -147,8 +158,8 @@ def parse_assignment(assignment: str) -> tuple[str, ParameterValue]:
     split_name(name, where)
     value = toml_value(raw)  # or a bare word: a string (helix, broken_line)
     if isinstance(value, int) and not isinstance(value, bool):
-        value = finite(value, f"--set {name}")  # Real, as in scenario files
-    if isinstance(value, bool | str | float):
+        value = number(value, f"--set {name}")  # as in scenario files
+    if isinstance(value, bool | str | float | int):
         return name, checked(value, f"--set {name}")
     raise InputError(f"{where}: the value must be a number, true/false or text")
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 import json
 import math
 import os
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
@@ -21,7 +21,9 @@ from .errors import InputError, SimulationError
 class Result:
     """Recorded signals: ``data[:, 0]`` is time, ``columns`` names every column.
 
-    Signals are every Real output of every FMU (other output types are not recorded).
+    ``data`` holds time and the Real outputs (float64); ``typed`` the columns of the other
+    recorded types after them, one exact array each (int8 to uint64, bool, float32).
+    ``types`` gives each column's FMI type. String and Binary outputs are not recorded.
     """
 
     columns: list[str]
@@ -30,12 +32,20 @@ class Result:
     metadata: dict
     complete: bool = True
     signals: list[tuple[str, str]] = field(default_factory=list)  # (component, output)
+    typed: list[np.ndarray] = field(default_factory=list)
+    types: dict[str, str] = field(default_factory=dict)
 
     def to_dataframe(self) -> Any:
-        """The result as a pandas DataFrame (one column per signal, ``time`` first)."""
+        """The result as a pandas DataFrame (one column per signal, ``time`` first; the
+        typed columns keep their dtypes)."""
         import pandas as pd
 
-        return pd.DataFrame(self.data, columns=self.columns)
+        width = self.data.shape[1] if self.data.ndim == 2 else 0
+        frame = pd.DataFrame(self.data, columns=self.columns[:width])
+        if self.typed:
+            extra = dict(zip(self.columns[width:], self.typed))
+            frame = pd.concat([frame, pd.DataFrame(extra, index=frame.index)], axis=1)
+        return frame
 
 
 class RunFailed(SimulationError):
@@ -152,9 +162,26 @@ def write_bytes(path: Path, data: bytes) -> None:
         raise
 
 
-def csv_rows(rows: np.ndarray) -> str:
-    """CSV lines of ``rows``, numbers in shortest round-trip form."""
-    return "".join([",".join(map(repr, row)) + "\n" for row in rows.tolist()])
+def csv_rows(rows: np.ndarray, typed: Sequence[np.ndarray] = ()) -> str:
+    """CSV lines of ``rows`` and then the ``typed`` columns: numbers in shortest round-trip
+    form (a Float32 in its own), integers exact, Booleans 0 and 1."""
+    if not len(typed):
+        return "".join([",".join(map(repr, row)) + "\n" for row in rows.tolist()])
+    texts = [_column_text(column) for column in typed]
+    return "".join(
+        [
+            ",".join(map(repr, row)) + "," + ",".join(extra) + "\n"
+            for row, extra in zip(rows.tolist(), zip(*texts))
+        ]
+    )
+
+
+def _column_text(column: np.ndarray) -> list[str]:
+    if column.dtype == np.bool_:
+        return ["1" if v else "0" for v in column.tolist()]
+    if column.dtype == np.float32:
+        return [str(v) for v in column]  # numpy's shortest form of a float32
+    return list(map(str, column.tolist()))
 
 
 class CsvStream:
@@ -193,12 +220,13 @@ class CsvStream:
         handle.write(",".join(columns) + "\n")
         return handle
 
-    def write(self, columns: list[str], rows: np.ndarray) -> None:
-        """Append ``rows`` (the file and its header come with the first call)."""
+    def write(self, columns: list[str], rows: np.ndarray, typed: Sequence[np.ndarray] = ()) -> None:
+        """Append ``rows`` and their ``typed`` columns (the file and its header come with
+        the first call)."""
         if self.handle is None:
             self.handle = self._open(columns)
         try:
-            self.handle.write(csv_rows(rows))
+            self.handle.write(csv_rows(rows, typed))
         except OSError as exc:
             self.discard()
             raise InputError(f"cannot write {self.path}: {exc.strerror or exc}") from None
@@ -247,21 +275,26 @@ class ParquetStream(CsvStream):
     than the CSV."""
 
     def _start(self, fd: int, columns: list[str]) -> Any:
-        import pyarrow as pa
-        import pyarrow.parquet as pq
-
         handle = os.fdopen(fd, "wb")
-        self.schema = pa.schema([(c, pa.float64()) for c in columns])
-        self.writer = pq.ParquetWriter(handle, self.schema, compression="zstd")
+        self.columns = columns
+        self.writer: Any = None  # with the first block: its typed columns give the schema
         return handle
 
-    def write(self, columns: list[str], rows: np.ndarray) -> None:
+    def write(self, columns: list[str], rows: np.ndarray, typed: Sequence[np.ndarray] = ()) -> None:
         import pyarrow as pa
+        import pyarrow.parquet as pq
 
         if self.handle is None:
             self.handle = self._open(columns)
         try:
             arrays = [pa.array(rows[:, i]) for i in range(rows.shape[1])]
+            arrays += [pa.array(column) for column in typed]
+            if self.writer is None:
+                self.schema = pa.schema(
+                    [(c, a.type) for c, a in zip(self.columns, arrays)]
+                    + [(c, pa.float64()) for c in self.columns[len(arrays) :]]
+                )
+                self.writer = pq.ParquetWriter(self.handle, self.schema, compression="zstd")
             table = pa.Table.from_arrays(arrays, schema=self.schema)
             self.writer.write_table(table)
         except OSError as exc:
@@ -270,7 +303,7 @@ class ParquetStream(CsvStream):
         self.rows += len(rows)
 
     def discard(self) -> None:
-        if self.handle is not None:
+        if self.handle is not None and self.writer is not None:
             try:
                 self.writer.close()  # else its finalizer writes to the closed file
             except (OSError, ValueError):
@@ -281,6 +314,9 @@ class ParquetStream(CsvStream):
         if self.handle is None:
             self.handle = self._open(result.columns)
         try:
+            if self.writer is None:  # no rows came: an empty file of the result's columns
+                self.write(result.columns, result.data.reshape(0, -1), result.typed)
+            assert self.writer is not None
             self.writer.close()  # the footer; the file stays open, and locked
         except OSError as exc:
             self.discard()
@@ -301,7 +337,13 @@ def sidecar_path(csv_path: Path) -> Path:
 
 
 def _sidecar(result: Result, rows: int) -> dict:
-    return {**result.metadata, "complete": result.complete, "rows": rows, "units": result.units}
+    return {
+        **result.metadata,
+        "complete": result.complete,
+        "rows": rows,
+        "units": result.units,
+        "types": result.types,
+    }
 
 
 def remove(csv_path: Path) -> None:

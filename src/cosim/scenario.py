@@ -17,9 +17,10 @@ from dataclasses import replace as dataclass_replace
 from pathlib import Path
 from typing import Any
 
-from . import events, paths, plugins
+from . import events, inputs, paths, plugins
 from .errors import InputError, ResourceError
 from .events import Event
+from .inputs import InputTable
 from .parameters import ParameterSet, ParameterValue, finite, read_ssv, valid_text, values_table
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
@@ -42,6 +43,7 @@ _TOP_KEYS = {
     "controllers",
     "metrics",
     "events",
+    "inputs",
 }
 _COMPONENT_KEYS = {"fmu", "parameters", "role"}
 _CONNECTION_KEYS = {"from", "to", "variables", "to_variables"}
@@ -108,6 +110,7 @@ class Scenario:
     controller_sets: dict[str, tuple[ParameterSet, ...]] = field(default_factory=dict)
     metric_options: dict[str, float] = field(default_factory=dict)  # the [metrics] table
     events: tuple[Event, ...] = ()  # the [[events]] (cosim.events)
+    inputs: tuple[InputTable, ...] = ()  # the [[inputs]] and --input tables (cosim.inputs)
 
     @property
     def n_steps(self) -> int:
@@ -191,6 +194,12 @@ class Scenario:
             ),
         )
 
+    def with_inputs(self, more: Iterable[InputTable]) -> Scenario:
+        """This scenario with the input tables ``more`` too (each ``to`` a component)."""
+        more = tuple(more)
+        _check_feeds(more, {c.name for c in self.components}, f"scenario {self.name}")
+        return dataclass_replace(self, inputs=(*self.inputs, *more))
+
     def with_events(self, more: Iterable[Event]) -> Scenario:
         """This scenario with ``more`` events too (names unique)."""
         added = events.unique((*self.events, *more), f"scenario {self.name}")
@@ -223,6 +232,16 @@ class Scenario:
                 c.updated(by_component.get(c.name, {}), pset.layer) for c in self.components
             ),
         )
+
+
+def _check_feeds(tables: Iterable[InputTable], names: set[str], where: str) -> None:
+    for table in tables:
+        for comp in table.to:
+            if comp not in names:
+                raise InputError(
+                    f"{where}: input table {table.source}: no component {comp!r} "
+                    f"(components: {', '.join(sorted(names))})"
+                )
 
 
 def steps_between(start: float, stop: float, step: float) -> int:
@@ -324,9 +343,18 @@ def _resolve_files(data: dict, path: Path) -> None:
         for key, item in table.items():
             if isinstance(item, dict) and set(item) == {"file"}:
                 table[key] = _file_parameter(item["file"], f"{path}: {where}.{key}", path.parent)
+    feeds = data.get("inputs")
+    for i, spec in enumerate(feeds if isinstance(feeds, list) else []):
+        if isinstance(spec, dict) and isinstance(spec.get("file"), str) and spec["file"]:
+            spec[inputs.SOURCE_KEY] = spec["file"]
+            spec["file"] = _file_parameter(
+                spec["file"], f"{path}: inputs[{i}].file", path.parent, "--input COMPONENT=FILE"
+            )
 
 
-def _file_parameter(value: Any, where: str, base: Path) -> str:
+def _file_parameter(
+    value: Any, where: str, base: Path, instead: str = "--set COMPONENT.PARAMETER=PATH"
+) -> str:
     """A parameter written ``{ file = "tables/line.csv" }``: a file below the scenario's
     folder (like its FMUs), passed to the FMU as an absolute path. A plain string is text,
     passed as it is; files from elsewhere are given on the command line (``--set``)."""
@@ -336,7 +364,7 @@ def _file_parameter(value: Any, where: str, base: Path) -> str:
     if not resolved.is_relative_to(base.resolve()):
         raise InputError(
             f"{where}: {text!r} is outside the scenario's folder; give such a file on the "
-            "command line (--set COMPONENT.PARAMETER=PATH)"
+            f"command line ({instead})"
         )
     if not _is_file(resolved):
         raise InputError(f"{where}: file {text!r} not found in the scenario's folder")
@@ -478,7 +506,7 @@ def load(reference: str | Path) -> Scenario:
     data = _read(path, digest)
     where = str(path)
     _table(data, where, _TOP_KEYS)
-    for key in ("stop_time", "step_size", "components", "connections"):
+    for key in ("stop_time", "step_size", "components"):
         if key not in data:
             raise InputError(f"{where}: missing key {key!r}")
     name = plain_name(data.get("name", path.stem), f"{where}: name")
@@ -514,9 +542,9 @@ def load(reference: str | Path) -> Scenario:
         raise InputError(f"{where}: order must list every component exactly once")
 
     connections = []
-    if not isinstance(data["connections"], list):
+    if not isinstance(data.get("connections", []), list):
         raise InputError(f"{where}: connections must be an array of tables")
-    for i, spec in enumerate(data["connections"]):
+    for i, spec in enumerate(data.get("connections", [])):
         cw = f"{where}: connections[{i}]"
         spec = _table(spec, cw, _CONNECTION_KEYS)
         for key in ("from", "to", "variables"):
@@ -566,6 +594,8 @@ def load(reference: str | Path) -> Scenario:
 
     metric_options = metric_table(data.get("metrics", {}), f"{where}: metrics")
     scheduled = events.parse(data.get("events", []), f"{where}: events")
+    tables = inputs.from_scenario(data.get("inputs", []), where)
+    _check_feeds(tables, set(components), where)
 
     return Scenario(
         name=name,
@@ -584,6 +614,7 @@ def load(reference: str | Path) -> Scenario:
         controller_sets=controller_sets,
         metric_options=metric_options,
         events=scheduled,
+        inputs=tables,
     )
 
 

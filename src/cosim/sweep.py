@@ -115,7 +115,8 @@ def row_of(campaign: Campaign, spec: RunSpec, ran: dict, stamp: str = "") -> dic
         k: v for k, v in ran.items() if k not in ("run_id", "error", "error_kind", "wall_time")
     }
     passed = not ran["error"] and campaign.passed(
-        {k: math.nan if v is None else v for k, v in found.items()}
+        {k: math.nan if v is None else v for k, v in found.items()},
+        criteria.not_judged_columns(ran.get("not_judged")),
     )
     return {
         "run_id": spec.run_id,
@@ -333,7 +334,8 @@ def run(
                 k: math.nan if v is None else v
                 for k, v in row.items()
                 if isinstance(v, int | float | type(None))
-            }
+            },
+            criteria.not_judged_columns(row.get("not_judged")),
         )
     table = pd.DataFrame(rows)
     results.write_table(out / "table", table, table_format)

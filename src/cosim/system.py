@@ -5,6 +5,11 @@ stepping order, the one output buffer (``view``: every Real output, each instanc
 contiguous), the recorded ``columns`` and their ``headers`` and ``units``, and the run's
 ``metadata``. The step loop (:mod:`cosim.algorithms`) and what watches it
 (:mod:`cosim.observers`) only read it.
+
+Outputs of the other recorded types (Integer, Boolean, Enumeration; FMI 3.0's Float32 and
+sized integers) are not exchanged: they are read after each step, into one typed buffer per
+C type (``typed_views``), and recorded after the Real columns (``typed_columns``), exactly.
+String and Binary outputs are named in one warning and not recorded.
 """
 
 from __future__ import annotations
@@ -22,10 +27,11 @@ from fmpy.fmi2 import fmi2Real
 from fmpy.model_description import ScalarVariable
 
 from . import pythonfmu_guards as guards
-from .checks import connection_error, record_error, typed_parameters
+from .checks import connection_error, input_columns, record_error, typed_parameters
 from .errors import InputError, ResourceError, SimulationError
-from .fmi import api, call, free_instance, is_real
-from .instance import Instance, fmi_error, last_log
+from .fmi import api, call, free_instance, is_real, recordable, typed_getter
+from .input_feed import Feed, signals
+from .instance import Instance, StepFailed, fmi_error, last_log
 from .parameters import ParameterValue
 from .pool import Callbacks, InstancePool, extract, keep_forever
 from .scenario import Component, Scenario
@@ -54,15 +60,34 @@ class System:
         """Extract and read every FMU, check the wiring and parameters, bind the buffers."""
         self.instances = [self._open(c) for c in self.scenario.components]
         self.columns, self.record_index, self.index = self._wire()
-        names = [c[1] for c in self.columns]
-        self.headers = ["time"] + [
-            v if names.count(v) == 1 else f"{c}.{v}" for c, v in self.columns
-        ]
+        everything = self.columns + self.typed_columns
+        names = [c[1] for c in everything]
+        self.headers = ["time"] + [v if names.count(v) == 1 else f"{c}.{v}" for c, v in everything]
         by_name = self.by_name = {i.name: i for i in self.instances}
         self.units = {"time": "s"} | {
             header: by_name[comp].variables[var].unit or ""
-            for header, (comp, var) in zip(self.headers[1:], self.columns)
+            for header, (comp, var) in zip(self.headers[1:], everything)
         }
+        self.types = {"time": "Real"} | {
+            header: by_name[comp].variables[var].type
+            for header, (comp, var) in zip(self.headers[1:], everything)
+        }
+        self._typed_layout()
+        variables = {i.name: i.variables for i in self.instances}
+        self.feeds = [
+            Feed(by_name[comp], chosen, signals(table, chosen, by_name[comp].api.version))
+            for table, comp, chosen in input_columns(self.scenario, variables)
+        ]
+        unrecorded = [
+            f"{i.name}.{v.name} ({v.type})"
+            for i in self.instances
+            for v in i.md.modelVariables
+            if v.causality == "output" and not is_real(v) and not recordable(v)
+        ]
+        if unrecorded:
+            self.warnings.append(
+                f"warning: String and Binary outputs are not recorded: {', '.join(unrecorded)}"
+            )
         self.parameters = {
             i.name: typed_parameters(i.component, i.variables, self.warnings)
             for i in self.instances
@@ -89,7 +114,12 @@ class System:
             )
         variables = {v.name: v for v in md.modelVariables}
         outputs = [v for v in md.modelVariables if v.causality == "output" and is_real(v)]
-        return Instance(component, md, unzipdir, variables, outputs)
+        typed = [
+            v
+            for v in md.modelVariables
+            if v.causality == "output" and not is_real(v) and recordable(v)
+        ]
+        return Instance(component, md, unzipdir, variables, outputs, typed=typed)
 
     def _wire(self) -> tuple[list[tuple[str, str]], np.ndarray, dict[tuple[str, str], int]]:
         """Check the connections; bind each instance's buffers; return the recorded columns,
@@ -113,23 +143,75 @@ class System:
         for inst in self.instances:
             pairs = sources[inst.name]
             inst.bind([vr for vr, _ in pairs], [s for _, s in pairs], starts[inst.name])
-        columns = self._columns(by_name, index)
+        columns, self.typed_columns = self._columns(by_name, index)
         return columns, np.array([index[c] for c in columns], dtype=np.intp), index
 
-    def _columns(self, by_name: dict[str, Instance], index: dict) -> list[tuple[str, str]]:
+    def _columns(
+        self, by_name: dict[str, Instance], index: dict
+    ) -> tuple[list[tuple[str, str]], list[tuple[str, str]]]:
+        """The recorded Real columns and, after them, those of the other types: each in
+        the order ``record`` names them, then the rest in the components' order."""
+        typed = [(i.name, v.name) for i in self.instances for v in i.typed]
         chosen: list[tuple[str, str]] = []
         for item in self.scenario.record:
             comp, _, var = item.partition(".")
             if var == "*":
-                chosen += [(comp, v.name) for v in by_name[comp].outputs]
-            elif (comp, var) in index:
+                chosen += [(comp, v.name) for v in by_name[comp].outputs + by_name[comp].typed]
+            elif (comp, var) in index or (comp, var) in typed:
                 chosen.append((comp, var))
             else:
                 inst = by_name[comp]
                 raise InputError(record_error(item, inst.component, inst.variables) or item)
         seen: set[tuple[str, str]] = set()
         unique = [c for c in chosen if not (c in seen or seen.add(c))]  # type: ignore[func-returns-value]
-        return unique + [key for key in index if key not in seen]
+        reals = [c for c in unique if c in index] + [key for key in index if key not in seen]
+        others = [c for c in unique if c not in index] + [key for key in typed if key not in seen]
+        return reals, others
+
+    def _typed_layout(self) -> None:
+        """One buffer per C type for the typed outputs, each instance's reads bound to its
+        slices of them; ``typed_record``: per recorded typed column, (C type, index)."""
+        groups: dict[str, list[tuple[Instance, str, ScalarVariable]]] = {}
+        for inst in self.instances:
+            for var in inst.typed:
+                getter, ctype = typed_getter(inst.api.version, var.type)
+                groups.setdefault(ctype.__name__, []).append((inst, getter, var))
+        self.typed_ctypes = {
+            key: typed_getter(members[0][0].api.version, members[0][2].type)[1]
+            for key, members in groups.items()
+        }
+        self.typed_buffers = {
+            key: (self.typed_ctypes[key] * len(members))() for key, members in groups.items()
+        }
+        self.typed_views = {
+            key: np.ctypeslib.as_array(buffer) for key, buffer in self.typed_buffers.items()
+        }
+        position: dict[tuple[str, str], tuple[str, int]] = {}
+        self.typed_plan: dict[str, list[tuple[str, list[int], Any, int]]] = {}
+        for key, members in groups.items():
+            for n, (inst, _getter, var) in enumerate(members):
+                position[(inst.name, var.name)] = (key, n)
+            start = 0
+            while start < len(members):  # runs of one instance and one getter
+                inst, getter, _ = members[start]
+                end = start
+                while end < len(members) and members[end][0] is inst and members[end][1] == getter:
+                    end += 1
+                vrs = [m[2].valueReference for m in members[start:end]]
+                plan = self.typed_plan.setdefault(inst.name, [])
+                plan.append((getter, vrs, self.typed_buffers[key], start))
+                start = end
+        self.typed_record = [position[c] for c in self.typed_columns]
+        self.typed_instances = [i for i in self.instances if i.name in self.typed_plan]
+
+    def read_typed(self) -> None:
+        """Read every typed output into its buffer (after a step, for the record)."""
+        inst = self.instances[0]
+        try:
+            for inst in self.typed_instances:
+                inst.get_typed()
+        except FMICallException as exc:
+            raise StepFailed(inst, exc) from None
 
     def _metadata(self) -> dict[str, Any]:
         sc = self.scenario
@@ -155,7 +237,7 @@ class System:
                 }
                 for i in self.instances
             },
-        }
+        } | ({"inputs": [table.describe() for table in sc.inputs]} if sc.inputs else {})
 
     # ------------------------------------------------------------------- instantiation --
     def instantiate(self) -> None:
@@ -173,6 +255,7 @@ class System:
                 self.set(inst, var, value)
         for inst in self.instances:
             inst.attach(self.buffer)
+            inst.attach_typed(self.typed_plan.get(inst.name, []))
 
     def _instantiate(self, inst: Instance, callbacks: Callbacks) -> None:
         slave = self.pool.take(inst) if self.pool is not None else None
@@ -263,6 +346,10 @@ class System:
         get = ("fmi2GetReal", "fmi3GetFloat64")
         try:
             each(enter, lambda i: i.api.enter_initialization(i.slave, t, stop))
+            for feed in self.feeds:  # as FMPy's simulateCS: in initialization mode, at t0
+                inst = feed.inst
+                feed.start()
+                feed.apply(t, after_event=False)
             each(get, Instance.get_outputs)
             for _ in range(MAX_INIT_PASSES):
                 before = view.copy()
