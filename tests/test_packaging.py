@@ -67,6 +67,8 @@ def test_a_non_editable_install_runs_helix_from_another_folder(fmu_dir, tmp_path
     run = cosim("helix", "--stop", "0.5", "--quiet")
     assert run.returncode == 0, run.stderr
     assert (elsewhere / "results" / "helix-hybrid.csv").is_file()
+    replay = cosim("helix-replay", "--stop", "0.5", "--quiet")  # its log is installed too
+    assert replay.returncode == 0, replay.stderr
 
 
 def test_a_user_scenario_extends_the_shipped_helix_from_its_own_folder(fmu_dir, tmp_path):

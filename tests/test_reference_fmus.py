@@ -12,6 +12,7 @@ from __future__ import annotations
 import csv
 import json
 import shutil
+import socket
 from pathlib import Path
 
 import numpy as np
@@ -265,3 +266,20 @@ def test_an_event_that_takes_an_integer_out_of_its_range_stops_the_run(tmp_path)
     )
     assert done.returncode == 1 and "give 0 to 255, not 700" in done.stderr
     assert not out.exists() and len(read_rows(tmp_path / "o.incomplete.csv")[1]) == 6
+
+
+def test_the_udp_stream_carries_the_typed_columns(tmp_path):
+    sc = scenario(tmp_path, "2.0", "Stair")
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as listener:
+        listener.bind(("127.0.0.1", 0))
+        listener.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 2**20)
+        port = listener.getsockname()[1]
+        done = run_cli(
+            "run", str(sc), "--quiet", "--out", str(tmp_path / "s.csv"),
+            "--stream", f"udp://127.0.0.1:{port}",
+        )  # fmt: skip
+        assert done.returncode == 0, done.stderr
+        listener.settimeout(2.0)
+        got = [json.loads(listener.recv(65536)) for _ in range(46)]
+    assert got[0] == {"timestamp": 0.0, "counter": 1}
+    assert got[-1] == {"timestamp": 9.0, "counter": 10}

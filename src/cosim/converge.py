@@ -82,7 +82,7 @@ def measure(scenario: str | Path, progress=None, stop_token=None, **options: Any
     finally:
         api.cleanup(sc)
     base = tables[0]
-    columns = base.columns[1:]
+    columns = base.columns[1 : base.data.shape[1]]  # the Real signals (typed ones are exact)
     n = len(base.data)
     at_h = [t.data[::f][:n] for t, f in zip(tables[:3], REFINEMENTS)]
     for grid in at_h:

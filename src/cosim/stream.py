@@ -37,6 +37,12 @@ def address(url: str) -> tuple[str, int]:
     return parts.hostname, port
 
 
+def _plain(value: np.generic) -> int | float:
+    """A typed buffer's value as JSON writes it: an int (a bool as 0/1) or a float."""
+    item = value.item()
+    return int(item) if isinstance(item, bool | int) else float(item)
+
+
 class UdpStream(Observer):
     """Sends every communication point to ``url`` (``udp://HOST:PORT``)."""
 
@@ -47,6 +53,9 @@ class UdpStream(Observer):
     def start(self, system: System, n_steps: int) -> None:
         self.system, self.view, self.index = system, system.view, system.record_index
         self.keys = [json.dumps(h) for h in system.headers[1:]]
+        #: the typed columns (after the Real ones): their buffer and index, read after
+        #: the recorder read them (it runs first)
+        self.typed = [(system.typed_views[key], i) for key, i in system.typed_record]
         widest = sum(len(k) + 2 + NUMBER_CHARACTERS for k in self.keys) + 40
         if widest > MAX_DATAGRAM:
             raise InputError(
@@ -64,10 +73,12 @@ class UdpStream(Observer):
         self.after_step(0, system.scenario.start_time)
 
     def after_step(self, k: int, t: float) -> None:
-        row = np.take(self.view, self.index)
+        row = np.take(self.view, self.index).tolist()
+        if self.typed:  # integers exact, Booleans 0/1 (a C int in FMI 2.0), Float32 as float
+            row += [_plain(view[i]) for view, i in self.typed]
         values = ",".join(
             f"{key}:{value!r}" if math.isfinite(value) else f"{key}:null"
-            for key, value in zip(self.keys, row.tolist())
+            for key, value in zip(self.keys, row)
         )
         try:
             self.socket.sendto(f'{{"timestamp":{t!r},{values}}}'.encode(), self.where)
