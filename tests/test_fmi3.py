@@ -408,3 +408,26 @@ def test_a_step_asking_to_end_the_simulation_ends_the_run_normally(version, tmp_
     assert sidecar["ended_early"]["time"] == pytest.approx(last)
     assert sidecar["ended_early"]["step_completed"] is (version == "3")
     assert not (tmp_path / "o.incomplete.csv").exists()
+
+
+def test_of_two_fmus_asking_in_one_step_the_one_that_did_not_complete_it_counts(tmp_path):
+    """q3 (FMI 3.0) completes its step to 0.05 and asks; q2 (FMI 2.0, after it) asks without
+    taking the step: no component's 0.05 is recorded, the run ends at 0.04."""
+    script = Path(__file__).parent / "probes" / "quitter.py"
+    for version in ("2", "3"):
+        subprocess.run(
+            [sys.executable, str(ROOT / "build.py"), "--script", str(script), "--model-id"]
+            + ["Quitter", "--fmi-version", version, "--out", str(tmp_path / version)],
+            check=True,
+            capture_output=True,
+        )
+    path = tmp_path / "both.toml"
+    path.write_text(
+        "stop_time = 1.0\nstep_size = 0.01\n"
+        '[components.q3]\nfmu = "3/Quitter.fmu"\nparameters = { quit_at = 0.05 }\n'
+        '[components.q2]\nfmu = "2/Quitter.fmu"\nparameters = { quit_at = 0.05 }\n'
+    )
+    done = run_cli("run", str(path), "--out", str(tmp_path / "o.csv"), "--quiet")
+    assert done.returncode == 0, done.stderr
+    assert done.stderr.startswith("q2 asked to end the run without completing its step from")
+    assert pd.read_csv(tmp_path / "o.csv").time.iloc[-1] == pytest.approx(0.04)

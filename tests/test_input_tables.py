@@ -91,6 +91,10 @@ def test_a_table_follows_fmpys_input_semantics(tmp_path):
         ("", "is empty"),
         ("time,a,a\n0,1,1\n", "column 'a' is empty or twice"),
         ("time,Int8_input\nx,1\n", "time 'x' is not a number"),
+        ("time,Int8_input\n1e999,1\n", "time 1e999 is infinite"),
+        ("time,Float64_continuous_input\n0,1e999\n", "1e999 is outside Float64's range"),
+        ("time,Float32_continuous_input\n0,1e39\n", "1e39 is outside Float32's range"),
+        ("time,Enumeration_input\n0,3\n", "3 is no item of the enumeration ([1, 2])"),
     ],
 )
 def test_a_bad_table_is_one_line_and_nothing_is_written(table, message, tmp_path):

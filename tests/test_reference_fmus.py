@@ -24,6 +24,7 @@ from fmpy import read_model_description, simulate_fmu
 from cosim import api
 from cosim.input_feed import signals
 from cosim.inputs import read_table
+from cosim.master import Master
 
 HERE = Path(__file__).parent / "reference_fmus"
 RESULTS = HERE / "results"
@@ -283,3 +284,86 @@ def test_the_udp_stream_carries_the_typed_columns(tmp_path):
         got = [json.loads(listener.recv(65536)) for _ in range(46)]
     assert got[0] == {"timestamp": 0.0, "counter": 1}
     assert got[-1] == {"timestamp": 9.0, "counter": 10}
+
+
+def test_an_fmu_that_ended_a_run_is_not_reused_from_the_pool(tmp_path):
+    """Stair keeps its request to end across fmi2Reset/fmi3Reset: a pooled instance of it
+    would end every later run after one step."""
+    from cosim.pool import InstancePool
+
+    for version in VERSIONS:
+        sc = api.prepare(scenario(tmp_path, version, "Stair"))
+        pool = InstancePool()
+        try:
+            ends = [Master(sc, pool).run().metadata["ended_early"]["time"] for _ in range(3)]
+        finally:
+            pool.close()
+        assert ends == [9.0, 9.0, 9.0]
+
+
+def test_an_fmu_asking_to_end_at_the_stop_time_ends_nothing_early(tmp_path):
+    sc = scenario(tmp_path, "2.0", "Stair")
+    sc.write_text(sc.read_text().replace("stop_time = 10.0", "stop_time = 9.0"))
+    done = run_cli("run", str(sc), "--quiet", "--out", str(tmp_path / "s.csv"))
+    assert done.returncode == 0 and done.stderr == ""
+    assert "ended_early" not in json.loads((tmp_path / "s.json").read_text())
+    assert read_rows(tmp_path / "s.csv")[1][-1] == ["9.0", "10"]
+
+
+def test_events_keep_64_bit_integers_exact(tmp_path):
+    sc = scenario(tmp_path, "3.0", "Feedthrough")
+    text = sc.read_text() + (
+        '[[events]]\nname = "a"\nat = 0.5\ntarget = "m.Int64_input"\nset = 9007199254740993\n'
+        '[[events]]\nname = "b"\nat = 0.5\ntarget = "m.UInt64_input"\n'
+        "set = 18446744073709551615\n"
+    )
+    sc.write_text(text)
+    out, _ = api.run_to_csv(sc, tmp_path / "o.csv")
+    header, rows = read_rows(out)
+    last = dict(zip(header, rows[-1]))
+    assert last["Int64_output"] == "9007199254740993"  # 2**53 + 1: no float could hold it
+    assert last["UInt64_output"] == "18446744073709551615"
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--set", "m.Enumeration_input=7"], "give one of 1, 2 (1 = Option 1, 2 = Option 2)"),
+        (["--event", "at=0.5,target=m.Enumeration_input,set=7"], "give one of 1, 2"),
+        (["--event", "at=0.5,target=m.Int8_input,set=true"], "m.Int8_input is an Int8: give a"),
+        (
+            ["--event", "at=0.5,target=m.Float64_continuous_input,set=true"],
+            "is a Float64: give a number, not true/false",
+        ),
+    ],
+)
+def test_enumerations_take_their_items_and_numbers_no_booleans(args, message, tmp_path):
+    sc = scenario(tmp_path, "3.0", "Feedthrough")
+    done = run_cli("run", str(sc), "--quiet", "--out", str(tmp_path / "o.csv"), *args)
+    assert done.returncode == 2 and done.stderr.count("\n") == 1, done.stderr
+    assert message in done.stderr and not list(tmp_path.glob("o*"))
+
+
+def test_a_failed_step_is_a_failure_whatever_its_terminate_flag_says():
+    import ctypes
+
+    from cosim.fmi import FMI2, FMI3
+
+    asked = ctypes.c_bool(True)
+    assert FMI3.asked_to_end(None, 0, asked) and FMI3.asked_to_end(None, 2, asked)
+    assert not FMI3.asked_to_end(None, 3, asked)  # fmi3Error
+    assert not FMI3.asked_to_end(None, 4, asked)  # fmi3Fatal
+    assert not FMI2.asked_to_end(None, 3, None) and not FMI2.asked_to_end(None, 0, None)
+
+
+def test_a_campaign_over_a_foreign_fmu_marks_the_runs_it_ended(tmp_path):
+    """No tracking columns, so no tracking metrics (and no error); each run of the pooled
+    worker ends at 9 as the first did."""
+    scenario(tmp_path, "2.0", "Stair")
+    (tmp_path / "c.toml").write_text('scenario = "Stair.toml"\nruns = 3\n')
+    done = run_cli("sweep", str(tmp_path / "c.toml"), "--out", str(tmp_path / "o"), "--quiet")
+    assert done.returncode == 0, done.stderr
+    with open(tmp_path / "o" / "table.csv", newline="") as handle:
+        rows = list(csv.DictReader(handle))
+    assert [r["ended_early"] for r in rows] == ["m at t = 9.0"] * 3
+    assert all(r["error"] == "" and r["passed"] == "True" for r in rows)

@@ -51,10 +51,17 @@ def scenario_folder() -> Path:
     return packaged if packaged.is_dir() else Path(__file__).resolve().parents[2] / "scenarios"
 
 
+#: The columns the tracking metrics read: a run without them (a foreign FMU's, the open-loop
+#: replay's) is no tracking run, and gets none of this study's metrics.
+TRACKING_COLUMNS = ("time", "x", "y", "z", "psi", "x_d", "y_d", "z_d", "psi_d")
+
+
 def _metrics(table, **options: Any) -> dict[str, float]:
     from .claims import peak_thrust
-    from .metrics import metrics
+    from .metrics import COMMANDS, THRUSTERS, metrics
 
+    if not set((*TRACKING_COLUMNS, *COMMANDS, *THRUSTERS)) <= set(table.columns):
+        return {}
     found = metrics(table, **options)
     found["peak_thrust"] = peak_thrust(found)
     return found

@@ -29,6 +29,14 @@ class EndRequested(Exception):
         self.instance, self.request = instance, request
 
 
+def _first(asked: EndRequested | None, new: EndRequested) -> EndRequested:
+    """Of two requests to end in one step, the one that counts: the first, unless a later
+    FMU did not complete the step (then no component's t_{k+1} is recorded)."""
+    if asked is None or (asked.request.completed and not new.request.completed):
+        return new
+    return asked
+
+
 class GaussSeidel:
     """Each instance in order: set its inputs from the newest outputs, step, get outputs."""
 
@@ -48,7 +56,7 @@ class GaussSeidel:
                 try:
                     inst.step(t, h)
                 except TerminateRequested as request:
-                    asked = asked or EndRequested(inst, request)
+                    asked = _first(asked, EndRequested(inst, request))
                 inst.get_outputs()
         except FMICallException as exc:
             raise StepFailed(inst, exc) from None
@@ -72,7 +80,7 @@ class Jacobi(GaussSeidel):
                 try:
                     inst.step(t, h)
                 except TerminateRequested as request:
-                    asked = asked or EndRequested(inst, request)
+                    asked = _first(asked, EndRequested(inst, request))
             for inst in self.instances:
                 inst.get_outputs()
         except FMICallException as exc:

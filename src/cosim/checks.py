@@ -11,7 +11,7 @@ from fmpy.model_description import ScalarVariable
 
 from .errors import InputError
 from .events import CONNECTION, Event
-from .fmi import integer_range, is_real, kind, recordable
+from .fmi import enumeration_items, integer_range, is_real, kind, recordable
 from .input_feed import signals
 from .inputs import InputTable
 from .parameters import ParameterValue
@@ -44,8 +44,19 @@ def coerce_value(var: ScalarVariable, value: Any, where: str) -> ParameterValue:
         low, high = integer_range(var)
         if not low <= int(value) <= high:
             raise InputError(f"{where} is an {var.type}: give {low} to {high}, not {value!r}")
+        items = enumeration_items(var)
+        if items and int(value) not in items:
+            raise InputError(
+                f"{where} is an Enumeration: give one of {', '.join(map(str, sorted(items)))} "
+                f"({', '.join(f'{v} = {n}' for v, n in sorted(items.items()))}), not {value!r}"
+            )
         return int(value)
     raise InputError(f"{where} has unsupported type {var.type}")
+
+
+def article(word: str) -> str:
+    """``word`` with its indefinite article (``an output``, ``a parameter``)."""
+    return f"{'an' if word[:1].lower() in 'aeiou' else 'a'} {word}"
 
 
 def typed_parameters(
@@ -176,8 +187,8 @@ def input_columns(
                 what = f"{where}: column {name!r}: {comp}.{name}"
                 if var.causality != "input":
                     raise InputError(
-                        f"{what} is a {var.causality}, not an input; tables drive inputs "
-                        "(set parameters with --set or an event)"
+                        f"{what} is {article(var.causality)}, not an input; tables drive "
+                        "inputs (set parameters with --set or an event)"
                     )
                 if var.type in ("String", "Binary"):
                     raise InputError(
@@ -250,14 +261,16 @@ def _check_event_value(where: str, e: Event, var: ScalarVariable) -> None:
     Float32; ``set`` and ``add`` of whole numbers on an integer or an enumeration (a set
     value within its range); only ``set`` of true/false (1/0) on a Boolean."""
     type_ = kind(var)
-    if type_ in ("Real", "Float32"):
-        return
     name = f"{e.acted_on[0]}.{e.acted_on[1]}"
     if type_ == "Boolean":
-        if e.action != "set" or e.value not in (0.0, 1.0):
+        if e.action != "set" or not isinstance(e.value, bool):
             raise InputError(f"{where}: {name} is a Boolean: give set = true or false")
         return
-    if e.action not in ("set", "add") or not e.value.is_integer():
+    if isinstance(e.value, bool):
+        raise InputError(f"{where}: {name} is {article(var.type)}: give a number, not true/false")
+    if type_ in ("Real", "Float32"):
+        return
+    if e.action not in ("set", "add") or not float(e.value).is_integer():
         raise InputError(
             f"{where}: {name} is an {var.type}: give set or add with a whole number, "
             f"not {e.action} = {e.value!r}"

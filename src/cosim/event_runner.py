@@ -48,7 +48,7 @@ def _changed(e: Event, var: Any, before: Any) -> Any:
         return bool(e.value)
     if kind(var) in ("Real", "Float32"):
         return {"set": e.value, "add": before + e.value, "scale": before * e.value}[e.action]
-    after = int(e.value) if e.action == "set" else int(before) + int(e.value)
+    after = int(e.value) if e.action == "set" else int(before) + int(e.value)  # exact
     try:
         return coerce_value(var, after, f"event {e.name!r}: {e.target}")
     except InputError as exc:

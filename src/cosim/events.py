@@ -53,13 +53,14 @@ _VARIABLE = re.compile(r"^([^.\s]+)\.(\S+)$")
 @dataclass(frozen=True)
 class Event:
     """One event. ``value`` is the action's number (``noise``: its sd, ``delay``: seconds,
-    ``hold``: unused); ``seed`` that of ``noise`` (None: 0)."""
+    ``hold``: unused): a float, but an exact int for an integer beyond 2**53 and a bool for
+    ``set = true/false``; ``seed`` that of ``noise`` (None: 0)."""
 
     name: str
     at: float
     target: str
     action: str
-    value: float = 0.0
+    value: float | int | bool = 0.0
     until: float | None = None
     seed: int | None = None
 
@@ -170,7 +171,9 @@ def event(table: Any, where: str) -> Event:
             raise InputError(f"{where}.hold must be true")
         value = 0.0
     elif action == "set" and isinstance(raw, bool):  # a Boolean input or parameter
-        value = float(raw)
+        value = raw
+    elif action in ("set", "add") and isinstance(raw, int) and abs(raw) > 2**53:
+        value = raw  # an Int64 or UInt64 value a float cannot hold: kept exact
     else:
         value = _number(raw, f"{where}.{action}")
         if action == "delay" and not value > 0:

@@ -79,6 +79,18 @@ def recordable(var: ScalarVariable) -> bool:
     return var.type not in UNRECORDED_TYPES and var.type != "Clock"
 
 
+def enumeration_items(var: ScalarVariable) -> dict[int, str]:
+    """The values an Enumeration variable's declared type lists, with their names ({} for
+    any other variable, or an enumeration whose items cannot be read)."""
+    declared = getattr(var, "declaredType", None)
+    if var.type != "Enumeration" or declared is None:
+        return {}
+    try:
+        return {int(item.value): item.name for item in getattr(declared, "items", None) or ()}
+    except (TypeError, ValueError):
+        return {}
+
+
 def is_real(var: ScalarVariable | None) -> bool:
     """Whether ``var`` is a Real (FMI 3.0: Float64) the master can exchange."""
     return var is not None and kind(var) == "Real"
@@ -146,6 +158,8 @@ class Api:
         """Whether a step that returned ``status`` asked to end the run: FMI 2.0's
         ``fmi2Discard`` with ``fmi2GetBooleanStatus(fmi2Terminated)`` true (FMPy's
         ``simulateCS`` asks so), FMI 3.0's ``terminateSimulation`` (``flag``)."""
+        if status > 2:  # fmi2Error/fmi3Error or worse: a failure, whatever the FMU says
+            return False
         if self.version != "2.0":
             return bool(flag.value)
         if status != 2:
@@ -157,7 +171,8 @@ class Api:
 
     def last_successful_time(self, slave: Any, reported: Any, fallback: float) -> float:
         """After a discarded step that asked to end: the time the FMU reached (FMI 2.0's
-        ``fmi2LastSuccessfulTime``, FMI 3.0's ``lastSuccessfulTime``), else ``fallback``."""
+        ``fmi2LastSuccessfulTime``, FMI 3.0's ``lastSuccessfulTime``), else ``fallback``
+        (the step's start: not taken)."""
         if self.version != "2.0":
             return float(reported.value)
         try:

@@ -24,10 +24,10 @@ from fmpy.model_description import ScalarVariable
 from fmpy.simulation import Input
 
 from .errors import InputError
-from .fmi import integer_range
+from .fmi import enumeration_items, integer_range
 from .inputs import InputTable
 
-_FLOATS = {"Real": np.float64, "Float64": np.float64, "Float32": np.float32}
+_FLOATS: dict[str, Any] = {"Real": np.float64, "Float64": np.float64, "Float32": np.float32}
 _BOOLEANS = {"true": True, "false": False, "1": True, "0": False, "1.0": True, "0.0": False}
 
 
@@ -45,9 +45,13 @@ def _value(cell: str, var: ScalarVariable, where: str) -> Any:
     """``cell`` as a value of ``var``'s type, or an :class:`InputError`."""
     if var.type in _FLOATS:
         try:
-            return float(cell)
+            number = float(cell)
         except ValueError:
             raise InputError(f"{where}: {cell!r} is not a number ({var.type})") from None
+        largest = float(np.finfo(_FLOATS[var.type]).max)
+        if not abs(number) <= largest:
+            raise InputError(f"{where}: {cell} is outside {var.type}'s range (not finite)")
+        return number
     if var.type == "Boolean":
         found = _BOOLEANS.get(cell.lower())
         if found is None:
@@ -66,6 +70,9 @@ def _value(cell: str, var: ScalarVariable, where: str) -> Any:
     low, high = integer_range(var)
     if not low <= number <= high:
         raise InputError(f"{where}: {cell} is outside {var.type}'s range {low} to {high}")
+    items = enumeration_items(var)
+    if items and number not in items:
+        raise InputError(f"{where}: {cell} is no item of the enumeration ({sorted(items)})")
     return number
 
 

@@ -59,6 +59,9 @@ class Instance:
     #: connected input name -> its position among the connected inputs
     input_positions: dict[str, int] = field(default_factory=dict)
     typed: list[ScalarVariable] = field(default_factory=list)
+    #: False once the FMU asked to end a run: not given back to a pool (a reset need not
+    #: clear that request: the Reference FMUs' Stair keeps it)
+    reusable: bool = True
     #: (raw getter, vrs, count, pointer into a typed buffer, value tail) per typed getter
     typed_reads: list[tuple[Any, Any, int, Any, tuple]] = field(default_factory=list)
 
@@ -155,13 +158,14 @@ class Instance:
         ):
             raise FMICallException(self.names[1], status)
         end = t + h
-        reached = end if status <= 1 else calls.last_successful_time(self.slave, self.reached, end)
+        reached = end if status <= 1 else calls.last_successful_time(self.slave, self.reached, t)
         how = (
             "returned fmi2Discard with fmi2Terminated"
             if calls.version == "2.0"
             else "returned terminateSimulation = true" + (" with fmi3Discard" if status > 1 else "")
         )
         completed = reached >= end - 1e-9 * max(1.0, abs(end))
+        self.reusable = False
         raise TerminateRequested(self.names[1], how, completed, reached)
 
 

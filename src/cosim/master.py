@@ -105,7 +105,8 @@ class Master:
                     for hook in after:
                         hook(k + 1, t)
                     if ended is not None:
-                        self._ended(system, ended, t)
+                        if k + 1 < n:  # an FMU that asks at the stop time ends nothing early
+                            self._ended(system, ended, t)
                         break
             except Stop as stopped:
                 raise stopped.kind(str(stopped), self._end(watching, recorder)) from None

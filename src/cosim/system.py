@@ -413,7 +413,7 @@ class System:
         # objects it made corrupted the heap at exit (about 1 run in 100).
         if inst.fatal:
             return  # abandoned: the standard allows no call, not even a free
-        if self.pool is not None and self.ok:
+        if self.pool is not None and self.ok and inst.reusable:
             self.pool.give_back(inst, slave)
         else:
             free_instance(slave)
