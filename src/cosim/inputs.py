@@ -115,9 +115,7 @@ def read_table(path: Path, to: tuple[str, ...], where: str, layer: str, source: 
                 f"{where}: input table {source}, line {n}: time {row[0]!r} is not a number"
             ) from None
         if not math.isfinite(t):
-            raise InputError(
-                f"{where}: input table {source}, line {n}: time {row[0]} is infinite"
-            )
+            raise InputError(f"{where}: input table {source}, line {n}: time {row[0]} is infinite")
         if t < previous:
             raise InputError(
                 f"{where}: input table {source}, line {n}: time {t!r} is before the row "
