@@ -95,6 +95,8 @@ def test_a_table_follows_fmpys_input_semantics(tmp_path):
         ("time,Float64_continuous_input\n0,1e999\n", "1e999 is outside Float64's range"),
         ("time,Float32_continuous_input\n0,1e39\n", "1e39 is outside Float32's range"),
         ("time,Enumeration_input\n0,3\n", "3 is no item of the enumeration ([1, 2])"),
+        ("time,Int8_input\n-1e308,0\n1e308,1\n", "too far apart to interpolate"),
+        ("time,Int64_input\n0,1e18\n", "write the integer's digits"),
     ],
 )
 def test_a_bad_table_is_one_line_and_nothing_is_written(table, message, tmp_path):
@@ -132,12 +134,15 @@ def test_a_table_feeds_no_connected_input_and_no_event_target(tmp_path):
         ('to = "m"', "missing key 'file'"),
         ('file = "in.csv"\nto = "m"\nscale = 2', "unknown key 'scale'"),
         ('file = "link.csv"\nto = "m"', "is outside the scenario's folder"),
+        ('file = "loop.csv"\nto = "m"', "cannot be resolved"),
     ],
 )
 def test_a_bad_inputs_entry_is_one_line(spec, message, tmp_path):
     (tmp_path / "in.csv").write_text("time,Int8_input\n0,1\n")
     (tmp_path.parent / "x.csv").write_text("time,Int8_input\n0,1\n")
     (tmp_path / "link.csv").symlink_to(tmp_path.parent / "x.csv")
+    (tmp_path / "loop.csv").symlink_to(tmp_path / "loop2.csv")
+    (tmp_path / "loop2.csv").symlink_to(tmp_path / "loop.csv")
     sc = feedthrough(tmp_path, None)
     sc.write_text(sc.read_text() + f"[[inputs]]\n{spec}\n")
     done = run_cli("run", str(sc), "--quiet", "--out", str(tmp_path / "o.csv"))
@@ -165,6 +170,18 @@ def test_a_bad_input_option_is_one_line(option, message, tmp_path):
     assert message in done.stderr
 
 
+def test_a_table_of_many_columns_is_checked_in_linear_time(tmp_path):
+    """200,000 columns: refused at once (the bound is 100,000), not after a quadratic scan."""
+    names = ",".join(f"c{i}" for i in range(200_000))
+    (tmp_path / "wide.csv").write_text(f"time,{names}\n")
+    with pytest.raises(InputError, match="more than 100000"):
+        inputs.from_option(f"m={tmp_path / 'wide.csv'}")
+    names = ",".join(f"c{i}" for i in range(99_998)) + ",c0"
+    (tmp_path / "wide.csv").write_text(f"time,{names}\n")
+    with pytest.raises(InputError, match="column 'c0' is empty or twice"):
+        inputs.from_option(f"m={tmp_path / 'wide.csv'}")
+
+
 def test_a_table_larger_than_the_bound_is_refused_before_it_is_read_whole(tmp_path, monkeypatch):
     monkeypatch.setattr(inputs, "MAX_TABLE_BYTES", 64)
     (tmp_path / "big.csv").write_text("time,Int8_input\n" + "0,1\n" * 100)
@@ -176,12 +193,14 @@ def test_no_output_replaces_the_table_the_run_reads(tmp_path):
     sc = feedthrough(tmp_path, "time,Int8_input\n0,1\n")
     before = (tmp_path / "in.csv").read_bytes()
     done = run_cli("run", str(sc), "--quiet", "--out", str(tmp_path / "in.csv"))
-    assert done.returncode == 2 and "would replace the input table" in done.stderr
+    assert done.returncode == 2 and "would replace the input table in.csv" in done.stderr
     (tmp_path / "t.json").write_bytes(before)  # a table that the result's sidecar would be
     table = f"m={tmp_path / 't.json'}"
     out = str(tmp_path / "t.csv")
     done = run_cli("run", str(feedthrough(tmp_path, None)), "--input", table, "--out", out)
-    assert done.returncode == 2 and "writing t.json would replace the input table" in done.stderr
+    assert (
+        done.returncode == 2 and "t.json: writing it would replace the input table" in done.stderr
+    )
     assert (tmp_path / "in.csv").read_bytes() == before == (tmp_path / "t.json").read_bytes()
     assert not (tmp_path / "t.csv").exists()
 
@@ -219,3 +238,24 @@ def test_an_ssp_export_refuses_input_tables_in_one_line(tmp_path):
 def test_a_one_component_scenario_needs_no_connections(tmp_path):
     out, _ = api.run_to_csv(feedthrough(tmp_path, None), tmp_path / "o.csv")
     assert len(column(out, "time")) == 21
+
+
+def test_no_result_file_of_a_run_replaces_what_it_reads(tmp_path):
+    """Not the partial result's sidecar, not the scenario, not the FMU."""
+    sc = feedthrough(tmp_path, "time,Int8_input\n0,1\n", name="r.incomplete.json")
+    keep = {p: p.read_bytes() for p in tmp_path.iterdir()}
+    for out in ("r.csv", "ft.toml", "Feedthrough.fmu"):
+        done = run_cli("run", str(sc), "--quiet", "--out", str(tmp_path / out))
+        assert done.returncode == 2 and "which this run reads" in done.stderr, done.stderr
+    assert {p: p.read_bytes() for p in keep} == keep
+
+
+def test_timing_and_converge_write_over_nothing_their_runs_read(tmp_path):
+    sc = feedthrough(tmp_path, "time,Float64_continuous_input\n0,1\n", name="converge.json")
+    keep = {p: p.read_bytes() for p in tmp_path.iterdir()}
+    for out in ("converge.json", "ft.toml"):
+        done = run_cli("timing", str(sc), "--runs", "1", "--out", str(tmp_path / out))
+        assert done.returncode == 2 and "which this run reads" in done.stderr, done.stderr
+    done = run_cli("converge", str(sc), "--quiet", "--out", str(tmp_path))
+    assert done.returncode == 2 and "the input table converge.json" in done.stderr, done.stderr
+    assert {p: p.read_bytes() for p in keep} == keep

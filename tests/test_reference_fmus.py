@@ -332,6 +332,11 @@ def test_events_keep_64_bit_integers_exact(tmp_path):
         (["--event", "at=0.5,target=m.Enumeration_input,set=7"], "give one of 1, 2"),
         (["--event", "at=0.5,target=m.Int8_input,set=true"], "m.Int8_input is an Int8: give a"),
         (
+            ["--set", "m.Float32_continuous_input=1e39"],
+            "is a Float32: 1e+39 is beyond ±3.40282e+38",
+        ),
+        (["--event", "at=0.5,target=m.Float32_continuous_input,set=1e39"], "is beyond ±3.4"),
+        (
             ["--event", "at=0.5,target=m.Float64_continuous_input,set=true"],
             "is a Float64: give a number, not true/false",
         ),
@@ -367,3 +372,10 @@ def test_a_campaign_over_a_foreign_fmu_marks_the_runs_it_ended(tmp_path):
         rows = list(csv.DictReader(handle))
     assert [r["ended_early"] for r in rows] == ["m at t = 9.0"] * 3
     assert all(r["error"] == "" and r["passed"] == "True" for r in rows)
+
+
+def test_converge_on_a_scenario_without_real_signals_is_one_line(tmp_path):
+    sc = scenario(tmp_path, "2.0", "Stair")
+    done = run_cli("converge", str(sc), "--quiet", "--out", str(tmp_path / "c"))
+    assert done.returncode == 2 and done.stderr.count("\n") == 1, done.stderr
+    assert "records no Real signal to judge" in done.stderr and not (tmp_path / "c").exists()

@@ -7,7 +7,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from . import results, scratch
+from . import fingerprint, results, scratch
 from . import scenario as scenarios
 from .errors import InputError
 from .events import Event
@@ -193,7 +193,7 @@ def run_to_csv(
                     f"output {out}: {twin.name} beside it would share its sidecar "
                     f"{results.sidecar_path(out).name}: remove it or choose another name"
                 )
-        _refuse_overwriting_inputs(out, sc)
+        refuse_overwriting(result_files(out), sc)
         stream = writer(out)
         master = Master(sc)
         try:
@@ -221,17 +221,54 @@ def run_to_csv(
         cleanup(sc)
 
 
-def _refuse_overwriting_inputs(out: Path, sc: scenarios.Scenario) -> None:
-    """An output (the result, its sidecar, its partial result) never replaces a table the
-    run reads."""
-    read = {table.path: table.source for table in sc.inputs}
-    for written in (out, results.sidecar_path(out), results.incomplete_path(out)):
+def read_files(sc: scenarios.Scenario) -> dict[Path, str]:
+    """What a run of ``sc`` reads, resolved, with how to name it: the scenario file, its
+    FMUs, its input tables and the files its string parameters name."""
+    found: dict[Path, str] = {}
+
+    def add(path: Path, label: str) -> None:
         try:
-            target = written.resolve()
+            found[Path(path).resolve()] = label
+        except (OSError, RuntimeError):  # a link loop names nothing to protect
+            pass
+
+    add(sc.path, f"the scenario {sc.path}")
+    for comp in sc.components:
+        add(comp.fmu, f"the FMU {comp.fmu}")
+        for name, file in fingerprint.named_files(comp.parameters):
+            add(file, f"the file {file} ({comp.name}.{name})")
+    for table in sc.inputs:
+        add(table.path, f"the input table {table.source}")
+    return found
+
+
+def refuse_overwriting(outputs: Sequence[Path], sc: scenarios.Scenario) -> None:
+    """No output replaces a file the run reads (the scenario, an FMU, a table, a file a
+    parameter names): an :class:`InputError` naming both."""
+    read = read_files(sc)
+    for written in outputs:
+        try:
+            target = Path(written).resolve()
         except (OSError, RuntimeError):
             continue
         if target in read:
             raise InputError(
-                f"output {out}: writing {written.name} would replace the input table "
-                f"{read[target]} this run reads; choose another name"
+                f"output {written}: writing it would replace {read[target]}, which this "
+                "run reads; choose another name"
             )
+
+
+def check_outputs(scenario: str | Path, outputs: Sequence[Path], **options) -> None:
+    """:func:`refuse_overwriting` for a command that prepares the scenario itself."""
+    sc = prepare(scenario, **options)
+    try:
+        refuse_overwriting(outputs, sc)
+    finally:
+        cleanup(sc)
+
+
+def result_files(out: Path) -> list[Path]:
+    """The files a run writing ``out`` may write: it, its sidecar, its partial result and
+    the partial result's sidecar."""
+    partial = results.incomplete_path(out)
+    return [out, results.sidecar_path(out), partial, results.sidecar_path(partial)]

@@ -11,7 +11,7 @@ from fmpy.model_description import ScalarVariable
 
 from .errors import InputError
 from .events import CONNECTION, Event
-from .fmi import enumeration_items, integer_range, is_real, kind, recordable
+from .fmi import FLOAT32_MAX, enumeration_items, integer_range, is_real, kind, recordable
 from .input_feed import signals
 from .inputs import InputTable
 from .parameters import ParameterValue
@@ -25,6 +25,8 @@ def coerce_value(var: ScalarVariable, value: Any, where: str) -> ParameterValue:
     if type_ in ("Real", "Float32"):
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise InputError(f"{where} is {var.type}: give a number, not {value!r}")
+        if type_ == "Float32" and not abs(float(value)) <= FLOAT32_MAX:
+            raise InputError(f"{where} is a Float32: {value!r} is beyond ±{FLOAT32_MAX:g}")
         return float(value)
     if type_ == "Boolean":
         if not isinstance(value, bool):
@@ -269,6 +271,8 @@ def _check_event_value(where: str, e: Event, var: ScalarVariable) -> None:
     if isinstance(e.value, bool):
         raise InputError(f"{where}: {name} is {article(var.type)}: give a number, not true/false")
     if type_ in ("Real", "Float32"):
+        if type_ == "Float32" and e.action == "set":
+            coerce_value(var, e.value, f"{where}: {name}")
         return
     if e.action not in ("set", "add") or not float(e.value).is_integer():
         raise InputError(

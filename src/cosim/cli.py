@@ -538,6 +538,13 @@ def _timing(args: argparse.Namespace) -> int:
     chain = (
         [c.strip() for c in args.components.split(",") if c.strip()] if args.components else None
     )
+    if args.out is not None:  # before measuring: never over what the runs read
+        api.check_outputs(
+            args.scenario,
+            [args.out],
+            controller=args.controller,
+            parameter_sets=parameter_sets(args),
+        )
     found = timing.measure(
         args.scenario,
         args.runs,
@@ -560,10 +567,7 @@ def _converge(args: argparse.Namespace) -> int:
     names = [n.strip() for n in args.signals.split(",") if n.strip()] if args.signals else None
     if args.tol is not None:
         scenarios.positive(args.tol, "--tol")
-    found = converge.measure(
-        args.scenario,
-        progress=None if args.quiet else progress_bar("converge"),
-        stop_token=args.stop_token,
+    options = dict(
         controller=args.controller,
         replace=replacements(args),
         step=args.step,
@@ -571,8 +575,16 @@ def _converge(args: argparse.Namespace) -> int:
         algorithm=args.algorithm,
         parameter_sets=parameter_sets(args),
     )
+    named = api.scenario_name(args.scenario)
+    out = args.out or Path("results") / f"{named}-converge"
+    api.check_outputs(args.scenario, [out / "converge.json", out / "converge.png"], **options)
+    found = converge.measure(
+        args.scenario,
+        progress=None if args.quiet else progress_bar("converge"),
+        stop_token=args.stop_token,
+        **options,
+    )
     converge.chosen(found, names)  # an unknown name: one line, before anything is written
-    out = args.out or Path("results") / f"{found['scenario']}-converge"
     found["tol"], found["judged"] = args.tol, names
     results.write_text(out / "converge.json", json.dumps(results.json_safe(found), indent=2) + "\n")
     converge.plot(found, out / "converge.png", args.tol)

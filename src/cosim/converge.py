@@ -83,6 +83,8 @@ def measure(scenario: str | Path, progress=None, stop_token=None, **options: Any
         api.cleanup(sc)
     base = tables[0]
     columns = base.columns[1 : base.data.shape[1]]  # the Real signals (typed ones are exact)
+    if not columns:
+        raise InputError(f"converge: {sc.name} records no Real signal to judge")
     n = len(base.data)
     at_h = [t.data[::f][:n] for t, f in zip(tables[:3], REFINEMENTS)]
     for grid in at_h:

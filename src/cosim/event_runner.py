@@ -47,8 +47,11 @@ def _changed(e: Event, var: Any, before: Any) -> Any:
     if var.type == "Boolean":
         return bool(e.value)
     if kind(var) in ("Real", "Float32"):
-        return {"set": e.value, "add": before + e.value, "scale": before * e.value}[e.action]
-    after = int(e.value) if e.action == "set" else int(before) + int(e.value)  # exact
+        after = {"set": e.value, "add": before + e.value, "scale": before * e.value}[e.action]
+        if kind(var) == "Real":
+            return after
+    else:
+        after = int(e.value) if e.action == "set" else int(before) + int(e.value)  # exact
     try:
         return coerce_value(var, after, f"event {e.name!r}: {e.target}")
     except InputError as exc:

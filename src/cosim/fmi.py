@@ -35,6 +35,8 @@ _FMI3_CTYPES: dict[str, Any] = {
     "Boolean": fmi3Boolean,
     "Enumeration": ctypes.c_int64,
 }
+#: The largest finite Float32.
+FLOAT32_MAX = 3.4028234663852886e38
 #: The types that are exchanged as text or bytes: never recorded (one warning names them).
 UNRECORDED_TYPES = ("String", "Binary")
 

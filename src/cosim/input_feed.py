@@ -64,8 +64,13 @@ def _value(cell: str, var: ScalarVariable, where: str) -> Any:
             whole = float(cell)
         except ValueError:
             whole = 0.5
-        if not whole.is_integer() or abs(whole) > 2**53:
+        if not whole.is_integer():
             raise InputError(f"{where}: {cell!r} is not a whole number ({var.type})") from None
+        if abs(whole) > 2**53:
+            raise InputError(
+                f"{where}: {cell!r} is beyond what a float holds exactly: write the integer's "
+                f"digits ({var.type})"
+            ) from None
         number = int(whole)
     low, high = integer_range(var)
     if not low <= number <= high:

@@ -25,8 +25,10 @@ from .errors import InputError, ResourceError
 #: The key under which the scenario loader keeps a table's file as it was written (its
 #: ``file`` is then the resolved path, checked against the folder of the file naming it).
 SOURCE_KEY = "source"
-#: The largest input table read (a 1-hour log of 8 signals at 100 Hz is about 50 MiB).
+#: The largest input table read (a 1-hour log of 8 signals at 100 Hz is about 50 MiB), and
+#: the most columns it may have (as many as an FMU may declare variables).
 MAX_TABLE_BYTES = 64 * 2**20
+MAX_COLUMNS = 100_000
 
 
 @dataclass(frozen=True)
@@ -92,9 +94,15 @@ def read_table(path: Path, to: tuple[str, ...], where: str, layer: str, source: 
         raise InputError(f"{where}: input table {source}: the first column must be 'time'")
     if len(header) < 2:
         raise InputError(f"{where}: input table {source} has no column besides time")
+    if len(header) > MAX_COLUMNS:
+        raise InputError(
+            f"{where}: input table {source} has {len(header)} columns, more than {MAX_COLUMNS}"
+        )
+    seen: set[str] = set()
     for name in header:
-        if not name or header.count(name) > 1:
+        if not name or name in seen:
             raise InputError(f"{where}: input table {source}: column {name!r} is empty or twice")
+        seen.add(name)
     rows = lines[1:]
     if not rows:
         raise InputError(f"{where}: input table {source} has no rows")
@@ -122,6 +130,12 @@ def read_table(path: Path, to: tuple[str, ...], where: str, layer: str, source: 
                 f"above ({previous!r}); times must not decrease"
             )
         previous = t
+    first, last = float(rows[0][0]), float(rows[-1][0])
+    if not math.isfinite(last - first):
+        raise InputError(
+            f"{where}: input table {source}: its times span {first!r} to {last!r}, too far "
+            "apart to interpolate"
+        )
     return InputTable(
         source=source,
         path=path.resolve(),

@@ -360,7 +360,10 @@ def _file_parameter(
     passed as it is; files from elsewhere are given on the command line (``--set``)."""
     text = _string(value, f"{where}.file")
     path = Path(text) if Path(text).is_absolute() else base / text
-    resolved = path.resolve()
+    try:
+        resolved = path.resolve()
+    except (OSError, RuntimeError) as exc:  # RuntimeError: a loop of links
+        raise InputError(f"{where}: {text!r} cannot be resolved: {exc}") from None
     if not resolved.is_relative_to(base.resolve()):
         raise InputError(
             f"{where}: {text!r} is outside the scenario's folder; give such a file on the "
