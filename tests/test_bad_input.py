@@ -14,11 +14,10 @@ from pathlib import Path
 import pytest
 from conftest import SCENARIOS, helix_text, run_cli
 
+from auv_study.columns import HEADER_PREFIX
+
 HELIX = SCENARIOS / "helix.toml"
-HEADER = (
-    "time,x,y,z,psi,u,w,r,x_d,y_d,z_d,psi_d,u_c,w_c,r_c,tau_X,tau_Z,tau_N,"
-    "e_int_u,e_int_w,e_int_r,tau_est_u,tau_est_w,tau_est_r,T1,T2,T3,T4"
-).split(",")
+HEADER = [*HEADER_PREFIX, "e_int_u", "e_int_w", "e_int_r", "tau_est_u", "tau_est_w", "tau_est_r"]
 SMC = 'fmu = "AdaptiveSMC"'
 
 

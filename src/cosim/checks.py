@@ -4,6 +4,7 @@ recorded column must be an output of a recorded type (any but String and Binary)
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from typing import Any
 
@@ -16,7 +17,7 @@ from .input_feed import signals
 from .inputs import InputTable
 from .parameters import ParameterValue
 from .pool import component_description
-from .scenario import Component, Connection, Scenario
+from .scenario import MAX_STEPS, Component, Connection, Scenario
 
 
 def coerce_value(var: ScalarVariable, value: Any, where: str) -> ParameterValue:
@@ -235,7 +236,12 @@ def check_events(
                 raise InputError(f"{where}: until = {e.until!r} is after the run's end")
         delay = 0
         if e.action == "delay":
-            delay = _grid_step(e.value, 0.0, h, f"{where}: delay")
+            delay = _grid_step(float(e.value), 0.0, h, f"{where}: delay")
+            if delay >= n:  # its line holds one value per step: no longer than the run
+                raise InputError(
+                    f"{where}: delay = {e.value!r} is not shorter than the run "
+                    f"({sc.stop_time - t0!r} s)"
+                )
         component, variable = e.acted_on
         if e.on_connection:
             match = CONNECTION.match(e.target)
@@ -284,7 +290,10 @@ def _check_event_value(where: str, e: Event, var: ScalarVariable) -> None:
 
 
 def _grid_step(t: float, t0: float, h: float, where: str) -> int:
-    k = round((t - t0) / h)
+    steps = (t - t0) / h
+    if not math.isfinite(steps) or abs(steps) > MAX_STEPS:
+        raise InputError(f"{where} = {t!r} is {abs(steps):.3g} steps away: outside any run")
+    k = round(steps)
     if abs(t0 + k * h - t) > 1e-9 * max(1.0, abs(t)):
         raise InputError(f"{where} = {t!r} is not on the grid of step {h!r} from {t0!r}")
     return int(k)

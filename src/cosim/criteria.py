@@ -63,6 +63,10 @@ def parse(name: Any, table: Any, where: str) -> Criterion:
     metric = plugins.check_metric(name, where)
     where = f"{where}.{metric}"
     bounds = {k: finite(table[k], f"{where}.{k}") for k in BOUNDS if k in table}
+    if bounds.get("min", -math.inf) > bounds.get("max", math.inf):
+        raise InputError(
+            f"{where}: min = {bounds['min']!r} is above max = {bounds['max']!r}: no run can meet it"
+        )
     if "after_event" in table and "event" in table:
         raise InputError(f"{where}: give after_event or event, not both")
     event = table.get("after_event", table.get("event"))

@@ -212,10 +212,11 @@ def from_assignment(text: str, index: int) -> Event:
         if not eq or not key:
             raise InputError(f"--event {text!r}: write key=value pairs separated by commas")
         value: Any = toml_value(raw)  # or a bare word: a target, a name
-        if key.startswith("noise."):
-            table.setdefault("noise", {})[key.partition(".")[2]] = value
-        else:
-            table[key] = value
+        inner = table.setdefault("noise", {}) if key.startswith("noise.") else table
+        field = key.partition(".")[2] if key.startswith("noise.") else key
+        if not isinstance(inner, dict) or field in inner:
+            raise InputError(f"--event {text!r}: {key} is given twice")
+        inner[field] = value
     table.setdefault("name", f"cli{index}")
     return event(table, f"--event {text!r}")
 

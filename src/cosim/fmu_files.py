@@ -63,6 +63,11 @@ def model_description(
         md = read_model_description(str(path), validate=False)
     except CosimError:
         raise
+    except (AttributeError, TypeError, KeyError, IndexError):  # fmpy on a foreign XML
+        raise error(
+            f"{label} is not a readable FMU: its modelDescription.xml is no FMI 2.0 or 3.0 "
+            "model description"
+        ) from None
     except Exception as exc:  # fmpy raises plain Exceptions for broken archives
         raise error(f"{label} is not a readable FMU: {exc}") from None
     if major(md) is None:

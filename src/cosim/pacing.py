@@ -13,6 +13,7 @@ paced, ``realtime``.
 
 from __future__ import annotations
 
+import math
 import time
 from typing import Any
 
@@ -74,8 +75,8 @@ class Pacing(StepTiming):
     """Communication points paced at ``factor`` times real time (1: real time)."""
 
     def __init__(self, factor: float, stop_token: StopToken | None = None) -> None:
-        if not factor > 0:
-            raise InputError(f"--realtime {factor!r}: give a factor > 0 (1 is real time)")
+        if not 0 < factor < math.inf:
+            raise InputError(f"--realtime {factor!r}: give a finite factor > 0 (1 is real time)")
         self.factor = float(factor)
         self.stop = stop_token  # a wait ends when it is set (the step loop then stops)
 

@@ -265,6 +265,13 @@ def _check_grid(start: float, stop: float, step: float, where: str) -> None:
             f"{where}: stop_time - start_time = {stop - start!r} is not a whole number of "
             f"steps of {step!r}"
         )
+    spacing = math.ulp(max(abs(start), abs(stop)))
+    if spacing > 1e-6 * step:  # t0 + k h would repeat times or round by more than 1e-6 h
+        raise InputError(
+            f"{where}: the grid t0 + k h cannot be represented: near t = "
+            f"{max(abs(start), abs(stop))!r} float64's spacing {spacing!r} is more than "
+            f"1e-6 of the step {step!r}; start nearer t = 0 or take a larger step"
+        )
 
 
 def positive(value: Any, where: str) -> float:
@@ -481,6 +488,11 @@ def _read(path: Path, digest, chain: tuple[Path, ...] = ()) -> dict:
         for f in (path.parent, *paths.scenario_dirs())
         if _is_file(f / name) and (f / name).resolve() != path.resolve()
     ]
+    if not found and (path.parent / name).resolve() == path.resolve():
+        raise InputError(
+            f"{path}: base {name!r} is this file itself, and no scenario folder has another: "
+            "a cycle"
+        )
     if not found:
         raise InputError(f"{path}: base {name!r} not found in its folder or the scenario folders")
     base = found[0]

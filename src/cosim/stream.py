@@ -34,6 +34,8 @@ def address(url: str) -> tuple[str, int]:
         parts = None
     if parts is None or parts.scheme != "udp" or not parts.hostname or port is None:
         raise InputError(f"--stream {url!r}: give udp://HOST:PORT")
+    if port == 0:
+        raise InputError(f"--stream {url!r}: port 0 names no listener: give the port it listens on")
     return parts.hostname, port
 
 
@@ -49,6 +51,7 @@ class UdpStream(Observer):
     def __init__(self, url: str) -> None:
         self.url = url
         self.target = address(url)
+        self.typed: list = []  # bound in start
 
     def start(self, system: System, n_steps: int) -> None:
         self.system, self.view, self.index = system, system.view, system.record_index

@@ -279,11 +279,17 @@ def _bounds(
     if not isinstance(bounds, dict) or not bounds or set(bounds) - {"max", "min"}:
         raise InputError(f"{where} must be {{ max = x }} and/or {{ min = x }}")
     _metric(metric, where)
-    return [
+    found = [
         Constraint(metric, kind, finite(bounds[kind], f"{where}.{kind}"), controller, scenario)
         for kind in ("max", "min")
         if kind in bounds
     ]
+    if len(found) == 2 and found[1].bound > found[0].bound:
+        raise InputError(
+            f"{where}: min = {found[1].bound!r} is above max = {found[0].bound!r}: "
+            "no run can meet it"
+        )
+    return found
 
 
 def scenario_label(reference: Path | str) -> str:

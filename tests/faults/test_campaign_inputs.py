@@ -95,7 +95,7 @@ def test_a_reference_table_never_echoes_its_content_nor_reads_a_device(fmu_dir, 
         helix_text().replace('path = "helix"', f'path = "table", table_file = "{target}"')
     )
     start = time.monotonic()
-    done = run_cli("run", str(scenario), "--stop", "0.1", "--out", str(tmp_path / "t.csv"))
+    done = run_cli("run", str(scenario), "--stop", "0.1", "--out", str(tmp_path / "o.csv"))
     assert done.returncode == 1 and time.monotonic() - start < 30
     (line,) = done.stderr.strip().splitlines()
     assert "SECRET-TOKEN" not in line
