@@ -27,7 +27,7 @@ from cosim.inputs import read_table
 from cosim.master import Master
 
 HERE = Path(__file__).parent / "reference_fmus"
-RESULTS = HERE / "results"
+RESULTS = HERE / "expected"  # (not "results/": .gitignore keeps run outputs out)
 #: model -> (stop time, step) of its reference result
 MODELS = {
     "BouncingBall": (3.0, 0.01),

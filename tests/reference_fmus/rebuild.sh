@@ -31,10 +31,10 @@ for v in 2 3; do
     cp "$WORK/build$v/fmus/$m.fmu" "$HERE/$v.0/$m.fmu"
   done
 done
-mkdir -p "$HERE/results"
+mkdir -p "$HERE/expected"
 for m in $MODELS_3; do
   for f in "$SRC/$m/${m}_out.csv" "$SRC/$m/${m}_in.csv"; do
-    if [ -f "$f" ]; then cp "$f" "$HERE/results/"; fi
+    if [ -f "$f" ]; then cp "$f" "$HERE/expected/"; fi
   done
 done
 cp "$SRC/LICENSE.txt" "$HERE/LICENSE.txt"
