@@ -21,6 +21,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from .errors import InputError, ResourceError
+from .parameters import distinct_names
 
 #: The key under which the scenario loader keeps a table's file as it was written (its
 #: ``file`` is then the resolved path, checked against the folder of the file naming it).
@@ -150,13 +151,9 @@ def read_table(path: Path, to: tuple[str, ...], where: str, layer: str, source: 
 def components_of(value: object, where: str) -> tuple[str, ...]:
     """``to``: one component's name or a non-empty list of them."""
     names = [value] if isinstance(value, str) else value
-    if (
-        not isinstance(names, list)
-        or not names
-        or not all(isinstance(n, str) and n for n in names)
-        or len(set(names)) != len(names)
-    ):
+    if not distinct_names(names):
         raise InputError(f"{where}: give a component's name or a list of distinct names to feed")
+    assert isinstance(names, list)
     return tuple(names)
 
 

@@ -96,16 +96,18 @@ class Recorder(Observer):
         self.view, self.index = system.view, system.record_index
         self.system = system
         keys = [key for key, _ in system.typed_record]
+        self.typed_blocks = {
+            key: np.empty((rows, keys.count(key)), system.typed_views[key].dtype)
+            for key in dict.fromkeys(keys)
+        }
         #: per C type: the typed view, the indices to gather, the block
         self.typed = [
             (
                 system.typed_views[key],
                 np.array([i for k, i in system.typed_record if k == key], dtype=np.intp),
-                self.typed_blocks.setdefault(
-                    key, np.empty((rows, keys.count(key)), system.typed_views[key].dtype)
-                ),
+                block,
             )
-            for key in dict.fromkeys(keys)
+            for key, block in self.typed_blocks.items()
         ]
         #: per typed column: its block, its column there, whether it is a Boolean
         self.typed_out = [

@@ -91,6 +91,16 @@ def finite(value, where: str) -> float:
     return number
 
 
+def distinct_names(value: object) -> bool:
+    """Whether ``value`` is a non-empty list of distinct, non-empty strings."""
+    return (
+        isinstance(value, list)
+        and bool(value)
+        and all(isinstance(v, str) and v for v in value)
+        and len(set(value)) == len(value)
+    )
+
+
 def valid_text(value: str, where: str) -> str:
     """A string that XML (SSV, SSD) and FMI can carry: UTF-8, no control characters."""
     try:

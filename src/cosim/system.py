@@ -172,16 +172,14 @@ class System:
         """One buffer per C type for the typed outputs, each instance's reads bound to its
         slices of them; ``typed_record``: per recorded typed column, (C type, index)."""
         groups: dict[str, list[tuple[Instance, str, ScalarVariable]]] = {}
+        ctypes_of: dict[str, Any] = {}
         for inst in self.instances:
             for var in inst.typed:
                 getter, ctype = typed_getter(inst.api.version, var.type)
+                ctypes_of[ctype.__name__] = ctype
                 groups.setdefault(ctype.__name__, []).append((inst, getter, var))
-        self.typed_ctypes = {
-            key: typed_getter(members[0][0].api.version, members[0][2].type)[1]
-            for key, members in groups.items()
-        }
         self.typed_buffers = {
-            key: (self.typed_ctypes[key] * len(members))() for key, members in groups.items()
+            key: (ctypes_of[key] * len(members))() for key, members in groups.items()
         }
         self.typed_views = {
             key: np.ctypeslib.as_array(buffer) for key, buffer in self.typed_buffers.items()

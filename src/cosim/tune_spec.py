@@ -45,7 +45,15 @@ from pathlib import Path
 from . import plugins
 from .campaign import read_toml, run_timeout, scenario_reference
 from .errors import InputError
-from .parameters import ParameterSet, ParameterValue, checked, finite, split_name, values_table
+from .parameters import (
+    ParameterSet,
+    ParameterValue,
+    checked,
+    distinct_names,
+    finite,
+    split_name,
+    values_table,
+)
 
 _TOP = {
     "scenarios",
@@ -208,12 +216,7 @@ def _choice(data: dict, key: str, default: str, allowed: tuple[str, ...], where:
 
 
 def _names(value, where: str) -> tuple[str, ...]:
-    if (
-        not isinstance(value, list)
-        or not value
-        or not all(isinstance(v, str) and v for v in value)
-        or len(set(value)) != len(value)
-    ):
+    if not distinct_names(value):
         raise InputError(f"{where} must be a non-empty list of distinct names")
     return tuple(value)
 

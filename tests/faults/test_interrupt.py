@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -192,3 +193,29 @@ def test_a_dask_campaign_keeps_rows_while_it_sends_runs_and_on_interrupt(fmu_dir
     rows = log.read_text().splitlines()
     assert f"campaign interrupted: {len(rows)} of 20000 runs" in err, err
     assert len(rows) >= 5 and all(json.loads(r)["error"] == "" for r in rows)
+
+
+def test_a_signal_stops_a_table_driven_run_and_leaves_its_table(tmp_path):
+    """A Reference FMU driven by an input table, interrupted mid-run: exit 130, the rows done
+    in the .incomplete.csv, the table untouched, no temporary file left."""
+    shutil.copy(ROOT / "tests" / "reference_fmus" / "3.0" / "Feedthrough.fmu", tmp_path)
+    table = tmp_path / "in.csv"
+    table.write_text("time,Int32_input,Float64_continuous_input\n0,1,0\n1000,7,1\n")
+    before = table.read_bytes()
+    (tmp_path / "ft.toml").write_text(
+        'stop_time = 1000.0\nstep_size = 0.001\n[components.m]\nfmu = "Feedthrough.fmu"\n'
+        '[[inputs]]\nfile = "in.csv"\nto = "m"\n'
+    )
+    proc = _start("run", "ft.toml", "--out", "out.csv", "--quiet", cwd=tmp_path)
+    _wait_for(lambda: any(tmp_path.glob(".out.csv.*.tmp")))
+    time.sleep(1.0)
+    os.killpg(proc.pid, signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert err.count("\n") == 1 and "interrupted at t = " in err
+    assert sorted(p.name for p in tmp_path.iterdir() if p.name != "tmp") == [
+        "Feedthrough.fmu", "ft.toml", "in.csv", "out.incomplete.csv", "out.incomplete.json"
+    ]  # fmt: skip
+    rows = pd.read_csv(tmp_path / "out.incomplete.csv")
+    assert len(rows) > 1 and (rows["Int32_output"] == 1).all()  # 7 only from t = 1000
+    assert table.read_bytes() == before
