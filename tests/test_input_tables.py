@@ -156,8 +156,8 @@ def test_a_bad_inputs_entry_is_one_line(spec, message, tmp_path):
     [
         ("m", "give COMPONENT=FILE"),
         ("m=", "give COMPONENT=FILE"),
-        ("m=/dev/zero", "/dev/zero is not a regular file"),
-        ("m=nothing.csv", "nothing.csv is not a regular file"),
+        ("m=/dev/zero", "/dev/zero is not a regular file or a pipe"),
+        ("m=nothing.csv", "nothing.csv not found"),
         ("m,m=in.csv", "give a component's name or a list of distinct names"),
         ("q=in.csv", "no component 'q'"),
     ],
@@ -183,7 +183,7 @@ def test_a_table_of_many_columns_is_checked_in_linear_time(tmp_path):
 
 
 def test_a_table_larger_than_the_bound_is_refused_before_it_is_read_whole(tmp_path, monkeypatch):
-    monkeypatch.setattr(inputs, "MAX_TABLE_BYTES", 64)
+    monkeypatch.setenv("COSIM_MAX_TEXT_MIB", str(64 / 2**20))
     (tmp_path / "big.csv").write_text("time,Int8_input\n" + "0,1\n" * 100)
     with pytest.raises(InputError, match="larger than"):
         inputs.from_option(f"m={tmp_path / 'big.csv'}")

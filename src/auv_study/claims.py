@@ -18,6 +18,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from cosim import files
+
 REPRODUCED, DIRECTION, NOT_REPRODUCED = "reproduced", "direction only", "not reproduced"
 TABLE_START = "<!-- claims-table:start -->"
 TABLE_END = "<!-- claims-table:end -->"
@@ -340,7 +342,10 @@ def run(args: argparse.Namespace) -> int:
     print(table)
     if args.write:
         try:
-            write_text(args.write, replace_table(args.write.read_text(), table, name))
+            write_text(
+                args.write,
+                replace_table(files.read_text(args.write, "text", "--write"), table, name),
+            )
         except ValueError as exc:
             raise InputError(f"{args.write}: {exc}") from None
     return 0

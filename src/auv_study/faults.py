@@ -60,6 +60,8 @@ def _number(value: float) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from .figures import read_frame
+
     folders = [Path(a) for a in (sys.argv[1:] if argv is None else argv)]
     if not folders:
         sys.stderr.write("usage: python -m auv_study.faults CAMPAIGN_DIR [...]\n")
@@ -71,8 +73,7 @@ def main(argv: list[str] | None = None) -> int:
         if not table_file.is_file():
             sys.stderr.write(f"auv_study.faults: error: {table_file} not found (run the sweep)\n")
             return 2
-        read = pd.read_parquet if table_file.suffix == ".parquet" else pd.read_csv
-        print(f"### {folder.name}\n\n{summary(read(table_file))}")
+        print(f"### {folder.name}\n\n{summary(read_frame(table_file, 'campaign table'))}")
     return 0
 
 

@@ -12,6 +12,7 @@ from pathlib import Path
 import pandas as pd
 
 from auv.angles import wrap_angles
+from cosim import files
 from cosim.errors import InputError
 from cosim.plots import plt, save_figure
 
@@ -36,15 +37,47 @@ COLUMNS = (
 )
 
 
+def read_frame(path: Path, what: str = "run") -> pd.DataFrame:
+    """A CSV or Parquet table a user names, read with the bound of a result
+    (:mod:`cosim.files`); a CSV whose last line is cut, or that pandas cannot read, is an
+    :class:`InputError`."""
+    path = Path(path)
+    if path.suffix == ".parquet":
+        files.checked(path, "result", what)
+        try:
+            return pd.read_parquet(path)
+        except (OSError, ValueError) as exc:
+            raise InputError(f"{what} {path} cannot be read: {exc}") from None
+    with files.open_bounded(path, "result", what) as handle:
+        try:
+            table = pd.read_csv(handle)
+        except (OSError, ValueError, UnicodeDecodeError) as exc:
+            raise InputError(f"{what} {path} cannot be read as CSV: {exc}") from None
+        if not files.ends_a_line(handle):
+            raise InputError(f"{what} {path} is cut mid-row (its last line has no end)")
+    return table
+
+
+def read_sidecar(path: Path) -> dict:
+    """The sidecar ``name.json`` of a run's file, or ``{}`` if it is missing or not a JSON
+    object (read with a text file's bound)."""
+    sidecar = Path(path).with_suffix(".json")
+    if not sidecar.exists():
+        return {}
+    try:
+        found = json.loads(files.read_text(sidecar, "text", "sidecar"))
+    except (ValueError, RecursionError):
+        return {}
+    return found if isinstance(found, dict) else {}
+
+
 def read_run(path: Path) -> pd.DataFrame:
     """A run's CSV (or Parquet file), with the events its sidecar lists in
     ``attrs["events"]`` (the figures mark them on the time axis). A file that is not there,
-    cannot be read or lacks a column of :data:`COLUMNS` is an :class:`InputError`."""
+    cannot be read, is cut, has fewer than two rows or lacks a column of :data:`COLUMNS`,
+    or not as numbers, is an :class:`InputError`."""
     path = Path(path)
-    try:
-        table = pd.read_parquet(path) if path.suffix == ".parquet" else pd.read_csv(path)
-    except (OSError, ValueError) as exc:
-        raise InputError(f"{path}: cannot be read as a run: {exc}") from None
+    table = read_frame(path)
     missing = [c for c in COLUMNS if c not in table.columns]
     if missing:
         raise InputError(
@@ -52,11 +85,15 @@ def read_run(path: Path) -> pd.DataFrame:
             f"{', '.join(missing[:6])}{' ...' if len(missing) > 6 else ''} of a run of the "
             "AUV contract (python -m cosim run writes them)"
         )
-    try:
-        sidecar = json.loads(Path(path).with_suffix(".json").read_text())
-    except (OSError, ValueError):
-        sidecar = {}
-    sidecar = sidecar if isinstance(sidecar, dict) else {}
+    bad = [c for c in COLUMNS if not pd.api.types.is_numeric_dtype(table[c])]
+    if bad or table[list(COLUMNS)].isna().to_numpy().any():
+        column = bad[0] if bad else next(c for c in COLUMNS if table[c].isna().any())
+        raise InputError(f"{path}: column {column} has empty or non-numeric cells")
+    if len(table) < 2:
+        raise InputError(
+            f"{path} has {len(table)} row{'s' * (len(table) != 1)}: a run has two or more"
+        )
+    sidecar = read_sidecar(path)
     table.attrs["events"] = sidecar.get("events", [])
     table.attrs["controller"] = sidecar.get("controller")
     return table

@@ -156,10 +156,14 @@ def metrics(
 
 def main(argv: list[str] | None = None) -> int:
     """Print the summary of each CSV given on the command line."""
+    from pathlib import Path
+
+    from .figures import read_frame
+
     files = sys.argv[1:] if argv is None else argv
     print(f"{'file':40s} {'final [m]':>10s} {'RMS [m]':>10s} {'max last 10 s [m]':>18s}")
     for name in files:
-        s = tracking_summary(pd.read_csv(name))
+        s = tracking_summary(read_frame(Path(name), "CSV"))
         print(
             f"{name:40s} {s['final_position_error']:10.4f} {s['rms_position_error']:10.4f} "
             f"{s['max_position_error_last']:18.4f}"

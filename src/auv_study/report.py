@@ -20,7 +20,7 @@ from pathlib import Path
 
 from cosim import __version__, api, pages
 from cosim.errors import CosimError
-from cosim.results import Interrupted, sidecar_path, write_text
+from cosim.results import Interrupted, write_text
 
 from . import claims, figures, interactive
 from .compare import PAPER
@@ -88,7 +88,7 @@ def _run_set(
             failures[ctrl] = str(exc)
             continue
         runs[ctrl] = figures.read_run(path)
-        meta[ctrl] = json.loads(sidecar_path(path).read_text())
+        meta[ctrl] = figures.read_sidecar(path)
     return runs, failures, meta
 
 

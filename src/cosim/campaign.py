@@ -43,10 +43,10 @@ from typing import Any
 
 import numpy as np
 
-from . import paths
+from . import files, paths
 from .criteria import Criterion
 from .criteria import parse as parse_criterion
-from .errors import InputError, ResourceError
+from .errors import InputError
 from .parameters import ParameterSet, finite
 from .scenario import positive
 
@@ -234,16 +234,13 @@ def scenario_reference(text: str, spec: Path, where: str, kind: str = "campaign"
 
 def read_toml(path: Path, what: str, keys: set[str]) -> dict:
     """The table of a TOML data file whose top-level keys must be among ``keys``."""
-    if not path.is_file():
-        raise InputError(f"{what} {path} not found")
+    text = files.read_text(path, "text", what)
     try:
-        data = tomllib.loads(path.read_text())
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError, ValueError) as exc:
+        data = tomllib.loads(text)
+    except (tomllib.TOMLDecodeError, ValueError) as exc:
         raise InputError(f"{path}: not valid TOML: {exc}") from None
     except RecursionError:
         raise InputError(f"{path}: not valid TOML: nested too deeply") from None
-    except OSError as exc:
-        raise ResourceError(f"{path}: cannot be read: {exc.strerror or exc}") from None
     unknown = sorted(set(data) - keys)
     if unknown:
         raise InputError(f"{path}: unknown key {unknown[0]!r}")

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from . import fmi, paths
+from . import files, fmi, paths
 from .errors import InputError
 from .fmu_files import model_description
 
@@ -52,13 +52,13 @@ class Contracts:
 def load(path: Path | None = None) -> Contracts:
     """Read a contract file (default: ``contracts.json`` in the FMU folder)."""
     path = Path(path) if path is not None else paths.fmu_dir() / FILE
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
+    if not path.exists():
         raise InputError(
             f"contract file {path} not found: run python build.py (or give --contract FILE)"
-        ) from None
-    except (OSError, ValueError) as exc:
+        )
+    try:
+        data = json.loads(files.read_text(path, "text", "contract file"))
+    except (ValueError, RecursionError) as exc:
         raise InputError(f"contract file {path} cannot be read: {exc}") from None
     if not isinstance(data, dict) or data.get("format") != FORMAT:
         raise InputError(f"contract file {path} is not a {FORMAT} file")

@@ -11,7 +11,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
-from . import api, fingerprint, results, scratch
+from . import api, files, fingerprint, results, scratch
 from .checks import check_parameters
 from .errors import InputError
 from .fmu_files import model_description
@@ -104,7 +104,7 @@ def _carried_files(
     carried = {}
     for component, values in applied.items():
         for parameter, source in fingerprint.named_files(values):
-            digest = fingerprint.file_digest(source)[:16]
+            digest = files.digest(source)[:16]
             name = f"resources/files/{digest}-{source.name}"
             carried[component, parameter] = (name, source)
             values[parameter] = name

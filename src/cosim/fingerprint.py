@@ -20,7 +20,7 @@ import zlib
 from collections.abc import Mapping
 from pathlib import Path
 
-from . import __version__
+from . import __version__, files
 from .archives import MAX_BYTES, MAX_ENTRIES
 from .errors import ResourceError
 from .scenario import Scenario
@@ -81,7 +81,7 @@ def parts(scenarios: list[Scenario]) -> dict[str, str]:
         for comp in sc.components:
             found[f"FMU {_where(comp.fmu, sc)} ({comp.name})"] = fmu_digest(comp.fmu)
             for name, file in named_files(comp.parameters):  # a table, say
-                found[f"file {comp.parameters[name]} ({comp.name}.{name})"] = file_digest(file)
+                found[f"file {comp.parameters[name]} ({comp.name}.{name})"] = files.digest(file)
         for table in sc.inputs:  # read when the scenario was: the content it runs with
             found[f"input table {table.source} ({', '.join(table.to)})"] = table.sha256
     return found
@@ -111,18 +111,6 @@ def is_file(path: Path) -> bool:
         return path.is_file()
     except (OSError, ValueError):
         return False
-
-
-def file_digest(path: Path) -> str:
-    """The SHA-256 of a file's content (read in chunks)."""
-    digest = hashlib.sha256()
-    try:
-        with open(path, "rb") as handle:
-            for chunk in iter(lambda: handle.read(2**20), b""):
-                digest.update(chunk)
-    except OSError as exc:
-        raise ResourceError(f"{path} cannot be read: {exc.strerror or exc}") from None
-    return digest.hexdigest()
 
 
 def combined(found: Mapping[str, str]) -> str:

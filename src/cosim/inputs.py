@@ -20,15 +20,16 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-from .errors import InputError, ResourceError
+from . import files
+from .errors import InputError
 from .parameters import distinct_names
 
 #: The key under which the scenario loader keeps a table's file as it was written (its
 #: ``file`` is then the resolved path, checked against the folder of the file naming it).
 SOURCE_KEY = "source"
-#: The largest input table read (a 1-hour log of 8 signals at 100 Hz is about 50 MiB), and
-#: the most columns it may have (as many as an FMU may declare variables).
-MAX_TABLE_BYTES = 64 * 2**20
+#: The most columns an input table may have (as many as an FMU may declare variables). Its
+#: size is bounded as a text file's (:mod:`cosim.files`: 64 MiB; a 1-hour log of 8 signals
+#: at 100 Hz is about 50 MiB).
 MAX_COLUMNS = 100_000
 
 
@@ -61,24 +62,9 @@ class InputTable:
         }
 
 
-def read_bounded(path: Path, limit: int, what: str) -> bytes:
-    """The bytes of the regular file ``path``, refused beyond ``limit`` bytes (never read
-    past it: a device or a growing file cannot take the memory)."""
-    try:
-        if not path.is_file():
-            raise InputError(f"{what} {path} is not a regular file")
-        with open(path, "rb") as handle:
-            data = handle.read(limit + 1)
-    except OSError as exc:
-        raise ResourceError(f"{what} {path} cannot be read: {exc.strerror or exc}") from None
-    if len(data) > limit:
-        raise InputError(f"{what} {path} is larger than {limit / 2**20:.0f} MiB; refused")
-    return data
-
-
 def read_table(path: Path, to: tuple[str, ...], where: str, layer: str, source: str) -> InputTable:
     """Read and check the input table at ``path`` (``where`` starts every message)."""
-    raw = read_bounded(path, MAX_TABLE_BYTES, f"{where}: input table")
+    raw = files.read_bounded(path, "text", f"{where}: input table")
     try:
         text = raw.decode("utf-8-sig")
     except UnicodeDecodeError:

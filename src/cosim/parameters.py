@@ -23,12 +23,12 @@ from pathlib import Path
 from typing import Any
 from xml.etree import ElementTree as ET
 
-from .errors import InputError, ResourceError
+from . import files
+from .errors import InputError
 
 ParameterValue = bool | int | float | str
 SSV = "http://ssp-standard.org/SSP1/SystemStructureParameterValues"
 ET.register_namespace("ssv", SSV)
-MAX_SSV_BYTES = 16 * 2**20
 
 #: Layer names, lowest precedence first (``fmu default`` is whatever the FMU declares).
 LAYERS = (
@@ -244,17 +244,11 @@ def parameters_of(pset: ET.Element, where: str) -> dict[str, ParameterValue]:
 def ssv_root(path: Path, where: str, digest=None) -> ET.Element:
     """The ``ssv:ParameterSet`` element of an ``.ssv`` file, read once (its bytes also go
     into ``digest`` if given); too large, unreadable, not XML or another root is bad input."""
-    if not path.is_file():
-        raise ResourceError(f"parameter set {path} not found")
+    data = files.read_bounded(path, "text", "parameter set")
     try:
-        if path.stat().st_size > MAX_SSV_BYTES:
-            raise InputError(f"{where}: larger than {MAX_SSV_BYTES // 2**20} MiB")
-        data = path.read_bytes()
         root = ET.fromstring(data)
     except ET.ParseError as exc:
         raise InputError(f"{where}: not valid XML: {exc}") from None
-    except OSError as exc:
-        raise ResourceError(f"{where}: cannot be read: {exc.strerror or exc}") from None
     if root.tag != f"{{{SSV}}}ParameterSet":
         raise InputError(f"{where}: not an SSP parameter set (root must be ssv:ParameterSet)")
     if digest is not None:

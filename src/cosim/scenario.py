@@ -17,7 +17,7 @@ from dataclasses import replace as dataclass_replace
 from pathlib import Path
 from typing import Any
 
-from . import events, inputs, paths, plugins
+from . import events, files, inputs, paths, plugins
 from .errors import InputError, ResourceError
 from .events import Event
 from .inputs import InputTable
@@ -387,8 +387,7 @@ def resolve(reference: str | Path) -> Path:
     text = str(reference)
     candidate = Path(text)
     if candidate.suffix == ".toml" or candidate.parent != Path("."):
-        if not _is_file(candidate):
-            raise ResourceError(f"scenario file {candidate} not found")
+        files.checked(candidate, "text", "scenario file")
         return candidate
     if text in reserved():
         raise InputError(f"{text!r} is a command, not a scenario")
@@ -462,10 +461,7 @@ MAX_BASE_DEPTH = 4
 
 def _read(path: Path, digest, chain: tuple[Path, ...] = ()) -> dict:
     """Parse ``path`` and the chain of ``base`` files it extends."""
-    try:
-        raw = path.read_bytes()
-    except OSError as exc:
-        raise ResourceError(f"{path}: cannot be read: {exc.strerror or exc}") from None
+    raw = files.read_bounded(path, "text", "scenario")
     digest.update(raw)
     try:
         data = tomllib.loads(raw.decode("utf-8"))

@@ -19,12 +19,11 @@ read annotations (a TODO in its code), and the step size lives in one.
 
 from __future__ import annotations
 
-import hashlib
 from dataclasses import replace
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
-from . import events, scratch
+from . import events, files, scratch
 from .archives import safe_extract
 from .checks import model_variables, typed_parameters
 from .errors import InputError
@@ -245,8 +244,9 @@ def _parse_ssd(path: Path, target: Path) -> Scenario:
     ssd = target / "SystemStructure.ssd"
     if not ssd.is_file():
         raise InputError(f"{path} has no SystemStructure.ssd")
+    data = files.read_bounded(ssd, "text", f"{path}: SystemStructure.ssd")
     try:
-        root = ET.parse(ssd).getroot()
+        root = ET.fromstring(data)
     except ET.ParseError as exc:
         raise InputError(f"{path}: SystemStructure.ssd is not valid XML: {exc}") from None
     system = root.find("ssd:System", NS)
@@ -332,7 +332,7 @@ def _parse_ssd(path: Path, target: Path) -> Scenario:
     sc = Scenario(
         name=plain_name(system.get("name") or path.stem, f"{path}: system name"),
         path=path,
-        sha256=hashlib.sha256(path.read_bytes()).hexdigest(),
+        sha256=files.digest(path),
         description=system.get("description", ""),
         start_time=finite(start, f"{path}: startTime"),
         stop_time=finite(stop, f"{path}: stopTime"),
