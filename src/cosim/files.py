@@ -101,16 +101,16 @@ def read_text(path: Path, kind: str, what: str) -> str:
 class _Bounded(io.RawIOBase):
     """A raw reader that raises :class:`InputError` once more than ``bound`` bytes pass."""
 
-    def __init__(self, handle: BinaryIO, bound: int, message: str) -> None:
+    def __init__(self, handle: io.FileIO, bound: int, message: str) -> None:
         self._handle, self._left, self._message = handle, bound, message
         self.tail = b""  # the last byte read so far: b"\n" if the text read ends a line
 
     def readable(self) -> bool:
         return True
 
-    def readinto(self, buffer) -> int:  # type: ignore[override]
+    def readinto(self, buffer) -> int:
         view = memoryview(buffer).cast("B")
-        got = self._handle.readinto(view[: min(len(view), self._left + 1)])  # type: ignore[attr-defined]
+        got = self._handle.readinto(view[: min(len(view), self._left + 1)])
         got = got or 0
         self._left -= got
         if got:
@@ -135,8 +135,8 @@ def open_bounded(path: Path, kind: str, what: str) -> BinaryIO:
         handle = open(path, "rb", buffering=0)
     except OSError as exc:
         raise ResourceError(f"{what} {path} cannot be read: {_reason(exc)}") from None
-    raw = _Bounded(handle, bound, _too_large(path, kind, what, bound))  # type: ignore[arg-type]
-    return io.BufferedReader(raw)  # type: ignore[return-value]
+    raw = _Bounded(handle, bound, _too_large(path, kind, what, bound))
+    return io.BufferedReader(raw)
 
 
 def ends_a_line(handle: BinaryIO) -> bool:

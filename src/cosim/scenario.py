@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from . import events, files, inputs, paths, plugins
-from .errors import InputError, ResourceError
+from .errors import InputError
 from .events import Event
 from .inputs import InputTable
 from .parameters import ParameterSet, ParameterValue, finite, read_ssv, valid_text, values_table
