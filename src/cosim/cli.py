@@ -213,6 +213,13 @@ def _parser() -> argparse.ArgumentParser:
     )
     run.add_argument("--stop", type=float, help="stop time [s]")
     run.add_argument(
+        "--run-timeout",
+        type=float,
+        metavar="S",
+        help="end the run as a failure (exit 1) if it takes longer than S seconds of wall "
+        "time (an FMU that hangs); the rows so far go to the .incomplete.csv",
+    )
+    run.add_argument(
         "--realtime",
         type=float,
         metavar="FACTOR",
@@ -400,6 +407,9 @@ def _run(args: argparse.Namespace) -> int:
     from .stream import UdpStream
 
     label = Path(str(args.scenario)).stem
+    if args.run_timeout is not None:
+        seconds = scenarios.positive(args.run_timeout, "--run-timeout")
+        process_guard.set_deadline(seconds, "--run-timeout")
     watching: list = []
     pacing = Pacing(args.realtime, args.stop_token) if args.realtime is not None else None
     if pacing is not None:
@@ -642,6 +652,7 @@ def _interruptible() -> Iterator[StopToken]:
             progress.end_line()  # the second one: the user insists
             sys.stderr.write("cosim: interrupted again: stopping now\n")
             sys.stderr.flush()
+            process_guard.finished()  # an end the user asked for, not a failure
             os._exit(128 + signum)
         first.append((signum, now))
         token.request(signum)

@@ -16,6 +16,7 @@ and :class:`ProgressReport`.
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Callable
 
 import numpy as np
@@ -63,6 +64,10 @@ def hooks(observers: list[Observer], name: str) -> list[Callable[..., None]]:
     return [
         getattr(o, name) for o in observers if getattr(type(o), name) is not getattr(Observer, name)
     ]
+
+
+#: [s] the longest a streamed row waits in memory (checked every 256 rows)
+HAND_OVER_SECONDS = 1.0
 
 
 class Recorder(Observer):
@@ -114,13 +119,15 @@ class Recorder(Observer):
             (self.typed_blocks[key], keys[:n].count(key), system.types[header] == "Boolean")
             for n, ((key, _), header) in enumerate(zip(system.typed_record, self.headers[width:]))
         ]
+        self.due = time.monotonic() + HAND_OVER_SECONDS
         self.after_step(0, system.scenario.start_time)
 
     def after_step(self, k: int, t: float) -> None:
-        if self.filled == self.cap:  # only when streaming
-            assert self.sink is not None
-            self.sink(self.headers, self.data, self._typed(self.filled))
+        if self.filled == self.cap or (not self.filled & 255 and self._due()):
+            assert self.sink is not None  # full only when streaming
+            self.sink(self.headers, self.data[: self.filled], self._typed(self.filled))
             self.filled = 0
+            self.due = time.monotonic() + HAND_OVER_SECONDS
         row = self.data[self.filled]
         row[0] = t
         np.take(self.view, self.index, out=row[1:])
@@ -129,6 +136,11 @@ class Recorder(Observer):
             for view, index, block in self.typed:
                 np.take(view, index, out=block[self.filled])
         self.filled += 1
+
+    def _due(self) -> bool:
+        """Whether a streamed block is due before it is full (rows reach the file at least
+        every :data:`HAND_OVER_SECONDS` of wall time: kept if the process dies)."""
+        return self.sink is not None and self.filled > 0 and time.monotonic() >= self.due
 
     def _typed(self, rows: int) -> list[np.ndarray]:
         """The first ``rows`` rows of each typed column, in header order (Booleans as

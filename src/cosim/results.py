@@ -191,6 +191,10 @@ class CsvStream:
     of a failed run); :meth:`discard` removes it. Header: the exact variable names.
     """
 
+    #: whether the rows written so far are kept if the process dies (a CSV's lines are
+    #: whole once flushed; a Parquet file without its footer is nothing)
+    salvage = True
+
     def __init__(self, path: Path) -> None:
         self.path = Path(path)
         check_writable(self.path)  # now; the file itself comes with the first rows
@@ -207,7 +211,7 @@ class CsvStream:
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             self.lock.acquire()
-            fd, self.tmp = scratch.temporary_file(self.path)
+            fd, self.tmp = scratch.temporary_file(self.path, self.salvage)
         except BlockingIOError:
             raise InputError(f"output {self.path} is being written by another run") from None
         except OSError as exc:
@@ -227,6 +231,7 @@ class CsvStream:
             self.handle = self._open(columns)
         try:
             self.handle.write(csv_rows(rows, typed))
+            self.handle.flush()  # whole rows in the file: kept if the process dies
         except OSError as exc:
             self.discard()
             raise InputError(f"cannot write {self.path}: {exc.strerror or exc}") from None
@@ -273,6 +278,8 @@ class ParquetStream(CsvStream):
     """The same result as Parquet (pyarrow, zstd): one row group per block of rows, float64
     columns under the CSV's headers; the sidecar is the CSV's. Smaller and faster to read
     than the CSV."""
+
+    salvage = False
 
     def _start(self, fd: int, columns: list[str]) -> Any:
         handle = os.fdopen(fd, "wb")
@@ -350,6 +357,39 @@ def remove(csv_path: Path) -> None:
     """Delete ``csv_path`` and its sidecar if they exist."""
     Path(csv_path).unlink(missing_ok=True)
     sidecar_path(Path(csv_path)).unlink(missing_ok=True)
+
+
+def salvage(target: Path, why: str) -> Path | None:
+    """Keep the rows of the CSV a dead process was writing to ``target`` (its abandoned
+    temporary file, cut after the last whole line) as ``<name>.incomplete.csv``, with a
+    sidecar saying ``why``; None if it had written no row (see :mod:`cosim.process_guard`)."""
+    found = scratch.stale_temporaries(Path(target))
+    if not found:
+        return None
+    tmp, partial = found[0], incomplete_path(target)
+    try:
+        with open(tmp, "r+b") as handle:
+            lines = sum(chunk.count(b"\n") for chunk in iter(lambda: handle.read(2**20), b""))
+            end = handle.tell()
+            while end > 0:  # back to the end of the last whole line
+                start = max(0, end - 2**16)
+                handle.seek(start)
+                cut = handle.read(end - start).rfind(b"\n")
+                if cut >= 0:
+                    end = start + cut + 1
+                    break
+                end = start
+            handle.truncate(end)
+        rows = lines - 1  # after the header
+        if rows < 1:
+            return None
+        sidecar = {"complete": False, "rows": rows, "failure": why, "salvaged": True}
+        write_text(sidecar_path(partial), json.dumps(sidecar, indent=2) + "\n")
+        os.chmod(tmp, 0o666 & ~_UMASK)
+        os.replace(tmp, partial)
+    except (OSError, InputError):
+        return None
+    return partial
 
 
 def incomplete_path(csv_path: Path) -> Path:

@@ -87,9 +87,11 @@ def remove_abandoned(prefix: str) -> None:
             shutil.rmtree(folder, ignore_errors=True)
 
 
-def temporary_file(target: Path) -> tuple[int, Path]:
+def temporary_file(target: Path, salvage: bool = False) -> tuple[int, Path]:
     """A new temporary file beside ``target`` (``.<name>.XXXX.tmp``), locked by this
-    process: its open descriptor and path. Abandoned ones of the same target are removed."""
+    process: its open descriptor and path. Abandoned ones of the same target are removed.
+    ``salvage``: the file is a CSV written row by row, whose rows the guard keeps if this
+    process dies (:mod:`cosim.process_guard`)."""
     remove_stale_temporaries(target)
     # made under a name the stale check does not match, locked, then renamed into it: no
     # other process ever sees it unlocked
@@ -97,30 +99,54 @@ def temporary_file(target: Path) -> tuple[int, Path]:
     fcntl.flock(fd, fcntl.LOCK_EX)
     path = Path(name).with_suffix(".tmp")
     os.rename(name, path)
-    _report(target)
+    _report(target, SALVAGE if salvage else TEMPORARY)
     return fd, path
 
 
 _REPORTS: list[int] = []
 _REPORTED: set[str] = set()
+#: The kinds of line :func:`report_temporaries` writes: a target with temporary files or a
+#: lock beside it, a target whose temporary CSV keeps its rows, and a note.
+TEMPORARY, SALVAGE, NOTE = "T", "K", "N"
 
 
 def report_temporaries(fd: int) -> None:
     """Write to ``fd`` the target of every temporary file and lock made from now on, once
-    each, one per line (:mod:`cosim.process_guard` removes them if this process crashes)."""
+    each, one per line after its kind (:mod:`cosim.process_guard` cleans up after this
+    process if it dies)."""
     _REPORTS[:] = [fd]
     _REPORTED.clear()
 
 
-def _report(target: Path) -> None:
-    name = str(Path(target).resolve())
-    if not _REPORTS or name in _REPORTED:
+def reporting() -> bool:
+    """Whether this process reports to a guard (:func:`report_temporaries`)."""
+    return bool(_REPORTS)
+
+
+def _report(target: Path, kind: str = TEMPORARY) -> None:
+    line = f"{kind} {Path(target).resolve()}"
+    if not _REPORTS or line in _REPORTED:
         return
-    _REPORTED.add(name)
+    _REPORTED.add(line)
     try:
-        os.write(_REPORTS[0], f"{name}\n".encode())
+        os.write(_REPORTS[0], f"{line}\n".encode())
     except OSError:  # a full pipe: that target's leftovers wait for its next writer
         pass
+
+
+def note(text: str) -> None:
+    """Write one note line to the guard, waiting if its pipe is full (the guard reads it
+    as it comes); nothing without a guard."""
+    if not _REPORTS:
+        return
+    fd = _REPORTS[0]
+    os.set_blocking(fd, True)
+    try:
+        os.write(fd, f"{NOTE} {text}\n".encode())
+    except OSError:
+        pass
+    finally:
+        os.set_blocking(fd, False)
 
 
 def remove_stale_lock(target: Path) -> None:
@@ -135,10 +161,18 @@ def remove_stale_lock(target: Path) -> None:
 
 def remove_stale_temporaries(target: Path) -> None:
     """Remove the ``.<name>.*.tmp`` files beside ``target`` whose writer is gone."""
+    for path in stale_temporaries(target):
+        path.unlink(missing_ok=True)
+
+
+def stale_temporaries(target: Path) -> list[Path]:
+    """The ``.<name>.*.tmp`` files beside ``target`` whose writer is gone (real files of
+    this user that nobody holds locked), newest first."""
     try:
         candidates = list(target.parent.glob(f".{glob.escape(target.name)}.*.tmp"))
     except OSError:
-        return
+        return []
+    found: list[tuple[float, Path]] = []
     for path in candidates:
         try:
             info = path.lstat()
@@ -152,7 +186,8 @@ def remove_stale_temporaries(target: Path) -> None:
         finally:
             os.close(fd)
         if stale:
-            path.unlink(missing_ok=True)
+            found.append((info.st_mtime, path))
+    return [path for _, path in sorted(found, reverse=True)]
 
 
 class TargetLock:

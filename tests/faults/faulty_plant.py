@@ -7,7 +7,9 @@
 * ``nan``: the outputs become NaN (a divergence);
 * ``log_error``: an error is logged while the step succeeds;
 * ``segfault``: the process dies of SIGSEGV (a crashing native FMU);
-* ``hang``: ``do_step`` never returns (a hung FMU).
+* ``hang``: ``do_step`` never returns (a hung FMU);
+* ``exit0``: ``do_step`` ends the process with status 0 (``os._exit(0)``);
+* ``chdir``: ``do_step`` changes the working folder (to the temporary folder), then steps.
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ from auv.components import Plant
 from auv_fmu.plant import PLANT_VARIABLES, SATURATION, PlantSlave
 from auv_fmu.slave import Var
 
-FAULTS = ("none", "raise", "discard", "nan", "log_error", "segfault", "hang")
+FAULTS = ("none", "raise", "discard", "nan", "log_error", "segfault", "hang", "exit0", "chdir")
 
 
 class FaultyPlant(PlantSlave):
@@ -49,6 +51,15 @@ class FaultyPlant(PlantSlave):
 
                 while True:
                     time.sleep(1.0)
+            if self.fault == "exit0":
+                import os
+
+                os._exit(0)
+            if self.fault == "chdir":
+                import os
+                import tempfile
+
+                os.chdir(tempfile.gettempdir())
             if self.fault == "log_error":
                 self.log(f"injected error at t = {current_time!r}", Fmi2Status.error)
             if self.fault == "nan":

@@ -170,8 +170,8 @@ def test_a_full_disk_while_the_sidecar_is_written_leaves_neither_file(
     run fails in one line, and its CSV does not stay without its sidecar."""
     real = scratch.temporary_file
 
-    def full_for_sidecars(target: Path):
-        fd, path = real(target)
+    def full_for_sidecars(target: Path, salvage: bool = False):
+        fd, path = real(target, salvage)
         if target.suffix == ".json":
             os.dup2(os.open("/dev/full", os.O_WRONLY), fd)
         return fd, path
