@@ -3,22 +3,24 @@
 The report is one self-contained ``index.html`` with the claims table and its marks, the
 metrics of every run, interactive figures (plotly, its library embedded once: the page works
 with no network; :mod:`auv_study.interactive`) and the parameters and FMU versions used; the
-CSVs and the PNG figures (matplotlib, for papers) stay beside it, linked. It is built in a
-temporary folder next to the target and moved into place at the end, so a failed or
-interrupted report leaves no half-written folder. A run that fails is shown as failed; the
-report goes on.
+CSVs and the PNG figures (matplotlib, for papers) stay beside it, linked. It writes only
+into a new folder or its own (:func:`cosim.folders.claim`), and is built in a staging folder
+inside it whose files then replace only their own names there (a user's other files stay),
+so a failed or interrupted report leaves what was there. A run that fails is shown as
+failed; the report goes on.
 """
 
 from __future__ import annotations
 
 import html
 import json
+import os
 import shutil
 import sys
 import tempfile
 from pathlib import Path
 
-from cosim import __version__, api, pages
+from cosim import __version__, api, folders, pages
 from cosim.errors import CosimError
 from cosim.results import Interrupted, write_text
 
@@ -198,93 +200,127 @@ def _require_fmus(sets) -> None:
 def build(
     out: Path, log=None, sets=SETS, stop_token=None, campaign: Path | None = CAMPAIGN
 ) -> Path:
-    """Write the report into ``out`` (replacing an earlier one); return ``out/index.html``.
+    """Write the report into ``out``, a new folder or an earlier report's (its files
+    replaced, nothing else touched); return ``out/index.html``.
 
     ``sets`` lists ``(scenario, controllers)`` to run; ``campaign`` (None: none) is swept
     into ``out/campaign`` and shown as a campaign section; ``log`` gets one line per run;
     ``stop_token`` stops the run under way (and the report) at its next step.
     """
-    out = Path(out).resolve()
     log = log or (lambda text: None)
     _require_fmus(sets)  # a report of cells that all failed to find their FMUs says nothing
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}-"))
-    tmp.chmod(0o755)
-    try:
-        sections: list[str] = []
-        found: dict[str, dict[str, dict[str, float]]] = {}
-        total = sum(len(c) for _, c in sets)
-        done = [0]
-
-        def step(text: str) -> None:
-            done[0] += 1
-            log(f"[{done[0]}/{total}] {text}")
-
-        for scenario, ctrls in sets:
-            folder = tmp / scenario
-            runs, failures, meta = _run_set(scenario, ctrls, folder, step, stop_token)
-            options = api.metric_options(scenario)
-            measured = {c: metrics(df, **options) for c, df in runs.items()}
-            found.setdefault(scenario, {}).update(measured)
-            title = f"{scenario}: {', '.join(ctrls)}"
-            images = ""
-            if runs:
-                pngs = figures.all_figures(runs, folder / "-".join(ctrls)[:60], title)
-                links = " ".join(
-                    f'<a href="{html.escape(p.relative_to(tmp).as_posix())}">{p.stem}.png</a>'
-                    for p in pngs
-                )
-                images = interactive.all_divs(runs, title) + (
-                    f'<p class="pngs">PNG (matplotlib): {links}</p>'
-                )
-            sections.append(
-                f"<h2>{html.escape(title)}</h2>{_metrics_table(measured, failures)}"
-                f"{images}{_provenance(meta)}"
-            )
-        log("real thrusters: 3 scenarios, 2 plants, 2 controllers")
+    out = folders.claim(out, "report", _earlier_report)
+    with folders.locked(out, "report"):
+        for left in out.glob(f"{STAGING}*"):  # of a killed report: nobody else writes here
+            shutil.rmtree(left, ignore_errors=True)
+        tmp = Path(tempfile.mkdtemp(dir=out, prefix=STAGING))
+        tmp.chmod(0o755)
         try:
-            real_html = _real_table(
-                claims.real_thrusters(tmp / "real-thrusters", stop_token=stop_token)
-            )
-        except Interrupted:
+            _build(tmp, log, sets, stop_token, campaign)
+        except CosimError:
+            if stop_token:  # its runs' partial results were in the staging folder
+                raise CosimError(
+                    f"report interrupted: nothing of it is written (what {out} held stays)"
+                ) from None
             raise
-        except CosimError as exc:
-            real_html = (
-                f'<p class="failed">real thrusters not measured: {html.escape(str(exc))}</p>'
-            )
-        campaign_html = ""
-        if campaign is not None:
-            log(f"campaign {campaign.stem}")
-            campaign_html = _campaign(campaign, tmp / "campaign", stop_token)
-        needed = {(c.scenario, ctrl) for c in claims.CLAIMS for ctrl in PAPER}
-        if all(ctrl in found.get(s, {}) for s, ctrl in needed):
-            claims_html = _claims_table(claims.evaluate(found))
         else:
-            claims_html = '<p class="failed">claims not evaluated: a paper run failed</p>'
-        page = (
-            f'<!DOCTYPE html><html><head><meta charset="utf-8"><title>auv-cosim report'
-            f"</title><style>{CSS}</style>{pages.library()}</head><body>"
-            "<h1>auv-cosim validation report</h1>"
-            f"<p>auv-cosim {__version__}; Python {sys.version.split()[0]}. Marks: "
-            "reproduced (both bounds of the paper met), direction only (hybrid at most half "
-            "of backstepping, bounds not met), not reproduced. See docs/paper-claims.md."
-            f"</p><h2>Claims of Section 5</h2>{claims_html}"
-            "<h2>Real thrusters</h2><p>Thrust clipped to [-1, 1] on the paper's plant, and "
-            "the realistic plant (limits, 0.2 s lag, mass x1.3, drag x1.5, 0.1 m/s current); "
-            "bounds in docs/real-thrusters.md.</p>"
-            f"{real_html}{campaign_html}{''.join(sections)}"
-            f"{pages.SORT_JS}</body></html>\n"
-        )
-        write_text(tmp / "index.html", page)
-        if out.exists():
-            old = out.with_name(f".{out.name}-old")
-            shutil.rmtree(old, ignore_errors=True)
-            out.rename(old)
-            tmp.rename(out)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            tmp.rename(out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
+            _move_into(tmp, out)
+        finally:
+            shutil.rmtree(tmp, ignore_errors=True)
     return out / "index.html"
+
+
+#: The prefix of the staging folder inside the report's folder.
+STAGING = ".report-"
+
+
+def _earlier_report(folder: Path) -> bool:
+    """Whether ``folder`` holds a report of an earlier version (its ``index.html``)."""
+    try:
+        with open(folder / "index.html", "rb") as handle:
+            return b"<title>auv-cosim report</title>" in handle.read(4096)
+    except OSError:
+        return False
+
+
+def _move_into(tmp: Path, out: Path) -> None:
+    """Move what the report wrote in ``tmp`` into ``out``, each replacing only its own
+    name there (an earlier report's); ``index.html`` last, so that it never links to what
+    is not there yet."""
+    entries = sorted(tmp.iterdir(), key=lambda p: p.name == "index.html")
+    for entry in entries:
+        target = out / entry.name
+        if target.is_dir() and not target.is_symlink():
+            old = tmp / f".old-{entry.name}"
+            target.rename(old)
+            entry.rename(target)
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            os.replace(entry, target)
+
+
+def _build(tmp: Path, log, sets, stop_token, campaign: Path | None) -> None:
+    """Run everything and write the report's files into ``tmp``."""
+    sections: list[str] = []
+    found: dict[str, dict[str, dict[str, float]]] = {}
+    total = sum(len(c) for _, c in sets)
+    done = [0]
+
+    def step(text: str) -> None:
+        done[0] += 1
+        log(f"[{done[0]}/{total}] {text}")
+
+    for scenario, ctrls in sets:
+        folder = tmp / scenario
+        runs, failures, meta = _run_set(scenario, ctrls, folder, step, stop_token)
+        options = api.metric_options(scenario)
+        measured = {c: metrics(df, **options) for c, df in runs.items()}
+        found.setdefault(scenario, {}).update(measured)
+        title = f"{scenario}: {', '.join(ctrls)}"
+        images = ""
+        if runs:
+            pngs = figures.all_figures(runs, folder / "-".join(ctrls)[:60], title)
+            links = " ".join(
+                f'<a href="{html.escape(p.relative_to(tmp).as_posix())}">{p.stem}.png</a>'
+                for p in pngs
+            )
+            images = interactive.all_divs(runs, title) + (
+                f'<p class="pngs">PNG (matplotlib): {links}</p>'
+            )
+        sections.append(
+            f"<h2>{html.escape(title)}</h2>{_metrics_table(measured, failures)}"
+            f"{images}{_provenance(meta)}"
+        )
+    log("real thrusters: 3 scenarios, 2 plants, 2 controllers")
+    try:
+        real_html = _real_table(
+            claims.real_thrusters(tmp / "real-thrusters", stop_token=stop_token)
+        )
+    except Interrupted:
+        raise
+    except CosimError as exc:
+        real_html = f'<p class="failed">real thrusters not measured: {html.escape(str(exc))}</p>'
+    campaign_html = ""
+    if campaign is not None:
+        log(f"campaign {campaign.stem}")
+        campaign_html = _campaign(campaign, tmp / "campaign", stop_token)
+    needed = {(c.scenario, ctrl) for c in claims.CLAIMS for ctrl in PAPER}
+    if all(ctrl in found.get(s, {}) for s, ctrl in needed):
+        claims_html = _claims_table(claims.evaluate(found))
+    else:
+        claims_html = '<p class="failed">claims not evaluated: a paper run failed</p>'
+    page = (
+        f'<!DOCTYPE html><html><head><meta charset="utf-8"><title>auv-cosim report'
+        f"</title><style>{CSS}</style>{pages.library()}</head><body>"
+        "<h1>auv-cosim validation report</h1>"
+        f"<p>auv-cosim {__version__}; Python {sys.version.split()[0]}. Marks: "
+        "reproduced (both bounds of the paper met), direction only (hybrid at most half "
+        "of backstepping, bounds not met), not reproduced. See docs/paper-claims.md."
+        f"</p><h2>Claims of Section 5</h2>{claims_html}"
+        "<h2>Real thrusters</h2><p>Thrust clipped to [-1, 1] on the paper's plant, and "
+        "the realistic plant (limits, 0.2 s lag, mass x1.3, drag x1.5, 0.1 m/s current); "
+        "bounds in docs/real-thrusters.md.</p>"
+        f"{real_html}{campaign_html}{''.join(sections)}"
+        f"{pages.SORT_JS}</body></html>\n"
+    )
+    write_text(tmp / "index.html", page)

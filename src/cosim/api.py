@@ -147,14 +147,31 @@ def default_output(sc: scenarios.Scenario, suffix: str = ".csv") -> Path:
     return results_dir() / f"{sc.name}{controller}{suffix}"
 
 
+#: Suffixes of the files a run reads or other commands write: never a run's result.
+OTHER_KINDS = (".json", ".toml", ".fmu", ".ssp", ".ssv")
+
+
 def choose_format(out: str | Path | None, chosen: str | None) -> str:
     """The format of a run's result: ``chosen`` (``--format``), else the one ``out``'s
-    suffix names, else CSV; a suffix naming the other format is an :class:`InputError`."""
-    named = {".csv": "csv", ".parquet": "parquet"}.get(Path(str(out or "")).suffix)
+    suffix names, else CSV. A suffix naming the other format, or not that of ``chosen``, a
+    suffix of another kind of file (:data:`OTHER_KINDS`) and a partial result's name
+    (``.incomplete.csv``) are an :class:`InputError`; no suffix (or another) is CSV."""
+    path = Path(str(out or ""))
+    named = {".csv": "csv", ".parquet": "parquet"}.get(path.suffix)
     if chosen is not None and chosen not in results.FORMATS:
         raise InputError(f"--format must be one of {', '.join(results.FORMATS)}")
-    if chosen is not None and named is not None and named != chosen:
-        raise InputError(f"--format {chosen}: the output {out} names a {named} file")
+    if out is not None and path.suffix.lower() in OTHER_KINDS:
+        raise InputError(
+            f"output {out}: a {path.suffix} file is not a run's result; give a .csv or "
+            ".parquet name"
+        )
+    if out is not None and path.stem.endswith(".incomplete"):
+        raise InputError(
+            f"output {out}: {path.name} is the name of a failed run's partial result; "
+            "choose another name"
+        )
+    if chosen is not None and path.suffix and path.suffix != results.FORMATS[chosen][1]:
+        raise InputError(f"--format {chosen}: the output {out} names a {path.suffix} file")
     return chosen or named or "csv"
 
 
@@ -184,8 +201,10 @@ def run_to_csv(
     writer, suffix = results.FORMATS[chosen]
     sc = prepare(scenario, **options)
     stream = None
+    here = _working_folder()
     try:
-        out = output_path(out, sc, suffix)
+        named = output_path(out, sc, suffix)
+        out = Path(os.path.abspath(named))  # where it goes even if an FMU changes folder
         for other, (_, its_suffix) in results.FORMATS.items():
             twin = out.with_suffix(its_suffix)
             if other != chosen and (twin.exists() or results.incomplete_path(twin).exists()):
@@ -212,13 +231,33 @@ def run_to_csv(
         except BaseException:
             stream.discard()
             raise
-        written = stream.finish(result)
+        stream.finish(result)
         results.remove(results.incomplete_path(out))  # a partial result of an earlier run
-        return written, master.warnings
+        return named, master.warnings + _restored(here)
     finally:
         if stream is not None:
             stream.close()
         cleanup(sc)
+        _restored(here)
+
+
+def _working_folder() -> str | None:
+    try:
+        return os.getcwd()
+    except OSError:
+        return None
+
+
+def _restored(here: str | None) -> list[str]:
+    """Back to the working folder ``here`` if an FMU changed it: a warning, or none."""
+    now = _working_folder()
+    if here is None or now == here:
+        return []
+    try:
+        os.chdir(here)
+    except OSError:
+        return [f"warning: an FMU changed the working folder to {now}, and {here} is gone"]
+    return [f"warning: an FMU changed the working folder to {now}; changed back to {here}"]
 
 
 def read_files(sc: scenarios.Scenario) -> dict[Path, str]:

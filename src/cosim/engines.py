@@ -17,9 +17,12 @@ per communication point, as :func:`recorded` of our own master's result gives it
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import glob
 import os
+import tempfile
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -189,8 +192,25 @@ def run_ecos_ssp(path: Path, sc: Scenario) -> pd.DataFrame:
     from .ssp import PARAMETER_SET
 
     ecospy = load_ecospy()
-    with ecospy.EcosSimulation(ssp_path=str(path), step_size=sc.step_size) as sim:
-        return _ecos_record(sim, sc, PARAMETER_SET)
+    # ecos extracts the archive into an ecos_ssp_* folder of the temporary folder and
+    # leaves it there: give it one of ours for the run, removed after
+    with tempfile.TemporaryDirectory(prefix="cosim-ecos-") as own, _temporary_folder(own):
+        with ecospy.EcosSimulation(ssp_path=str(path), step_size=sc.step_size) as sim:
+            return _ecos_record(sim, sc, PARAMETER_SET)
+
+
+@contextlib.contextmanager
+def _temporary_folder(folder: str) -> Iterator[None]:
+    """``TMPDIR`` (what native code reads) is ``folder`` while the block runs."""
+    saved = os.environ.get("TMPDIR")
+    os.environ["TMPDIR"] = folder
+    try:
+        yield
+    finally:
+        if saved is None:
+            os.environ.pop("TMPDIR", None)
+        else:
+            os.environ["TMPDIR"] = saved
 
 
 def _ecos_record(sim, sc: Scenario, parameter_set: str) -> pd.DataFrame:

@@ -58,6 +58,8 @@ def _write_ssp(sc: Scenario, out: Path) -> Path:
     results.check_writable(out)
     if not out.name or out.name in (".", ".."):
         raise InputError(f"output {out} must name a file")
+    if out.suffix.lower() != ".ssp":
+        raise InputError(f"output {out}: an SSP archive is a .ssp file; give a .ssp name")
     applied = applied_parameters(sc)
     carried = _carried_files(applied)
     xml = ET.tostring(

@@ -100,9 +100,7 @@ def set_deadline(seconds: float, option: str) -> None:
     """Have the guard kill this command ``seconds`` from now (``option`` names the setting
     in messages); an :class:`InputError` when no guard runs it (``COSIM_UNGUARDED=1``)."""
     if not _GUARDED:
-        raise InputError(
-            f"{option} needs the guarded process: unset COSIM_UNGUARDED to use it"
-        )
+        raise InputError(f"{option} needs the guarded process: unset COSIM_UNGUARDED to use it")
     scratch.note(f"{DEADLINE} {seconds!r} {option}")
 
 

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from . import api, criteria, events, fingerprint, plugins, progress, results
+from . import api, criteria, events, fingerprint, folders, plugins, progress, results
 from .campaign import MAX_RUNS, Campaign, RunSpec
 from .checks import check_parameters, model_variables
 from .errors import CosimError, InputError
@@ -269,80 +269,75 @@ def run(
         )
     depends = check(campaign)
     stamp = fingerprint.combined(depends)
-    out = Path(out)
-    if out.exists() and not out.is_dir():
-        raise InputError(f"output {out} is a file, not a folder")
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise InputError(f"cannot write {out}: {exc.strerror or exc}") from None
-    log = out / "runs.jsonl"
-    specs = _specs(campaign, stop_token)
-    done = _finished(log)
-    try:
-        if log.is_file() and log.stat().st_size and not log.read_bytes().endswith(b"\n"):
-            with open(log, "a", encoding="utf-8") as handle:  # end a line cut by a crash
-                handle.write("\n")
-    except OSError as exc:
-        raise InputError(f"cannot write {log}: {exc.strerror or exc}") from None
-    resuming = bool(done)
-    known = _read_parts(out / FINGERPRINT)
-    kept, retried, changed = _resumable(done, specs, stamp, depends, known, out, rerun_changed)
-    known[stamp] = depends  # every stamp's parts: a later resume names what changed
-    results.write_text(out / FINGERPRINT, json.dumps(known, indent=1, sort_keys=True) + "\n")
-    if resuming and not quiet:
-        sys.stderr.write(
-            f"sweep: {kept} finished runs kept, {retried} retried (could not run "
-            f"there), {changed} rerun (made with other inputs)\n"
-        )
-    todo = {s.run_id: s for s in specs if s.run_id not in done}
-    show = (lambda *a: None) if quiet else _progress(len(specs))
-    wanted = {s.run_id for s in specs}
-    failed = sum(1 for r, row in done.items() if r in wanted and not row["passed"])
-    count = len(specs) - len(todo)
-    with (
-        Executor(workers, dask, scheduler, stop_token, campaign.run_timeout) as executor,
-        open(log, "a", encoding="utf-8") as handle,
-        contextlib.closing(
-            executor.map([job(campaign, s, depends) for s in todo.values()])
-        ) as runs,
-    ):
-        for ran in runs:
-            row = row_of(campaign, todo[ran["run_id"]], ran, stamp)
-            try:
-                handle.write(json.dumps(row) + "\n")
-                handle.flush()
-                os.fsync(handle.fileno())
-            except OSError as exc:  # a full disk: the rows written so far are kept
-                raise CosimError(
-                    f"cannot write {log}: {exc.strerror or exc}; the {count} finished runs "
-                    "before it are kept: run it again into the same folder to resume"
-                ) from None
-            done[row["run_id"]] = row
-            failed += 0 if row["passed"] else 1
-            count += 1
-            show(count, failed, len(specs) - len(todo))
-    if executor.stop:
-        raise CosimError(
-            f"campaign interrupted: {count} of {len(specs)} runs are in {log}; "
-            "run it again into the same folder to resume"
-        )
-    rows = [dict(done[s.run_id]) for s in specs]
-    for row in rows:  # criteria may have changed since a resumed run was recorded
-        row["passed"] = not row.get("error") and campaign.passed(
-            {
-                k: math.nan if v is None else v
-                for k, v in row.items()
-                if isinstance(v, int | float | type(None))
-            },
-            criteria.not_judged_columns(row.get("not_judged")),
-        )
-    table = pd.DataFrame(rows)
-    results.write_table(out / "table", table, table_format)
-    results.write_text(out / "summary.json", json.dumps(summary(table), indent=2) + "\n")
-    plot(table, out / "metrics.png")
-    campaign_page(table, out / "index.html", f"campaign {campaign.path.stem}")
-    return table
+    out = folders.claim(out, "sweep")
+    with folders.locked(out, "sweep"):
+        log = out / "runs.jsonl"
+        specs = _specs(campaign, stop_token)
+        done = _finished(log)
+        try:
+            if log.is_file() and log.stat().st_size and not log.read_bytes().endswith(b"\n"):
+                with open(log, "a", encoding="utf-8") as handle:  # end a line cut by a crash
+                    handle.write("\n")
+        except OSError as exc:
+            raise InputError(f"cannot write {log}: {exc.strerror or exc}") from None
+        resuming = bool(done)
+        known = _read_parts(out / FINGERPRINT)
+        kept, retried, changed = _resumable(done, specs, stamp, depends, known, out, rerun_changed)
+        known[stamp] = depends  # every stamp's parts: a later resume names what changed
+        results.write_text(out / FINGERPRINT, json.dumps(known, indent=1, sort_keys=True) + "\n")
+        if resuming and not quiet:
+            sys.stderr.write(
+                f"sweep: {kept} finished runs kept, {retried} retried (could not run "
+                f"there), {changed} rerun (made with other inputs)\n"
+            )
+        todo = {s.run_id: s for s in specs if s.run_id not in done}
+        show = (lambda *a: None) if quiet else _progress(len(specs))
+        wanted = {s.run_id for s in specs}
+        failed = sum(1 for r, row in done.items() if r in wanted and not row["passed"])
+        count = len(specs) - len(todo)
+        with (
+            Executor(workers, dask, scheduler, stop_token, campaign.run_timeout) as executor,
+            open(log, "a", encoding="utf-8") as handle,
+            contextlib.closing(
+                executor.map([job(campaign, s, depends) for s in todo.values()])
+            ) as runs,
+        ):
+            for ran in runs:
+                row = row_of(campaign, todo[ran["run_id"]], ran, stamp)
+                try:
+                    handle.write(json.dumps(row) + "\n")
+                    handle.flush()
+                    os.fsync(handle.fileno())
+                except OSError as exc:  # a full disk: the rows written so far are kept
+                    raise CosimError(
+                        f"cannot write {log}: {exc.strerror or exc}; the {count} finished runs "
+                        "before it are kept: run it again into the same folder to resume"
+                    ) from None
+                done[row["run_id"]] = row
+                failed += 0 if row["passed"] else 1
+                count += 1
+                show(count, failed, len(specs) - len(todo))
+        if executor.stop:
+            raise CosimError(
+                f"campaign interrupted: {count} of {len(specs)} runs are in {log}; "
+                "run it again into the same folder to resume"
+            )
+        rows = [dict(done[s.run_id]) for s in specs]
+        for row in rows:  # criteria may have changed since a resumed run was recorded
+            row["passed"] = not row.get("error") and campaign.passed(
+                {
+                    k: math.nan if v is None else v
+                    for k, v in row.items()
+                    if isinstance(v, int | float | type(None))
+                },
+                criteria.not_judged_columns(row.get("not_judged")),
+            )
+        table = pd.DataFrame(rows)
+        results.write_table(out / "table", table, table_format)
+        results.write_text(out / "summary.json", json.dumps(summary(table), indent=2) + "\n")
+        plot(table, out / "metrics.png")
+        campaign_page(table, out / "index.html", f"campaign {campaign.path.stem}")
+        return table
 
 
 def summary(table: pd.DataFrame) -> dict:

@@ -19,7 +19,6 @@ atomically.
 from __future__ import annotations
 
 import contextlib
-import fcntl
 import json
 import math
 import os
@@ -33,7 +32,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from . import api, events, fingerprint, fmi, plugins, progress, results
+from . import api, events, fingerprint, fmi, folders, plugins, progress, results
 from .checks import check_parameters, coerce_value, model_variables
 from .errors import CosimError, InputError
 from .executor import Executor
@@ -152,23 +151,6 @@ def _sampler(spec: TuneSpec, finished: int):
 
 
 # ------------------------------------------------------------------------ the study ------
-@contextlib.contextmanager
-def _locked(out: Path) -> Iterator[None]:
-    """Hold ``out/.lock``: one tune at a time writes a folder."""
-    try:  # never through a link, never truncating what is there
-        fd = os.open(out / ".lock", os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW, 0o644)
-    except OSError as exc:
-        raise InputError(f"cannot lock {out / '.lock'}: {exc.strerror or exc}") from None
-    try:
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            raise InputError(f"{out} is in use by another tune") from None
-        yield
-    finally:
-        os.close(fd)
-
-
 @contextlib.contextmanager
 def _storage_errors(db: Path, opening: bool) -> Iterator[None]:
     """A storage that cannot be read (``opening``) or written ends the tune with one line.
@@ -393,7 +375,7 @@ def run(
     ``stop_token`` is set it ends after the trials under way, keeping every finished one."""
     depends, types = check(spec)
     identity = spec.sha256([f"{k}={v}" for k, v in sorted(depends.items())])
-    out = Path(out)
+    out = Path(os.path.abspath(out))
     if out.exists() and not out.is_dir():
         raise InputError(f"output {out} is a file, not a folder")
     db = out / "tune.db"
@@ -402,11 +384,8 @@ def run(
     with Executor(
         workers, dask, scheduler, stop_token, spec.run_timeout
     ) as executor:  # unreachable cluster: exit 2
-        try:
-            out.mkdir(parents=True, exist_ok=True)
-        except OSError as exc:
-            raise InputError(f"cannot write {out}: {exc.strerror or exc}") from None
-        with _locked(out):
+        out = folders.claim(out, "tune")
+        with folders.locked(out, "tune"):
             with _storage_errors(db, opening=True):
                 study = _study(spec, out, identity, depends)
             with _storage_errors(db, opening=False):
