@@ -86,7 +86,7 @@ def test_parquet_reads_back_equal_to_the_csv_with_the_same_sidecar(fmu_dir, tmp_
     done = run_cli("run", "helix", "--format", "parquet", "--out", str(tmp_path / "x.csv"))
     assert done.returncode == 2
     assert done.stderr.strip() == (
-        f"cosim: error: --format parquet: the output {tmp_path / 'x.csv'} names a csv file"
+        f"cosim: error: --format parquet: the output {tmp_path / 'x.csv'} names a .csv file"
     )
 
 

@@ -244,9 +244,13 @@ def test_no_result_file_of_a_run_replaces_what_it_reads(tmp_path):
     """Not the partial result's sidecar, not the scenario, not the FMU."""
     sc = feedthrough(tmp_path, "time,Int8_input\n0,1\n", name="r.incomplete.json")
     keep = {p: p.read_bytes() for p in tmp_path.iterdir()}
-    for out in ("r.csv", "ft.toml", "Feedthrough.fmu"):
+    for out, why in (
+        ("r.csv", "which this run reads"),
+        ("ft.toml", "a .toml file is not a run's result"),
+        ("Feedthrough.fmu", "a .fmu file is not a run's result"),
+    ):
         done = run_cli("run", str(sc), "--quiet", "--out", str(tmp_path / out))
-        assert done.returncode == 2 and "which this run reads" in done.stderr, done.stderr
+        assert done.returncode == 2 and why in done.stderr, done.stderr
     assert {p: p.read_bytes() for p in keep} == keep
 
 

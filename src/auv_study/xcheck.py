@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 
 from cosim import api
-from cosim.engines import recorded, run_ecos_ssp, run_libcosim_file
+from cosim.engines import need, recorded, run_ecos_ssp, run_libcosim_file
 from cosim.errors import InputError
 from cosim.export import export_ssp
 from cosim.fmu_files import model_description
@@ -63,6 +63,8 @@ def xcheck(scenario: str | Path, **options: Any) -> dict[str, Any]:
     """Run the scenario's archive in the three engines; the largest difference of every
     compared signal per pair, as JSON-ready values. ``options`` as
     :func:`cosim.api.prepare`."""
+    for engine in ("libcosimpy", "ecospy"):  # before any work
+        need(engine)
     sc = api.prepare(scenario, **options)
     try:
         refuse(sc)

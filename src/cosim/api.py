@@ -136,6 +136,7 @@ def output_path(out: str | Path | None, sc: scenarios.Scenario, suffix: str = ".
     if out is None:
         return default_output(sc, suffix)
     text = str(out)
+    results.check_name(Path(text))
     if text.endswith(("/", os.sep)) or Path(text).is_dir():
         return Path(text) / default_output(sc, suffix).name
     return Path(text)

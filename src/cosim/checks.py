@@ -10,6 +10,7 @@ from typing import Any
 
 from fmpy.model_description import ScalarVariable
 
+from . import memory
 from .errors import InputError
 from .events import CONNECTION, Event
 from .fmi import FLOAT32_MAX, enumeration_items, integer_range, is_real, kind, recordable
@@ -221,6 +222,7 @@ def check_events(
     fed = {(c.target, c.target_var) for c in sc.connections}
     steps: dict[str, tuple[int, int | None, int]] = {}
     windows: dict[tuple[str, str], list[tuple[int, float, str]]] = {}
+    lines = 0  # the values the delay lines hold
     for e in sc.events:
         where = f"event {e.name!r}"
         k_at = _grid_step(e.at, t0, h, f"{where}: at")
@@ -242,6 +244,10 @@ def check_events(
                     f"{where}: delay = {e.value!r} is not shorter than the run "
                     f"({sc.stop_time - t0!r} s)"
                 )
+            lines += delay
+            memory.require(
+                8.0 * lines, f"{where}: a delay line of {delay} steps", "use a shorter delay"
+            )
         component, variable = e.acted_on
         if e.on_connection:
             match = CONNECTION.match(e.target)

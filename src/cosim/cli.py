@@ -40,6 +40,23 @@ def commands() -> tuple[str, ...]:
     return (*ENGINE_COMMANDS, *plugins.registry().commands)
 
 
+def _no_typo(word: str) -> None:
+    """A first word that is no scenario but close to a command is a typo of that command
+    (``rnu helix``): an :class:`InputError` that says so, rather than running ``rnu``."""
+    import difflib
+
+    try:
+        scenarios.resolve(word)
+        return
+    except InputError:
+        pass
+    close = difflib.get_close_matches(word, commands(), n=1, cutoff=0.6)
+    if close:
+        raise InputError(
+            f"{word!r} is neither a command nor a scenario: did you mean {close[0]!r}?"
+        )
+
+
 class _Parser(argparse.ArgumentParser):
     """argparse with one-line errors (exit status 2)."""
 
@@ -687,6 +704,7 @@ def _main(argv: list[str] | None, stop: StopToken) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     try:
         if argv and not argv[0].startswith("-") and argv[0] not in commands():
+            _no_typo(argv[0])
             argv.insert(0, "run")
         args = _parser().parse_args(argv)
         args.stop_token = stop  # for the commands: ends their runs at a step boundary

@@ -58,8 +58,29 @@ def _outputs(variables: dict[str, dict]) -> list[tuple[str, str]]:
     ]
 
 
+#: The extra that installs the optional engines (``pip install 'auv-cosim[engines]'``).
+EXTRA = "engines"
+
+
+def need(module: str) -> None:
+    """An :class:`InputError` naming the extra if the optional engine ``module``
+    (``libcosimpy``, ``ecospy``) is not installed."""
+    import importlib.util
+
+    try:
+        found = importlib.util.find_spec(module) is not None
+    except (ImportError, ValueError):  # a parent missing; a module blocked in sys.modules
+        found = False
+    if not found:
+        raise InputError(
+            f"{module}, an optional engine, is not installed: pip install 'auv-cosim[{EXTRA}]' "
+            "(or pip install -e '.[engines]' in a clone)"
+        )
+
+
 def run_libcosim(scenario, **options) -> pd.DataFrame:
     """Run a scenario with libcosimpy; ``options`` as :func:`cosim.api.prepare`."""
+    need("libcosimpy")
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimSlave import CosimLocalSlave
 
@@ -93,6 +114,7 @@ def run_libcosim(scenario, **options) -> pd.DataFrame:
 def run_libcosim_file(path: Path, sc: Scenario) -> pd.DataFrame:
     """Run an exported SSP archive's ``SystemStructure.ssd`` (extracted) or an
     ``OspSystemStructure.xml`` with libcosim's own loader; ``sc`` gives the grid."""
+    need("libcosimpy")
     from libcosimpy.CosimExecution import CosimExecution
 
     _quiet_libcosim()
@@ -156,6 +178,7 @@ def load_ecospy():
     """Import ecospy, preloading the ``tbb`` wheel's libtbb (ecospy's library needs it)."""
     import sys
 
+    need("ecospy")
     libs = sorted(glob.glob(os.path.join(sys.prefix, "lib", "libtbb.so*")))
     if libs:
         ctypes.CDLL(libs[0], mode=ctypes.RTLD_GLOBAL)

@@ -56,8 +56,8 @@ def checked(path: Path, kind: str, what: str) -> tuple[int, bool]:
     bound = limit(kind)
     try:
         info = os.stat(path)
-    except FileNotFoundError:
-        raise InputError(f"{what} {path} not found") from None
+    except FileNotFoundError:  # of the machine or the files, as an unreadable one
+        raise ResourceError(f"{what} {path} not found") from None
     except (OSError, ValueError) as exc:
         raise ResourceError(f"{what} {path} cannot be read: {_reason(exc)}") from None
     pipe = stat.S_ISFIFO(info.st_mode)

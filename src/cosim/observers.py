@@ -22,6 +22,7 @@ from collections.abc import Callable
 import numpy as np
 from fmpy.fmi1 import FMICallException
 
+from . import memory
 from .errors import InputError
 from .instance import StepFailed
 from .results import Divergence, Interrupted, Result, RunFailed
@@ -32,7 +33,6 @@ Progress = Callable[[int, int], None]
 #: A sink takes the headers, a block of rows of the Real columns (time first) and the
 #: block's typed columns (one array each, after the Real ones), as the run produces them.
 Sink = Callable[[list[str], np.ndarray, list[np.ndarray]], None]
-MAX_RECORD_BYTES = 4 * 2**30
 
 
 class Stop(Exception):
@@ -73,8 +73,8 @@ HAND_OVER_SECONDS = 1.0
 class Recorder(Observer):
     """Every recorded column at every communication point, from t0 on.
 
-    Without a sink all rows stay in memory (refused beyond :data:`MAX_RECORD_BYTES`); with
-    one, a block of ``block`` rows goes to the sink when full, and at the end the rows left.
+    Without a sink all rows stay in memory (refused beyond the budget of :mod:`cosim.memory`);
+    with one, a block of ``block`` rows goes to the sink when full, and at the end the rows left.
     Real columns go into one float64 block; the typed ones (integers, Booleans, Float32)
     into one block per C type, exact, handed over as one array per column.
     """
@@ -89,11 +89,11 @@ class Recorder(Observer):
         self.types = system.types
         self.columns = system.columns + system.typed_columns
         width = len(system.columns) + 1
-        size = (n_steps + 1) * len(self.headers) * 8
-        if self.sink is None and size > MAX_RECORD_BYTES:
-            raise InputError(
-                f"recording {n_steps} steps of {width} columns needs "
-                f"{size / 2**30:.1f} GiB: use a larger step or an earlier stop"
+        if self.sink is None:
+            memory.require(
+                (n_steps + 1) * len(self.headers) * 8,
+                f"recording {n_steps} steps of {len(self.headers)} columns in memory",
+                "write them to a file, or use a larger step or an earlier stop",
             )
         rows = min(n_steps + 1, self.block) if self.sink is not None else n_steps + 1
         self.data = np.empty((rows, width))

@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from . import memory
 from .errors import InputError
 from .observers import Observer
 from .stop import StopToken
@@ -42,6 +43,11 @@ class StepTiming(Observer):
         self.system = system
         self.times: dict[str, np.ndarray] = {}
         self.counts: dict[str, list[int]] = {}
+        memory.require(
+            8.0 * n_steps * (len(system.instances) + 1),
+            f"the step times of {n_steps} steps of {len(system.instances)} FMUs",
+            "use a larger step or an earlier stop",
+        )
         for inst in system.instances:
             record = self.times[inst.name] = np.zeros(n_steps)
             count = self.counts[inst.name] = [0]

@@ -66,14 +66,14 @@ class ParameterSet:
 def split_name(key: str, where: str) -> tuple[str, str]:
     """``("component", "parameter")`` of ``"component.parameter"``."""
     if _CONTROL.search(valid_text(key, where)):
-        raise InputError(f"{where}: {_short(key)} holds a control character")
+        raise InputError(f"{where}: {short_repr(key)} holds a control character")
     comp, dot, param = key.partition(".")
     if not (comp and dot and param):
         raise InputError(f"{where}: {key!r} must be named 'component.parameter'")
     return comp, param
 
 
-def _short(value) -> str:
+def short_repr(value) -> str:
     text = repr(value)
     return text if len(text) <= 40 else f"{text[:37]}..."
 
@@ -81,13 +81,13 @@ def _short(value) -> str:
 def finite(value, where: str) -> float:
     """A finite number (not a boolean) as float; anything else an :class:`InputError`."""
     if isinstance(value, bool) or not isinstance(value, int | float):
-        raise InputError(f"{where} must be a number, not {_short(value)}")
+        raise InputError(f"{where} must be a number, not {short_repr(value)}")
     try:
         number = float(value)
     except OverflowError:
-        raise InputError(f"{where} is too large: {_short(value)}") from None
+        raise InputError(f"{where} is too large: {short_repr(value)}") from None
     if not math.isfinite(number):
-        raise InputError(f"{where} must be finite, not {_short(value)}")
+        raise InputError(f"{where} must be finite, not {short_repr(value)}")
     return number
 
 
@@ -106,9 +106,9 @@ def valid_text(value: str, where: str) -> str:
     try:
         value.encode("utf-8")
     except UnicodeEncodeError:
-        raise InputError(f"{where}: {_short(value)} is not valid UTF-8 text") from None
+        raise InputError(f"{where}: {short_repr(value)} is not valid UTF-8 text") from None
     if _ILLEGAL.search(value):
-        raise InputError(f"{where}: {_short(value)} holds a control character")
+        raise InputError(f"{where}: {short_repr(value)} holds a control character")
     return value
 
 
@@ -138,7 +138,7 @@ def number(value: int | float, where: str) -> int | float:
     exactly (beyond 2**53: a 64-bit Int64 or UInt64) stays an exact int."""
     if isinstance(value, int) and abs(value) > 2**53:
         if not -(2**63) <= value < 2**64:
-            raise InputError(f"{where} is too large for any FMI integer: {_short(value)}")
+            raise InputError(f"{where} is too large for any FMI integer: {short_repr(value)}")
         return value
     return finite(value, where)
 
@@ -162,7 +162,7 @@ def parse_assignment(assignment: str) -> tuple[str, ParameterValue]:
     """``"component.parameter=value"`` as a name and a typed value (TOML syntax)."""
     name, eq, raw = assignment.partition("=")
     name = valid_text(name.strip(), "--set")
-    where = f"--set {_short(assignment)}"
+    where = f"--set {short_repr(assignment)}"
     if not eq or not raw.strip():
         raise InputError(f"{where}: write component.parameter=value")
     split_name(name, where)
@@ -215,7 +215,7 @@ def parse_value(element: ET.Element, where: str) -> ParameterValue:
         if kind == "String":
             return valid_text(raw, where)
         if kind in ("Real", "Integer", "Boolean"):
-            raise InputError(f"{where}: {_short(raw)} is not a valid {kind}")
+            raise InputError(f"{where}: {short_repr(raw)} is not a valid {kind}")
         raise InputError(f"{where}: unsupported value type {kind}")
     raise InputError(f"{where}: no value")
 
@@ -229,7 +229,7 @@ def parameters_of(pset: ET.Element, where: str) -> dict[str, ParameterValue]:
         for entry in child if child.tag == f"{{{SSV}}}Parameters" else ():
             if entry.tag != f"{{{SSV}}}Parameter":
                 raise InputError(
-                    f"{where}: {_short(_tag(entry))} in Parameters is not an ssv:Parameter"
+                    f"{where}: {short_repr(_tag(entry))} in Parameters is not an ssv:Parameter"
                 )
     for param in pset.iterfind(f"{{{SSV}}}Parameters/{{{SSV}}}Parameter"):
         name = param.get("name")

@@ -87,10 +87,59 @@ def json_safe_items(mapping: Mapping[str, Any]) -> dict[str, Any]:
     return {k: json_safe(v) for k, v in mapping.items()}
 
 
+#: [bytes] what the names derived from an output's add to it: the temporary file of its
+#: partial result's sidecar, ``.<stem>.incomplete.json.XXXXXXXX.tmp``, is the longest
+DERIVED = len("..incomplete.json.XXXXXXXX.tmp")
+
+
+def check_name(path: Path) -> None:
+    """Fail early if ``path``, or a name derived from it (its sidecar, partial result,
+    temporary files, lock), would be longer than the file system takes."""
+    path = Path(path)
+    folder = next((p for p in path.parents if _is_folder(p)), Path("."))
+    try:
+        name_max = os.pathconf(folder, "PC_NAME_MAX")
+        path_max = os.pathconf(folder, "PC_PATH_MAX")
+    except (OSError, ValueError):
+        name_max, path_max = 255, 4096
+    for i, part in enumerate(path.parts):
+        size = len(os.fsencode(part))
+        # a folder's name as it is; the file's stem gets the longest derived name's additions
+        most = (
+            name_max
+            if i < len(path.parts) - 1
+            else name_max - DERIVED + size - len(os.fsencode(Path(part).stem))
+        )
+        if size > most:
+            raise InputError(
+                f"output {_shown(str(path))}: the name {_shown(part)} is {size} bytes; this "
+                f"file system takes at most {most} for it (with the names derived from it)"
+            )
+    full = len(os.fsencode(os.path.abspath(path))) + DERIVED
+    if full > path_max:
+        raise InputError(
+            f"output {_shown(str(path))}: the path is {full - DERIVED} bytes; with the names "
+            f"derived from it, this system takes at most {path_max - DERIVED}"
+        )
+
+
+def _shown(text: str) -> str:
+    """``text``, cut to 60 characters for a message."""
+    return text if len(text) <= 60 else f"{text[:57]}..."
+
+
+def _is_folder(path: Path) -> bool:
+    try:
+        return path.is_dir()
+    except OSError:
+        return False
+
+
 def check_writable(path: Path) -> None:
     """Fail early, before a run, if ``path`` cannot become a regular file (a folder, a
-    device, a pipe are refused: writing would replace them)."""
+    device, a pipe are refused: writing would replace them), or its name is too long."""
     path = Path(path)
+    check_name(path)
     if path.is_dir():
         raise InputError(f"output {path} is a folder, not a file")
     if path.exists() and not path.is_file():

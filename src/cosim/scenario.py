@@ -21,7 +21,15 @@ from . import events, files, inputs, paths, plugins
 from .errors import InputError
 from .events import Event
 from .inputs import InputTable
-from .parameters import ParameterSet, ParameterValue, finite, read_ssv, valid_text, values_table
+from .parameters import (
+    ParameterSet,
+    ParameterValue,
+    finite,
+    read_ssv,
+    short_repr,
+    valid_text,
+    values_table,
+)
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
 MAX_STEPS = 1e9
@@ -297,8 +305,24 @@ def plain_name(value: Any, where: str) -> str:
     text = _string(value, where)
     if not _PLAIN.fullmatch(text):
         raise InputError(
-            f"{where} {text!r} must be a plain name (letters, digits, . _ + -; "
+            f"{where} {short_repr(text)} must be a plain name (letters, digits, . _ + -; "
             "no path, at most 100 characters)"
+        )
+    return text
+
+
+_COMPONENT = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_+-]{0,99}")
+
+
+def component_name(value: Any, where: str) -> str:
+    """A component's name: a plain file name without a dot (its parameters are named
+    ``component.parameter``; an SSP archive keeps ``<component>.ssv``), at most 100
+    characters."""
+    text = _string(value, where)
+    if not _COMPONENT.fullmatch(text):
+        raise InputError(
+            f"{where} {short_repr(text)} must be a component name (letters, digits, _ + -; "
+            "no dot, no path, at most 100 characters)"
         )
     return text
 
@@ -395,8 +419,12 @@ def resolve(reference: str | Path) -> Path:
         for folder in paths.scenario_dirs():
             if _is_file(folder / f"{text}.toml"):
                 return folder / f"{text}.toml"
-    known = ", ".join(available()) or "none"
-    raise InputError(f"unknown scenario {text!r} (known: {known})")
+    import difflib
+
+    names = available()
+    close = difflib.get_close_matches(text, names, n=1, cutoff=0.75)
+    hint = f": did you mean {close[0]!r}?" if close else ""
+    raise InputError(f"unknown scenario {text!r}{hint} (known: {', '.join(names) or 'none'})")
 
 
 def reserved() -> tuple[str, ...]:
@@ -531,7 +559,7 @@ def load(reference: str | Path) -> Scenario:
 
     components: dict[str, Component] = {}
     for cname, spec in _table(data["components"], f"{where}: components").items():
-        cwhere = f"{where}: components.{_string(cname, f'{where}: component name')}"
+        cwhere = f"{where}: components.{component_name(cname, f'{where}: component name')}"
         spec = _table(spec, cwhere, _COMPONENT_KEYS)
         if "fmu" not in spec:
             raise InputError(f"{cwhere}: missing key 'fmu'")

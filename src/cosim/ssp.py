@@ -34,6 +34,7 @@ from .scenario import (
     Component,
     Connection,
     Scenario,
+    component_name,
     metric_table,
     plain_name,
     positive,
@@ -255,14 +256,12 @@ def _parse_ssd(path: Path, target: Path) -> Scenario:
     _refuse_unsupported(system, path)
     components: list[Component] = []
     for element in system.findall("ssd:Elements/ssd:Component", NS):
+        if not element.get("name"):
+            raise InputError(f"{path}: a component has no name")
+        name = component_name(element.get("name"), f"{path}: component name")
         fmu = (target / element.get("source", "")).resolve()
         if target.resolve() not in fmu.parents:
-            raise InputError(
-                f"{path}: component {element.get('name')!r} source is outside the archive"
-            )
-        name = element.get("name")
-        if not name:
-            raise InputError(f"{path}: a component has no name")
+            raise InputError(f"{path}: component {name!r} source is outside the archive")
         if any(c.name == name for c in components):
             raise InputError(f"{path}: two components are called {name!r}")
         params = _bound(element, path, target, f"{path}: component {name!r}")

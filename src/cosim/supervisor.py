@@ -41,6 +41,8 @@ def signal_name(code: int) -> str:
 
 
 STARTED = "started"
+#: The end of the error of a run that took longer than its ``run_timeout``.
+TIMED_OUT = "(run_timeout)"
 #: Deaths that are the run's own doing (a crash); any other signal came from outside.
 CRASHES = {signal.SIGSEGV, signal.SIGABRT, signal.SIGBUS, signal.SIGFPE, signal.SIGILL}
 
@@ -177,7 +179,7 @@ class Supervisor:
                 False,
             )
         if self.run_timeout is not None and elapsed > self.run_timeout:
-            message = f"timed out after {self.run_timeout:g} s (run_timeout)"
+            message = f"timed out after {self.run_timeout:g} s {TIMED_OUT}"
             return True, _lost(job, message, "run", elapsed), False
         return False, None, True
 

@@ -33,6 +33,7 @@ from .jobs import Job
 from .pages import campaign_page, pareto
 from .parameters import ParameterSet
 from .stop import StopToken
+from .supervisor import TIMED_OUT
 
 
 def check(campaign: Campaign) -> dict[str, str]:
@@ -129,8 +130,17 @@ def row_of(campaign: Campaign, spec: RunSpec, ran: dict, stamp: str = "") -> dic
         "error": ran["error"],
         "error_kind": ran["error_kind"],
         "wall_time": ran["wall_time"],
+        "run_timeout": campaign.run_timeout,
         "fingerprint": stamp,
     }
+
+
+def decided_by_timeout(row: dict, now: float | None) -> bool:
+    """Whether ``row`` timed out under another timeout than ``now`` (this sweep's), or
+    one an older version did not record: then it runs again. A run that finished is kept
+    whatever the timeout now (it guards against hangs; it is not a criterion)."""
+    timed_out = row.get("error_kind") == "run" and TIMED_OUT in str(row.get("error", ""))
+    return timed_out and ("run_timeout" not in row or row["run_timeout"] != now)
 
 
 FINGERPRINT = "fingerprint.json"
@@ -144,11 +154,14 @@ def _resumable(
     known: dict[str, dict[str, str]],
     out: Path,
     rerun_changed: bool,
-) -> tuple[int, int, int]:
-    """Drop from ``done`` what must run again; return (kept, retried, changed) counts.
+    run_timeout: float | None = None,
+) -> tuple[int, int, int, int]:
+    """Drop from ``done`` what must run again; return (kept, retried, changed, timed)
+    counts.
 
     A finished run made with other inputs (another fingerprint) is refused unless
-    ``rerun_changed``; a run that could not run there is retried.
+    ``rerun_changed``; a run that could not run there is retried, and so is one whose
+    outcome another ``run_timeout`` decided (:func:`decided_by_timeout`).
     """
     wanted = {s.run_id for s in specs}
     changed = [r for r, row in done.items() if r in wanted and row.get("fingerprint") != stamp]
@@ -165,10 +178,16 @@ def _resumable(
         for r, row in done.items()
         if r in wanted and r not in changed and row.get("error_kind") == "environment"
     ]
-    for run_id in (*changed, *retried):
+    timed = [
+        r
+        for r, row in done.items()
+        if r in wanted and r not in changed and r not in retried
+        and decided_by_timeout(row, run_timeout)
+    ]  # fmt: skip
+    for run_id in (*changed, *retried, *timed):
         del done[run_id]
     kept = sum(1 for r in done if r in wanted)
-    return kept, len(retried), len(changed)
+    return kept, len(retried), len(changed), len(timed)
 
 
 def _read_parts(path: Path) -> dict[str, dict[str, str]]:
@@ -282,13 +301,20 @@ def run(
             raise InputError(f"cannot write {log}: {exc.strerror or exc}") from None
         resuming = bool(done)
         known = _read_parts(out / FINGERPRINT)
-        kept, retried, changed = _resumable(done, specs, stamp, depends, known, out, rerun_changed)
+        kept, retried, changed, timed = _resumable(
+            done, specs, stamp, depends, known, out, rerun_changed, campaign.run_timeout
+        )
         known[stamp] = depends  # every stamp's parts: a later resume names what changed
         results.write_text(out / FINGERPRINT, json.dumps(known, indent=1, sort_keys=True) + "\n")
         if resuming and not quiet:
             sys.stderr.write(
                 f"sweep: {kept} finished runs kept, {retried} retried (could not run "
                 f"there), {changed} rerun (made with other inputs)\n"
+            )
+        if timed:
+            now = f"{campaign.run_timeout:g} s" if campaign.run_timeout else "none"
+            sys.stderr.write(
+                f"sweep: {timed} runs rerun: another run_timeout decided them (now {now})\n"
             )
         todo = {s.run_id: s for s in specs if s.run_id not in done}
         show = (lambda *a: None) if quiet else _progress(len(specs))

@@ -39,6 +39,7 @@ from .executor import Executor
 from .jobs import Job
 from .parameters import ParameterValue, printable, ssv_bytes
 from .stop import StopToken
+from .supervisor import TIMED_OUT
 from .tune_spec import TuneSpec, scenario_label
 
 STUDY = "tune"
@@ -202,9 +203,30 @@ def _study(spec: TuneSpec, out: Path, identity: str, depends: dict[str, str]):
         )
     if study.direction != direction:
         raise InputError(f"{out}/tune.db holds a study in the other direction")
+    _same_timeout(study, spec.run_timeout, out)
     study.set_user_attr("spec_sha256", identity)
     study.set_user_attr("depends", depends)
+    study.set_user_attr("run_timeout", spec.run_timeout)
     return study
+
+
+def _same_timeout(study, now: float | None, out: Path) -> None:
+    """A resumed tune whose finished trials timed out under another ``run_timeout`` is
+    refused: Optuna cannot forget a finished trial (its sampler has learned from it), so
+    the two timeouts would mix in one search. Without such trials the timeout may change."""
+    if "run_timeout" not in study.user_attrs and not study.trials:
+        return
+    then = study.user_attrs.get("run_timeout")
+    if then == now:
+        return
+    timed = [t.number for t in _finished(study) if TIMED_OUT in str(_result(t).get("error"))]
+    if timed:
+        was = f"{then:g} s" if isinstance(then, int | float) else "another value"
+        raise InputError(
+            f"{out}: {len(timed)} finished trials timed out under run_timeout {was}, and "
+            "a finished trial cannot be run again in the same search: resume with that "
+            "timeout, or tune into another --out"
+        )
 
 
 def _requeue_running(study, searched: int) -> int:

@@ -81,7 +81,9 @@ def test_a_runs_log_with_foreign_lines_reruns_those_runs(fmu_dir, short, line):
 
 def test_a_runs_log_that_is_a_folder_is_one_line(fmu_dir, short):
     spec = _campaign(short, '[vary]\n"plant.x0" = { values = [0.0] }\n')
-    (short / "o" / "runs.jsonl").mkdir(parents=True)
+    from cosim import folders
+
+    (folders.claim(short / "o", "sweep") / "runs.jsonl").mkdir()  # in a sweep's own folder
     _bad(run_cli("sweep", str(spec), "--out", str(short / "o")), "runs.jsonl is not a file")
 
 

@@ -19,7 +19,8 @@ import pytest
 
 from faults.helpers import scenario_with
 
-#: A fault late enough that the first block of rows (4096) is in the file before it.
+#: A fault late enough that rows are in the file before it: the recorder hands a block over
+#: when it is full (4096 rows) or, checked every 256 rows, once a second has passed.
 LATE = 45.0
 
 
@@ -85,7 +86,7 @@ def test_a_process_that_ends_itself_or_crashes_keeps_its_rows(faulty_plant, tmp_
     assert line.endswith(f"the rows so far are in {tmp_path / 'out.incomplete.csv'}"), line
     assert out == ""  # no CSV path is printed: there is no CSV
     assert _left(tmp_path) == ["out.incomplete.csv", "out.incomplete.json"]
-    assert _kept_rows(tmp_path, why) >= 4096
+    assert _kept_rows(tmp_path, why) >= 256
 
 
 def test_an_early_end_before_any_row_leaves_nothing(faulty_plant, tmp_path):
@@ -106,7 +107,7 @@ def test_a_kill_of_the_child_is_a_failure_with_its_rows(faulty_plant, tmp_path):
     _, line = _ended(proc)
     assert line.startswith("cosim: error: the command was killed by signal 9 (SIGKILL)"), line
     assert _left(tmp_path) == ["out.incomplete.csv", "out.incomplete.json"]
-    assert _kept_rows(tmp_path, "killed by signal 9") >= 4096
+    assert _kept_rows(tmp_path, "killed by signal 9") >= 256
 
 
 def test_run_timeout_ends_a_hung_run_and_keeps_its_rows(faulty_plant, tmp_path):
@@ -117,7 +118,7 @@ def test_run_timeout_ends_a_hung_run_and_keeps_its_rows(faulty_plant, tmp_path):
     why = "the run took longer than --run-timeout 8 s: stopped"
     assert line.startswith(f"cosim: error: {why}"), line
     assert _left(tmp_path) == ["out.incomplete.csv", "out.incomplete.json"]
-    assert _kept_rows(tmp_path, why) >= 4096
+    assert _kept_rows(tmp_path, why) >= 256
 
 
 def test_run_timeout_leaves_a_run_that_ends_in_time_alone(fmu_dir, tmp_path):

@@ -100,8 +100,13 @@ def test_an_xml_that_is_no_model_description_is_one_line(fmu_dir, tmp_path):
 def test_a_run_never_writes_over_its_own_scenario_or_fmu(fmu_dir, tmp_path):
     sc = _helix(tmp_path)
     before = sc.read_bytes()
-    _refused(run_cli("run", str(sc), "--out", str(sc)), "would replace the scenario")
+    _refused(run_cli("run", str(sc), "--out", str(sc)), "a .toml file is not a run's result")
     fmu = fmu_dir / "AUVPlant.fmu"
     size = fmu.stat().st_size
-    _refused(run_cli("run", str(sc), "--out", str(fmu)), "would replace the FMU")
+    _refused(run_cli("run", str(sc), "--out", str(fmu)), "a .fmu file is not a run's result")
     assert sc.read_bytes() == before and fmu.stat().st_size == size
+    plain = tmp_path / "sub" / "helix"  # a scenario named without a suffix: its own path
+    plain.parent.mkdir()
+    plain.write_bytes(before)
+    _refused(run_cli("run", str(plain), "--out", str(plain)), "would replace the scenario")
+    assert plain.read_bytes() == before

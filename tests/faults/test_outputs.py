@@ -27,7 +27,7 @@ def _one_line_2(done) -> str:
 
 def test_an_output_that_is_its_own_sidecar_is_refused(fmu_dir, tmp_path):
     line = _one_line_2(run_cli("helix", "--stop", "0.05", "--out", str(tmp_path / "x.json")))
-    assert "would be overwritten by its own sidecar" in line
+    assert "a .json file is not a run's result" in line
     assert not (tmp_path / "x.json").exists()
 
 
