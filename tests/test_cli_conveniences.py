@@ -50,7 +50,8 @@ def test_run_plot_writes_the_four_figures_beside_the_result(fmu_dir, tmp_path):
     assert done.returncode == 0, done.stderr
     figures = [tmp_path / f"helix-{n}.png" for n in ("trajectory", "errors", "velocities")]
     figures.append(tmp_path / "helix-thrusters.png")
-    assert done.stdout.split() == [str(out), *map(str, figures)]
+    assert done.stdout.split() == [str(out)]  # the result's path: the one line out
+    assert done.stderr.splitlines() == [f"figure: {path}" for path in figures]
     for path in figures:
         assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and path.stat().st_size > 10_000
 

@@ -17,8 +17,10 @@ STOP = "10"
 
 @pytest.fixture(scope="module")
 def checked(fmu_dir, tmp_path_factory):
-    out = tmp_path_factory.mktemp("xcheck") / "x.json"
-    done = run_cli("xcheck", "helix", "--stop", STOP, "--out", str(out))
+    root = tmp_path_factory.mktemp("xcheck")
+    out = root / "x.json"
+    # its own TMPDIR, empty again after: no ecos_ssp_* folder (ecos leaves them) stays
+    done = run_cli("xcheck", "helix", "--stop", STOP, "--out", str(out), tmpdir=root / "tmp")
     return done, json.loads(out.read_text())
 
 

@@ -36,6 +36,7 @@ def register(registry: Registry) -> None:
             ),
             pareto=("rms_position_error_after", "peak_thrust"),
             why_nan=_why_nan,
+            starts=_starts,
         )
     )
     for command in COMMANDS:
@@ -65,6 +66,18 @@ def _metrics(table, **options: Any) -> dict[str, float]:
     found = metrics(table, **options)
     found["peak_thrust"] = peak_thrust(found)
     return found
+
+
+def _starts(metric: str, options) -> tuple[float, str] | None:
+    """The ``*_after`` metrics are taken from ``after`` on (:func:`auv_study.metrics.metrics`)."""
+    import inspect
+
+    from .metrics import metrics
+
+    if not metric.endswith("_after"):
+        return None
+    default = inspect.signature(metrics).parameters["after"].default
+    return float(options.get("after", default)), "metrics.after"
 
 
 def _why_nan(metric: str) -> str | None:
@@ -99,7 +112,7 @@ def _plot_option(parser: argparse.ArgumentParser) -> None:
         "--plot",
         action="store_true",
         help="also write the four figures (trajectory, errors, velocities, thrusters) beside "
-        "the result, as NAME-trajectory.png ...",
+        "the result, as NAME-trajectory.png ... (their paths on stderr)",
     )
 
 
@@ -110,8 +123,9 @@ def _plot_run(args: argparse.Namespace, produced: Path) -> None:
 
     table = read_run(produced)
     runs = {table.attrs.get("controller") or "run": table}
-    for name, make in FIGURES.items():
-        print(make(runs, produced.with_name(f"{produced.stem}-{name}"), produced.stem))
+    for name, make in FIGURES.items():  # on stderr: the result's path stays the one line out
+        written = make(runs, produced.with_name(f"{produced.stem}-{name}"), produced.stem)
+        sys.stderr.write(f"figure: {written}\n")
 
 
 # ------------------------------------------------------------------------ subcommands --

@@ -28,24 +28,30 @@ def safe_extract(archive: Path, target: Path) -> None:
     except (zipfile.BadZipFile, OSError) as exc:
         raise ResourceError(f"{archive} is not a readable archive: {exc}") from None
     with zf:
-        infos = zf.infolist()
-        if len(infos) > MAX_ENTRIES:
-            raise ResourceError(f"{archive} has {len(infos)} entries, more than {MAX_ENTRIES}")
-        total = sum(info.file_size for info in infos)
-        if total > MAX_BYTES:
-            raise ResourceError(
-                f"{archive} would extract to {total / 2**30:.1f} GiB, more than "
-                f"{MAX_BYTES / 2**30:.0f} GiB; refused"
-            )
-        for info in infos:
-            name = PurePosixPath(info.filename.replace("\\", "/"))
-            is_link = (info.external_attr >> 16) & 0o170000 == 0o120000
-            if name.is_absolute() or ".." in name.parts or is_link or ":" in info.filename:
-                raise ResourceError(
-                    f"{archive}: entry {info.filename!r} points outside the archive; refused"
-                )
-        for info in infos:
+        check_entries(zf, archive)
+        for info in zf.infolist():
             _extract_one(zf, info, target, archive)
+
+
+def check_entries(zf: zipfile.ZipFile, archive: Path) -> None:
+    """What :func:`safe_extract` refuses before writing anything, from the archive's
+    directory alone (also for a command that only reads it: ``check``)."""
+    infos = zf.infolist()
+    if len(infos) > MAX_ENTRIES:
+        raise ResourceError(f"{archive} has {len(infos)} entries, more than {MAX_ENTRIES}")
+    total = sum(info.file_size for info in infos)
+    if total > MAX_BYTES:
+        raise ResourceError(
+            f"{archive} would extract to {total / 2**30:.1f} GiB, more than "
+            f"{MAX_BYTES / 2**30:.0f} GiB; refused"
+        )
+    for info in infos:
+        name = PurePosixPath(info.filename.replace("\\", "/"))
+        is_link = (info.external_attr >> 16) & 0o170000 == 0o120000
+        if name.is_absolute() or ".." in name.parts or is_link or ":" in info.filename:
+            raise ResourceError(
+                f"{archive}: entry {info.filename!r} points outside the archive; refused"
+            )
 
 
 def _extract_one(zf: zipfile.ZipFile, info: zipfile.ZipInfo, target: Path, archive: Path) -> None:

@@ -19,7 +19,7 @@ column in the campaign's table, ``METRIC@EVENT``; the others read the run's metr
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -54,6 +54,20 @@ class Criterion:
         return value <= self.bounds.get("max", math.inf) and value >= self.bounds.get(
             "min", -math.inf
         )
+
+
+def check_windows(found: Sequence[Criterion], sc: Any, where: str) -> None:
+    """A criterion whose metric's window starts after the run of ``sc`` ends (with the
+    scenario's ``[metrics]`` and the criterion's own options) could judge no run: an
+    :class:`InputError` naming it and the option to change."""
+    for c in found:
+        begins = plugins.registry().starts(c.metric, {**sc.metric_options, **c.options})
+        if begins is not None and begins[0] > sc.stop_time:
+            raise InputError(
+                f"{where}: criterion {c.column}: {c.metric} is taken from t = {begins[0]:g} s "
+                f"on ({begins[1]}), after the runs end at t = {sc.stop_time:g} s: it could "
+                "judge no run"
+            )
 
 
 def parse(name: Any, table: Any, where: str) -> Criterion:

@@ -9,6 +9,7 @@ from pathlib import Path
 from fmpy import read_model_description
 from fmpy.model_description import ModelDescription
 
+from .archives import check_entries
 from .errors import CosimError, ResourceError
 from .fmi import major, unsupported
 
@@ -39,6 +40,7 @@ def model_description(
         raise error(f"{label} not found")
     try:
         with zipfile.ZipFile(path) as archive:
+            check_entries(archive, path)  # what extracting it would refuse
             size = archive.getinfo("modelDescription.xml").file_size
             if size > MAX_DESCRIPTION_BYTES:
                 raise error(

@@ -50,7 +50,9 @@ class MetricSet:
     arguments), each ``"positive"`` or ``"finite"``. ``histograms`` are the keys a
     campaign plots as distributions, ``pareto`` an (error, cost) pair plotted against each
     other with its Pareto front (both minimized; the error also ranks a campaign's worst
-    runs). ``why_nan(metric)`` says why a metric of runs that ran can have no value.
+    runs). ``why_nan(metric)`` says why a metric of runs that ran can have no value;
+    ``starts(metric, options)`` the time a metric's window starts (and the option that sets
+    it), if it has one: a run that ends before it can never give the metric a value.
     """
 
     name: str
@@ -60,6 +62,9 @@ class MetricSet:
     histograms: tuple[str, ...] = ()
     pareto: tuple[str, str] | None = None
     why_nan: Callable[[str], str | None] = field(default=lambda metric: None)
+    starts: Callable[[str, Mapping[str, float]], tuple[float, str] | None] = field(
+        default=lambda metric, options: None
+    )
 
 
 @dataclass(frozen=True)
@@ -131,6 +136,14 @@ class Registry:
         for s in self.metric_sets:
             if metric in s.units:
                 return s.why_nan(metric)
+        return None
+
+    def starts(self, metric: str, options: Mapping[str, float]) -> tuple[float, str] | None:
+        """When ``metric``'s window starts with ``options``, and the option that sets it
+        (None: it has no window of its own)."""
+        for s in self.metric_sets:
+            if metric in s.units:
+                return s.starts(metric, options)
         return None
 
     def metric_options(self) -> dict[str, str]:

@@ -58,6 +58,9 @@ def check(campaign: Campaign) -> dict[str, str]:
                 criteria.check_events(
                     campaign.criteria, {e.name for e in sc.events}, f"campaign {campaign.path}"
                 )
+                criteria.check_windows(
+                    list(campaign.criteria.values()), sc, f"campaign {campaign.path}"
+                )
             found.update(fingerprint.parts([sc]))
         finally:
             api.cleanup(sc)

@@ -45,6 +45,9 @@ def test_an_fmu_with_an_entry_outside_its_folder_is_refused(fmu_dir, tmp_path, e
     assert proc.stderr.count("\n") == 1 and "refused" in proc.stderr
     assert not list(tmp_path.parent.rglob("escaped*"))
     assert sorted(p.name for p in tmp_path.iterdir()) == ["Evil.fmu", "faulty.toml"]
+    checked = cosim("check", str(tmp_path / "Evil.fmu"), "--role", "plant")  # as run does
+    assert checked.returncode == 2, checked.stdout
+    assert checked.stderr.count("\n") == 1 and "points outside the archive" in checked.stderr
 
 
 @pytest.mark.parametrize("fmu", ["../AUVPlant.fmu", "/usr/lib/AUVPlant.fmu"])

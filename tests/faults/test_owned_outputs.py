@@ -5,7 +5,13 @@ sweep's lock, and output paths that an FMU changing the working folder cannot mo
 from __future__ import annotations
 
 import json
+import os
+import re
 import shutil
+import signal
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -189,3 +195,24 @@ def test_claim_of_a_file_an_empty_folder_and_a_foreign_manifest(tmp_path):
     assert folders.kind_of(tmp_path / "empty") == "sweep"
     with pytest.raises(InputError, match="is a sweep's folder, not a report's"):
         folders.claim(tmp_path / "empty", "report")
+
+
+def test_a_report_stopped_by_a_signal_names_only_files_that_exist(fmu_dir, tmp_path):
+    out = tmp_path / "report"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "cosim", "report", "--out", str(out), "--quiet"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        env={**os.environ, "TMPDIR": str(tmp_path)},
+    )  # fmt: skip
+    deadline = time.monotonic() + 120
+    while not list(out.glob(".report-*/*/*.csv*")) and not list(out.glob(".report-*/*/.*.tmp")):
+        assert time.monotonic() < deadline and proc.poll() is None, "no run started"
+        time.sleep(0.1)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 128 + signal.SIGTERM, err
+    (line,) = err.strip().splitlines()
+    assert line == f"cosim: report interrupted: nothing of it is written (what {out} held stays)"
+    for named in re.findall(r"(/\S+)", line):
+        assert Path(named.rstrip(")")).exists(), named
+    assert sorted(p.name for p in out.iterdir()) == [folders.MANIFEST, folders.LOCK]
