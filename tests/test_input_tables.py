@@ -156,7 +156,7 @@ def test_a_bad_inputs_entry_is_one_line(spec, message, tmp_path):
     [
         ("m", "give COMPONENT=FILE"),
         ("m=", "give COMPONENT=FILE"),
-        ("m=/dev/zero", "/dev/zero is not a regular file or a pipe"),
+        ("m=/dev/null", "/dev/null is not a regular file or a pipe"),  # /dev/zero: RLIMIT_AS
         ("m=nothing.csv", "nothing.csv not found"),
         ("m,m=in.csv", "give a component's name or a list of distinct names"),
         ("q=in.csv", "no component 'q'"),

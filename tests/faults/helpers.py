@@ -93,3 +93,16 @@ def mount_namespace() -> list[str] | None:
         if subprocess.run([*prefix, "true"], capture_output=True).returncode == 0:
             return prefix
     return None
+
+
+#: The address space a command fed a device (``/dev/zero``) may take: far more than any
+#: command needs, far less than the machine has, so that a regression that reads the device
+#: is a MemoryError in the test, never the machine's out-of-memory killer.
+ADDRESS_SPACE = 3 * 2**30
+
+
+def limited_address_space() -> None:
+    """``preexec_fn`` of a command fed a device: its address space bounded."""
+    import resource
+
+    resource.setrlimit(resource.RLIMIT_AS, (ADDRESS_SPACE, ADDRESS_SPACE))

@@ -6,7 +6,6 @@ out-of-memory killer."""
 from __future__ import annotations
 
 import os
-import resource
 import subprocess
 import sys
 from pathlib import Path
@@ -16,14 +15,7 @@ from conftest import SCENARIOS
 
 from cosim import files
 from cosim.errors import InputError
-
-#: The address space a command fed a device may take: far more than any of them needs,
-#: far less than the machine has.
-ADDRESS_SPACE = 3 * 2**30
-
-
-def _limited() -> None:
-    resource.setrlimit(resource.RLIMIT_AS, (ADDRESS_SPACE, ADDRESS_SPACE))
+from faults.helpers import limited_address_space
 
 
 def cosim_limited(*args: str, cwd: Path, env: dict[str, str] | None = None):
@@ -34,7 +26,7 @@ def cosim_limited(*args: str, cwd: Path, env: dict[str, str] | None = None):
         text=True,
         cwd=cwd,
         env={**os.environ, "TMPDIR": str(cwd), **(env or {})},
-        preexec_fn=_limited,
+        preexec_fn=limited_address_space,
         timeout=300,
     )
 
@@ -152,10 +144,11 @@ def test_animate_of_a_device(name, tmp_path):
         ("run", "helix", "--parameters", "p.ssv"),
         ("sweep", "campaign.toml"),
         ("tune", "spec.toml"),
+        ("run", "helix", "--input", "plant=in.csv"),
     ],
 )
 def test_run_sweep_and_tune_of_a_device(args, fmu_dir, tmp_path):
-    for name in ("sc.toml", "p.ssv", "campaign.toml", "spec.toml"):
+    for name in ("sc.toml", "p.ssv", "campaign.toml", "spec.toml", "in.csv"):
         (tmp_path / name).symlink_to("/dev/zero")
     line = one_line_2(cosim_limited(*args, "--out", "out", cwd=tmp_path))
     assert "is not a regular file or a pipe" in line

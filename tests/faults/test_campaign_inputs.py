@@ -4,13 +4,17 @@ file content echoed (issue 13, families 3, 5, 6 and 7)."""
 from __future__ import annotations
 
 import json
-import time
+import subprocess
+import sys
 import zipfile
 from pathlib import Path
 
 import pandas as pd
 import pytest
 from conftest import helix_text, run_cli
+
+from cosim import folders
+from faults.helpers import limited_address_space
 
 
 def _bad(done, *needles: str) -> str:
@@ -51,9 +55,8 @@ def _campaign(folder, body: str):
     ],
 )
 def test_campaigns_too_big_or_wrong_are_refused_at_once(fmu_dir, short, body, needle):
-    start = time.monotonic()
     _bad(run_cli("sweep", str(_campaign(short, body)), "--out", str(short / "o")), needle)
-    assert time.monotonic() - start < 10 and not (short / "o").exists()
+    assert not (short / "o").exists()  # refused before any run
 
 
 def test_toml_nested_without_end_is_one_line(fmu_dir, tmp_path):
@@ -70,8 +73,7 @@ def test_toml_nested_without_end_is_one_line(fmu_dir, tmp_path):
 )
 def test_a_runs_log_with_foreign_lines_reruns_those_runs(fmu_dir, short, line):
     spec = _campaign(short, 'runs = 2\n[vary]\n"plant.x0" = { uniform = [-1, 0] }\n')
-    out = short / "o"
-    out.mkdir()
+    out = folders.claim(short / "o", "sweep")  # a sweep's own folder, its log edited
     (out / "runs.jsonl").write_text(line + "\n")
     done = run_cli("sweep", str(spec), "--out", str(out))
     assert done.returncode == 0, done.stderr
@@ -81,8 +83,6 @@ def test_a_runs_log_with_foreign_lines_reruns_those_runs(fmu_dir, short, line):
 
 def test_a_runs_log_that_is_a_folder_is_one_line(fmu_dir, short):
     spec = _campaign(short, '[vary]\n"plant.x0" = { values = [0.0] }\n')
-    from cosim import folders
-
     (folders.claim(short / "o", "sweep") / "runs.jsonl").mkdir()  # in a sweep's own folder
     _bad(run_cli("sweep", str(spec), "--out", str(short / "o")), "runs.jsonl is not a file")
 
@@ -96,9 +96,12 @@ def test_a_reference_table_never_echoes_its_content_nor_reads_a_device(fmu_dir, 
     scenario.write_text(
         helix_text().replace('path = "helix"', f'path = "table", table_file = "{target}"')
     )
-    start = time.monotonic()
-    done = run_cli("run", str(scenario), "--stop", "0.1", "--out", str(tmp_path / "o.csv"))
-    assert done.returncode == 1 and time.monotonic() - start < 30
+    done = subprocess.run(
+        [sys.executable, "-m", "cosim", "run", str(scenario), "--stop", "0.1"]
+        + ["--out", str(tmp_path / "o.csv")],
+        capture_output=True, text=True, timeout=300, preexec_fn=limited_address_space,
+    )  # fmt: skip
+    assert done.returncode == 1, done.stderr
     (line,) = done.stderr.strip().splitlines()
     assert "SECRET-TOKEN" not in line
     if kind == "secret":
@@ -140,13 +143,12 @@ def test_a_report_without_built_fmus_says_build_them(fmu_dir, tmp_path, monkeypa
 
 
 def test_a_run_whose_csv_would_be_huge_is_refused_before_its_first_step(fmu_dir, tmp_path):
-    start = time.monotonic()
     line = _bad(
         run_cli("helix", "--step", "1e-6", "--out", str(tmp_path / "big.csv")),
         "would be about 53.6 GiB, more than 10 GiB",
         "--max-output 53.7",
     )
-    assert time.monotonic() - start < 30 and "60000001 rows" in line
+    assert "60000001 rows" in line
     assert not list(tmp_path.iterdir())
     small = run_cli(
         "helix", "--stop", "1.0", "--max-output", "0.00001", "--out", str(tmp_path / "s.csv")

@@ -73,9 +73,7 @@ def test_export_ssp_requires_a_ssp_name(fmu_dir, tmp_path, name):
     assert sorted(p.name for p in tmp_path.iterdir()) == [name]
 
 
-def test_an_fmu_that_changes_the_working_folder_cannot_move_the_output(
-    faulty_plant, tmp_path
-):
+def test_an_fmu_that_changes_the_working_folder_cannot_move_the_output(faulty_plant, tmp_path):
     shutil.copy(faulty_plant, tmp_path / "FaultyPlant.fmu")
     sc = scenario_with(
         tmp_path,

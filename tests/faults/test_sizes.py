@@ -91,7 +91,7 @@ def test_a_delay_line_beyond_the_memory_budget(tmp_path):
         'to_variables = ["Float64_continuous_input"]\n'
         '[[events]]\nname = "lag"\n'
         'target = "f.Float64_continuous_output -> g.Float64_continuous_input"\n'
-        'at = 0.0\ndelay = 0.5\n'
+        "at = 0.0\ndelay = 0.5\n"
     )
     _scenario(tmp_path, extra=wiring)
     env = {"COSIM_MEMORY_GIB": str(32 / 2**30)}  # 32 bytes: 4 values
