@@ -20,7 +20,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from cosim import __version__, api, folders, pages
+from cosim import __version__, api, files, folders, pages
 from cosim.errors import CosimError
 from cosim.results import Interrupted, write_text
 
@@ -209,8 +209,7 @@ def build(
     """
     log = log or (lambda text: None)
     _require_fmus(sets)  # a report of cells that all failed to find their FMUs says nothing
-    out = folders.claim(out, "report", _earlier_report)
-    with folders.locked(out, "report"):
+    with folders.owned(out, "report", _earlier_report) as out:
         for left in out.glob(f"{STAGING}*"):  # of a killed report: nobody else writes here
             shutil.rmtree(left, ignore_errors=True)
         tmp = Path(tempfile.mkdtemp(dir=out, prefix=STAGING))
@@ -236,11 +235,7 @@ STAGING = ".report-"
 
 def _earlier_report(folder: Path) -> bool:
     """Whether ``folder`` holds a report of an earlier version (its ``index.html``)."""
-    try:
-        with open(folder / "index.html", "rb") as handle:
-            return b"<title>auv-cosim report</title>" in handle.read(4096)
-    except OSError:
-        return False
+    return b"<title>auv-cosim report</title>" in (files.head(folder / "index.html") or b"")
 
 
 def _move_into(tmp: Path, out: Path) -> None:
@@ -248,15 +243,23 @@ def _move_into(tmp: Path, out: Path) -> None:
     name there (an earlier report's); ``index.html`` last, so that it never links to what
     is not there yet."""
     entries = sorted(tmp.iterdir(), key=lambda p: p.name == "index.html")
-    for entry in entries:
-        target = out / entry.name
-        if target.is_dir() and not target.is_symlink():
-            old = tmp / f".old-{entry.name}"
-            target.rename(old)
-            entry.rename(target)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            os.replace(entry, target)
+    try:
+        for entry in entries:
+            target = out / entry.name
+            if target.is_dir() and not target.is_symlink():
+                old = tmp / f".old-{entry.name}"
+                target.rename(old)
+                entry.rename(target)
+                shutil.rmtree(old, ignore_errors=True)
+            else:
+                if entry.is_dir() and (target.exists() or target.is_symlink()):
+                    target.unlink()  # a file or link of the name the report writes
+                os.replace(entry, target)
+    except OSError as exc:
+        raise CosimError(
+            f"cannot move the report into {out}: {exc.strerror or exc} ({exc.filename}); "
+            "run it again"
+        ) from None
 
 
 def _build(tmp: Path, log, sets, stop_token, campaign: Path | None) -> None:

@@ -157,10 +157,13 @@ def choose_format(out: str | Path | None, chosen: str | None) -> str:
     suffix names, else CSV. A suffix naming the other format, or not that of ``chosen``, a
     suffix of another kind of file (:data:`OTHER_KINDS`) and a partial result's name
     (``.incomplete.csv``) are an :class:`InputError`; no suffix (or another) is CSV."""
-    path = Path(str(out or ""))
-    named = {".csv": "csv", ".parquet": "parquet"}.get(path.suffix)
+    text = str(out or "")
+    path = Path(text)
     if chosen is not None and chosen not in results.FORMATS:
         raise InputError(f"--format must be one of {', '.join(results.FORMATS)}")
+    if text.endswith(("/", os.sep)) or _is_folder(path):  # the file gets the default name
+        return chosen or "csv"
+    named = {".csv": "csv", ".parquet": "parquet"}.get(path.suffix.lower())
     if out is not None and path.suffix.lower() in OTHER_KINDS:
         raise InputError(
             f"output {out}: a {path.suffix} file is not a run's result; give a .csv or "
@@ -171,9 +174,16 @@ def choose_format(out: str | Path | None, chosen: str | None) -> str:
             f"output {out}: {path.name} is the name of a failed run's partial result; "
             "choose another name"
         )
-    if chosen is not None and path.suffix and path.suffix != results.FORMATS[chosen][1]:
+    if chosen is not None and path.suffix and path.suffix.lower() != results.FORMATS[chosen][1]:
         raise InputError(f"--format {chosen}: the output {out} names a {path.suffix} file")
     return chosen or named or "csv"
+
+
+def _is_folder(path: Path) -> bool:
+    try:
+        return path.is_dir()
+    except OSError:  # a name too long: output_path says so
+        return False
 
 
 def run_to_csv(
@@ -202,7 +212,6 @@ def run_to_csv(
     writer, suffix = results.FORMATS[chosen]
     sc = prepare(scenario, **options)
     stream = None
-    here = _working_folder()
     try:
         named = output_path(out, sc, suffix)
         out = Path(os.path.abspath(named))  # where it goes even if an FMU changes folder
@@ -234,31 +243,11 @@ def run_to_csv(
             raise
         stream.finish(result)
         results.remove(results.incomplete_path(out))  # a partial result of an earlier run
-        return named, master.warnings + _restored(here)
+        return named, master.warnings
     finally:
         if stream is not None:
             stream.close()
         cleanup(sc)
-        _restored(here)
-
-
-def _working_folder() -> str | None:
-    try:
-        return os.getcwd()
-    except OSError:
-        return None
-
-
-def _restored(here: str | None) -> list[str]:
-    """Back to the working folder ``here`` if an FMU changed it: a warning, or none."""
-    now = _working_folder()
-    if here is None or now == here:
-        return []
-    try:
-        os.chdir(here)
-    except OSError:
-        return [f"warning: an FMU changed the working folder to {now}, and {here} is gone"]
-    return [f"warning: an FMU changed the working folder to {now}; changed back to {here}"]
 
 
 def read_files(sc: scenarios.Scenario) -> dict[Path, str]:

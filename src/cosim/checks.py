@@ -246,7 +246,9 @@ def check_events(
                 )
             lines += delay
             memory.require(
-                8.0 * lines, f"{where}: a delay line of {delay} steps", "use a shorter delay"
+                8.0 * lines,
+                f"{where}: its delay line with the others' ({lines} values)",
+                "use a shorter delay",
             )
         component, variable = e.acted_on
         if e.on_connection:

@@ -565,6 +565,8 @@ def _timing(args: argparse.Namespace) -> int:
     chain = (
         [c.strip() for c in args.components.split(",") if c.strip()] if args.components else None
     )
+    if args.out is not None:  # where it goes, whatever an FMU does to the working folder
+        args.out = Path(os.path.abspath(args.out))
     if args.out is not None:  # before measuring: never over what the runs read
         api.check_outputs(
             args.scenario,
@@ -603,7 +605,7 @@ def _converge(args: argparse.Namespace) -> int:
         parameter_sets=parameter_sets(args),
     )
     named = api.scenario_name(args.scenario)
-    out = args.out or Path("results") / f"{named}-converge"
+    out = Path(os.path.abspath(args.out or Path("results") / f"{named}-converge"))
     api.check_outputs(args.scenario, [out / "converge.json", out / "converge.png"], **options)
     found = converge.measure(
         args.scenario,
@@ -667,9 +669,9 @@ def _interruptible() -> Iterator[StopToken]:
             if first and first[0][0] == signum and now - first[0][1] < REPEAT:
                 return  # a copy of the first
             progress.end_line()  # the second one: the user insists
-            sys.stderr.write("cosim: interrupted again: stopping now\n")
-            sys.stderr.flush()
-            process_guard.finished()  # an end the user asked for, not a failure
+            if not process_guard.stopping_at_once():  # the guard says it, with the rows kept
+                sys.stderr.write("cosim: interrupted again: stopping now\n")
+                sys.stderr.flush()
             os._exit(128 + signum)
         first.append((signum, now))
         token.request(signum)

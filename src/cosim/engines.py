@@ -21,13 +21,13 @@ import contextlib
 import ctypes
 import glob
 import os
-import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
+from . import scratch
 from .api import prepare
 from .errors import InputError, SimulationError
 from .fmi import is_real
@@ -217,9 +217,13 @@ def run_ecos_ssp(path: Path, sc: Scenario) -> pd.DataFrame:
     ecospy = load_ecospy()
     # ecos extracts the archive into an ecos_ssp_* folder of the temporary folder and
     # leaves it there: give it one of ours for the run, removed after
-    with tempfile.TemporaryDirectory(prefix="cosim-ecos-") as own, _temporary_folder(own):
-        with ecospy.EcosSimulation(ssp_path=str(path), step_size=sc.step_size) as sim:
-            return _ecos_record(sim, sc, PARAMETER_SET)
+    own = scratch.hold("cosim-ecos-")  # locked: removed after a kill by the next command
+    try:
+        with _temporary_folder(str(own)):
+            with ecospy.EcosSimulation(ssp_path=str(path), step_size=sc.step_size) as sim:
+                return _ecos_record(sim, sc, PARAMETER_SET)
+    finally:
+        scratch.release(own)
 
 
 @contextlib.contextmanager

@@ -49,10 +49,11 @@ def _mib(size: int) -> str:
     return f"{size / 2**20:g} MiB"
 
 
-def checked(path: Path, kind: str, what: str) -> tuple[int, bool]:
+def checked(path: Path, kind: str, what: str, pipes: bool = True) -> tuple[int, bool]:
     """The bound of ``kind``, and whether ``path`` is a pipe; anything but a regular file
-    (links followed) or a pipe, or a regular file beyond the bound, is an :class:`InputError`
-    naming ``what`` and the variable that raises the bound."""
+    (links followed) or a pipe (unless ``pipes`` is False: a command's own files), or a
+    regular file beyond the bound, is an :class:`InputError` naming ``what`` and the
+    variable that raises the bound."""
     bound = limit(kind)
     try:
         info = os.stat(path)
@@ -60,9 +61,10 @@ def checked(path: Path, kind: str, what: str) -> tuple[int, bool]:
         raise ResourceError(f"{what} {path} not found") from None
     except (OSError, ValueError) as exc:
         raise ResourceError(f"{what} {path} cannot be read: {_reason(exc)}") from None
-    pipe = stat.S_ISFIFO(info.st_mode)
+    pipe = pipes and stat.S_ISFIFO(info.st_mode)
     if not (pipe or stat.S_ISREG(info.st_mode)):
-        raise InputError(f"{what} {path} is not a regular file or a pipe")
+        kinds = "a regular file or a pipe" if pipes else "a regular file"
+        raise InputError(f"{what} {path} is not {kinds}")
     if info.st_size > bound:
         raise InputError(_too_large(path, kind, what, bound))
     return bound, pipe
@@ -76,10 +78,10 @@ def _reason(exc: BaseException) -> str:
     return getattr(exc, "strerror", None) or str(exc)
 
 
-def read_bounded(path: Path, kind: str, what: str) -> bytes:
+def read_bounded(path: Path, kind: str, what: str, pipes: bool = True) -> bytes:
     """The bytes of ``path`` (see :func:`checked`), never reading past the bound."""
     path = Path(path)
-    bound, _ = checked(path, kind, what)
+    bound, _ = checked(path, kind, what, pipes)
     try:
         with open(path, "rb") as handle:
             data = handle.read(bound + 1)
@@ -144,6 +146,33 @@ def ends_a_line(handle: BinaryIO) -> bool:
     newline (a file cut by a crash or a full disk ends mid-line)."""
     tail = handle.raw.tail  # type: ignore[attr-defined]
     return tail in (b"", b"\n")
+
+
+def head(path: Path, size: int = 4096) -> bytes | None:
+    """The first ``size`` bytes of ``path`` if it is a regular file (no link followed, a
+    FIFO never waited for); None otherwise: for a look at a file in a folder a user names."""
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK)
+    except OSError:
+        return None
+    try:
+        if not stat.S_ISREG(os.fstat(fd).st_mode):
+            return None
+        return os.read(fd, size)
+    except OSError:
+        return None
+    finally:
+        os.close(fd)
+
+
+def ends_with_newline(path: Path) -> bool:
+    """Whether the regular file ``path`` is empty or ends with a newline (a log whose last
+    line a crash cut does not)."""
+    with open(path, "rb") as handle:
+        if handle.seek(0, os.SEEK_END) == 0:
+            return True
+        handle.seek(-1, os.SEEK_END)
+        return handle.read(1) == b"\n"
 
 
 def digest(path: Path) -> str:

@@ -18,7 +18,7 @@ import os
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
-from . import __version__, results
+from . import __version__, files, results
 from .errors import InputError
 
 #: The manifest of a folder a command owns: ``{"kind": ..., "written_by": ...}``.
@@ -39,8 +39,8 @@ def kind_of(folder: Path, layouts: dict[str, Layout] | None = None) -> str | Non
     """The kind of command that owns ``folder``: its manifest's, else the first layout it
     matches; None if neither."""
     try:
-        found = json.loads((folder / MANIFEST).read_text(encoding="utf-8")[:4096])
-    except (OSError, ValueError):
+        found = json.loads(files.head(folder / MANIFEST) or b"null")
+    except ValueError:
         found = None
     if isinstance(found, dict) and isinstance(found.get("kind"), str):
         return found["kind"]
@@ -53,10 +53,20 @@ def kind_of(folder: Path, layouts: dict[str, Layout] | None = None) -> str | Non
     return None
 
 
-def claim(out: Path, kind: str, layout: Layout | None = None) -> Path:
+@contextlib.contextmanager
+def owned(out: Path, kind: str, layout: Layout | None = None) -> Iterator[Path]:
+    """``out`` claimed for ``kind`` (:func:`claim`) and locked (:func:`locked`) while the
+    block runs; checked before the lock is taken (a folder that is not ours gets no lock
+    file) and again under it (two commands of other kinds starting at once)."""
+    out = claim(out, kind, layout, mark=False)
+    with locked(out, kind):
+        yield claim(out, kind, layout)
+
+
+def claim(out: Path, kind: str, layout: Layout | None = None, mark: bool = True) -> Path:
     """Make ``out`` the folder of ``kind`` (absolute): made if it is not there, else it must
     be of that kind (:func:`kind_of`; ``layout`` adds the layout the kind wrote before) or
-    empty. Anything else is an :class:`InputError`."""
+    empty. Anything else is an :class:`InputError`. ``mark``: write the manifest."""
     out = Path(os.path.abspath(out))
     if out.exists() and not out.is_dir():
         raise InputError(f"output {out} is a file, not a folder")
@@ -77,7 +87,7 @@ def claim(out: Path, kind: str, layout: Layout | None = None) -> Path:
             f"output {out} holds files that are not a {kind}'s: give a new or empty folder "
             "(nothing in it is touched)"
         )
-    if MANIFEST not in entries:
+    if mark and MANIFEST not in entries:
         manifest = {"kind": kind, "written_by": f"auv-cosim {__version__}"}
         results.write_text(out / MANIFEST, json.dumps(manifest) + "\n")
     return out

@@ -9,6 +9,7 @@ the master does itself.
 
 from __future__ import annotations
 
+import os
 from collections.abc import Sequence
 from contextlib import ExitStack
 
@@ -77,6 +78,7 @@ class Master:
         watching += list(observers)
         n, t0, h = sc.n_steps, sc.start_time, sc.step_size
         with ExitStack() as stack:
+            stack.callback(self._restore_folder, _working_folder())  # after the FMUs are freed
             pool = self.pool if self.pool is not None else shared()  # extracted once
             system = System(sc, pool, stack, self.warnings)
             system.open()
@@ -120,6 +122,21 @@ class Master:
                 raise RunFailed(str(exc), self._end(watching, recorder)) from None
         return self._end(watching, recorder, complete=True)
 
+    def _restore_folder(self, here: str | None) -> None:
+        """Back to the working folder ``here`` if an FMU changed it (relative paths of the
+        command stay what they were), with a warning."""
+        now = _working_folder()
+        if here is None or now == here:
+            return
+        try:
+            os.chdir(here)
+        except OSError:
+            self.warnings.append(f"warning: an FMU changed the working folder to {now}")
+            return
+        self.warnings.append(
+            f"warning: an FMU changed the working folder to {now}; changed back to {here}"
+        )
+
     def _ended(self, system: System, asked: EndRequested, t: float) -> None:
         """Note in the sidecar and in one warning which component ended the run, when."""
         name, request = asked.instance.name, asked.request
@@ -141,3 +158,10 @@ class Master:
         for observer in watching:
             observer.finish(complete)
         return recorder.result(complete)
+
+
+def _working_folder() -> str | None:
+    try:
+        return os.getcwd()
+    except OSError:  # removed under us
+        return None

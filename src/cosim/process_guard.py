@@ -11,8 +11,9 @@ in a forked child (:func:`run_guarded`); the parent only waits:
   foreground: Ctrl-Z, ``stty tostop`` and job control work as for one process), so a signal
   to the whole group reaches it twice, directly and forwarded: the command line counts the
   same signal within a second once (:func:`cosim.cli._interruptible`);
-* the child says when it has finished (:func:`finished`, also before the exit of a second
-  interrupt). Every other end is a failure, exit 1 and one line: the child died of a
+* the child says when it has finished (:func:`finished`), or that it stops at once on a
+  second interrupt (:func:`stopping_at_once`: its rows are kept, its status is its own).
+  Every other end is a failure, exit 1 and one line: the child died of a
   signal (a crash, ``kill -9``, the OOM killer), it exited without saying it had finished
   (an FMU's ``os._exit``), or it ran past the deadline it gave (:func:`set_deadline`:
   ``run --run-timeout``) and was killed. The parent then keeps the rows of the CSV the child
@@ -55,6 +56,7 @@ def run_guarded(command: Callable[[], int]) -> int:
     sys.stdout.flush()
     sys.stderr.flush()
     report, notes = os.pipe()  # the child names the temporary files it makes
+    signal.signal(signal.SIGCHLD, signal.SIG_DFL)  # an inherited SIG_IGN would reap it for us
     blocked = signal.pthread_sigmask(signal.SIG_BLOCK, FORWARDED)
     pid = os.fork()
     if pid == 0:
@@ -76,8 +78,14 @@ def run_guarded(command: Callable[[], int]) -> int:
         signal.signal(signum, lambda s, frame: _forward(pid, s))
     signal.pthread_sigmask(signal.SIG_SETMASK, blocked)
     status, lines, timed_out = _wait(pid, report)
-    said = [line[2:] for line in lines if line.startswith(scratch.NOTE + " ")]
+    said = _said(lines)
     if os.WIFEXITED(status) and FINISHED in said and not timed_out:
+        _clean_up(lines, None)  # nothing, if the command cleaned up after itself
+        return os.WEXITSTATUS(status)
+    if os.WIFEXITED(status) and AT_ONCE in said and not timed_out:
+        kept = _clean_up(lines, "interrupted again: stopped at once")
+        rows = f"the rows so far are in {kept}" if kept else "nothing of the run is left"
+        sys.stderr.write(f"cosim: interrupted again: stopped at once; {rows}\n")
         return os.WEXITSTATUS(status)
     kept = _clean_up(lines, _why(status, timed_out, said))
     if sys.stderr.isatty():
@@ -87,13 +95,23 @@ def run_guarded(command: Callable[[], int]) -> int:
     return 1
 
 
-#: The note of a child that has finished (:func:`finished`), and the prefix of a deadline.
-FINISHED, DEADLINE = "finished", "deadline"
+#: The notes of a child that has finished (:func:`finished`), that stops at once on a
+#: second interrupt (:func:`stopping_at_once`), and the prefix of a deadline.
+FINISHED, AT_ONCE, DEADLINE = "finished", "at-once", "deadline"
 
 
 def finished() -> None:
     """Tell the guard that the command has finished (its exit status is its own)."""
     scratch.note(FINISHED)
+
+
+def stopping_at_once() -> bool:
+    """Tell the guard that the command ends now, on a second interrupt: it keeps the rows
+    and says so (exit status the child's). False without a guard: say it yourself."""
+    if not _GUARDED:
+        return False
+    scratch.note(AT_ONCE)
+    return True
 
 
 def set_deadline(seconds: float, option: str) -> None:
@@ -105,49 +123,81 @@ def set_deadline(seconds: float, option: str) -> None:
 
 
 def _wait(pid: int, report: int) -> tuple[int, list[str], bool]:
-    """Wait for the child while reading its notes; kill it at its deadline. Its status,
-    the lines it wrote, and whether it was killed for its deadline."""
+    """Wait for the child while reading its notes; kill it at its deadline (none once it
+    has said it finished). Its status, the lines it wrote, and whether it was killed for
+    its deadline."""
     reaped: list[int] = []
     wake_read, wake_write = os.pipe()
 
     def reap() -> None:
-        reaped.append(os.waitpid(pid, 0)[1])  # a forwarded signal interrupts it; retried
-        os.write(wake_write, b"x")
+        status = 1 << 8  # as exit 1 if it cannot be waited for
+        try:
+            status = os.waitpid(pid, 0)[1]  # a forwarded signal interrupts it; retried
+        except ChildProcessError:
+            pass
+        finally:
+            reaped.append(status)
+            os.write(wake_write, b"x")
 
-    threading.Thread(target=reap, daemon=True).start()
+    reaper = threading.Thread(target=reap, daemon=True)
+    reaper.start()
     lines: list[str] = []
-    pending, deadline, timed_out = b"", None, False
+    pending, deadline, timed_out, done = b"", None, False, False
+    watched = [report, wake_read]
     os.set_blocking(report, False)
-    while not reaped:
+    while not done:
         left = None if deadline is None else max(0.0, deadline - time.monotonic())
-        ready, _, _ = select.select([report, wake_read], [], [], left)
-        if not ready:  # the deadline passed
+        ready, _, _ = select.select(watched, [], [], _capped(left))
+        if not ready and left is not None and left <= SLICE:  # the deadline passed
             timed_out, deadline = True, None
             _forward(pid, signal.SIGKILL)
             continue
-        *whole, pending = (pending + _drain(report)).split(b"\n")
-        for line in whole:
-            lines.append(line.decode(errors="replace"))
-            parts = lines[-1].split(" ")
-            if parts[:2] == [scratch.NOTE, DEADLINE] and deadline is None and not timed_out:
-                deadline = time.monotonic() + float(parts[2])
-    lines += [line.decode(errors="replace") for line in (pending + _drain(report)).splitlines()]
+        if report in ready:
+            data, ended = _drain(report)
+            if ended:  # the child (and whoever shares the pipe) closed it
+                watched.remove(report)
+            *whole, pending = (pending + data).split(b"\n")
+            for line in (raw.decode(errors="replace") for raw in whole):
+                lines.append(line)
+                parts = line.split(" ")
+                if parts[:2] in ([scratch.NOTE, FINISHED], [scratch.NOTE, AT_ONCE]):
+                    deadline = None  # its end is its own now
+                elif parts[:2] == [scratch.NOTE, DEADLINE] and FINISHED not in _said(lines):
+                    if deadline is None and not timed_out:
+                        deadline = time.monotonic() + float(parts[2])
+        done = wake_read in ready
+    reaper.join()
+    data, _ = _drain(report) if report in watched else (b"", True)
+    lines += [raw.decode(errors="replace") for raw in (pending + data).splitlines()]
     for fd in (report, wake_read, wake_write):
         os.close(fd)
     return reaped[0], lines, timed_out
 
 
-def _drain(fd: int) -> bytes:
-    chunks = []
+def _said(lines: list[str]) -> list[str]:
+    """The notes among the child's lines."""
+    return [line[2:] for line in lines if line.startswith(scratch.NOTE + " ")]
+
+
+#: [s] the longest single wait for the child (a far deadline is waited for in slices)
+SLICE = 3600.0
+
+
+def _capped(left: float | None) -> float | None:
+    return None if left is None else min(left, SLICE)
+
+
+def _drain(fd: int) -> tuple[bytes, bool]:
+    """What can be read from ``fd`` now, and whether it is at its end."""
+    chunks: list[bytes] = []
     while True:
         try:
             chunk = os.read(fd, 65536)
         except BlockingIOError:
-            break
+            return b"".join(chunks), False
         if not chunk:
-            break
+            return b"".join(chunks), True
         chunks.append(chunk)
-    return b"".join(chunks)
 
 
 def _why(status: int, timed_out: bool, said: list[str]) -> str:
@@ -174,15 +224,15 @@ def _forward(pid: int, signum: int) -> None:
         pass
 
 
-def _clean_up(lines: list[str], why: str) -> Path | None:
-    """Remove what the dead child left (the temporary files and locks beside the targets
+def _clean_up(lines: list[str], why: str | None) -> Path | None:
+    """Remove what the ended child left (the temporary files and locks beside the targets
     it named, and the extraction folders it held: those of other live processes stay,
-    they are locked); its CSV's rows go to ``<name>.incomplete.csv`` first. The kept file,
-    if any."""
+    they are locked); if it failed (``why``), its CSV's rows go to ``<name>.incomplete.csv``
+    first. The kept file, if any."""
     kept = None
     for line in dict.fromkeys(lines):
         kind, _, name = line.partition(" ")
-        if kind == scratch.SALVAGE:
+        if kind == scratch.SALVAGE and why is not None:
             kept = results.salvage(Path(name), why) or kept
     for line in dict.fromkeys(lines):
         kind, _, name = line.partition(" ")

@@ -27,7 +27,7 @@ from dataclasses import replace as dataclass_replace
 from pathlib import Path
 from typing import Any
 
-from . import __version__, api, fingerprint, plugins
+from . import __version__, api, files, fingerprint, plugins
 from .criteria import Criterion
 from .errors import ResourceError
 from .jobs import Job, check_expected, evaluate_prepared, failure_row, process_pool
@@ -76,7 +76,7 @@ class Packer:
             stat = path.stat()
             key = (str(path.resolve()), stat.st_mtime_ns, stat.st_size)
             if key not in self._named:
-                data = path.read_bytes()
+                data = files.read_bounded(path, "result", "file", pipes=False)
                 name = hashlib.sha256(data).hexdigest() + path.suffix
                 self.send(name, data)
                 self._named[key] = name
@@ -90,14 +90,14 @@ class Packer:
         try:
             sc = job.prepare()
             check_expected(job, sc)  # here: the worker runs exactly the bytes read now
-            fmus, files, comps = {}, {}, []
+            fmus, named, comps = {}, {}, []
             for comp in sc.components:
                 fmus[comp.name] = self._blob(comp.fmu)
                 for name, file in fingerprint.named_files(comp.parameters):
-                    files[comp.name, name] = self._blob(file)
+                    named[comp.name, name] = self._blob(file)
                 comps.append(dataclass_replace(comp, fmu=Path(fmus[comp.name])))
             shipped = dataclass_replace(sc, components=tuple(comps), extracted=None)
-            return Parcel(job.run_id, pickle.dumps(shipped), fmus, files, job.criteria)
+            return Parcel(job.run_id, pickle.dumps(shipped), fmus, named, job.criteria)
         except Exception as exc:
             return failure_row(job.run_id, exc)
         finally:

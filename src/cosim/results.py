@@ -412,7 +412,19 @@ def salvage(target: Path, why: str) -> Path | None:
     """Keep the rows of the CSV a dead process was writing to ``target`` (its abandoned
     temporary file, cut after the last whole line) as ``<name>.incomplete.csv``, with a
     sidecar saying ``why``; None if it had written no row (see :mod:`cosim.process_guard`)."""
-    found = scratch.stale_temporaries(Path(target))
+    lock = scratch.TargetLock(Path(target))
+    try:
+        lock.acquire()  # a new writer of the target owns what is beside it now
+    except OSError:
+        return None
+    try:
+        return _salvage(Path(target), why)
+    finally:
+        lock.release()
+
+
+def _salvage(target: Path, why: str) -> Path | None:
+    found = scratch.stale_temporaries(target)
     if not found:
         return None
     tmp, partial = found[0], incomplete_path(target)
@@ -436,6 +448,7 @@ def salvage(target: Path, why: str) -> Path | None:
         write_text(sidecar_path(partial), json.dumps(sidecar, indent=2) + "\n")
         os.chmod(tmp, 0o666 & ~_UMASK)
         os.replace(tmp, partial)
+        remove(target)  # as after a failed run: an earlier result does not stay beside it
     except (OSError, InputError):
         return None
     return partial

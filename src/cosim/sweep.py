@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from . import api, criteria, events, fingerprint, folders, plugins, progress, results
+from . import api, criteria, events, files, fingerprint, folders, plugins, progress, results
 from .campaign import MAX_RUNS, Campaign, RunSpec
 from .checks import check_parameters, model_variables
 from .errors import CosimError, InputError
@@ -195,9 +195,11 @@ def _resumable(
 
 def _read_parts(path: Path) -> dict[str, dict[str, str]]:
     """The parts of every fingerprint the folder's rows were made with, by fingerprint."""
+    if not path.exists():
+        return {}
     try:
-        found = json.loads(path.read_text())
-    except (OSError, ValueError, RecursionError):
+        found = json.loads(files.read_bounded(path, "text", "fingerprints", pipes=False))
+    except (ValueError, RecursionError):
         return {}
     if not isinstance(found, dict):
         return {}
@@ -211,10 +213,8 @@ def _finished(log: Path) -> dict[str, dict]:
     if log.exists() and not log.is_file():
         raise InputError(f"{log} is not a file: use another --out")
     if log.is_file():
-        try:
-            text = log.read_text(encoding="utf-8", errors="replace")
-        except OSError as exc:
-            raise InputError(f"{log}: cannot be read: {exc.strerror or exc}") from None
+        raw = files.read_bounded(log, "result", "runs log", pipes=False)
+        text = raw.decode("utf-8", errors="replace")
         for line in text.splitlines():
             try:
                 row = json.loads(line)
@@ -291,13 +291,12 @@ def run(
         )
     depends = check(campaign)
     stamp = fingerprint.combined(depends)
-    out = folders.claim(out, "sweep")
-    with folders.locked(out, "sweep"):
+    with folders.owned(out, "sweep") as out:
         log = out / "runs.jsonl"
         specs = _specs(campaign, stop_token)
         done = _finished(log)
         try:
-            if log.is_file() and log.stat().st_size and not log.read_bytes().endswith(b"\n"):
+            if log.is_file() and not files.ends_with_newline(log):
                 with open(log, "a", encoding="utf-8") as handle:  # end a line cut by a crash
                     handle.write("\n")
         except OSError as exc:

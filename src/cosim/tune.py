@@ -406,8 +406,7 @@ def run(
     with Executor(
         workers, dask, scheduler, stop_token, spec.run_timeout
     ) as executor:  # unreachable cluster: exit 2
-        out = folders.claim(out, "tune")
-        with folders.locked(out, "tune"):
+        with folders.owned(out, "tune") as out:
             with _storage_errors(db, opening=True):
                 study = _study(spec, out, identity, depends)
             with _storage_errors(db, opening=False):

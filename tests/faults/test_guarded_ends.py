@@ -81,6 +81,8 @@ def _kept_rows(tmp_path: Path, why: str) -> int:
     ],
 )
 def test_a_process_that_ends_itself_or_crashes_keeps_its_rows(faulty_plant, tmp_path, fault, why):
+    (tmp_path / "out.csv").write_text("an earlier result\n")  # removed, as after a failed run
+    (tmp_path / "out.json").write_text("{}\n")
     out, line = _ended(_start(tmp_path, faulty_plant, fault))
     assert line.startswith(f"cosim: error: {why}"), line
     assert line.endswith(f"the rows so far are in {tmp_path / 'out.incomplete.csv'}"), line
@@ -110,6 +112,27 @@ def test_a_kill_of_the_child_is_a_failure_with_its_rows(faulty_plant, tmp_path):
     assert _kept_rows(tmp_path, "killed by signal 9") >= 256
 
 
+def test_a_second_interrupt_ends_a_hung_run_at_once_and_keeps_its_rows(faulty_plant, tmp_path):
+    proc = _start(tmp_path, faulty_plant, "hang")
+    deadline = time.monotonic() + 120
+    while not _child_has_rows(tmp_path):
+        assert time.monotonic() < deadline, "no rows came"
+        time.sleep(0.2)
+    time.sleep(1.5)  # the hang: at LATE
+    os.kill(proc.pid, signal.SIGINT)  # forwarded: a stop at the next step boundary, never
+    time.sleep(1.5)  # more than REPEAT: not a copy of the first
+    os.kill(proc.pid, signal.SIGINT)
+    _, err = proc.communicate(timeout=300)
+    assert proc.returncode == 130, err
+    (line,) = err.strip().splitlines()
+    assert line == (
+        "cosim: interrupted again: stopped at once; the rows so far are in "
+        f"{tmp_path / 'out.incomplete.csv'}"
+    )
+    assert _left(tmp_path) == ["out.incomplete.csv", "out.incomplete.json"]
+    assert _kept_rows(tmp_path, "interrupted again") >= 256
+
+
 def test_run_timeout_ends_a_hung_run_and_keeps_its_rows(faulty_plant, tmp_path):
     start = time.monotonic()
     proc = _start(tmp_path, faulty_plant, "hang", "--run-timeout", "8")
@@ -121,10 +144,11 @@ def test_run_timeout_ends_a_hung_run_and_keeps_its_rows(faulty_plant, tmp_path):
     assert _kept_rows(tmp_path, why) >= 256
 
 
-def test_run_timeout_leaves_a_run_that_ends_in_time_alone(fmu_dir, tmp_path):
+@pytest.mark.parametrize("seconds", ["600", "1e300"])  # 1e300: beyond what select() takes
+def test_run_timeout_leaves_a_run_that_ends_in_time_alone(fmu_dir, tmp_path, seconds):
     done = subprocess.run(
         [sys.executable, "-m", "cosim", "run", "helix", "--stop", "1", "--quiet"]
-        + ["--run-timeout", "600", "--out", "r.csv"],
+        + ["--run-timeout", seconds, "--out", "r.csv"],
         capture_output=True, text=True, cwd=tmp_path, timeout=300,
     )  # fmt: skip
     assert done.returncode == 0 and done.stderr == "", done.stderr

@@ -58,6 +58,23 @@ def test_run_refuses_a_suffix_that_does_not_fit(fmu_dir, tmp_path, out, fmt, mes
     assert not list(tmp_path.iterdir())
 
 
+@pytest.mark.parametrize("out, fmt", [("runs.v2/", "parquet"), ("x.json/", None)])
+def test_a_folder_named_with_a_dot_is_a_folder(fmu_dir, tmp_path, out, fmt):
+    extra = ["--format", fmt] if fmt else []
+    named = f"{tmp_path / out}/"  # a Path drops the trailing slash
+    done = run_cli("helix", "--stop", "0.05", "--quiet", "--out", named, *extra)
+    assert done.returncode == 0, done.stderr
+    suffix = ".parquet" if fmt else ".csv"
+    assert (tmp_path / out / f"helix-hybrid{suffix}").is_file()
+
+
+def test_suffixes_are_compared_regardless_of_case(fmu_dir, tmp_path):
+    out = tmp_path / "a.CSV"
+    done = run_cli("helix", "--stop", "0.05", "--quiet", "--format", "csv", "--out", str(out))
+    assert done.returncode == 0, done.stderr
+    assert out.read_text().startswith("time,")
+
+
 def test_a_name_without_a_suffix_is_a_csv_as_before(fmu_dir, tmp_path):
     done = run_cli("helix", "--stop", "0.05", "--quiet", "--out", str(tmp_path / "plain"))
     assert done.returncode == 0, done.stderr
@@ -183,6 +200,29 @@ def test_a_report_replaces_only_its_own_names(tmp_path):
     assert sorted(p.name for p in (out / "helix").iterdir()) == ["new.csv"]
     assert (out / "mine.txt").read_text() == "a user's note"
     assert sorted(p.name for p in staging.iterdir()) == []
+
+
+def test_a_report_replaces_a_file_of_a_name_it_writes_as_a_folder(tmp_path):
+    from auv_study import report
+
+    out = folders.claim(tmp_path / "report", "report", report._earlier_report)
+    (out / "helix").write_text("a file where the report writes its helix folder")
+    staging = out / ".report-x"
+    (staging / "helix").mkdir(parents=True)
+    (staging / "helix" / "run.csv").write_text("this run")
+    report._move_into(staging, out)
+    assert (out / "helix" / "run.csv").read_text() == "this run"
+
+
+def test_a_manifest_that_is_a_fifo_or_a_device_is_never_read(fmu_dir, tmp_path):
+    out = tmp_path / "o"
+    out.mkdir()
+    os.mkfifo(out / folders.MANIFEST)  # opened without waiting: not a manifest
+    line = one_line_2(run_cli("sweep", str(_campaign(tmp_path)), "--out", str(out)))
+    assert "holds files that are not a sweep's" in line
+    (out / folders.MANIFEST).unlink()
+    (out / folders.MANIFEST).symlink_to("/dev/zero")
+    assert folders.kind_of(out) is None
 
 
 def test_claim_of_a_file_an_empty_folder_and_a_foreign_manifest(tmp_path):

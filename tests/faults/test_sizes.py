@@ -96,7 +96,7 @@ def test_a_delay_line_beyond_the_memory_budget(tmp_path):
     _scenario(tmp_path, extra=wiring)
     env = {"COSIM_MEMORY_GIB": str(32 / 2**30)}  # 32 bytes: 4 values
     line = _one_line_2(_cosim("run", "s.toml", "--out", "o.csv", cwd=tmp_path, env=env))
-    assert "a delay line of 5 steps needs" in line and "COSIM_MEMORY_GIB" in line
+    assert "its delay line with the others' (5 values) needs" in line and "COSIM_MEMORY_GIB" in line
     assert "o.csv" not in _files(tmp_path)
 
 
