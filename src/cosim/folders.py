@@ -57,10 +57,29 @@ def kind_of(folder: Path, layouts: dict[str, Layout] | None = None) -> str | Non
 def owned(out: Path, kind: str, layout: Layout | None = None) -> Iterator[Path]:
     """``out`` claimed for ``kind`` (:func:`claim`) and locked (:func:`locked`) while the
     block runs; checked before the lock is taken (a folder that is not ours gets no lock
-    file) and again under it (two commands of other kinds starting at once)."""
+    file) and again under it (two commands of other kinds starting at once). A folder this
+    made is removed again if the block fails with nothing but the manifest and lock in it."""
+    new = not os.path.lexists(out)
     out = claim(out, kind, layout, mark=False)
-    with locked(out, kind):
-        yield claim(out, kind, layout)
+    try:
+        with locked(out, kind):
+            yield claim(out, kind, layout)
+    except BaseException:
+        if new:
+            _remove_if_bare(out)
+        raise
+
+
+def _remove_if_bare(folder: Path) -> None:
+    """Remove ``folder`` if it holds only a manifest and a lock (a command that failed
+    before it wrote anything)."""
+    try:
+        if {p.name for p in folder.iterdir()} <= {MANIFEST, LOCK}:
+            for name in (MANIFEST, LOCK):
+                (folder / name).unlink(missing_ok=True)
+            folder.rmdir()
+    except OSError:
+        pass
 
 
 def claim(out: Path, kind: str, layout: Layout | None = None, mark: bool = True) -> Path:

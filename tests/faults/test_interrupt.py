@@ -168,7 +168,9 @@ def test_a_dask_campaign_keeps_rows_while_it_sends_runs_and_on_interrupt(fmu_dir
     """20000 short runs take about 30 s to send to Dask: rows are recorded as they finish
     meanwhile, and an interrupt keeps every finished one."""
     campaign = _campaign(tmp_path, runs=20_000)
-    campaign.write_text(campaign.read_text().replace("runs = ", "stop_time = 0.05\nruns = "))
+    short = campaign.read_text().replace("runs = ", "stop_time = 0.05\nruns = ")
+    # a criterion taken after 20 s could judge no run of 0.05 s: refused, so not asked
+    campaign.write_text(short.replace("rms_position_error_after = { max = 0.05 }\n", ""))
     log = tmp_path / "out" / "runs.jsonl"
     proc = _start(
         "sweep",

@@ -253,4 +253,4 @@ def test_a_report_stopped_by_a_signal_names_only_files_that_exist(fmu_dir, tmp_p
     assert line == f"cosim: report interrupted: nothing of it is written (what {out} held stays)"
     for named in re.findall(r"(/\S+)", line):
         assert Path(named.rstrip(")")).exists(), named
-    assert sorted(p.name for p in out.iterdir()) == [folders.MANIFEST, folders.LOCK]
+    assert not out.exists()  # made by this report, which wrote nothing: removed again
