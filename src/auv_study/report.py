@@ -209,6 +209,7 @@ def build(
     """
     log = log or (lambda text: None)
     _require_fmus(sets)  # a report of cells that all failed to find their FMUs says nothing
+    held = f" (what {out} held stays)" if Path(out).exists() else ""  # a new one goes again
     with folders.owned(out, "report", _earlier_report) as out:
         for left in out.glob(f"{STAGING}*"):  # of a killed report: nobody else writes here
             shutil.rmtree(left, ignore_errors=True)
@@ -218,9 +219,7 @@ def build(
             _build(tmp, log, sets, stop_token, campaign)
         except CosimError:
             if stop_token:  # its runs' partial results were in the staging folder
-                raise CosimError(
-                    f"report interrupted: nothing of it is written (what {out} held stays)"
-                ) from None
+                raise CosimError(f"report interrupted: nothing of it is written{held}") from None
             raise
         else:
             _move_into(tmp, out)

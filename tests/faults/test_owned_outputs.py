@@ -250,7 +250,7 @@ def test_a_report_stopped_by_a_signal_names_only_files_that_exist(fmu_dir, tmp_p
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 128 + signal.SIGTERM, err
     (line,) = err.strip().splitlines()
-    assert line == f"cosim: report interrupted: nothing of it is written (what {out} held stays)"
+    assert line == "cosim: report interrupted: nothing of it is written"
     for named in re.findall(r"(/\S+)", line):
         assert Path(named.rstrip(")")).exists(), named
     assert not out.exists()  # made by this report, which wrote nothing: removed again
