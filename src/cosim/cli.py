@@ -565,9 +565,8 @@ def _timing(args: argparse.Namespace) -> int:
     chain = (
         [c.strip() for c in args.components.split(",") if c.strip()] if args.components else None
     )
-    if args.out is not None:  # where it goes, whatever an FMU does to the working folder
-        args.out = Path(os.path.abspath(args.out))
     if args.out is not None:  # before measuring: never over what the runs read
+        args.out = Path(os.path.abspath(args.out))  # nor where an FMU's chdir sends it
         api.check_outputs(
             args.scenario,
             [args.out],

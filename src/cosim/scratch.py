@@ -118,11 +118,6 @@ def report_temporaries(fd: int) -> None:
     _REPORTED.clear()
 
 
-def reporting() -> bool:
-    """Whether this process reports to a guard (:func:`report_temporaries`)."""
-    return bool(_REPORTS)
-
-
 def _report(target: Path, kind: str = TEMPORARY) -> None:
     line = f"{kind} {Path(target).resolve()}"
     if not _REPORTS or line in _REPORTED:
