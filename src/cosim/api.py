@@ -252,7 +252,8 @@ def run_to_csv(
 
 def read_files(sc: scenarios.Scenario) -> dict[Path, str]:
     """What a run of ``sc`` reads, resolved, with how to name it: the scenario file, its
-    FMUs, its input tables and the files its string parameters name."""
+    FMUs, its input tables, the parameter sets applied on top and the files its string
+    parameters name."""
     found: dict[Path, str] = {}
 
     def add(path: Path, label: str) -> None:
@@ -268,6 +269,8 @@ def read_files(sc: scenarios.Scenario) -> dict[Path, str]:
             add(file, f"the file {file} ({comp.name}.{name})")
     for table in sc.inputs:
         add(table.path, f"the input table {table.source}")
+    for file in sc.parameter_files:
+        add(file, f"the parameter set {file}")
     return found
 
 

@@ -51,6 +51,7 @@ class ParameterSet:
     layer: str
     name: str = "parameters"
     description: str = ""
+    source: Path | None = field(default=None, compare=False)  # the file it was read from
     by_component: dict[str, dict[str, ParameterValue]] = field(
         init=False, repr=False, compare=False
     )
@@ -269,6 +270,7 @@ def read_ssv(path: Path, layer: str | None = None, digest=None) -> ParameterSet:
         layer or f"--parameters {path.name}",
         root.get("name") or path.stem,
         root.get("description") or "",
+        source=path,
     )
 
 

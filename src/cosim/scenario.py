@@ -119,6 +119,7 @@ class Scenario:
     metric_options: dict[str, float] = field(default_factory=dict)  # the [metrics] table
     events: tuple[Event, ...] = ()  # the [[events]] (cosim.events)
     inputs: tuple[InputTable, ...] = ()  # the [[inputs]] and --input tables (cosim.inputs)
+    parameter_files: tuple[Path, ...] = ()  # the files of the parameter sets applied on top
 
     @property
     def n_steps(self) -> int:
@@ -239,6 +240,7 @@ class Scenario:
             components=tuple(
                 c.updated(by_component.get(c.name, {}), pset.layer) for c in self.components
             ),
+            parameter_files=(*out.parameter_files, *([pset.source] if pset.source else [])),
         )
 
 

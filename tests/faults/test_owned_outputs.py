@@ -58,6 +58,18 @@ def test_run_refuses_a_suffix_that_does_not_fit(fmu_dir, tmp_path, out, fmt, mes
     assert not list(tmp_path.iterdir())
 
 
+def test_run_never_writes_over_a_parameter_set_it_reads(fmu_dir, tmp_path):
+    """A set named without its .ssv suffix (the suffix rule does not see it)."""
+    params = tmp_path / "params"
+    params.write_bytes((SCENARIOS / "parameters" / "rule-based.ssv").read_bytes())
+    before = params.read_bytes()
+    line = one_line_2(
+        run_cli("helix", "--stop", "0.05", "--parameters", str(params), "--out", str(params))
+    )
+    assert f"would replace the parameter set {params}, which this run reads" in line
+    assert params.read_bytes() == before
+
+
 @pytest.mark.parametrize("out, fmt", [("runs.v2/", "parquet"), ("x.json/", None)])
 def test_a_folder_named_with_a_dot_is_a_folder(fmu_dir, tmp_path, out, fmt):
     extra = ["--format", fmt] if fmt else []
