@@ -17,17 +17,15 @@ per communication point, as :func:`recorded` of our own master's result gives it
 
 from __future__ import annotations
 
-import contextlib
 import ctypes
 import glob
 import os
-from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-from . import scratch
+from . import paths, scratch
 from .api import prepare
 from .errors import InputError, SimulationError
 from .fmi import is_real
@@ -219,25 +217,11 @@ def run_ecos_ssp(path: Path, sc: Scenario) -> pd.DataFrame:
     # leaves it there: give it one of ours for the run, removed after
     own = scratch.hold("cosim-ecos-")  # locked: removed after a kill by the next command
     try:
-        with _temporary_folder(str(own)):
+        with paths.environment("TMPDIR", str(own)):
             with ecospy.EcosSimulation(ssp_path=str(path), step_size=sc.step_size) as sim:
                 return _ecos_record(sim, sc, PARAMETER_SET)
     finally:
         scratch.release(own)
-
-
-@contextlib.contextmanager
-def _temporary_folder(folder: str) -> Iterator[None]:
-    """``TMPDIR`` (what native code reads) is ``folder`` while the block runs."""
-    saved = os.environ.get("TMPDIR")
-    os.environ["TMPDIR"] = folder
-    try:
-        yield
-    finally:
-        if saved is None:
-            os.environ.pop("TMPDIR", None)
-        else:
-            os.environ["TMPDIR"] = saved
 
 
 def _ecos_record(sim, sc: Scenario, parameter_set: str) -> pd.DataFrame:

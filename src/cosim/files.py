@@ -33,16 +33,24 @@ LIMITS: dict[str, tuple[int, str]] = {
 def limit(kind: str) -> int:
     """The bound of ``kind`` in bytes, the override's if set (a positive number of MiB)."""
     default, variable = LIMITS[kind]
+    return size_from_environment(variable, default, "MiB")
+
+
+def size_from_environment(variable: str, default: int, unit: str) -> int:
+    """The size in bytes the environment variable ``variable`` gives as a positive number of
+    ``unit`` (``"MiB"`` or ``"GiB"``), or ``default`` if it is not set; any other value is an
+    :class:`InputError`."""
     raw = os.environ.get(variable, "").strip()
     if not raw:
         return default
     try:
-        mib = float(raw)
+        amount = float(raw)
     except ValueError:
-        mib = -1.0
-    if not 0 < mib < 2**40:
-        raise InputError(f"{variable}={raw!r}: give a positive number of MiB")
-    return int(mib * 2**20)
+        amount = -1.0
+    scale = {"MiB": 2**20, "GiB": 2**30}[unit]
+    if not 0 < amount < 2**60 / scale:
+        raise InputError(f"{variable}={raw!r}: give a positive number of {unit}")
+    return int(amount * scale)
 
 
 def _mib(size: int) -> str:

@@ -9,8 +9,7 @@ one line and exit 2, never the machine's memory. The budget is 2 GiB per such pa
 
 from __future__ import annotations
 
-import os
-
+from . import files
 from .errors import InputError
 
 #: [bytes] the default budget, and the variable that overrides it (GiB)
@@ -19,16 +18,7 @@ BUDGET, VARIABLE = 2 * 2**30, "COSIM_MEMORY_GIB"
 
 def budget() -> int:
     """The budget in bytes (:data:`VARIABLE` if set)."""
-    raw = os.environ.get(VARIABLE, "").strip()
-    if not raw:
-        return BUDGET
-    try:
-        gib = float(raw)
-    except ValueError:
-        gib = -1.0
-    if not 0 < gib < 2**20:
-        raise InputError(f"{VARIABLE}={raw!r}: give a positive number of GiB")
-    return int(gib * 2**30)
+    return files.size_from_environment(VARIABLE, BUDGET, "GiB")
 
 
 def require(nbytes: float, what: str, instead: str) -> None:

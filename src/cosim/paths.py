@@ -48,15 +48,23 @@ def fmu_dir_of(folder: Path | None) -> Iterator[None]:
         return
     if not folder.is_dir():
         raise InputError(f"--fmu-dir {folder}: no such folder")
-    before = os.environ.get("COSIM_FMU_DIR")
-    os.environ["COSIM_FMU_DIR"] = str(folder.resolve())
+    with environment("COSIM_FMU_DIR", str(folder.resolve())):
+        yield
+
+
+@contextlib.contextmanager
+def environment(variable: str, value: str) -> Iterator[None]:
+    """Within: the environment variable ``variable`` is ``value`` (for this process, the
+    native code in it and the processes it starts); after, what it was."""
+    before = os.environ.get(variable)
+    os.environ[variable] = value
     try:
         yield
     finally:
         if before is None:
-            os.environ.pop("COSIM_FMU_DIR", None)
+            os.environ.pop(variable, None)
         else:
-            os.environ["COSIM_FMU_DIR"] = before
+            os.environ[variable] = before
 
 
 def results_dir() -> Path:

@@ -304,12 +304,15 @@ _PLAIN = re.compile(r"[A-Za-z0-9][A-Za-z0-9._+-]{0,99}")
 def plain_name(value: Any, where: str) -> str:
     """A name that is also a plain file name (results are named after scenarios and
     controllers): letters, digits and ``. _ + -``, not starting with a dot or a dash."""
+    return _named(value, where, _PLAIN, "a plain name (letters, digits, . _ + -; no path")
+
+
+def _named(value: Any, where: str, pattern: re.Pattern, what: str) -> str:
+    """``value``, a string that ``pattern`` matches whole; else an :class:`InputError`
+    saying it must be ``what`` (its value cut short)."""
     text = _string(value, where)
-    if not _PLAIN.fullmatch(text):
-        raise InputError(
-            f"{where} {short_repr(text)} must be a plain name (letters, digits, . _ + -; "
-            "no path, at most 100 characters)"
-        )
+    if not pattern.fullmatch(text):
+        raise InputError(f"{where} {short_repr(text)} must be {what}, at most 100 characters)")
     return text
 
 
@@ -320,13 +323,9 @@ def component_name(value: Any, where: str) -> str:
     """A component's name: a plain file name without a dot (its parameters are named
     ``component.parameter``; an SSP archive keeps ``<component>.ssv``), at most 100
     characters."""
-    text = _string(value, where)
-    if not _COMPONENT.fullmatch(text):
-        raise InputError(
-            f"{where} {short_repr(text)} must be a component name (letters, digits, _ + -; "
-            "no dot, no path, at most 100 characters)"
-        )
-    return text
+    return _named(
+        value, where, _COMPONENT, "a component name (letters, digits, _ + -; no dot, no path"
+    )
 
 
 def _text(value: Any, where: str) -> str:

@@ -106,3 +106,16 @@ def limited_address_space() -> None:
     import resource
 
     resource.setrlimit(resource.RLIMIT_AS, (ADDRESS_SPACE, ADDRESS_SPACE))
+
+
+def child_of(pid: int) -> int:
+    """The guarded command's process (:mod:`cosim.process_guard`), a child of ``pid``."""
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                stat = (entry / "stat").read_text()
+            except OSError:
+                continue
+            if int(stat.rpartition(")")[2].split()[1]) == pid:
+                return int(entry.name)
+    raise AssertionError(f"no child of {pid}")

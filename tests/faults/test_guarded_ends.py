@@ -17,7 +17,7 @@ from pathlib import Path
 
 import pytest
 
-from faults.helpers import scenario_with
+from faults.helpers import child_of, scenario_with
 
 #: A fault late enough that rows are in the file before it: the recorder hands a block over
 #: when it is full (4096 rows) or, checked every 256 rows, once a second has passed.
@@ -104,7 +104,7 @@ def test_a_kill_of_the_child_is_a_failure_with_its_rows(faulty_plant, tmp_path):
         assert time.monotonic() < deadline, "no rows came"
         time.sleep(0.2)
     time.sleep(1.5)  # the hang: at LATE
-    child = _child_of(proc.pid)
+    child = child_of(proc.pid)
     os.kill(child, signal.SIGKILL)
     _, line = _ended(proc)
     assert line.startswith("cosim: error: the command was killed by signal 9 (SIGKILL)"), line
@@ -182,15 +182,3 @@ def _child_has_rows(tmp_path: Path) -> bool:
         if tmp.stat().st_size > 0:
             return True
     return False
-
-
-def _child_of(pid: int) -> int:
-    for entry in Path("/proc").iterdir():
-        if entry.name.isdigit():
-            try:
-                stat = (entry / "stat").read_text()
-            except OSError:
-                continue
-            if int(stat.rpartition(")")[2].split()[1]) == pid:
-                return int(entry.name)
-    raise AssertionError(f"no child of {pid}")

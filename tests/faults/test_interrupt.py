@@ -15,7 +15,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from faults.helpers import ROOT, SCENARIOS
+from faults.helpers import ROOT, SCENARIOS, child_of
 
 
 def _start(*args: str, cwd: Path) -> subprocess.Popen:
@@ -123,19 +123,6 @@ def test_an_interrupt_while_a_large_campaigns_runs_are_made_ends_it_at_once(fmu_
     assert not log.exists() or log.read_text() == ""
 
 
-def _child_of(pid: int) -> int:
-    """The guarded command's process (:mod:`cosim.process_guard`), a child of ``pid``."""
-    for entry in Path("/proc").iterdir():
-        if entry.name.isdigit():
-            try:
-                stat = (entry / "stat").read_text()
-            except OSError:
-                continue
-            if int(stat.rpartition(")")[2].split()[1]) == pid:
-                return int(entry.name)
-    raise AssertionError(f"no child of {pid}")
-
-
 @pytest.mark.parametrize("how", ["hangup", "both-processes"])
 def test_a_hangup_or_a_signal_to_both_processes_stops_at_a_step_boundary(fmu_dir, tmp_path, how):
     """SIGHUP (a closed terminal) stops like SIGTERM; a SIGTERM sent to the parent and its
@@ -143,7 +130,7 @@ def test_a_hangup_or_a_signal_to_both_processes_stops_at_a_step_boundary(fmu_dir
     process group, the terminal's foreground (job control, ``stty tostop``)."""
     proc = _start("run", "helix", "--stop", "3600", "--out", "out.csv", "--quiet", cwd=tmp_path)
     _wait_for(lambda: any(tmp_path.glob(".out.csv.*.tmp")))
-    child = _child_of(proc.pid)
+    child = child_of(proc.pid)
     assert os.getpgid(child) == os.getpgid(proc.pid)
     time.sleep(0.5)
     if how == "hangup":
