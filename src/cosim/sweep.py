@@ -181,12 +181,12 @@ def _resumable(
         for r, row in done.items()
         if r in wanted and r not in changed and row.get("error_kind") == "environment"
     ]
+    redone = {*changed, *retried}  # a set: a campaign has up to 100,000 runs
     timed = [
         r
         for r, row in done.items()
-        if r in wanted and r not in changed and r not in retried
-        and decided_by_timeout(row, run_timeout)
-    ]  # fmt: skip
+        if r in wanted and r not in redone and decided_by_timeout(row, run_timeout)
+    ]
     for run_id in (*changed, *retried, *timed):
         del done[run_id]
     kept = sum(1 for r in done if r in wanted)
