@@ -104,6 +104,27 @@ def probe_fmus(tmp_path_factory) -> Path:
     return out
 
 
+@pytest.fixture(scope="session")
+def foreign_plants(tmp_path_factory) -> dict[str, Path]:
+    """The foreign plant of ``tests/foreign_plant`` (C, Modelica-style names), built for
+    this session: ``me2`` and ``me3`` offer Model Exchange only (FMI 2.0, 3.0), ``both2``
+    co-simulation too (FMI 2.0)."""
+    built = {}
+    for key, args in {
+        "me2": [],
+        "me3": ["--fmi-version", "3"],
+        "both2": ["--co-simulation"],
+    }.items():
+        out = tmp_path_factory.mktemp(f"foreign-{key}")
+        subprocess.run(
+            [sys.executable, str(ROOT / "tests" / "foreign_plant" / "build.py"), str(out), *args],
+            check=True,
+            capture_output=True,
+        )
+        built[key] = out / "AUV4DOF.fmu"
+    return built
+
+
 @dataclass
 class Ran:
     """What a command printed and returned (the fields of ``subprocess.CompletedProcess``)."""

@@ -299,7 +299,6 @@ def test_libcosim_refuses_fmi3_fmus_before_loading_them(fmu3_dir, tmp_path):
 
 
 # --------------------------------------------------------------------- bad input --
-_MODEL_EXCHANGE = '<ModelExchange modelIdentifier="AUVPlant"/>'
 _SCHEDULED = '<ScheduledExecution modelIdentifier="AUVPlant"/>'
 
 
@@ -317,7 +316,6 @@ def _variable(element: str):
 
 
 BAD = {
-    "model-exchange": (_only(_MODEL_EXCHANGE), "offers only Model Exchange"),
     "scheduled": (_only(_SCHEDULED), "offers only Scheduled Execution"),
     "clock": (
         _variable(

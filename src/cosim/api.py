@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from . import fingerprint, results, scratch
+from . import names as name_map
 from . import scenario as scenarios
 from .errors import InputError
 from .events import Event
@@ -29,6 +30,7 @@ def prepare(
     *,
     controller: str | None = None,
     replace: Mapping[str, str | Path] | None = None,
+    names: Mapping[str, str | Path] | None = None,
     step: float | None = None,
     stop: float | None = None,
     algorithm: str | None = None,
@@ -39,6 +41,7 @@ def prepare(
     """Load a scenario (name, path or loaded) and apply the run options.
 
     ``replace`` maps a role (or a component's name) to the FMU that plays it instead;
+    ``names`` maps one to a names file (:mod:`cosim.names`) for the FMU that plays it;
     ``algorithm`` (``gauss-seidel`` or ``jacobi``) overrides the scenario's coupling.
 
     ``parameter_sets`` (``--parameters`` files, then ``--set``) go on top of the scenario's
@@ -59,6 +62,9 @@ def prepare(
             stop=stop,
             algorithm=algorithm,
         )
+        for name, file in (names or {}).items():
+            mapping = name_map.read(Path(file), f"--names {name}")
+            sc = sc.with_names(name, mapping, str(Path(file).resolve()))
         for pset in parameter_sets:
             sc = sc.with_parameters(pset)
         if events:
@@ -271,6 +277,9 @@ def read_files(sc: scenarios.Scenario) -> dict[Path, str]:
         add(table.path, f"the input table {table.source}")
     for file in sc.parameter_files:
         add(file, f"the parameter set {file}")
+    for comp in sc.components:
+        if comp.names_from not in ("", "scenario"):
+            add(Path(comp.names_from), f"the names file {comp.names_from}")
     return found
 
 

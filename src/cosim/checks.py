@@ -16,6 +16,7 @@ from .events import CONNECTION, Event
 from .fmi import FLOAT32_MAX, enumeration_items, integer_range, is_real, kind, recordable
 from .input_feed import signals
 from .inputs import InputTable
+from .names import renamed
 from .parameters import ParameterValue
 from .pool import component_description
 from .scenario import MAX_STEPS, Component, Connection, Scenario
@@ -93,7 +94,12 @@ def typed_parameters(
 
 def model_variables(component: Component) -> dict[str, ScalarVariable]:
     """The variables of the component's FMU by name (an unreadable FMU is bad input)."""
-    return {v.name: v for v in component_description(component).modelVariables}
+    md = renamed(
+        component_description(component),
+        component.names,
+        f"component {component.name} (FMU {component.fmu})",
+    )
+    return {v.name: v for v in md.modelVariables}
 
 
 def connection_error(
@@ -107,14 +113,22 @@ def connection_error(
     if out is None or out.causality != "output" or not is_real(out):
         return (
             f"connection {conn}: {conn.source} ({source.fmu.name}) has no Real output "
-            f"{conn.source_var!r}"
+            f"{conn.source_var!r}{_map_hint(source, out)}"
         )
     if inp is None or inp.causality != "input" or not is_real(inp):
         return (
             f"connection {conn}: {conn.target} ({target.fmu.name}) has no Real input "
-            f"{conn.target_var!r}"
+            f"{conn.target_var!r}{_map_hint(target, inp)}"
         )
     return None
+
+
+def _map_hint(component: Component, found: ScalarVariable | None) -> str:
+    """For a name an FMU swapped in lacks: the way to give it under another name."""
+    if found is not None or not component.replaced or component.names:
+        return ""
+    key = component.role or component.name
+    return f" (if it has it under another name: --names {key}=FILE, docs/own-plant.md)"
 
 
 def record_error(

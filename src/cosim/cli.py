@@ -172,7 +172,7 @@ def input_tables(args: argparse.Namespace) -> list:
 
 
 def replace_option(parser: argparse.ArgumentParser) -> None:
-    """``--replace NAME=FMU`` (repeatable) on ``parser``."""
+    """``--replace NAME=FMU`` and ``--names NAME=FILE`` (repeatable) on ``parser``."""
     parser.add_argument(
         "--replace",
         action="append",
@@ -181,21 +181,37 @@ def replace_option(parser: argparse.ArgumentParser) -> None:
         help="swap FMU in for the component NAME, or for the components "
         "playing the role NAME; repeatable",
     )
+    parser.add_argument(
+        "--names",
+        action="append",
+        default=[],
+        metavar="NAME=FILE",
+        help="see the FMU of the component (or role) NAME through the names map FILE "
+        '(TOML: scenario name = "FMU variable"); repeatable',
+    )
 
 
-def replacements(args: argparse.Namespace) -> dict[str, Path]:
-    """The ``--replace NAME=FMU`` arguments as {name: FMU path}."""
+def swaps(args: argparse.Namespace) -> dict[str, dict[str, Path]]:
+    """The ``--replace NAME=FMU`` and ``--names NAME=FILE`` arguments, as the options
+    ``replace`` and ``names`` ({name: path})."""
+    return {
+        "replace": _pairs(args.replace, "--replace", "FMU"),
+        "names": _pairs(getattr(args, "names", []), "--names", "FILE"),
+    }
+
+
+def _pairs(items: list[str], option: str, what: str) -> dict[str, Path]:
     out: dict[str, Path] = {}
-    for item in args.replace:
-        name, sep, fmu = item.partition("=")
-        if not sep or not name.strip() or not fmu.strip():
-            raise InputError(f"--replace {item!r}: give NAME=FMU")
+    for item in items:
+        name, sep, path = item.partition("=")
+        if not sep or not name.strip() or not path.strip():
+            raise InputError(f"{option} {item!r}: give NAME={what}")
         if name.strip() in out:
             raise InputError(
-                f"--replace {name.strip()} is given twice (options of plugins may give "
-                "it too): give one FMU per name"
+                f"{option} {name.strip()} is given twice (options of plugins may give "
+                f"it too): give one {what} per name"
             )
-        out[name.strip()] = Path(fmu.strip())
+        out[name.strip()] = Path(path.strip())
     return out
 
 
@@ -313,6 +329,12 @@ def _parser() -> argparse.ArgumentParser:
     )
     chk.add_argument("fmu", type=Path, help="FMU file")
     chk.add_argument("--role", required=True, help="a role of the contract file")
+    chk.add_argument(
+        "--names",
+        type=Path,
+        metavar="FILE",
+        help='see the FMU through this names map (scenario name = "FMU variable")',
+    )
     chk.add_argument(
         "--contract",
         type=Path,
@@ -437,7 +459,7 @@ def _run(args: argparse.Namespace) -> int:
         args.scenario,
         args.out,
         controller=args.controller,
-        replace=replacements(args),
+        **swaps(args),
         step=args.step,
         stop=args.stop,
         algorithm=args.algorithm,
@@ -469,7 +491,7 @@ def _export(args: argparse.Namespace) -> int:
         args.out,
         warnings,
         controller=args.controller,
-        replace=replacements(args),
+        **swaps(args),
         algorithm=getattr(args, "algorithm", None),  # export-ssp only
         parameter_sets=parameter_sets(args),
         events=scheduled(args),
@@ -597,7 +619,7 @@ def _converge(args: argparse.Namespace) -> int:
         scenarios.positive(args.tol, "--tol")
     options = dict(
         controller=args.controller,
-        replace=replacements(args),
+        **swaps(args),
         step=args.step,
         stop=args.stop,
         algorithm=args.algorithm,
@@ -623,10 +645,11 @@ def _converge(args: argparse.Namespace) -> int:
 
 
 def _check(args: argparse.Namespace) -> int:
-    from . import contracts
+    from . import contracts, names
 
     role = contracts.load(args.contract).role(args.role)
-    found, optional = contracts.problems(args.fmu, role)
+    mapping = names.read(args.names, "--names") if args.names is not None else {}
+    found, optional = contracts.problems(args.fmu, role, mapping)
     for line in found:
         print(f"{args.fmu.name}: {line}")
     for line in optional:

@@ -10,6 +10,7 @@ lack (``optional`` inputs: left unconnected). Extra variables are welcome.
 from __future__ import annotations
 
 import json
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -17,6 +18,7 @@ from typing import Any
 from . import files, fmi, paths
 from .errors import InputError
 from .fmu_files import model_description
+from .names import renamed
 
 FORMAT = "cosim-contracts/1"
 FILE = "contracts.json"
@@ -103,10 +105,12 @@ def _roles(value: Any) -> dict[str, RoleContract]:
     return roles
 
 
-def problems(fmu: Path, role: RoleContract) -> tuple[list[str], list[str]]:
-    """Every way ``fmu`` departs from ``role`` (empty: it honours it), and the optional
-    variables it lacks (allowed; reported)."""
-    md = model_description(Path(fmu), InputError)
+def problems(
+    fmu: Path, role: RoleContract, names: Mapping[str, str] | None = None
+) -> tuple[list[str], list[str]]:
+    """Every way ``fmu`` (seen through the names map ``names``) departs from ``role``
+    (empty: it honours it), and the optional variables it lacks (allowed; reported)."""
+    md = renamed(model_description(Path(fmu), InputError), names or {}, f"FMU {fmu}")
     found = []
     have = {v.name: v for v in md.modelVariables}
     for name, (causality, kind) in role.required.items():

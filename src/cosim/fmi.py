@@ -1,4 +1,5 @@
-"""The FMI versions the master runs, 2.0 and 3.0 co-simulation, behind one set of calls.
+"""The FMI versions the master runs, 2.0 and 3.0 (co-simulation and Model Exchange), behind
+one set of calls.
 
 Everything that differs between the two is here: the binaries folder, the fmpy class and
 how it is instantiated (FMI 2.0 takes one callback struct, FMI 3.0 one log callback per
@@ -17,9 +18,11 @@ from typing import Any
 
 import fmpy
 from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import FMU2Slave, fmi2LastSuccessfulTime, fmi2Terminated
-from fmpy.fmi3 import FMU3Slave, fmi3Boolean, fmi3Float64
+from fmpy.fmi2 import FMU2Model, FMU2Slave, fmi2LastSuccessfulTime, fmi2Terminated
+from fmpy.fmi3 import FMU3Model, FMU3Slave, fmi3Boolean, fmi3Float64
 from fmpy.model_description import ModelDescription, ScalarVariable
+
+from .integration import CO_SIMULATION, MODEL_EXCHANGE
 
 #: The C type each FMI 3.0 type is read into (FMI 3.0's Enumeration is an Int64).
 _FMI3_CTYPES: dict[str, Any] = {
@@ -108,13 +111,22 @@ class Api:
     set_real: str
     do_step: str
 
-    def slave(self, md: ModelDescription, unzipdir: str, name: str) -> Any:
-        """The fmpy object of one instance (not yet instantiated)."""
-        cls = FMU2Slave if self.version == "2.0" else FMU3Slave
+    def slave(
+        self, md: ModelDescription, unzipdir: str, name: str, interface: str = CO_SIMULATION
+    ) -> Any:
+        """The fmpy object of one instance (not yet instantiated): FMU2Slave/FMU3Slave,
+        or for Model Exchange FMU2Model/FMU3Model."""
+        exchange = interface == MODEL_EXCHANGE
+        cls = {
+            ("2.0", False): FMU2Slave,
+            ("2.0", True): FMU2Model,
+            ("3.0", False): FMU3Slave,
+            ("3.0", True): FMU3Model,
+        }[(self.version, exchange)]
         return cls(
             guid=md.guid,
             unzipDirectory=unzipdir,
-            modelIdentifier=md.coSimulation.modelIdentifier,
+            modelIdentifier=model_identifier(md, interface),
             instanceName=name,
         )
 
@@ -128,6 +140,9 @@ class Api:
         def log(env, status, category, message) -> None:
             logger(int(status), message.decode(errors="replace") if message else "")
 
+        if isinstance(slave, FMU3Model):
+            slave.instantiate(loggingOn=True, logMessage=log)
+            return
         slave.instantiate(
             loggingOn=True, eventModeUsed=False, earlyReturnAllowed=False, logMessage=log
         )
@@ -234,7 +249,7 @@ def free_instance(slave: Any) -> None:
     """Free the instance (either version), keeping its library loaded: unloading a
     pythonfmu library while the shared interpreter still holds objects it made corrupted
     the heap at exit."""
-    name = "fmi3FreeInstance" if isinstance(slave, FMU3Slave) else "fmi2FreeInstance"
+    name = "fmi3FreeInstance" if isinstance(slave, FMU3Slave | FMU3Model) else "fmi2FreeInstance"
     getattr(slave, name)(slave.component)
 
 
@@ -243,22 +258,36 @@ def call(inst_api: Api, fmi2: str, fmi3: str) -> str:
     return fmi2 if inst_api.version == "2.0" else fmi3
 
 
+def interfaces(md: ModelDescription) -> list[str]:
+    """The interfaces the FMU offers that the master runs, co-simulation first."""
+    return [
+        name
+        for name, part in ((CO_SIMULATION, md.coSimulation), (MODEL_EXCHANGE, md.modelExchange))
+        if part is not None
+    ]
+
+
+def chosen_interface(md: ModelDescription, wanted: str | None) -> str | None:
+    """The interface a component runs: ``wanted`` if the FMU offers it (None if not),
+    else co-simulation when offered, else Model Exchange."""
+    offered = interfaces(md)
+    if wanted is not None:
+        return wanted if wanted in offered else None
+    return offered[0] if offered else None
+
+
+def model_identifier(md: ModelDescription, interface: str) -> str:
+    """The library name of the FMU's ``interface``."""
+    part = md.coSimulation if interface == CO_SIMULATION else md.modelExchange
+    return str(part.modelIdentifier)
+
+
 def unsupported(md: ModelDescription) -> str | None:
-    """What the FMU needs that this master cannot do, or None: co-simulation (not only
-    Model Exchange or Scheduled Execution), and in FMI 3.0 no clocks and no arrays."""
-    if md.coSimulation is None:
-        offered = [
-            label
-            for label, part in (
-                ("Model Exchange", md.modelExchange),
-                ("Scheduled Execution", md.scheduledExecution),
-            )
-            if part is not None
-        ]
-        return (
-            f"offers only {' and '.join(offered) or 'no interface'}; the master runs "
-            "co-simulation FMUs"
-        )
+    """What the FMU needs that this master cannot do, or None: co-simulation or Model
+    Exchange (not only Scheduled Execution), and in FMI 3.0 no clocks and no arrays."""
+    if not interfaces(md):
+        offered = "Scheduled Execution" if md.scheduledExecution is not None else "no interface"
+        return f"offers only {offered}; the master runs co-simulation and Model Exchange FMUs"
     clocks = [v.name for v in md.modelVariables if v.type == "Clock" or v.clocks]
     if clocks:
         return (

@@ -1,5 +1,6 @@
 """Reading an FMU file's model description: the one check that a file is a usable FMU
-(FMI 2.0 or 3.0 co-simulation, with nothing this master cannot run: :mod:`cosim.fmi`)."""
+(FMI 2.0 or 3.0, co-simulation or Model Exchange, with nothing this master cannot run:
+:mod:`cosim.fmi`)."""
 
 from __future__ import annotations
 
@@ -30,7 +31,7 @@ UNSUPPORTED_LAYERED = {
 def model_description(
     path: Path, error: type[CosimError] = ResourceError, owner: str = ""
 ) -> ModelDescription:
-    """The model description of the FMI 2.0 or 3.0 co-simulation FMU at ``path``, or
+    """The model description of the FMI 2.0 or 3.0 FMU at ``path``, or
     ``error`` naming why not (missing, unreadable, another FMI version or kind, or what an
     FMI 3.0 FMU needs that the master lacks). ``owner`` (e.g.
     ``of component 'x'``) goes into the message."""
@@ -73,9 +74,7 @@ def model_description(
     except Exception as exc:  # fmpy raises plain Exceptions for broken archives
         raise error(f"{label} is not a readable FMU: {exc}") from None
     if major(md) is None:
-        raise error(
-            f"{label} is FMI {md.fmiVersion}: the master runs FMI 2.0 and 3.0 co-simulation FMUs"
-        )
+        raise error(f"{label} is FMI {md.fmiVersion}: the master runs FMI 2.0 and 3.0 FMUs")
     problem = unsupported(md)
     if problem:
         raise error(f"{label} is FMI {md.fmiVersion} but {problem}")

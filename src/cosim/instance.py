@@ -26,6 +26,7 @@ from fmpy.model_description import ModelDescription, ScalarVariable
 
 from .errors import SimulationError
 from .fmi import Api, api
+from .integration import CO_SIMULATION
 from .scenario import Component
 
 
@@ -64,6 +65,7 @@ class Instance:
     reusable: bool = True
     #: (raw getter, vrs, count, pointer into a typed buffer, value tail) per typed getter
     typed_reads: list[tuple[Any, Any, int, Any, tuple]] = field(default_factory=list)
+    interface: str = CO_SIMULATION  # or MODEL_EXCHANGE (cosim.model_exchange)
 
     @property
     def name(self) -> str:
@@ -92,10 +94,19 @@ class Instance:
         calls, dll = self.api, self.slave.dll
         self.handle = self.slave.component
         self.names = (calls.set_real, calls.do_step, calls.get_real)
-        self.c_set, self.c_step, self.c_get = (getattr(dll, n) for n in self.names)
+        self.c_set, self.c_get = getattr(dll, calls.set_real), getattr(dll, calls.get_real)
         self.set_tail, self.get_tail = calls.value_tail(self.n_in), calls.value_tail(self.n_out)
-        #: and FMI 3.0's terminateSimulation flag and lastSuccessfulTime, set in a step
-        self.step_tail, self.terminate_flag, self.reached = calls.step_tail()
+        self.attach_step(dll)
+
+    def attach_step(self, dll: Any) -> None:
+        """Take the raw step function, its arguments, and FMI 3.0's terminateSimulation
+        flag and lastSuccessfulTime (set in a step)."""
+        self.c_step = getattr(dll, self.api.do_step)
+        self.step_tail, self.terminate_flag, self.reached = self.api.step_tail()
+
+    def start_continuous(self, t0: float, stop: float) -> None:
+        """After initialization: nothing for a co-simulation FMU (Model Exchange: see
+        :mod:`cosim.model_exchange`)."""
 
     def attach_typed(self, groups: list[tuple[str, list[int], ctypes.Array, int]]) -> None:
         """Bind the typed reads: per getter, its value references and the typed buffer

@@ -165,7 +165,7 @@ class InstancePool:
             free_instance(slave)
 
     def _key(self, inst: Instance) -> tuple:
-        return (inst.unzipdir, inst.name)
+        return (inst.unzipdir, inst.name, inst.interface)
 
     def abandon(self, unzipdir: str) -> None:
         """Forget (never call again) the idle instances of an FMU that returned fmi2Fatal."""

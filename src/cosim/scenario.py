@@ -17,10 +17,12 @@ from dataclasses import replace as dataclass_replace
 from pathlib import Path
 from typing import Any
 
-from . import events, files, inputs, paths, plugins
+from . import events, files, inputs, integration, paths, plugins
+from . import names as names_module
 from .errors import InputError
 from .events import Event
 from .inputs import InputTable
+from .integration import Solver
 from .parameters import (
     ParameterSet,
     ParameterValue,
@@ -53,7 +55,7 @@ _TOP_KEYS = {
     "events",
     "inputs",
 }
-_COMPONENT_KEYS = {"fmu", "parameters", "role"}
+_COMPONENT_KEYS = {"fmu", "parameters", "role", "interface", "solver", "names"}
 _CONNECTION_KEYS = {"from", "to", "variables", "to_variables"}
 
 
@@ -67,6 +69,11 @@ class Component:
     replaced: bool = False  # FMU swapped in from the command line (lenient parameters)
     origin: dict[str, str] = field(default_factory=dict)  # parameter -> layer that set it
     role: str | None = None  # the part it plays, named by the scenario (--replace ROLE=FMU)
+    interface: str | None = None  # co-simulation or model-exchange; None: CS if offered
+    solver: Solver = field(default_factory=Solver)  # a Model Exchange component's
+    #: scenario name -> the FMU's variable name ("": none) (cosim.names), and where from
+    names: dict[str, str] = field(default_factory=dict)
+    names_from: str = ""
 
     def updated(self, values: dict[str, ParameterValue], layer: str) -> Component:
         """This component with ``values`` set on top, each recorded as set by ``layer``."""
@@ -181,24 +188,46 @@ class Scenario:
     def replaced(self, name: str, fmu: Path) -> Scenario:
         """The components playing the role ``name`` (or, if none does, the component called
         ``name``) run ``fmu`` instead; the scenario's values for parameters it lacks are
-        dropped with a warning (:func:`cosim.checks.typed_parameters`)."""
+        dropped with a warning (:func:`cosim.checks.typed_parameters`). The new FMU's
+        interface is its own (co-simulation if it offers it), and a names map of the old
+        one is dropped: it described that FMU."""
         if not (fmu.suffix == ".fmu" or len(fmu.parts) > 1):  # a bare name, as in scenarios
             fmu = paths.fmu_dir() / f"{fmu}.fmu"
+        names = self._chosen(name, "--replace")
+        return dataclass_replace(
+            self,
+            components=tuple(
+                dataclass_replace(c, fmu=fmu, replaced=True, interface=None, names={})
+                if c.name in names
+                else c
+                for c in self.components
+            ),
+        )
+
+    def _chosen(self, name: str, option: str) -> set[str]:
+        """The components playing the role ``name`` or, if none does, the one called so."""
         chosen = [c for c in self.components if c.role == name] or [
             c for c in self.components if c.name == name
         ]
         if not chosen:
             roles = sorted({c.role for c in self.components if c.role})
             raise InputError(
-                f"scenario {self.name}: --replace {name}: no component plays the role or is "
+                f"scenario {self.name}: {option} {name}: no component plays the role or is "
                 f"called {name!r} (roles: {', '.join(roles) or 'none'}; components: "
                 f"{', '.join(c.name for c in self.components)})"
             )
-        names = {c.name for c in chosen}
+        return {c.name for c in chosen}
+
+    def with_names(self, name: str, names: dict[str, str], source: str) -> Scenario:
+        """The components playing the role ``name`` (or called ``name``) see their FMU's
+        variables through the map ``names`` (:mod:`cosim.names`), read from ``source``."""
+        chosen = self._chosen(name, "--names")
         return dataclass_replace(
             self,
             components=tuple(
-                dataclass_replace(c, fmu=fmu, replaced=True) if c.name in names else c
+                dataclass_replace(c, names=dict(names), names_from=source)
+                if c.name in chosen
+                else c
                 for c in self.components
             ),
         )
@@ -574,6 +603,13 @@ def load(reference: str | Path) -> Scenario:
             params,
             origin=dict.fromkeys(params, "scenario"),
             role=role,
+            interface=(
+                integration.interface(spec["interface"], f"{cwhere}.interface")
+                if "interface" in spec
+                else None
+            ),
+            solver=integration.solver(spec.get("solver", {}), f"{cwhere}.solver"),
+            **_names(spec.get("names"), f"{cwhere}.names", path.parent, digest),
         )
     if not components:
         raise InputError(f"{where}: no components")
@@ -690,3 +726,20 @@ def _controller_sets(
             raise InputError(f"{where}: {name!r} is outside the scenario's folder")
         sets.append(read_ssv(path, layer=f"controller {controller}: {name}", digest=digest))
     return tuple(sets)
+
+
+def _names(value: Any, where: str, base: Path, digest) -> dict[str, Any]:
+    """A component's ``names``: a table, or a TOML file beside the scenario (its content is
+    part of the scenario's digest)."""
+    if value is None:
+        return {}
+    if isinstance(value, str):
+        file = (base / value).resolve()
+        data = files.read_bounded(file, "text", f"{where}: names file")
+        digest.update(data)
+        try:
+            text = data.decode("utf-8-sig")
+        except UnicodeDecodeError:
+            raise InputError(f"{where}: names file {file} is not UTF-8 text") from None
+        return {"names": names_module.parse(text, f"{where}: {file}"), "names_from": str(file)}
+    return {"names": names_module.checked(value, where), "names_from": "scenario"}

@@ -14,6 +14,7 @@ String and Binary outputs are named in one warning and not recorded.
 
 from __future__ import annotations
 
+import re
 import shutil
 import sys
 from collections.abc import Callable
@@ -29,9 +30,22 @@ from fmpy.model_description import ScalarVariable
 from . import pythonfmu_guards as guards
 from .checks import connection_error, input_columns, record_error, typed_parameters
 from .errors import InputError, ResourceError, SimulationError
-from .fmi import api, call, free_instance, is_real, recordable, typed_getter
+from .fmi import (
+    api,
+    call,
+    chosen_interface,
+    free_instance,
+    interfaces,
+    is_real,
+    model_identifier,
+    recordable,
+    typed_getter,
+)
 from .input_feed import Feed, signals
 from .instance import Instance, StepFailed, fmi_error, last_log
+from .integration import MODEL_EXCHANGE
+from .model_exchange import ModelExchangeInstance
+from .names import renamed
 from .parameters import ParameterValue
 from .pool import Callbacks, InstancePool, extract, keep_forever
 from .scenario import Component, Scenario
@@ -104,7 +118,13 @@ class System:
             self.stack.callback(shutil.rmtree, unzipdir, True)
             self.stack.callback(guards.forget_resources, unzipdir)
         platform = api(md).platform
-        library = f"{md.coSimulation.modelIdentifier}{LIBRARY_SUFFIX}"
+        interface = chosen_interface(md, component.interface)
+        if interface is None:
+            raise ResourceError(
+                f"FMU {component.fmu} of component {component.name!r} offers no "
+                f"{component.interface} interface (it offers: {', '.join(interfaces(md))})"
+            )
+        library = f"{model_identifier(md, interface)}{LIBRARY_SUFFIX}"
         binary = Path(unzipdir) / "binaries" / platform / library
         if not binary.is_file():
             found = sorted(p.name for p in (Path(unzipdir) / "binaries").glob("*")) or ["none"]
@@ -112,6 +132,7 @@ class System:
                 f"FMU {component.fmu} (FMI {md.fmiVersion}) has no binary for {platform} "
                 f"(it has: {', '.join(found)})"
             )
+        md = renamed(md, component.names, f"component {component.name} (FMU {component.fmu})")
         variables = {v.name: v for v in md.modelVariables}
         outputs = [v for v in md.modelVariables if v.causality == "output" and is_real(v)]
         typed = [
@@ -119,7 +140,10 @@ class System:
             for v in md.modelVariables
             if v.causality == "output" and not is_real(v) and recordable(v)
         ]
-        return Instance(component, md, unzipdir, variables, outputs, typed=typed)
+        kind = ModelExchangeInstance if interface == MODEL_EXCHANGE else Instance
+        if interface == MODEL_EXCHANGE and component.solver.step is not None:
+            component.solver.substeps(self.scenario.step_size, f"component {component.name}")
+        return kind(component, md, unzipdir, variables, outputs, typed=typed, interface=interface)
 
     def _wire(self) -> tuple[list[tuple[str, str]], np.ndarray, dict[tuple[str, str], int]]:
         """Check the connections; bind each instance's buffers; return the recorded columns,
@@ -225,7 +249,8 @@ class System:
             "fmus": {
                 i.name: {
                     "file": str(i.component.fmu),
-                    "modelIdentifier": i.md.coSimulation.modelIdentifier,
+                    "modelIdentifier": model_identifier(i.md, i.interface),
+                    "interface": i.interface,
                     "fmiVersion": i.md.fmiVersion,
                     "guid": i.md.guid,
                     "version": i.md.version,
@@ -233,6 +258,16 @@ class System:
                     "parameters": dict(i.component.parameters),
                     "set_by": {p: i.component.set_by(p) for p in i.component.parameters},
                 }
+                | (
+                    {"solver": i.component.solver.describe()}
+                    if i.interface == MODEL_EXCHANGE
+                    else {}
+                )
+                | (
+                    {"names": dict(i.component.names), "names_from": i.component.names_from}
+                    if i.component.names
+                    else {}
+                )
                 for i in self.instances
             },
         } | ({"inputs": [table.describe() for table in sc.inputs]} if sc.inputs else {})
@@ -266,11 +301,23 @@ class System:
                     "module names (build.py does) or run them in separate processes"
                 )
             calls = inst.api
-            slave = calls.slave(inst.md, inst.unzipdir, inst.name)
+            try:
+                slave = calls.slave(inst.md, inst.unzipdir, inst.name, inst.interface)
+            except (AttributeError, OSError) as exc:  # a function its interface needs lacks
+                raise ResourceError(
+                    f"FMU {inst.component.fmu} ({inst.name}): its library cannot serve its "
+                    f"{inst.interface} interface: {_lacking(exc)}"
+                ) from None
             try:
                 calls.instantiate(slave, callbacks.functions, callbacks.logger(inst.name))
             except Exception as exc:
-                name = call(calls, "fmi2Instantiate", "fmi3InstantiateCoSimulation")
+                name = call(
+                    calls,
+                    "fmi2Instantiate",
+                    "fmi3InstantiateModelExchange"
+                    if inst.interface == MODEL_EXCHANGE
+                    else "fmi3InstantiateCoSimulation",
+                )
                 raise SimulationError(f"{inst.name}: {name} failed: {exc}") from None
             if self.pool is not None:
                 self.pool.instantiated += 1
@@ -363,7 +410,7 @@ class System:
                 )
             each(
                 ("fmi2ExitInitializationMode", "fmi3ExitInitializationMode"),
-                lambda i: i.slave.exitInitializationMode(),
+                lambda i: (i.slave.exitInitializationMode(), i.start_continuous(t, stop)),
             )
             each(get, Instance.get_outputs)
         except FMICallException as exc:
@@ -415,3 +462,9 @@ class System:
             self.pool.give_back(inst, slave)
         else:
             free_instance(slave)
+
+
+def _lacking(exc: Exception) -> str:
+    """What a library lacks, from the loader's message (without the extracted path)."""
+    found = re.search(r"undefined symbol: (\w+)", str(exc))
+    return f"it lacks {found.group(1)}" if found else " ".join(str(exc).split())

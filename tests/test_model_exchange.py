@@ -1,0 +1,230 @@
+"""Model Exchange components: FMUs the master integrates itself (cosim.model_exchange).
+
+Without connected inputs a Model Exchange component is FMPy's ``simulateME`` call for call,
+so on the Modelica Reference FMUs (C, built with their CMake) the run must equal
+``fmpy.simulate_fmu(..., fmi_type="ModelExchange")`` bit for bit: VanDerPol (stiff-ish, no
+events) and BouncingBall (state events), FMI 2.0 and 3.0. With inputs (the foreign plant in
+a closed loop) the accuracy is stated in docs/own-plant.md and checked in test_names.py.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import run_cli
+from fmpy import simulate_fmu
+
+from cosim import api
+
+HERE = Path(__file__).parent / "reference_fmus"
+#: model -> (stop time, step) of its reference result
+MODELS = {"VanDerPol": (20.0, 0.01), "BouncingBall": (3.0, 0.01), "Dahlquist": (10.0, 0.1)}
+
+
+def _scenario(folder: Path, version: str, model: str, component: str = "") -> Path:
+    fmu = folder / f"{model}.fmu"
+    fmu.write_bytes((HERE / version / f"{model}.fmu").read_bytes())
+    stop, step = MODELS[model]
+    path = folder / f"{model}.toml"
+    path.write_text(
+        f'stop_time = {stop!r}\nstep_size = {step!r}\n[components.m]\nfmu = "{model}.fmu"\n'
+        + (component or 'interface = "model-exchange"\n')
+    )
+    return path
+
+
+def _fmpy(fmu: Path, model: str, **options) -> np.ndarray:
+    stop, step = MODELS[model]
+    return simulate_fmu(
+        str(fmu),
+        fmi_type="ModelExchange",
+        stop_time=stop,
+        output_interval=step,
+        step_size=step,
+        record_events=False,
+        **options,
+    )
+
+
+@pytest.mark.parametrize("version", ("2.0", "3.0"))
+@pytest.mark.parametrize("model", sorted(MODELS))
+def test_without_inputs_a_model_exchange_fmu_equals_fmpy_bit_for_bit(version, model, tmp_path):
+    out, warnings = api.run_to_csv(_scenario(tmp_path, version, model), tmp_path / "o.csv")
+    ours = np.genfromtxt(out, delimiter=",", names=True)
+    theirs = _fmpy(tmp_path / f"{model}.fmu", model)
+    assert warnings == []
+    assert len(ours) == len(theirs) == round(MODELS[model][0] / MODELS[model][1]) + 1
+    assert np.array_equal(ours["time"], theirs["time"])
+    compared = [n for n in theirs.dtype.names if n != "time"]
+    assert compared and set(compared) <= set(ours.dtype.names)
+    for name in compared:
+        assert np.array_equal(ours[name], theirs[name].astype(float)), name
+    sidecar = json.loads(out.with_suffix(".json").read_text())
+    assert sidecar["fmus"]["m"]["interface"] == "model-exchange"
+    assert sidecar["fmus"]["m"]["solver"] == {"method": "cvode", "relative_tolerance": 1e-5}
+
+
+def test_the_relative_tolerance_is_the_scenarios_and_matches_fmpys(tmp_path):
+    sc = _scenario(
+        tmp_path,
+        "2.0",
+        "VanDerPol",
+        'interface = "model-exchange"\nsolver = { method = "cvode", relative_tolerance = 1e-8 }\n',
+    )
+    out, _ = api.run_to_csv(sc, tmp_path / "o.csv")
+    ours = np.genfromtxt(out, delimiter=",", names=True)
+    theirs = _fmpy(tmp_path / "VanDerPol.fmu", "VanDerPol", relative_tolerance=1e-8)
+    default = _fmpy(tmp_path / "VanDerPol.fmu", "VanDerPol")
+    assert np.array_equal(ours["x0"], theirs["x0"])
+    assert not np.array_equal(ours["x0"], default["x0"])  # the tolerance did change it
+
+
+def test_bouncing_ball_events_are_found_and_each_bounce_restarts_the_solver(tmp_path):
+    """The ball bounces (h crosses 0, v changes sign) in both FMI versions alike."""
+    runs = []
+    for version in ("2.0", "3.0"):
+        folder = tmp_path / version
+        folder.mkdir()
+        out, _ = api.run_to_csv(_scenario(folder, version, "BouncingBall"), folder / "o.csv")
+        runs.append(np.genfromtxt(out, delimiter=",", names=True))
+    for run in runs:
+        bounces = np.flatnonzero((run["v"][:-1] < 0) & (run["v"][1:] > 0))
+        assert len(bounces) >= 3
+        assert run["h"].min() > -1e-3  # the state event is located, not stepped over
+    assert np.array_equal(runs[0]["h"], runs[1]["h"])
+
+
+@pytest.mark.parametrize("method,bound", [("rk4", 1e-9), ("euler", 2e-2)])
+def test_a_fixed_step_method_integrates_to_its_order(method, bound, tmp_path):
+    """Dahlquist (x' = -k x, k = 1, x(0) = 1) at 0.1 s: RK4's error ~1e-7, Euler's ~2e-2,
+    against the exact exp(-t)."""
+    sc = _scenario(
+        tmp_path,
+        "2.0",
+        "Dahlquist",
+        f'interface = "model-exchange"\nsolver = {{ method = "{method}", step = 0.01 }}\n',
+    )
+    out, _ = api.run_to_csv(sc, tmp_path / "o.csv")
+    run = np.genfromtxt(out, delimiter=",", names=True)
+    error = np.abs(run["x"] - np.exp(-run["time"])).max()
+    assert error < bound
+    assert error > bound / 1e3  # and it is that method: not exact
+    sidecar = json.loads(out.with_suffix(".json").read_text())
+    assert sidecar["fmus"]["m"]["solver"] == {"method": method, "step": 0.01}
+
+
+def test_an_fmu_offering_both_runs_as_co_simulation_unless_told(tmp_path):
+    sc = _scenario(tmp_path, "2.0", "VanDerPol", "\n")
+    out, _ = api.run_to_csv(sc, tmp_path / "o.csv")
+    assert json.loads(out.with_suffix(".json").read_text())["fmus"]["m"]["interface"] == (
+        "co-simulation"
+    )
+
+
+_CO_SIMULATION = re.compile(r"<CoSimulation\b[^>]*/>|<CoSimulation\b.*?</CoSimulation>", re.S)
+
+
+def _me_only(source: Path, out: Path, replacement: str = "") -> Path:
+    """``source`` with its <CoSimulation> element replaced in its model description."""
+    with zipfile.ZipFile(source) as archive:
+        entries = {n: archive.read(n) for n in archive.namelist()}
+    text = entries["modelDescription.xml"].decode()
+    entries["modelDescription.xml"] = _CO_SIMULATION.sub(replacement, text, count=1).encode()
+    with zipfile.ZipFile(out, "w") as archive:
+        for name, data in entries.items():
+            archive.writestr(name, data)
+    return out
+
+
+@pytest.mark.parametrize("version", ("2.0", "3.0"))
+def test_an_fmu_offering_only_model_exchange_runs_as_such(version, tmp_path):
+    _me_only(HERE / version / "VanDerPol.fmu", tmp_path / "VanDerPol.fmu")
+    path = tmp_path / "v.toml"
+    path.write_text('stop_time = 2.0\nstep_size = 0.01\n[components.m]\nfmu = "VanDerPol.fmu"\n')
+    out, _ = api.run_to_csv(path, tmp_path / "o.csv")
+    ours = np.genfromtxt(out, delimiter=",", names=True)
+    theirs = simulate_fmu(
+        str(tmp_path / "VanDerPol.fmu"), stop_time=2.0, output_interval=0.01, step_size=0.01
+    )
+    assert np.array_equal(ours["x0"], theirs["x0"])
+
+
+BAD_SOLVERS = {
+    'solver = { method = "dopri" }': "solver.method must be one of 'cvode', 'euler', 'rk4'",
+    'solver = { method = "cvode", step = 0.1 }': "unknown key 'step' for method 'cvode'",
+    'solver = { method = "rk4", relative_tolerance = 1e-6 }': "unknown key 'relative_tolerance'",
+    "solver = { relative_tolerance = 0 }": "relative_tolerance must be a number in (0, 1)",
+    'solver = { relative_tolerance = "tight" }': "relative_tolerance must be a number in (0, 1)",
+    'solver = { method = "euler", step = -1 }': "step must be a positive number of seconds",
+    'solver = { method = "euler", step = 0.003 }': "solver step 0.003 does not divide",
+    'solver = "cvode"': "solver must be a table",
+    'interface = "scheduled-execution"': "interface must be one of",
+}
+
+
+@pytest.mark.parametrize("line", sorted(BAD_SOLVERS))
+def test_a_bad_interface_or_solver_is_one_line_and_exit_2(line, tmp_path):
+    sc = _scenario(tmp_path, "2.0", "VanDerPol", f'interface = "model-exchange"\n{line}\n')
+    if line.startswith("interface"):
+        sc.write_text(sc.read_text().replace('interface = "model-exchange"\n', ""))
+    done = run_cli("run", str(sc), "--out", str(tmp_path / "o.csv"))
+    assert done.returncode == 2, done.stderr
+    assert done.stderr.count("\n") == 1 and BAD_SOLVERS[line] in done.stderr, done.stderr
+    assert not (tmp_path / "o.csv").exists()
+
+
+def test_asking_for_an_interface_the_fmu_lacks_is_one_line_and_exit_2(tmp_path):
+    _me_only(HERE / "2.0" / "VanDerPol.fmu", tmp_path / "VanDerPol.fmu")
+    path = tmp_path / "v.toml"
+    path.write_text(
+        'stop_time = 2.0\nstep_size = 0.01\n[components.m]\nfmu = "VanDerPol.fmu"\n'
+        'interface = "co-simulation"\n'
+    )
+    done = run_cli("run", str(path), "--out", str(tmp_path / "o.csv"))
+    assert done.returncode == 2
+    assert "offers no co-simulation interface (it offers: model-exchange)" in done.stderr
+    assert done.stderr.count("\n") == 1
+
+
+def test_a_library_without_the_model_exchange_functions_is_one_line_and_exit_2(fmu_dir, tmp_path):
+    """A pythonfmu FMU whose description claims Model Exchange: its library has none of it."""
+    bad = _me_only(
+        fmu_dir / "AUVPlant.fmu",
+        tmp_path / "bad.fmu",
+        '<ModelExchange modelIdentifier="AUVPlant"/>',
+    )
+    done = run_cli("run", "helix", "--replace", f"plant={bad}", "--out", str(tmp_path / "o.csv"))
+    assert done.returncode == 2, done.stderr
+    assert done.stderr.count("\n") == 1
+    assert "its library cannot serve its model-exchange interface: it lacks fmi2" in done.stderr
+    assert not (tmp_path / "o.csv").exists()
+
+
+def test_a_model_that_cannot_be_integrated_fails_in_one_line_with_exit_1(foreign_plants, tmp_path):
+    """A plant of zero surge inertia: its derivative is infinite, CVode gives up."""
+    done = run_cli(
+        "run",
+        "helix",
+        "--plant",
+        str(foreign_plants["me2"]),
+        "--names",
+        f"plant={Path(__file__).parent / 'foreign_plant' / 'names.toml'}",
+        "--set",
+        "plant.m11=0",
+        "--stop",
+        "2",
+        "--out",
+        str(tmp_path / "o.csv"),
+        process=True,
+    )
+    assert done.returncode == 1, done.stderr
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in done.stderr, done.stderr
+    assert lines[0].startswith("cosim: error: plant: CVode failed (flag -4): At t = 0")
+    assert done.stdout == ""
+    assert not (tmp_path / "o.csv").exists()

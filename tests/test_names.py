@@ -1,0 +1,230 @@
+"""Name maps (cosim.names): a plant named otherwise runs the paper scenarios unchanged.
+
+The foreign plant (tests/foreign_plant: C, Modelica-style names ``eta[1]`` ... ``cmd[4]``,
+Model Exchange) swaps into both paper scenarios with ``--plant FMU --names plant=MAP``; it
+must keep the scenario's header and follow the project's own plant's path: within 1e-9 m
+at the same scheme (RK4 at the macro step), within 1 mm with CVode at 1e-7, and within the
+stated 6 mm with CVode at FMPy's default 1e-5 (measured 5.1 mm; docs/own-plant.md).
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from conftest import run_cli
+from fmpy import read_model_description
+
+from cosim import names
+from cosim.errors import InputError
+
+MAP = Path(__file__).parent / "foreign_plant" / "names.toml"
+VANDERPOL = Path(__file__).parent / "reference_fmus" / "2.0" / "VanDerPol.fmu"
+
+
+# ---------------------------------------------------------------------------- unit --
+def _vanderpol():
+    return read_model_description(str(VANDERPOL))
+
+
+def test_a_map_renames_its_targets_and_passes_the_rest_through():
+    md = _vanderpol()
+    seen = names.renamed(md, {"position": "x0", "speed": "x1"}, "m")
+    assert [v.name for v in seen.modelVariables] == [
+        "time",
+        "position",
+        "der(x0)",
+        "speed",
+        "der(x1)",
+        "mu",
+    ]
+    assert [v.valueReference for v in seen.modelVariables] == [
+        v.valueReference for v in md.modelVariables
+    ]
+    assert md.modelVariables[1].name == "x0"  # the FMU's own description is unchanged
+
+
+def test_an_empty_target_hides_a_variable_of_that_name():
+    seen = names.renamed(_vanderpol(), {"mu": ""}, "m")
+    assert "mu" not in [v.name for v in seen.modelVariables]
+
+
+@pytest.mark.parametrize(
+    "mapping,message",
+    [
+        ({"x": "eta[1]"}, "names map x = 'eta[1]', but the FMU has no variable 'eta[1]'"),
+        ({"x": "X0"}, "(did you mean 'x0'?)"),
+        ({"a": "x0", "b": "x0"}, "names map both a and b to 'x0'"),
+        ({"x1": "x0"}, "the FMU has a variable 'x1' too: map that one to another name"),
+    ],
+)
+def test_a_map_that_cannot_be_is_refused_naming_why(mapping, message):
+    with pytest.raises(InputError) as caught:
+        names.renamed(_vanderpol(), mapping, "component m (FMU VanDerPol.fmu)")
+    assert message in str(caught.value)
+    assert str(caught.value).startswith("component m (FMU VanDerPol.fmu): ")
+
+
+def test_a_swap_of_two_names_is_a_valid_map():
+    seen = names.renamed(_vanderpol(), {"x1": "x0", "x0": "x1"}, "m")
+    by_name = {v.name: v.valueReference for v in seen.modelVariables}
+    assert by_name["x1"] == 1 and by_name["x0"] == 3
+
+
+@pytest.mark.parametrize(
+    "text,message",
+    [
+        ("x = 1", "x must be the FMU's variable name as a string"),
+        ("x = [1, 2]", "x must be the FMU's variable name as a string"),
+        ("[plant]\nx = 'eta[1]'", "plant must be the FMU's variable name as a string"),
+        ("x = ' eta'", "is not a variable name"),
+        ("x = = 1", "is not TOML"),
+    ],
+)
+def test_a_bad_names_file_is_refused(text, message):
+    with pytest.raises(InputError, match="names"):
+        names.parse(text, "--names plant: names.toml")
+    with pytest.raises(InputError) as caught:
+        names.parse(text, "w")
+    assert message in str(caught.value)
+
+
+# ------------------------------------------------------------ the foreign plant --
+def _path_gap(ours: Path, theirs: Path) -> float:
+    a, b = pd.read_csv(ours), pd.read_csv(theirs)
+    assert list(a.columns) == list(b.columns) and len(a) == len(b)
+    return float(np.sqrt((a.x - b.x) ** 2 + (a.y - b.y) ** 2 + (a.z - b.z) ** 2).max())
+
+
+@pytest.fixture(scope="module")
+def own_runs(fmu_dir, tmp_path_factory) -> dict[str, Path]:
+    folder = tmp_path_factory.mktemp("own")
+    out = {}
+    for name in ("helix", "broken-line"):
+        done = run_cli("run", name, "--out", str(folder / f"{name}.csv"), "--quiet")
+        assert done.returncode == 0, done.stderr
+        out[name] = folder / f"{name}.csv"
+    return out
+
+
+def _solver_scenario(folder: Path, base: str, fmu: Path, solver: str) -> Path:
+    """A scenario on ``base`` whose plant is ``fmu`` with the map and ``solver``."""
+    root = Path(__file__).parents[1] / "scenarios"
+    for name in (f"{base}.toml", "_paper.toml"):
+        shutil.copy(root / name, folder / name)
+    shutil.copy(fmu, folder / "AUV4DOF.fmu")
+    shutil.copy(MAP, folder / "names.toml")
+    path = folder / f"{base}-foreign.toml"
+    path.write_text(
+        f'base = "{base}.toml"\n[components.plant]\nfmu = "AUV4DOF.fmu"\n'
+        f'names = "names.toml"\nsolver = {solver}\n'
+    )
+    return path
+
+
+@pytest.mark.parametrize("base", ("helix", "broken-line"))
+def test_the_foreign_plant_swaps_in_with_its_map_and_keeps_the_header(
+    base, foreign_plants, own_runs, tmp_path
+):
+    out = tmp_path / "foreign.csv"
+    done = run_cli(
+        "run", base, "--plant", str(foreign_plants["me2"]), "--names", f"plant={MAP}",
+        "--out", str(out), "--quiet",
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    assert "has no parameter" not in done.stderr  # every parameter the scenario sets is mapped
+    assert _path_gap(out, own_runs[base]) < 6e-3  # CVode at 1e-5: 5.1 mm on the helix
+    sidecar = json.loads(out.with_suffix(".json").read_text())
+    plant = sidecar["fmus"]["plant"]
+    assert plant["interface"] == "model-exchange" and plant["names"]["x"] == "eta[1]"
+    assert plant["names_from"] == str(MAP.resolve())
+
+
+@pytest.mark.parametrize(
+    "solver,bound",
+    [
+        ('{ method = "rk4" }', 1e-9),  # the own plant's scheme: equal to rounding
+        ('{ method = "cvode", relative_tolerance = 1e-7 }', 1e-3),  # 0.29 mm measured
+    ],
+)
+def test_the_foreign_plant_tracks_as_the_own_plant_does(
+    solver, bound, foreign_plants, own_runs, tmp_path
+):
+    path = _solver_scenario(tmp_path, "helix", foreign_plants["me2"], solver)
+    out = tmp_path / "foreign.csv"
+    done = run_cli("run", str(path), "--out", str(out), "--quiet")
+    assert done.returncode == 0, done.stderr
+    assert _path_gap(out, own_runs["helix"]) < bound
+
+
+def test_fmi3_and_co_simulation_builds_of_the_foreign_plant_swap_in_too(
+    foreign_plants, own_runs, tmp_path
+):
+    gaps = {}
+    for key in ("me3", "both2"):
+        out = tmp_path / f"{key}.csv"
+        done = run_cli(
+            "run", "helix", "--plant", str(foreign_plants[key]), "--names", f"plant={MAP}",
+            "--out", str(out), "--quiet",
+        )  # fmt: skip
+        assert done.returncode == 0, done.stderr
+        gaps[key] = _path_gap(out, own_runs["helix"])
+        interface = json.loads(out.with_suffix(".json").read_text())["fmus"]["plant"]["interface"]
+        assert interface == ("model-exchange" if key == "me3" else "co-simulation")
+    assert gaps["me3"] < 6e-3
+    assert gaps["both2"] < 1e-3  # the framework's forward Euler at 0.1 ms
+
+
+def test_without_its_map_the_foreign_plant_is_refused_naming_what_is_missing(
+    foreign_plants, tmp_path
+):
+    done = run_cli(
+        "run", "helix", "--plant", str(foreign_plants["me2"]), "--out", str(tmp_path / "o.csv")
+    )
+    assert done.returncode == 2 and done.stderr.count("\n") == 1, done.stderr
+    assert "x" in done.stderr and not (tmp_path / "o.csv").exists()
+
+
+def test_check_with_a_map_says_what_is_still_missing(foreign_plants, fmu_dir, tmp_path):
+    plain = run_cli("check", str(foreign_plants["me2"]), "--role", "plant")
+    assert plain.returncode == 1 and "missing input T1 (Real)" in plain.stdout
+    partial = tmp_path / "partial.toml"
+    partial.write_text(MAP.read_text().replace('x = "eta[1]"\n', ""))
+    done = run_cli("check", str(foreign_plants["me2"]), "--role", "plant", "--names", str(partial))
+    assert done.returncode == 1
+    assert done.stdout.splitlines()[0] == "AUV4DOF.fmu: missing output x (Real)"
+    assert "optional: no input h1 (Real): left unconnected" in done.stdout
+    whole = run_cli("check", str(foreign_plants["me2"]), "--role", "plant", "--names", str(MAP))
+    assert whole.returncode == 0, whole.stdout
+    assert whole.stdout.strip().endswith("honours the AUVPlant contract (plant)")
+
+
+def test_a_later_replace_drops_the_map_of_the_fmu_it_replaces(foreign_plants, fmu_dir, tmp_path):
+    """A scenario whose plant is the foreign one (with its map), run with the own plant."""
+    path = _solver_scenario(tmp_path, "helix", foreign_plants["me2"], "{}")
+    out = tmp_path / "own.csv"
+    done = run_cli(
+        "run", str(path), "--replace", f"plant={fmu_dir / 'AUVPlant.fmu'}", "--stop", "1",
+        "--out", str(out), "--quiet",
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    assert "names" not in json.loads(out.with_suffix(".json").read_text())["fmus"]["plant"]
+
+
+@pytest.mark.parametrize(
+    "args,message",
+    [
+        (("--names", "plant"), "--names 'plant': give NAME=FILE"),
+        (("--names", "rudder=MAP"), "--names rudder: no component plays the role"),
+        (("--names", "plant=/nonexistent/map.toml"), "not found"),
+    ],
+)
+def test_bad_names_options_are_one_line_and_exit_2(args, message, foreign_plants, tmp_path):
+    args = tuple(a.replace("MAP", str(MAP)) for a in args)
+    done = run_cli("run", "helix", "--plant", str(foreign_plants["me2"]), *args)
+    assert done.returncode == 2 and done.stderr.count("\n") == 1, done.stderr
+    assert message in done.stderr
