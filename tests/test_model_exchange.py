@@ -11,10 +11,12 @@ from __future__ import annotations
 
 import json
 import re
+import shutil
 import zipfile
 from pathlib import Path
 
 import numpy as np
+import pyarrow.parquet as pq
 import pytest
 from conftest import run_cli
 from fmpy import simulate_fmu
@@ -228,3 +230,75 @@ def test_a_model_that_cannot_be_integrated_fails_in_one_line_with_exit_1(foreign
     assert lines[0].startswith("cosim: error: plant: CVode failed (flag -4): At t = 0")
     assert done.stdout == ""
     assert not (tmp_path / "o.csv").exists()
+
+
+@pytest.mark.parametrize("version", ("2.0", "3.0"))
+def test_input_tables_drive_a_model_exchange_fmu_as_fmpy_does(version, tmp_path):
+    """Feedthrough (every type, discrete and continuous inputs, an event in the table) as
+    Model Exchange: equal to FMPy's simulate_fmu(..., fmi_type="ModelExchange", input=...)."""
+    from test_reference_fmus import _feedthrough_table, _fmpy_input, scenario
+
+    table = _feedthrough_table(version, tmp_path)
+    sc = scenario(
+        tmp_path,
+        version,
+        "Feedthrough",
+        'interface = "model-exchange"\n\n[[inputs]]\nfile = "in.csv"\nto = "m"\n',
+    )
+    out, _ = api.run_to_csv(sc, tmp_path / "o.parquet")
+    ours = pq.read_table(out).to_pandas()
+    fmu = tmp_path / "Feedthrough.fmu"
+    theirs = simulate_fmu(
+        str(fmu),
+        fmi_type="ModelExchange",
+        stop_time=2.0,
+        output_interval=0.1,
+        step_size=0.1,
+        record_events=False,
+        input=_fmpy_input(table, fmu, version),
+    )
+    assert len(ours) == len(theirs) == 21
+    for name in ours.columns:
+        np.testing.assert_array_equal(ours[name].to_numpy(), theirs[name], err_msg=name)
+
+
+def test_a_table_driven_foreign_plant_equals_fmpy_through_its_names_map(foreign_plants, tmp_path):
+    """The C plant (seven states) driven by a table of the scenario's names T1 ... T4, with
+    a jump at t = 2: FMPy, driven by the same table under the FMU's names, bit for bit."""
+    shutil.copy(foreign_plants["me2"], tmp_path / "AUV4DOF.fmu")
+    shutil.copy(Path(__file__).parent / "foreign_plant" / "names.toml", tmp_path)
+    (tmp_path / "cmd.csv").write_text(
+        "time,T1,T2,T3,T4\n0.0,0.2,0.2,0.0,0.0\n2.0,0.6,0.1,0.3,0.3\n"
+        "2.0,-0.4,0.5,0.3,0.3\n5.0,0.0,0.0,-0.2,-0.2\n"
+    )
+    path = tmp_path / "tab.toml"
+    path.write_text(
+        'stop_time = 6.0\nstep_size = 0.1\n[components.plant]\nfmu = "AUV4DOF.fmu"\n'
+        'names = "names.toml"\nparameters = { x0 = 1.0, psi0 = 0.3 }\n'
+        '[[inputs]]\nfile = "cmd.csv"\nto = "plant"\n'
+    )
+    out, _ = api.run_to_csv(path, tmp_path / "o.csv")
+    ours = np.genfromtxt(out, delimiter=",", names=True)
+    rows = np.genfromtxt(tmp_path / "cmd.csv", delimiter=",", names=True)
+    signals = np.zeros(
+        len(rows), dtype=[("time", float)] + [(f"cmd[{i}]", float) for i in (1, 2, 3, 4)]
+    )
+    signals["time"] = rows["time"]
+    for i in (1, 2, 3, 4):
+        signals[f"cmd[{i}]"] = rows[f"T{i}"]
+    theirs = simulate_fmu(
+        str(tmp_path / "AUV4DOF.fmu"),
+        fmi_type="ModelExchange",
+        stop_time=6.0,
+        output_interval=0.1,
+        step_size=0.1,
+        record_events=False,
+        input=signals,
+        start_values={"eta_start[1]": 1.0, "eta_start[4]": 0.3},
+    )
+    pairs = {"x": "eta[1]", "y": "eta[2]", "z": "eta[3]", "psi": "eta[4]"}
+    pairs |= {"u": "nu[1]", "w": "nu[2]", "r": "nu[3]"}
+    assert len(ours) == len(theirs) == 61
+    for ours_name, theirs_name in pairs.items():
+        assert np.array_equal(ours[ours_name], theirs[theirs_name]), ours_name
+    assert np.ptp(ours["psi"]) > 0.1  # it did move, and turn

@@ -228,3 +228,96 @@ def test_bad_names_options_are_one_line_and_exit_2(args, message, foreign_plants
     done = run_cli("run", "helix", "--plant", str(foreign_plants["me2"]), *args)
     assert done.returncode == 2 and done.stderr.count("\n") == 1, done.stderr
     assert message in done.stderr
+
+
+def test_an_exported_archive_runs_back_with_the_same_header_and_values(foreign_plants, tmp_path):
+    path = _solver_scenario(tmp_path, "helix", foreign_plants["me2"], '{ method = "rk4" }')
+    archive = tmp_path / "foreign.ssp"
+    assert run_cli("export-ssp", str(path), "--out", str(archive)).returncode == 0
+    for source, out in ((path, tmp_path / "toml.csv"), (archive, tmp_path / "ssp.csv")):
+        done = run_cli("run", str(source), "--stop", "5", "--out", str(out), "--quiet")
+        assert done.returncode == 0, done.stderr
+    assert (tmp_path / "toml.csv").read_bytes() == (tmp_path / "ssp.csv").read_bytes()
+    import zipfile
+
+    with zipfile.ZipFile(archive) as opened:
+        ssd = opened.read("SystemStructure.ssd").decode()
+        ssv = opened.read("resources/parameters/plant.ssv").decode()
+    # other SSP tools see the FMU's own names; ours finds the map in its annotation
+    assert 'startElement="plant" startConnector="eta[1]"' in ssd
+    assert 'endElement="plant" endConnector="cmd[1]"' in ssd
+    assert '<cosim:Name component="plant" name="x" variable="eta[1]"' in ssd
+    assert 'implementation="ModelExchange"' not in ssd  # it only offers that: not asked
+    assert 'cosim:Solver component="plant" method="rk4"' in ssd
+    assert 'name="eta_start[1]"' in ssv and 'name="x0"' not in ssv
+
+
+def test_export_osp_writes_the_fmus_own_names_and_warns_of_model_exchange(foreign_plants, tmp_path):
+    out = tmp_path / "osp"
+    done = run_cli(
+        "export-osp", "helix", "--replace", f"plant={foreign_plants['me2']}", "--names",
+        f"plant={MAP}", "--out", str(out),
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    assert "runs as Model Exchange here: libcosim runs co-simulation FMUs only" in done.stderr
+    xml = (out / "OspSystemStructure.xml").read_text()
+    assert '<Variable simulator="plant" name="eta[1]"' in xml
+    assert '<InitialValue variable="eta_start[1]">' in xml
+
+
+def test_a_campaign_takes_a_map_and_a_changed_map_is_a_changed_run(foreign_plants, tmp_path):
+    shutil.copy(MAP, tmp_path / "plant-names.toml")
+    shutil.copy(foreign_plants["me2"], tmp_path / "AUV4DOF.fmu")
+    campaign = tmp_path / "c.toml"
+    campaign.write_text(
+        'scenario = "helix"\nstop_time = 2.0\nreplace = { plant = "AUV4DOF.fmu" }\n'
+        'names = { plant = "plant-names.toml" }\n[vary]\n"plant.x0" = { values = [-0.5, -0.4] }\n'
+    )
+    out = tmp_path / "sweep"
+    done = run_cli("sweep", str(campaign), "--out", str(out), "--quiet")
+    assert done.returncode == 0, done.stderr
+    rows = [json.loads(line) for line in (out / "runs.jsonl").read_text().splitlines()]
+    assert len(rows) == 2 and all(r.get("error") in (None, "") for r in rows)
+    again = run_cli("sweep", str(campaign), "--out", str(out), "--quiet")
+    assert again.returncode == 0, again.stderr  # nothing changed: resumed, nothing rerun
+    (tmp_path / "plant-names.toml").write_text(
+        MAP.read_text().replace('u0 = "nu_start[1]"', 'u0 = ""')
+    )
+    changed = run_cli("sweep", str(campaign), "--out", str(out), "--quiet")
+    assert changed.returncode == 2 and "how plant runs changed" in changed.stderr
+
+
+def test_compare_plants_gives_each_plant_its_own_map(foreign_plants, fmu_dir, tmp_path):
+    done = run_cli(
+        "compare-plants", "helix", "--plant", str(fmu_dir / "AUVPlant.fmu"), "--plant",
+        str(foreign_plants["me2"]), "--names", f"AUV4DOF={MAP}", "--stop", "5",
+        "--out", str(tmp_path / "cmp"), "--quiet",
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    metrics = json.loads((tmp_path / "cmp" / "metrics.json").read_text())
+    own, foreign = metrics["AUVPlant"], metrics["AUV4DOF"]
+    assert abs(own["final_position_error"] - foreign["final_position_error"]) < 6e-3
+    bad = run_cli(
+        "compare-plants", "helix", "--plant", str(fmu_dir / "AUVPlant.fmu"), "--names",
+        f"Other={MAP}", "--out", str(tmp_path / "cmp2"),
+    )  # fmt: skip
+    assert bad.returncode == 2 and "no --plant FMU is called Other.fmu" in bad.stderr
+
+
+@pytest.mark.slow
+def test_libcosim_and_ecos_run_the_mapped_foreign_plant_as_the_master_does(foreign_plants):
+    """The co-simulation build under its map, in the other engines: the same numbers."""
+    from cosim import api
+    from cosim.engines import recorded, run_ecos, run_libcosim
+
+    options = {"replace": {"plant": foreign_plants["both2"]}, "names": {"plant": MAP}, "stop": 10.0}
+    ours = recorded(api.simulate("helix", algorithm="jacobi", **options)[0])
+    columns = [c for c in ours.columns if c != "time"]
+    lib = run_libcosim("helix", **options)
+    assert lib.shape == ours.shape and "plant.x" in lib.columns
+    assert np.abs(lib[columns].to_numpy()[1:] - ours[columns].to_numpy()[1:]).max() < 1e-9
+    eco = run_ecos("helix", **options)
+    unfed = [c for c in ours.columns if c.startswith(("plant.", "reference."))]
+    assert np.abs(eco[unfed].to_numpy() - ours[unfed].to_numpy()).max() < 1e-9
+    with pytest.raises(InputError, match="libcosim runs co-simulation FMUs only"):
+        run_libcosim("helix", **{**options, "replace": {"plant": foreign_plants["me2"]}})

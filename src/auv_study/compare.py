@@ -100,13 +100,29 @@ def compare(
 
 
 def compare_plants(
-    scenario: str | Path, plants: list[Path], out: Path, progress=None, **options
+    scenario: str | Path,
+    plants: list[Path],
+    out: Path,
+    progress=None,
+    names: dict[str, Path] | None = None,
+    **options,
 ) -> dict[str, dict[str, float]]:
-    """One controller against each plant FMU (labels: the FMU file names)."""
+    """One controller against each plant FMU (labels: the FMU file names); ``names`` maps
+    a label to the names map its plant is seen through."""
     labels = [Path(p).stem for p in plants]
     if len(set(labels)) != len(labels):
         raise InputError("compare-plants: give plant FMUs with different file names")
-    variants = {label: {"replace": {"plant": Path(p)}} for label, p in zip(labels, plants)}
+    unknown = sorted(set(names or {}) - set(labels))
+    if unknown:
+        raise InputError(
+            f"compare-plants: --names {unknown[0]}: no --plant FMU is called {unknown[0]}.fmu "
+            f"(plants: {', '.join(labels)})"
+        )
+    variants = {
+        label: {"replace": {"plant": Path(p)}}
+        | ({"names": {"plant": (names or {})[label]}} if label in (names or {}) else {})
+        for label, p in zip(labels, plants)
+    }
     return summarize(
         scenario, run_variants(scenario, variants, Path(out), progress, **options), out
     )

@@ -217,6 +217,14 @@ def _plants_arguments(cpl: argparse.ArgumentParser) -> None:
     cpl.add_argument(
         "--plant", type=Path, action="append", required=True, help="plant FMU (repeat)"
     )
+    cpl.add_argument(
+        "--names",
+        action="append",
+        default=[],
+        metavar="PLANT=FILE",
+        help="see the --plant FMU of file name PLANT (without .fmu) through the names map "
+        "FILE; repeatable",
+    )
     cpl.add_argument("--controller", help="controller variant (default: the scenario's)")
     cpl.add_argument("--out", type=Path, help="folder (default results/<scenario>-plants/)")
     cpl.add_argument("--stop", type=float, help="stop time [s]")
@@ -238,6 +246,7 @@ def _compare_plants(args: argparse.Namespace) -> int:
         args.plant,
         out,
         progress=progress,
+        names=cli.swaps(args)["names"],
         controller=args.controller,
         stop=args.stop,
         parameter_sets=cli.parameter_sets(args),

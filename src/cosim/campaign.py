@@ -8,6 +8,7 @@ A campaign file (TOML, data only) names a scenario and what to vary::
     seed = 1
     stop_time = 60.0               # optional
     replace = { plant = "AUVPlantRealistic" }  # optional: role (or component) = FMU
+    names = { plant = "plant-names.toml" }     # optional: role (or component) = names map
     run_timeout = 120.0            # optional [s]: a run taking longer is an error row
 
     [vary]                         # "component.parameter" = one of:
@@ -54,6 +55,7 @@ _TOP = {
     "scenario",
     "controller",
     "replace",
+    "names",
     "runs",
     "seed",
     "stop_time",
@@ -94,6 +96,7 @@ class Campaign:
     baseline: dict[str, str]
     parameter_sets: tuple[ParameterSet, ...] = ()  # --parameters, --set: under the samples
     replace: dict[str, Path] = field(default_factory=dict)  # role -> FMU, as --replace
+    names: dict[str, Path] = field(default_factory=dict)  # role -> names map, as --names
     run_timeout: float | None = None  # [s] a run taking longer is an error row
     #: the scenario's noise events without a seed: each run draws one (``events.NAME.noise.seed``)
     noise_events: tuple[str, ...] = ()
@@ -302,9 +305,23 @@ def load(path: Path) -> Campaign:
         criteria,
         baseline,
         replace=_replace(data.get("replace", {}), path, where),
+        names=_names(data.get("names", {}), path, where),
         run_timeout=run_timeout(data.get("run_timeout"), f"{where}: run_timeout"),
         controllers=controllers,
     )
+
+
+def _names(value, path: Path, where: str) -> dict[str, Path]:
+    """The ``names`` table: role (or component) -> a names map file (from the file's
+    folder), as ``--names``."""
+    if not isinstance(value, dict):
+        raise InputError(f"{where}: names must be a table of role = names map file")
+    out = {}
+    for name, file in value.items():
+        if not isinstance(file, str) or not file:
+            raise InputError(f"{where}: names.{name} must be the path of a names map file")
+        out[name] = path.parent / file
+    return out
 
 
 def run_timeout(value: Any, where: str) -> float | None:

@@ -195,7 +195,7 @@ def swaps(args: argparse.Namespace) -> dict[str, dict[str, Path]]:
     """The ``--replace NAME=FMU`` and ``--names NAME=FILE`` arguments, as the options
     ``replace`` and ``names`` ({name: path})."""
     return {
-        "replace": _pairs(args.replace, "--replace", "FMU"),
+        "replace": _pairs(getattr(args, "replace", []), "--replace", "FMU"),
         "names": _pairs(getattr(args, "names", []), "--names", "FILE"),
     }
 

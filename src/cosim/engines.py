@@ -28,8 +28,10 @@ import pandas as pd
 from . import paths, scratch
 from .api import prepare
 from .errors import InputError, SimulationError
-from .fmi import is_real
+from .fmi import chosen_interface, is_real
 from .fmu_files import model_description
+from .integration import MODEL_EXCHANGE
+from .names import renamed, theirs
 from .results import Result
 from .scenario import Scenario
 
@@ -42,9 +44,24 @@ def recorded(result: Result) -> pd.DataFrame:
 
 
 def _variables(sc: Scenario) -> dict[str, dict]:
+    """Each component's variables under the scenario's names (its names map applied; the
+    value references stay the FMU's)."""
     return {
-        c.name: {v.name: v for v in model_description(c.fmu).modelVariables} for c in sc.components
+        c.name: {
+            v.name: v for v in renamed(model_description(c.fmu), c.names, c.name).modelVariables
+        }
+        for c in sc.components
     }
+
+
+def _refuse_model_exchange(sc: Scenario, engine: str) -> None:
+    """libcosim and ecos run co-simulation FMUs only."""
+    for comp in sc.components:
+        if chosen_interface(model_description(comp.fmu), comp.interface) == MODEL_EXCHANGE:
+            raise InputError(
+                f"{engine} runs co-simulation FMUs only: {comp.name} ({comp.fmu.name}) runs "
+                "as Model Exchange"
+            )
 
 
 def _outputs(variables: dict[str, dict]) -> list[tuple[str, str]]:
@@ -85,6 +102,7 @@ def run_libcosim(scenario, **options) -> pd.DataFrame:
     _quiet_libcosim()
     sc = prepare(scenario, **options)
     _refuse_fmi3(sc)
+    _refuse_model_exchange(sc, "libcosim")
     variables = _variables(sc)
     execution = CosimExecution.from_step_size(step_size=int(round(sc.step_size * 1e9)))
     for comp in sc.components:
@@ -117,6 +135,7 @@ def run_libcosim_file(path: Path, sc: Scenario) -> pd.DataFrame:
 
     _quiet_libcosim()
     _refuse_fmi3(sc)
+    _refuse_model_exchange(sc, "libcosim")
     path = Path(path)
     if path.name == "OspSystemStructure.xml":
         execution = CosimExecution.from_osp_config_file(str(path))
@@ -189,15 +208,17 @@ def run_ecos(scenario, **options) -> pd.DataFrame:
     """Run a scenario with ecospy; ``options`` as :func:`cosim.api.prepare`."""
     ecospy = load_ecospy()
     sc = prepare(scenario, **options)
+    _refuse_model_exchange(sc, "ecos")
+    by_name = {c.name: c for c in sc.components}
     with ecospy.EcosSimulationStructure() as ss:
         for comp in sc.components:
             ss.add_model(comp.name, str(comp.fmu))
-        for conn in sc.connections:
-            ss.make_real_connection(
-                f"{conn.source}::{conn.source_var}", f"{conn.target}::{conn.target_var}"
-            )
+        for conn in sc.connections:  # ecos names variables: the FMUs' own names
+            source = theirs(by_name[conn.source].names, conn.source_var)
+            target = theirs(by_name[conn.target].names, conn.target_var)
+            ss.make_real_connection(f"{conn.source}::{source}", f"{conn.target}::{target}")
         params = {
-            f"{c.name}::{k}": (
+            f"{c.name}::{theirs(c.names, k)}": (
                 float(v) if isinstance(v, int | float) and not isinstance(v, bool) else v
             )
             for c in sc.components
@@ -213,6 +234,7 @@ def run_ecos_ssp(path: Path, sc: Scenario) -> pd.DataFrame:
     from .ssp import PARAMETER_SET
 
     ecospy = load_ecospy()
+    _refuse_model_exchange(sc, "ecos")
     # ecos extracts the archive into an ecos_ssp_* folder of the temporary folder and
     # leaves it there: give it one of ours for the run, removed after
     own = scratch.hold("cosim-ecos-")  # locked: removed after a kill by the next command
@@ -226,12 +248,14 @@ def run_ecos_ssp(path: Path, sc: Scenario) -> pd.DataFrame:
 
 def _ecos_record(sim, sc: Scenario, parameter_set: str) -> pd.DataFrame:
     outputs = _outputs(_variables(sc))
+    maps = {c.name: c.names for c in sc.components}
+    keys = [f"{c}::{theirs(maps[c], v)}" for c, v in outputs]
     sim.init(sc.start_time, parameter_set)
     rows = []
     for k in range(sc.n_steps + 1):
         if k > 0:
             sim.step()
-        rows.append([sim.get_real(f"{c}::{v}") for c, v in outputs])
+        rows.append([sim.get_real(key) for key in keys])
     sim.terminate()
     data = np.column_stack(
         [sc.start_time + np.arange(sc.n_steps + 1) * sc.step_size, np.array(rows)]

@@ -14,9 +14,12 @@ from xml.etree import ElementTree as ET
 from . import api, files, fingerprint, results, scratch
 from .checks import check_parameters
 from .errors import InputError
+from .fmi import chosen_interface
 from .fmu_files import model_description
+from .integration import MODEL_EXCHANGE
+from .names import theirs
 from .parameters import ParameterValue, ssv_bytes, typed_text
-from .scenario import Scenario
+from .scenario import Component, Scenario
 from .ssp import PARAMETER_SET, applied_parameters, parameter_file, system_structure
 
 
@@ -148,6 +151,12 @@ def export_osp(scenario, out: Path, warnings: list[str] | None = None, **options
                 f"warning: {', '.join(fmi3)} {'is' if len(fmi3) == 1 else 'are'} FMI 3.0: "
                 "libcosim, which reads OspSystemStructure.xml, runs FMI 1.0 and 2.0 FMUs only"
             )
+        exchange = [f"{c.name} ({c.fmu.name})" for c in sc.components if _exchanged(c)]
+        if exchange and warnings is not None:
+            warnings.append(
+                f"warning: {', '.join(exchange)} {'runs' if len(exchange) == 1 else 'run'} as "
+                "Model Exchange here: libcosim runs co-simulation FMUs only"
+            )
         named = [f"{c}.{p}" for c, p in _carried_files(applied_parameters(sc))]
         if named and warnings is not None:
             warnings.append(
@@ -167,6 +176,12 @@ def export_osp(scenario, out: Path, warnings: list[str] | None = None, **options
 
 def _fmi3(fmu: Path) -> bool:
     return model_description(fmu).fmiVersion != "2.0"
+
+
+def _exchanged(comp: Component) -> bool:
+    """Whether the component runs as Model Exchange (asked to, or offering only that)."""
+    md = model_description(comp.fmu)
+    return chosen_interface(md, comp.interface) == MODEL_EXCHANGE
 
 
 def _write_folder(out: Path, copies: dict[str, Path], texts: dict[str, bytes]) -> None:
@@ -219,16 +234,18 @@ def _osp_structure(sc: Scenario, applied: dict[str, dict[str, ParameterValue]]) 
             source=comp.fmu.name,
             stepSize=repr(sc.step_size),
         )
-        if applied[comp.name]:
+        if applied[comp.name]:  # under the FMU's own names (applied_parameters)
             values = ET.SubElement(sim, "InitialValues")
             for name, value in applied[comp.name].items():
                 kind, text = typed_text(value)
                 init = ET.SubElement(values, "InitialValue", variable=name)
                 ET.SubElement(init, kind, value=text)
     connections = ET.SubElement(root, "Connections")
-    for c in sc.connections:
+    by_name = {comp.name: comp for comp in sc.components}
+    for c in sc.connections:  # the FMUs' own names: libcosim reads them
         conn = ET.SubElement(connections, "VariableConnection")
-        ET.SubElement(conn, "Variable", simulator=c.source, name=c.source_var)
-        ET.SubElement(conn, "Variable", simulator=c.target, name=c.target_var)
+        source, target = by_name[c.source], by_name[c.target]
+        ET.SubElement(conn, "Variable", simulator=c.source, name=theirs(source.names, c.source_var))
+        ET.SubElement(conn, "Variable", simulator=c.target, name=theirs(target.names, c.target_var))
     ET.indent(root)
     return root

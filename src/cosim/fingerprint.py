@@ -23,7 +23,8 @@ from pathlib import Path
 from . import __version__, files
 from .archives import MAX_BYTES, MAX_ENTRIES
 from .errors import ResourceError
-from .scenario import Scenario
+from .integration import Solver
+from .scenario import Component, Scenario
 
 #: The attributes of ``fmiModelDescription`` a rebuild changes without changing the FMU.
 _VOLATILE = re.compile(rb'\s(guid|generationDateAndTime)="[^"]*"')
@@ -74,17 +75,36 @@ def fmu_digest(path: Path) -> str:
 
 def parts(scenarios: list[Scenario]) -> dict[str, str]:
     """What the runs of these prepared scenarios depend on, by name: each scenario file's
-    content, each component's FMU, and the engine's version."""
+    content, each component's FMU (and how it runs, if not as by default), and the
+    engine's version."""
     found = {"engine": __version__}
     for sc in scenarios:
         found[f"scenario {sc.path.name}"] = sc.sha256
         for comp in sc.components:
             found[f"FMU {_where(comp.fmu, sc)} ({comp.name})"] = fmu_digest(comp.fmu)
+            how = _how(comp)
+            if how:  # how it is run: its interface, its solver, the names it is seen by
+                found[f"how {comp.name} runs"] = how
             for name, file in named_files(comp.parameters):  # a table, say
                 found[f"file {comp.parameters[name]} ({comp.name}.{name})"] = files.digest(file)
         for table in sc.inputs:  # read when the scenario was: the content it runs with
             found[f"input table {table.source} ({', '.join(table.to)})"] = table.sha256
     return found
+
+
+def _how(comp: Component) -> str:
+    """A digest of the component's interface, solver and names map ("" when all are the
+    defaults, so that campaigns of earlier versions still resume)."""
+    how: dict[str, object] = {}
+    if comp.interface is not None:
+        how["interface"] = comp.interface
+    if comp.solver != Solver():
+        how["solver"] = comp.solver.describe()
+    if comp.names:
+        how["names"] = comp.names
+    if not how:
+        return ""
+    return hashlib.sha256(json.dumps(how, sort_keys=True).encode()).hexdigest()
 
 
 def _where(fmu: Path, sc: Scenario) -> str:

@@ -109,9 +109,11 @@ class Feed:
         self.input: Input | None = None
 
     def start(self) -> None:
-        """Bind FMPy's ``Input`` to the instantiated FMU (its setters are the slave's)."""
+        """Bind FMPy's ``Input`` to the instantiated FMU (its setters are the slave's); a
+        Model Exchange instance applies it itself, inside its step, as FMPy does."""
         description = SimpleNamespace(modelVariables=self.variables)  # nothing else
         self.input = Input(self.inst.slave, description, self.values)
+        self.inst.tables.append(self.input)
 
     def apply(self, t: float, after_event: bool) -> None:
         assert self.input is not None

@@ -66,6 +66,8 @@ class Instance:
     #: (raw getter, vrs, count, pointer into a typed buffer, value tail) per typed getter
     typed_reads: list[tuple[Any, Any, int, Any, tuple]] = field(default_factory=list)
     interface: str = CO_SIMULATION  # or MODEL_EXCHANGE (cosim.model_exchange)
+    #: FMPy ``Input`` objects of the tables driving some of its inputs (cosim.input_feed)
+    tables: list[Any] = field(default_factory=list)
 
     @property
     def name(self) -> str:

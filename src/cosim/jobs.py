@@ -43,6 +43,7 @@ class Job:
     inputs: Mapping[str, ParameterValue] = field(default_factory=dict)
     layer: str = "sample"
     replace: dict[str, Path] = field(default_factory=dict)  # role -> FMU (--replace)
+    names: dict[str, Path] = field(default_factory=dict)  # role -> names map (--names)
     #: what the run must depend on (cosim.fingerprint.parts), checked before it runs
     expects: Mapping[str, str] = field(default_factory=dict)
     #: criteria tied to the run's events: their values join the row (cosim.criteria)
@@ -55,6 +56,7 @@ class Job:
             controller=self.controller,
             stop=self.stop_time,
             replace=self.replace,
+            names=self.names,
             parameter_sets=(*self.parameter_sets, ParameterSet(dict(self.inputs), self.layer)),
         )
 

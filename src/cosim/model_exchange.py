@@ -9,11 +9,13 @@ the solver restarts there. The solver is FMPy's own ``fmpy.sundials.CVodeSolver`
 ``maxStep = (stop - start) / 50``, 500 steps per call, the relative tolerance of the
 scenario, FMPy's 1e-5 by default), or a fixed-step explicit method.
 
-Inputs are held over a step, as a co-simulation FMU holds them. An input that changes at
-``t_k`` is an event: the FMU enters event mode, takes the new values, updates its discrete
-states, and the solver restarts at ``t_k``; a component with connected inputs also gets
-``t_{k+1}`` as CVode's stop time, so that it never evaluates the model past the
-communication point with inputs that are about to change.
+Connected inputs are held over a step, as a co-simulation FMU holds them. One that
+changes at ``t_k`` is an event: the FMU enters event mode, takes the new values, updates
+its discrete states, and the solver restarts at ``t_k``; a component with connected inputs
+also gets ``t_{k+1}`` as CVode's stop time, so that it never evaluates the model past the
+communication point with inputs that are about to change. Input tables are FMPy's own
+``Input`` objects, applied as ``simulateME`` applies them: continuous values after every
+solver step and in the root function, everything in event mode at the table's events.
 """
 
 from __future__ import annotations
@@ -42,12 +44,21 @@ class IntegrationFailed(FMICallException):
         return str(self.args[0])
 
 
-class _Held:
-    """The ``input`` the FMPy solver calls in its root function: inputs are held over a
-    step, so there is nothing to apply."""
+class _Tables:
+    """The ``input`` the FMPy solver calls in its root function: the instance's input
+    tables (FMPy ``Input`` objects), applied at that time as ``simulateME`` does; connected
+    inputs are held over a step, so without tables there is nothing to apply."""
 
-    def apply(self, *args: Any, **kwargs: Any) -> None:
-        return None
+    def __init__(self, tables: list[Any]) -> None:
+        self.tables = tables
+
+    def apply(self, time: float, **options: Any) -> None:
+        for table in self.tables:
+            table.apply(time, **options)
+
+    def next_event(self, time: float) -> float:
+        """The earliest input event of the tables after ``time`` (inf: none)."""
+        return min((float(t.nextEvent(time)) for t in self.tables), default=math.inf)
 
 
 #: The SUNDIALS logger without output that every solver uses (made once).
@@ -74,6 +85,12 @@ def _cvode_class() -> type:
                 setter(logger, os.devnull.encode())
             _SILENT.append(logger)
 
+    free = [sundials_core.N_VDestroy, sundials_core.SUNMatDestroy, sundials_core.SUNLinSolFree]
+    for function in free:
+        function.argtypes = [ctypes.c_void_p]
+    free_context = sundials_core.SUNContext_Free
+    free_context.argtypes = [ctypes.POINTER(ctypes.c_void_p)]
+
     class Cvode(CVodeSolver):
         failure: BaseException | None = None
 
@@ -98,6 +115,17 @@ def _cvode_class() -> type:
             except BaseException as exc:  # noqa: BLE001
                 self.failure = self.failure or exc
                 return -1
+
+        def __del__(self):
+            """FMPy frees CVode's memory only: the vectors, the matrix, the linear solver
+            and the context too (a campaign makes one solver per run)."""
+            super().__del__()
+            destroy_vector, destroy_matrix, free_solver = free
+            destroy_vector(self.x)
+            destroy_vector(self.abstol)
+            free_solver(self.LS)
+            destroy_matrix(self.A)
+            free_context(ctypes.byref(ctypes.c_void_p(self.sunctx.value)))
 
         def stop_at(self, time: float) -> None:
             set_stop(self.cvode_mem, time)
@@ -195,6 +223,7 @@ class ModelExchangeInstance(Instance):
         """After initialization mode: the discrete states updated (as FMPy), continuous
         time mode, and the solver made."""
         fmu, md, solver = self.slave, self.md, self.component.solver
+        self.inputs = _Tables(self.tables)
         self.t0, self.time = t0, t0
         self.next_event: float | None = None
         self._update_discrete_states(t0, initial=True)
@@ -213,7 +242,7 @@ class ModelExchangeInstance(Instance):
                     get_z=fmu.getEventIndicators,
                     get_nominals=fmu.getNominalsOfContinuousStates,
                     set_time=fmu.setTime,
-                    input=_Held(),
+                    input=self.inputs,
                     startTime=t0,
                     maxStep=(stop - t0) / 50.0,
                     relativeTolerance=solver.relative_tolerance,
@@ -273,18 +302,24 @@ class ModelExchangeInstance(Instance):
         end = self.t0 + (round((t - self.t0) / h) + 1) * h
         if getattr(self, "pending", False):
             self._input_event()
-        integrator, fmu = self.integrator, self.slave
+        integrator, fmu, inputs = self.integrator, self.slave, self.inputs
         time = self.time
         while not (time > end or math.isclose(time, end)):
             target = end
+            input_at = inputs.next_event(time) if self.tables else math.inf
+            if target > input_at and not math.isclose(target, input_at):
+                target = input_at
             event_at = self.next_event
             if event_at is not None and target > event_at and not math.isclose(target, event_at):
                 target = event_at
+            input_event = math.isclose(target, input_at)
             time_event = event_at is not None and math.isclose(target, event_at)
             if self.capped:
                 integrator.stop_at(target)
             state_event, _roots, time = integrator.step(time, target)
             fmu.setTime(time)
+            if self.tables:
+                inputs.apply(time, discrete=False)
             step_event = False
             if self.needs_completed:
                 step_event, terminate = fmu.completedIntegratorStep()
@@ -297,8 +332,10 @@ class ModelExchangeInstance(Instance):
                         completed=math.isclose(time, end),
                         reached=time,
                     )
-            if time_event or state_event or step_event:
+            if input_event or time_event or state_event or step_event:
                 fmu.enterEventMode()
+                if input_event:
+                    inputs.apply(time, after_event=True)
                 self.time = time
                 self._update_discrete_states(time)
                 integrator.reset(time)

@@ -114,6 +114,16 @@ def renamed(md: ModelDescription, names: Mapping[str, str], label: str) -> Model
     return out
 
 
+def theirs(names: Mapping[str, str], ours: str) -> str:
+    """The FMU's name of the variable the scenario calls ``ours``."""
+    return names.get(ours) or ours
+
+
+def inverse(names: Mapping[str, str]) -> dict[str, str]:
+    """The FMU's name -> the scenario's, for the mapped variables."""
+    return {fmu: ours for ours, fmu in names.items() if fmu}
+
+
 def describe(names: Mapping[str, str]) -> str:
     """The map in one short line (for messages)."""
     items = [f"{k}={v or '(none)'}" for k, v in names.items()]

@@ -25,6 +25,7 @@ from fmpy.fmi1 import FMICallException
 from . import memory
 from .errors import InputError
 from .instance import StepFailed
+from .integration import CO_SIMULATION
 from .results import Divergence, Interrupted, Result, RunFailed
 from .stop import StopToken
 from .system import System
@@ -235,7 +236,8 @@ class InputTables(Observer):
     ``t_k`` with ``after_event`` (as FMPy's ``simulateCS``)."""
 
     def start(self, system: System, n_steps: int) -> None:
-        self.feeds = system.feeds
+        # a Model Exchange instance applies its tables inside its step (as FMPy's simulateME)
+        self.feeds = [f for f in system.feeds if f.inst.interface == CO_SIMULATION]
 
     def before_step(self, k: int, t: float) -> None:
         feed = None

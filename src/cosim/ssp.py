@@ -23,11 +23,13 @@ from dataclasses import replace
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
-from . import events, files, scratch
+from . import events, files, integration, scratch
 from .archives import safe_extract
 from .checks import model_variables, typed_parameters
 from .errors import InputError
 from .fmi import kind
+from .integration import CO_SIMULATION, MODEL_EXCHANGE, Solver
+from .names import checked, inverse, theirs
 from .parameters import ParameterValue, finite, parameters_of, split_name, ssv_root
 from .scenario import (
     ALGORITHMS,
@@ -82,30 +84,38 @@ def system_structure(
             name=comp.name,
             type="application/x-fmu-sharedlibrary",
             source=f"resources/{comp.fmu.name}",
+            **({"implementation": "ModelExchange"} if comp.interface == MODEL_EXCHANGE else {}),
         )
         connectors = _sub(element, "ssd", "Connectors")
-        for v in model_variables(comp).values():
+        for v in model_variables(comp).values():  # the FMU's own names: SSP tools read them
             type_ = kind(v)  # SSP 1.0 has FMI 2.0's types: FMI 3.0's Float64 is Real
             if v.causality in ("input", "output", "parameter") and type_ in (
                 "Real",
                 "Boolean",
                 "String",
             ):
-                connector = _sub(connectors, "ssd", "Connector", name=v.name, kind=v.causality)
+                connector = _sub(
+                    connectors,
+                    "ssd",
+                    "Connector",
+                    name=theirs(comp.names, v.name),
+                    kind=v.causality,
+                )
                 _sub(connector, "ssc", type_)
         if applied.get(comp.name):
             bindings = _sub(element, "ssd", "ParameterBindings")
             _sub(bindings, "ssd", "ParameterBinding", source=parameter_file(comp.name))
     connections = _sub(system, "ssd", "Connections")
+    by_name = {comp.name: comp for comp in sc.components}
     for c in sc.connections:
         _sub(
             connections,
             "ssd",
             "Connection",
             startElement=c.source,
-            startConnector=c.source_var,
+            startConnector=theirs(by_name[c.source].names, c.source_var),
             endElement=c.target,
-            endConnector=c.target_var,
+            endConnector=theirs(by_name[c.target].names, c.target_var),
         )
     experiment = _sub(
         root, "ssd", "DefaultExperiment", startTime=repr(sc.start_time), stopTime=repr(sc.stop_time)
@@ -126,6 +136,23 @@ def system_structure(
         _sub(master, "cosim", "MetricOption", name=key, value=repr(value))
     for component, parameter in files:  # relative to the archive: our loader resolves it
         _sub(master, "cosim", "File", component=component, parameter=parameter)
+    for comp in sc.components:  # the scenario's names of the FMU's variables, and solvers
+        for ours, fmu_name in comp.names.items():
+            _sub(master, "cosim", "Name", component=comp.name, name=ours, variable=fmu_name)
+        if comp.interface == MODEL_EXCHANGE or comp.solver != Solver():
+            settings = {
+                k: repr(v)
+                for k, v in comp.solver.describe().items()
+                if k != "method" and v is not None
+            }
+            _sub(
+                master,
+                "cosim",
+                "Solver",
+                component=comp.name,
+                method=comp.solver.method,
+                **settings,
+            )
     for e in sc.events:  # cosim.events; other tools ignore them (export warns)
         attrib = {"name": e.name, "at": repr(e.at), "target": e.target, "action": e.action}
         if e.until is not None:
@@ -145,11 +172,12 @@ def parameter_file(component: str) -> str:
 
 
 def applied_parameters(sc: Scenario) -> dict[str, dict[str, ParameterValue]]:
-    """Each component's parameter values, typed as its FMU declares them (checked: an
-    unknown name or a wrong type is an :class:`InputError`)."""
+    """Each component's parameter values under the FMU's own names, typed as its FMU
+    declares them (checked: an unknown name or a wrong type is an :class:`InputError`)."""
     return {
         comp.name: {
-            var.name: value for var, value in typed_parameters(comp, model_variables(comp), [])
+            theirs(comp.names, var.name): value
+            for var, value in typed_parameters(comp, model_variables(comp), [])
         }
         for comp in sc.components
     }
@@ -228,8 +256,11 @@ def _refuse_unsupported(system: ET.Element, path: Path) -> None:
             raise InputError(
                 f"{path}: component {name!r} of type {kind!r} is not supported (only FMUs)"
             )
-        if element.get("implementation", "CoSimulation") not in ("CoSimulation", "any"):
-            raise InputError(f"{path}: component {name!r}: only co-simulation is supported")
+        if element.get("implementation", "any") not in ("CoSimulation", "ModelExchange", "any"):
+            raise InputError(
+                f"{path}: component {name!r}: implementation "
+                f"{element.get('implementation')!r} is not supported"
+            )
     if system.find("ssd:SignalDictionaries", NS) is not None:
         raise InputError(f"{path}: signal dictionaries are not supported")
 
@@ -314,6 +345,17 @@ def _parse_ssd(path: Path, target: Path) -> Scenario:
         raise InputError(f"{path}: a role is given to {unknown[0]!r}, no component of the system")
     components = [replace(c, role=roles.get(c.name)) for c in components]
     components = _carried_files(root, components, target, path)
+    components = _how_run(root, system, components, path)
+    by_name = {c.name: c for c in components}
+    connections = [  # the SSD names the FMUs' variables; the run, the scenario's
+        Connection(
+            c.source,
+            _ours(by_name[c.source], c.source_var),
+            c.target,
+            _ours(by_name[c.target], c.target_var),
+        )
+        for c in connections
+    ]
     metric_options = metric_table(
         {
             m.get("name"): _number(m.get("value"), f"{path}: metric option {m.get('name')}")
@@ -348,6 +390,58 @@ def _parse_ssd(path: Path, target: Path) -> Scenario:
         metric_options=metric_options,
     ).with_events(scheduled)
     return sc.with_options()  # checks the time grid
+
+
+def _ours(comp: Component, fmu_name: str) -> str:
+    return inverse(comp.names).get(fmu_name, fmu_name)
+
+
+def _how_run(
+    root: ET.Element, system: ET.Element, components: list[Component], path: Path
+) -> list[Component]:
+    """The components with the interface, solver and names map the archive gives them
+    (``implementation``, ``cosim:Solver``, ``cosim:Name``); parameters bound under the
+    FMU's names are renamed to the scenario's."""
+    by_name = {c.name: c for c in components}
+    maps: dict[str, dict[str, str]] = {}
+    for item in root.findall(".//cosim:Name", NS):
+        owner = item.get("component") or ""
+        if owner not in by_name:
+            raise InputError(f"{path}: a names map is given to {owner!r}, no component")
+        maps.setdefault(owner, {})[item.get("name") or ""] = item.get("variable") or ""
+    solvers = {}
+    for item in root.findall(".//cosim:Solver", NS):
+        owner = item.get("component") or ""
+        if owner not in by_name:
+            raise InputError(f"{path}: a solver is given to {owner!r}, no component")
+        table: dict[str, object] = {"method": item.get("method") or ""}
+        for key in ("relative_tolerance", "step"):
+            if item.get(key) is not None:
+                table[key] = _number(item.get(key), f"{path}: solver of {owner}: {key}")
+        solvers[owner] = integration.solver(table, f"{path}: solver of {owner}")
+    implementations = {
+        e.get("name"): e.get("implementation") for e in system.findall("ssd:Elements/*", NS)
+    }
+    out = []
+    for comp in components:
+        mapping = checked(maps.get(comp.name, {}), f"{path}: names of {comp.name}")
+        back = inverse(mapping)
+        parameters = {back.get(k, k): v for k, v in comp.parameters.items()}
+        interface = {"ModelExchange": MODEL_EXCHANGE, "CoSimulation": CO_SIMULATION}.get(
+            implementations.get(comp.name) or ""
+        )
+        out.append(
+            replace(
+                comp,
+                names=mapping,
+                names_from=f"{path.name}" if mapping else "",
+                parameters=parameters,
+                origin=dict.fromkeys(parameters, "scenario"),
+                interface=interface,
+                solver=solvers.get(comp.name, comp.solver),
+            )
+        )
+    return out
 
 
 def _carried_files(

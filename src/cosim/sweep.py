@@ -50,6 +50,7 @@ def check(campaign: Campaign) -> dict[str, str]:
             stop=campaign.stop_time,
             parameter_sets=campaign.parameter_sets,
             replace=campaign.replace,
+            names=campaign.names,
         )
         try:
             check_parameters(sc)
@@ -107,6 +108,7 @@ def job(campaign: Campaign, spec: RunSpec, expects: dict[str, str] | None = None
         spec.inputs,
         "campaign",
         replace=campaign.replace,
+        names=campaign.names,
         expects=expects or {},
         criteria=tuple(c for c in campaign.criteria.values() if c.event is not None),
     )

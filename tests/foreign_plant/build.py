@@ -32,7 +32,7 @@ FIXED_SOLVER_STEP = 1e-4  # the framework's co-simulation: forward Euler in step
 @dataclass(frozen=True)
 class Variable:
     name: str
-    causality: str  # independent, output, local, input, parameter
+    causality: str  # output, local, input, parameter
     unit: str = ""
     start: float | bool | None = None
     description: str = ""
@@ -53,7 +53,6 @@ ETA_UNITS, NU_UNITS = ("m", "m", "m", "rad"), ("m/s", "m/s", "rad/s")
 HULL = {"M": (80.0, 133.0, 112.0), "D": (15.0, 12.0, 48.0), "Dq": (15.0, 12.0, 48.0)}
 
 VARIABLES: tuple[Variable, ...] = (
-    Variable("time", "independent", "s"),
     *[Variable(f"eta[{i + 1}]", "output", ETA_UNITS[i], None, "pose x y z psi") for i in range(4)],
     *[Variable(f"nu[{i + 1}]", "output", NU_UNITS[i], None, "velocity u w r") for i in range(3)],
     *[Variable(f"der(eta[{i + 1}])", "local", "", None, "", f"eta[{i + 1}]") for i in range(4)],

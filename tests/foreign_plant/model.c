@@ -61,11 +61,6 @@ Status getFloat64(ModelInstance *comp, ValueReference vr, double values[], size_
     ASSERT_NOT_NULL2(values);
     ASSERT_NOT_NULL2(index);
     calculateValues(comp);
-    if (vr == vr_time) {
-        ASSERT_NVALUES(1);
-        values[(*index)++] = comp->time;
-        return OK;
-    }
     if (vr < N_REAL) {
         ASSERT_NVALUES(1);
         values[(*index)++] = V(vr);
