@@ -164,6 +164,7 @@ BAD_SOLVERS = {
     'solver = { relative_tolerance = "tight" }': "relative_tolerance must be a number in (0, 1)",
     'solver = { method = "euler", step = -1 }': "step must be a positive number of seconds",
     'solver = { method = "euler", step = 0.003 }': "solver step 0.003 does not divide",
+    'solver = { method = "rk4", step = 1e-12 }': "makes 2e+13 fixed steps, more than 1e+09",
     'solver = "cvode"': "solver must be a table",
     'interface = "scheduled-execution"': "interface must be one of",
 }
@@ -302,3 +303,54 @@ def test_a_table_driven_foreign_plant_equals_fmpy_through_its_names_map(foreign_
     for ours_name, theirs_name in pairs.items():
         assert np.array_equal(ours[ours_name], theirs[theirs_name]), ours_name
     assert np.ptp(ours["psi"]) > 0.1  # it did move, and turn
+
+
+@pytest.mark.parametrize("version", ("2.0", "3.0"))
+def test_stair_ends_the_run_in_its_event_update_where_fmpy_ends_it(version, tmp_path):
+    """Stair as Model Exchange: time events every second, and at t = 9 its discrete-state
+    update asks to end. FMPy's simulateME stops before recording t = 9: so does the run."""
+    shutil.copy(HERE / version / "Stair.fmu", tmp_path / "Stair.fmu")
+    path = tmp_path / "s.toml"
+    path.write_text(
+        'stop_time = 10.0\nstep_size = 0.2\n[components.m]\nfmu = "Stair.fmu"\n'
+        'interface = "model-exchange"\n'
+    )
+    out, warnings = api.run_to_csv(path, tmp_path / "o.csv")
+    ours = np.genfromtxt(out, delimiter=",", names=True)
+    theirs = simulate_fmu(
+        str(tmp_path / "Stair.fmu"),
+        fmi_type="ModelExchange",
+        stop_time=10.0,
+        output_interval=0.2,
+        step_size=0.2,
+        record_events=False,
+    )
+    assert len(ours) == len(theirs) == 45
+    assert np.array_equal(ours["time"], theirs["time"])
+    assert np.array_equal(ours["counter"], theirs["counter"]) and ours["counter"][-1] == 9
+    assert len(warnings) == 1 and "m asked to end the run without completing its step" in (
+        warnings[0]
+    )
+    assert json.loads(out.with_suffix(".json").read_text())["ended_early"]["time"] == 8.8
+
+
+def test_a_model_too_large_to_integrate_is_refused_before_anything_is_made(tmp_path):
+    """An FMU declaring two billion event indicators (its own XML says so): one line."""
+    fmu = _me_only(HERE / "2.0" / "VanDerPol.fmu", tmp_path / "VanDerPol.fmu")
+    with zipfile.ZipFile(fmu) as archive:
+        entries = {n: archive.read(n) for n in archive.namelist()}
+    entries["modelDescription.xml"] = (
+        entries["modelDescription.xml"]
+        .decode()
+        .replace('numberOfEventIndicators="0"', 'numberOfEventIndicators="2000000000"')
+        .encode()
+    )
+    with zipfile.ZipFile(fmu, "w") as archive:
+        for name, data in entries.items():
+            archive.writestr(name, data)
+    path = tmp_path / "v.toml"
+    path.write_text('stop_time = 2.0\nstep_size = 0.01\n[components.m]\nfmu = "VanDerPol.fmu"\n')
+    done = run_cli("run", str(path), "--out", str(tmp_path / "o.csv"))
+    assert done.returncode == 2 and done.stderr.count("\n") == 1, done.stderr
+    assert "its 2 continuous states and 2000000000 event indicators needs" in done.stderr
+    assert not (tmp_path / "o.csv").exists()

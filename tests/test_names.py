@@ -75,6 +75,11 @@ def test_a_swap_of_two_names_is_a_valid_map():
     assert by_name["x1"] == 1 and by_name["x0"] == 3
 
 
+def test_a_map_of_absurd_size_is_refused():
+    with pytest.raises(InputError, match="has 100001 entries, more than 100000"):
+        names.checked({f"v{i}": f"w{i}" for i in range(100_001)}, "names")
+
+
 @pytest.mark.parametrize(
     "text,message",
     [

@@ -28,9 +28,34 @@ from typing import Any
 
 import numpy as np
 from fmpy.fmi1 import FMICallException
+from fmpy.model_description import ModelDescription
 
-from .errors import SimulationError
+from . import memory
+from .errors import InputError, SimulationError
 from .instance import Instance, TerminateRequested
+from .scenario import MAX_STEPS, Component, Scenario
+
+
+def check_solver(component: Component, md: ModelDescription, sc: Scenario) -> None:
+    """Refuse, before anything is made, a solver the run cannot afford: a fixed step that
+    does not divide the macro step or makes more than the master's most steps, or a model
+    whose states and event indicators need more memory than the budget (CVode's dense
+    Jacobian is nx² numbers)."""
+    where = f"component {component.name}"
+    solver = component.solver
+    if solver.step is not None:
+        steps = solver.substeps(sc.step_size, where) * sc.n_steps
+        if steps > MAX_STEPS:
+            raise InputError(
+                f"{where}: solver step {solver.step!r} makes {steps:.3g} fixed steps, more "
+                f"than {MAX_STEPS:.0e}"
+            )
+    nx, nz = md.numberOfContinuousStates, md.numberOfEventIndicators or 0
+    memory.require(
+        8.0 * (max(nx, 1) ** 2 + 8 * max(nx, 1) + 4 * nz),
+        f"{where}: its {nx} continuous states and {nz} event indicators",
+        "run it as co-simulation, or with fewer states",
+    )
 
 
 class IntegrationFailed(FMICallException):

@@ -44,7 +44,7 @@ from .fmi import (
 from .input_feed import Feed, signals
 from .instance import Instance, StepFailed, fmi_error, last_log
 from .integration import MODEL_EXCHANGE
-from .model_exchange import ModelExchangeInstance
+from .model_exchange import ModelExchangeInstance, check_solver
 from .names import renamed
 from .parameters import ParameterValue
 from .pool import Callbacks, InstancePool, extract, keep_forever
@@ -141,8 +141,8 @@ class System:
             if v.causality == "output" and not is_real(v) and recordable(v)
         ]
         kind = ModelExchangeInstance if interface == MODEL_EXCHANGE else Instance
-        if interface == MODEL_EXCHANGE and component.solver.step is not None:
-            component.solver.substeps(self.scenario.step_size, f"component {component.name}")
+        if interface == MODEL_EXCHANGE:
+            check_solver(component, md, self.scenario)
         return kind(component, md, unzipdir, variables, outputs, typed=typed, interface=interface)
 
     def _wire(self) -> tuple[list[tuple[str, str]], np.ndarray, dict[tuple[str, str], int]]:
