@@ -328,8 +328,8 @@ def test_stair_ends_the_run_in_its_event_update_where_fmpy_ends_it(version, tmp_
     assert len(ours) == len(theirs) == 45
     assert np.array_equal(ours["time"], theirs["time"])
     assert np.array_equal(ours["counter"], theirs["counter"]) and ours["counter"][-1] == 9
-    assert len(warnings) == 1 and "m asked to end the run without completing its step" in (
-        warnings[0]
+    assert (
+        len(warnings) == 1 and "m asked to end the run without completing its step" in (warnings[0])
     )
     assert json.loads(out.with_suffix(".json").read_text())["ended_early"]["time"] == 8.8
 

@@ -326,3 +326,24 @@ def test_libcosim_and_ecos_run_the_mapped_foreign_plant_as_the_master_does(forei
     assert np.abs(eco[unfed].to_numpy() - ours[unfed].to_numpy()).max() < 1e-9
     with pytest.raises(InputError, match="libcosim runs co-simulation FMUs only"):
         run_libcosim("helix", **{**options, "replace": {"plant": foreign_plants["me2"]}})
+
+
+def test_an_event_on_a_mapped_input_acts_on_the_model_exchange_plant(
+    foreign_plants, fmu_dir, tmp_path
+):
+    """``plant.X_ext`` (the FMU's ``tau_ext[1]``) set to 30 N at t = 10 s: an event in the
+    FMU's event mode. At the own plant's scheme the paths agree to rounding."""
+    path = _solver_scenario(tmp_path, "helix", foreign_plants["me2"], '{ method = "rk4" }')
+    event = ("--event", "at=10,target=plant.X_ext,set=30", "--stop", "30", "--quiet")
+    own, theirs = tmp_path / "own.csv", tmp_path / "theirs.csv"
+    assert run_cli("run", "helix", *event, "--out", str(own)).returncode == 0
+    done = run_cli("run", str(path), *event, "--out", str(theirs))
+    assert done.returncode == 0, done.stderr
+    assert _path_gap(own, theirs) < 1e-9
+    quiet = pd.read_csv(tmp_path / "own.csv")
+    calm_run = run_cli("run", "helix", "--stop", "30", "--quiet", "--out", str(tmp_path / "q.csv"))
+    assert calm_run.returncode == 0
+    calm = pd.read_csv(tmp_path / "q.csv")
+    assert np.abs(calm.x - quiet.x).max() > 1e-3  # the push did move the vehicle
+    sidecar = json.loads(theirs.with_suffix(".json").read_text())
+    assert sidecar["events"][0]["applied_at"] == 10.0

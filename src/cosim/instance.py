@@ -110,6 +110,11 @@ class Instance:
         """After initialization: nothing for a co-simulation FMU (Model Exchange: see
         :mod:`cosim.model_exchange`)."""
 
+    def between_steps(self, action: Callable[[], None]) -> None:
+        """Do ``action`` (set a variable) between two steps: at once here; a Model
+        Exchange FMU in continuous time takes it in event mode."""
+        action()
+
     def attach_typed(self, groups: list[tuple[str, list[int], ctypes.Array, int]]) -> None:
         """Bind the typed reads: per getter, its value references and the typed buffer
         (with the offset) its values go to."""

@@ -23,6 +23,7 @@ from __future__ import annotations
 import ctypes
 import math
 import os
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -365,6 +366,16 @@ class ModelExchangeInstance(Instance):
                 self._update_discrete_states(time)
                 integrator.reset(time)
         self.time = time
+
+    def between_steps(self, action: Callable[[], None]) -> None:
+        """A variable set between steps (an event's): in continuous time, an event."""
+        if not getattr(self, "continuous", False):
+            action()
+            return
+        self.slave.enterEventMode()
+        action()
+        self._update_discrete_states(self.time)
+        self.integrator.reset(self.time)
 
     def _input_event(self) -> None:
         """Set inputs that changed, in event mode, and restart the solver there."""

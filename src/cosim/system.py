@@ -336,7 +336,7 @@ class System:
         assert inst.slave is not None
         setter = inst.api.setter(inst.slave, var)
         try:
-            setter([var.valueReference], [value])
+            inst.between_steps(lambda: setter([var.valueReference], [value]))
         except FMICallException as exc:
             self.failed(inst, exc)
             raise SimulationError(
