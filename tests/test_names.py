@@ -347,3 +347,22 @@ def test_an_event_on_a_mapped_input_acts_on_the_model_exchange_plant(
     assert np.abs(calm.x - quiet.x).max() > 1e-3  # the push did move the vehicle
     sidecar = json.loads(theirs.with_suffix(".json").read_text())
     assert sidecar["events"][0]["applied_at"] == 10.0
+
+
+def test_a_map_and_a_solver_travel_inside_a_dask_parcel(foreign_plants, tmp_path):
+    """The worker gets the map inside the scenario: the names file is not needed there."""
+    from cosim.jobs import Job
+    from cosim.master import Master
+    from cosim.remote import Packer, unpack
+
+    path = _solver_scenario(tmp_path, "helix", foreign_plants["me2"], '{ method = "rk4" }')
+    blobs: dict[str, bytes] = {}
+    parcel = Packer(blobs.__setitem__).pack(Job("r", path, stop_time=2.0))
+    (tmp_path / "names.toml").unlink()
+    shipped = unpack(parcel, blobs, tmp_path / "worker")  # type: ignore[arg-type]
+    plant = next(c for c in shipped.components if c.name == "plant")
+    assert plant.names["x"] == "eta[1]" and plant.solver.method == "rk4"
+    master = Master(shipped)
+    result = master.run().to_dataframe()
+    assert list(result.columns[:8]) == ["time", "x", "y", "z", "psi", "u", "w", "r"]
+    assert result["x"].iloc[0] == -0.5 and len(result) == 201
