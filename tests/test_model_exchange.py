@@ -354,3 +354,70 @@ def test_a_model_too_large_to_integrate_is_refused_before_anything_is_made(tmp_p
     assert done.returncode == 2 and done.stderr.count("\n") == 1, done.stderr
     assert "its 2 continuous states and 2000000000 event indicators needs" in done.stderr
     assert not (tmp_path / "o.csv").exists()
+
+
+def _needs_completed_step(tmp_path: Path) -> Path:
+    """VanDerPol (FMI 2.0, Model Exchange only) that asks for completedIntegratorStep."""
+    fmu = _me_only(HERE / "2.0" / "VanDerPol.fmu", tmp_path / "VanDerPol.fmu")
+    with zipfile.ZipFile(fmu) as archive:
+        entries = {n: archive.read(n) for n in archive.namelist()}
+    text = entries["modelDescription.xml"].decode()
+    entries["modelDescription.xml"] = text.replace(
+        '<ModelExchange\n    modelIdentifier="VanDerPol"',
+        '<ModelExchange\n    modelIdentifier="VanDerPol"\n    needsCompletedIntegratorStep="true"',
+    ).encode()
+    assert b'needsCompletedIntegratorStep="true"' in entries["modelDescription.xml"]
+    with zipfile.ZipFile(fmu, "w") as archive:
+        for name, data in entries.items():
+            archive.writestr(name, data)
+    return fmu
+
+
+def test_a_fixed_step_method_completes_every_integrator_step(monkeypatch, tmp_path):
+    """rk4 at 1 ms over ten 0.1 s steps: 1,000 integrator steps, 1,000 calls."""
+    from fmpy.fmi2 import FMU2Model
+
+    _needs_completed_step(tmp_path)
+    calls = []
+    original = FMU2Model.completedIntegratorStep
+
+    def counted(self, *args, **kwargs):
+        calls.append(1)
+        return original(self, *args, **kwargs)
+
+    monkeypatch.setattr(FMU2Model, "completedIntegratorStep", counted)
+    path = tmp_path / "v.toml"
+    path.write_text(
+        'stop_time = 1.0\nstep_size = 0.1\n[components.m]\nfmu = "VanDerPol.fmu"\n'
+        'solver = { method = "rk4", step = 0.001 }\n'
+    )
+    api.run_to_csv(path, tmp_path / "o.csv")
+    assert len(calls) == 1000
+
+
+def test_an_fmu_asking_to_end_after_an_events_set_ends_the_run_normally(
+    monkeypatch, foreign_plants, tmp_path
+):
+    """The discrete-state update after an event's set says terminateSimulation: the run
+    ends there, exit 0, as when a step asks."""
+    from fmpy.fmi2 import FMU2Model
+
+    shutil.copy(foreign_plants["me2"], tmp_path / "AUV4DOF.fmu")
+    original, seen = FMU2Model.newDiscreteStates, []
+
+    def ending(self):
+        seen.append(1)
+        needed, _end, *rest = original(self)
+        return (needed, len(seen) > 1, *rest)  # the initial update passes, the next ends
+
+    monkeypatch.setattr(FMU2Model, "newDiscreteStates", ending)
+    path = tmp_path / "v.toml"
+    path.write_text(
+        'stop_time = 2.0\nstep_size = 0.1\n[components.plant]\nfmu = "AUV4DOF.fmu"\n'
+        '[[events]]\nname = "push"\nat = 1.0\ntarget = "plant.tau_ext[1]"\nset = 30.0\n'
+    )
+    done = run_cli("run", str(path), "--out", str(tmp_path / "o.csv"))
+    assert done.returncode == 0, done.stderr
+    assert "plant asked to end the run" in done.stderr
+    rows = np.genfromtxt(tmp_path / "o.csv", delimiter=",", names=True)
+    assert rows["time"][-1] == pytest.approx(1.0)

@@ -366,3 +366,77 @@ def test_a_map_and_a_solver_travel_inside_a_dask_parcel(foreign_plants, tmp_path
     result = master.run().to_dataframe()
     assert list(result.columns[:8]) == ["time", "x", "y", "z", "psi", "u", "w", "r"]
     assert result["x"].iloc[0] == -0.5 and len(result) == 201
+
+
+# ------------------------------------------------- attacks (issue 26's review) --
+def test_a_deeply_nested_names_file_is_one_line_and_exit_2(foreign_plants, tmp_path):
+    deep = tmp_path / "deep.toml"
+    deep.write_text("x = " + "[" * 200_000 + "]" * 200_000)
+    for args in (
+        ("run", "helix", "--plant", str(foreign_plants["me2"]), "--names", f"plant={deep}"),
+        ("check", str(foreign_plants["me2"]), "--role", "plant", "--names", str(deep)),
+    ):
+        done = run_cli(
+            *args,
+            "--out" if args[0] == "run" else "--role",
+            *((str(tmp_path / "o.csv"),) if args[0] == "run" else ("plant",)),
+        )
+        assert done.returncode == 2 and done.stderr.count("\n") == 1, done.stderr
+        assert "nested too deeply" in done.stderr
+
+
+@pytest.mark.parametrize("key", ["u,v", "time", 'say "x"', "a\x85b"])
+def test_a_name_that_would_break_the_csv_header_is_refused(key):
+    with pytest.raises(InputError, match="cannot name a column"):
+        names.checked({key: "nu[1]"}, "names")
+    assert names.checked({"q": "A[1,2]"}, "names") == {"q": "A[1,2]"}  # the FMU's may
+
+
+def test_a_scenarios_names_file_must_be_below_its_folder(foreign_plants, tmp_path):
+    folder = tmp_path / "sc"
+    folder.mkdir()
+    path = _solver_scenario(folder, "helix", foreign_plants["me2"], "{}")
+    shutil.copy(MAP, tmp_path / "outside.toml")
+    path.write_text(path.read_text().replace('names = "names.toml"', 'names = "../outside.toml"'))
+    done = run_cli("run", str(path), "--out", str(tmp_path / "o.csv"))
+    assert done.returncode == 2 and "is outside the scenario's folder" in done.stderr
+
+
+def test_an_export_never_replaces_the_names_file_it_reads(foreign_plants, tmp_path):
+    for command, target in (("export-ssp", "map.ssp"), ("export-osp", "OspSystemStructure.xml")):
+        folder = tmp_path / command
+        folder.mkdir()
+        mapping = folder / target
+        shutil.copy(MAP, mapping)
+        out = mapping if command == "export-ssp" else folder
+        done = run_cli(
+            command, "helix", "--replace", f"plant={foreign_plants['me2']}",
+            "--names", f"plant={mapping}", "--out", str(out),
+        )  # fmt: skip
+        assert done.returncode == 2, done.stderr
+        assert "writing it would replace the names file" in done.stderr
+        assert mapping.read_text() == MAP.read_text()
+
+
+def test_a_child_scenario_may_change_the_solver_method(foreign_plants, tmp_path):
+    path = _solver_scenario(
+        tmp_path, "helix", foreign_plants["me2"], '{ method = "rk4", step = 0.005 }'
+    )
+    child = tmp_path / "child.toml"
+    child.write_text(f'base = "{path.name}"\n[components.plant]\nsolver = {{ method = "cvode" }}\n')
+    out = tmp_path / "o.csv"
+    done = run_cli("run", str(child), "--stop", "1", "--out", str(out), "--quiet")
+    assert done.returncode == 0, done.stderr
+    solver = json.loads(out.with_suffix(".json").read_text())["fmus"]["plant"]["solver"]
+    assert solver == {"method": "cvode", "relative_tolerance": 1e-5}
+
+
+def test_a_solver_on_a_co_simulation_component_is_named_unused(tmp_path):
+    root = Path(__file__).parents[1] / "scenarios"
+    for name in ("helix.toml", "_paper.toml"):
+        shutil.copy(root / name, tmp_path / name)
+    path = tmp_path / "s.toml"
+    path.write_text('base = "helix.toml"\n[components.smc]\nsolver = { method = "rk4" }\n')
+    done = run_cli("run", str(path), "--stop", "0.1", "--out", str(tmp_path / "o.csv"))
+    assert done.returncode == 0, done.stderr
+    assert "warning: the solver of smc is not used: it runs as co-simulation" in done.stderr

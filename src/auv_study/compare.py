@@ -112,7 +112,8 @@ def compare_plants(
     labels = [Path(p).stem for p in plants]
     if len(set(labels)) != len(labels):
         raise InputError("compare-plants: give plant FMUs with different file names")
-    unknown = sorted(set(names or {}) - set(labels))
+    names = {k.removesuffix(".fmu"): v for k, v in (names or {}).items()}
+    unknown = sorted(set(names) - set(labels))
     if unknown:
         raise InputError(
             f"compare-plants: --names {unknown[0]}: no --plant FMU is called {unknown[0]}.fmu "
@@ -120,7 +121,7 @@ def compare_plants(
         )
     variants = {
         label: {"replace": {"plant": Path(p)}}
-        | ({"names": {"plant": (names or {})[label]}} if label in (names or {}) else {})
+        | ({"names": {"plant": names[label]}} if label in names else {})
         for label, p in zip(labels, plants)
     }
     return summarize(

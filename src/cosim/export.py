@@ -49,6 +49,7 @@ def export_ssp(scenario, out: Path, warnings: list[str] | None = None, **options
     """Write ``out`` (an .ssp archive) for the scenario with the run ``options`` applied;
     what a run would warn about goes to ``warnings``."""
     with _prepared(scenario, options, warnings) as sc:
+        api.refuse_overwriting([Path(out)], sc)
         if sc.events and warnings is not None:
             warnings.append(
                 f"warning: the {len(sc.events)} events go into a com.auv-cosim annotation of "
@@ -166,12 +167,23 @@ def export_osp(scenario, out: Path, warnings: list[str] | None = None, **options
         out = Path(out)
         if out.exists() and not out.is_dir():
             raise InputError(f"output {out} is a file, not a folder")
+        written = [out / "OspSystemStructure.xml", *(out / c.fmu.name for c in sc.components)]
+        api.refuse_overwriting([w for w in written if w.resolve() != _fmu_of(sc, w)], sc)
         xml = ET.tostring(
             _osp_structure(sc, applied_parameters(sc)), encoding="UTF-8", xml_declaration=True
         )
         files = {fmu.name: fmu for fmu in dict.fromkeys(c.fmu for c in sc.components)}
         _write_folder(out, files, {"OspSystemStructure.xml": xml})
         return out / "OspSystemStructure.xml"
+
+
+def _fmu_of(sc: Scenario, target: Path) -> Path | None:
+    """The FMU a copy to ``target`` would be (an export into the FMUs' own folder copies
+    each onto itself, which _write_folder does whole): its resolved path, else None."""
+    for comp in sc.components:
+        if comp.fmu.name == target.name:
+            return comp.fmu.resolve()
+    return None
 
 
 def _fmi3(fmu: Path) -> bool:

@@ -145,13 +145,19 @@ def _cvode_class() -> type:
         def __del__(self):
             """FMPy frees CVode's memory only: the vectors, the matrix, the linear solver
             and the context too (a campaign makes one solver per run)."""
-            super().__del__()
             destroy_vector, destroy_matrix, free_solver = free
-            destroy_vector(self.x)
-            destroy_vector(self.abstol)
-            free_solver(self.LS)
-            destroy_matrix(self.A)
-            free_context(ctypes.byref(ctypes.c_void_p(self.sunctx.value)))
+            if hasattr(self, "cvode_mem"):  # a solver that failed to start has less
+                super().__del__()
+            for name, function in (
+                ("x", destroy_vector),
+                ("abstol", destroy_vector),
+                ("LS", free_solver),
+                ("A", destroy_matrix),
+            ):
+                if getattr(self, name, None):
+                    function(getattr(self, name))
+            if getattr(self, "sunctx", None):
+                free_context(ctypes.byref(ctypes.c_void_p(self.sunctx.value)))
 
         def stop_at(self, time: float) -> None:
             set_stop(self.cvode_mem, time)
@@ -179,8 +185,13 @@ class FixedStep:
     ``step``; a state event is found at the end of the step in which an event indicator
     changed sign (no root finding)."""
 
-    def __init__(self, method: str, step: float, nx: int, nz: int, fmu: Any, derivatives) -> None:
+    def __init__(
+        self, method: str, step: float, nx: int, nz: int, fmu: Any, derivatives, completed: bool
+    ) -> None:
         self.method, self.step_size, self.fmu, self.get_dx = method, step, fmu, derivatives
+        self.completed = completed  # call completedIntegratorStep after each inner step
+        #: (enterEventMode, terminateSimulation) of the call that ended a step early
+        self.called: tuple[bool, bool] | None = None
         self.x, self.dx = np.zeros(nx), np.zeros(nx)
         self.k = np.zeros((4, nx))
         self.z, self.z_before = np.zeros(nz), np.zeros(nz)
@@ -227,6 +238,11 @@ class FixedStep:
                 crossed = (self.z_before < 0) != (self.z < 0)
                 if crossed.any():
                     return True, crossed.astype(np.int32), end
+            if self.completed and i < n - 1:  # the last one: the caller's, as for CVode
+                step_event, terminate = self.fmu.completedIntegratorStep()
+                if step_event or terminate:  # the caller handles it, at this step's end
+                    self.called = (bool(step_event), bool(terminate))
+                    return False, np.zeros(self.z.size, dtype=np.int32), end
         return False, np.zeros(self.z.size, dtype=np.int32), t_next
 
     def reset(self, time: float) -> None:
@@ -279,7 +295,9 @@ class ModelExchangeInstance(Instance):
                 raise SimulationError(f"{self.name}: CVode could not start: {exc}") from None
         else:
             step = solver.step if solver.step is not None else math.inf
-            self.integrator = FixedStep(solver.method, step, nx, nz, fmu, derivatives)
+            self.integrator = FixedStep(
+                solver.method, step, nx, nz, fmu, derivatives, self.needs_completed
+            )
         self.capped = self.n_in > 0 and solver.method == "cvode"
         self.applied = self.in_view.copy()
         self.continuous = True
@@ -326,6 +344,9 @@ class ModelExchangeInstance(Instance):
     def step(self, t: float, h: float) -> None:
         """Integrate from ``t`` to ``t + h`` (the master's grid point ``t0 + (k+1) h``)."""
         end = self.t0 + (round((t - self.t0) / h) + 1) * h
+        asked = getattr(self, "asked", None)
+        if asked is not None:
+            raise asked
         if getattr(self, "pending", False):
             self._input_event()
         integrator, fmu, inputs = self.integrator, self.slave, self.inputs
@@ -346,18 +367,22 @@ class ModelExchangeInstance(Instance):
             fmu.setTime(time)
             if self.tables:
                 inputs.apply(time, discrete=False)
-            step_event = False
-            if self.needs_completed:
+            step_event, terminate = False, False
+            called = getattr(integrator, "called", None)
+            if called is not None:  # a fixed step's own call ended it early
+                integrator.called = None
+                step_event, terminate = called
+            elif self.needs_completed:
                 step_event, terminate = fmu.completedIntegratorStep()
-                if terminate:
-                    self.time = time
-                    self.reusable = False
-                    raise TerminateRequested(
-                        "completedIntegratorStep",
-                        "returned terminateSimulation = true",
-                        completed=math.isclose(time, end),
-                        reached=time,
-                    )
+            if terminate:
+                self.time = time
+                self.reusable = False
+                raise TerminateRequested(
+                    "completedIntegratorStep",
+                    "returned terminateSimulation = true",
+                    completed=math.isclose(time, end),
+                    reached=time,
+                )
             if input_event or time_event or state_event or step_event:
                 fmu.enterEventMode()
                 if input_event:
@@ -374,7 +399,11 @@ class ModelExchangeInstance(Instance):
             return
         self.slave.enterEventMode()
         action()
-        self._update_discrete_states(self.time)
+        try:
+            self._update_discrete_states(self.time)
+        except TerminateRequested as request:
+            self.asked = request  # ends the run in the coming step, as in a step's events
+            return
         self.integrator.reset(self.time)
 
     def _input_event(self) -> None:

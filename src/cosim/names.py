@@ -27,6 +27,9 @@ from .errors import InputError
 MAX_ENTRIES = 100_000
 #: What a name on either side may be: printable, no spaces at its ends, at most 1000 chars.
 _NAME = re.compile(r"\S(?:[^\x00-\x1f\x7f]{0,998}\S)?")
+#: What a name the scenario gives may not hold: it becomes a CSV column (the FMU's own
+#: name, on the right, may: ``A[1,2]`` stays the FMU's).
+_HEADER_BREAKING = re.compile('[,"\x80-\x9f\u2028\u2029]')
 
 
 def read(path: Path, where: str) -> dict[str, str]:
@@ -40,24 +43,36 @@ def parse(text: str, where: str) -> dict[str, str]:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise InputError(f"{where} is not TOML: {exc}") from None
+    except RecursionError:
+        raise InputError(f"{where} is not valid TOML: nested too deeply") from None
     return checked(data, where)
 
 
 def checked(value: Any, where: str) -> dict[str, str]:
-    """A map given as a table: every key a name, every value a name or ""."""
+    """A map given as a table: every key a name that can head a CSV column, every value a
+    name or ""."""
     if not isinstance(value, Mapping):
-        raise InputError(f'{where} must be a table of name = "FMU variable"')
+        raise InputError(
+            f'{where} must be a table of name = "FMU variable" (or the name of such a file)'
+        )
     if len(value) > MAX_ENTRIES:
         raise InputError(f"{where} has {len(value)} entries, more than {MAX_ENTRIES}")
     out: dict[str, str] = {}
     for key, target in value.items():
         if not isinstance(target, str):
+            dotted = (
+                ' (a name with a dot is quoted: "a.b" = ...)' if isinstance(target, dict) else ""
+            )
             raise InputError(
                 f'{where}: {key} must be the FMU\'s variable name as a string (or "": it has '
-                f"none), not {type(target).__name__}"
+                f"none), not {type(target).__name__}{dotted}"
             )
         if not _NAME.fullmatch(key) or (target and not _NAME.fullmatch(target)):
             raise InputError(f"{where}: {key!r} = {target!r} is not a variable name")
+        if _HEADER_BREAKING.search(key) or key == "time":
+            raise InputError(
+                f"{where}: {key!r} cannot name a column (no comma, quote or line break; not 'time')"
+            )
         out[key] = target
     return out
 

@@ -494,11 +494,17 @@ def _fmu_path(value: Any, where: str, base: Path) -> Path:
     return path
 
 
+#: Tables a child scenario replaces whole: a solver's keys depend on its method, and a
+#: names map describes one FMU.
+_WHOLE = {"solver", "names"}
+
+
 def _merge(base: dict, over: dict) -> dict:
-    """``over`` on top of ``base``: tables merge key by key, anything else is replaced."""
+    """``over`` on top of ``base``: tables merge key by key (but :data:`_WHOLE`), anything
+    else is replaced."""
     out = dict(base)
     for key, value in over.items():
-        if isinstance(value, dict) and isinstance(out.get(key), dict):
+        if isinstance(value, dict) and isinstance(out.get(key), dict) and key not in _WHOLE:
             out[key] = _merge(out[key], value)
         else:
             out[key] = value
@@ -729,12 +735,17 @@ def _controller_sets(
 
 
 def _names(value: Any, where: str, base: Path, digest) -> dict[str, Any]:
-    """A component's ``names``: a table, or a TOML file beside the scenario (its content is
-    part of the scenario's digest)."""
+    """A component's ``names``: a table, or a TOML file below the scenario's folder (its
+    content is part of the scenario's digest)."""
     if value is None:
         return {}
     if isinstance(value, str):
         file = (base / value).resolve()
+        if not file.is_relative_to(base.resolve()):
+            raise InputError(
+                f"{where}: {value!r} is outside the scenario's folder (give such a map on the "
+                "command line: --names NAME=FILE)"
+            )
         data = files.read_bounded(file, "text", f"{where}: names file")
         digest.update(data)
         try:

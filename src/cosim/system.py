@@ -43,7 +43,7 @@ from .fmi import (
 )
 from .input_feed import Feed, signals
 from .instance import Instance, StepFailed, fmi_error, last_log
-from .integration import MODEL_EXCHANGE
+from .integration import MODEL_EXCHANGE, Solver
 from .model_exchange import ModelExchangeInstance, check_solver
 from .names import renamed
 from .parameters import ParameterValue
@@ -143,6 +143,11 @@ class System:
         kind = ModelExchangeInstance if interface == MODEL_EXCHANGE else Instance
         if interface == MODEL_EXCHANGE:
             check_solver(component, md, self.scenario)
+        elif component.solver != Solver():
+            self.warnings.append(
+                f"warning: the solver of {component.name} is not used: it runs as "
+                'co-simulation (interface = "model-exchange" asks for Model Exchange)'
+            )
         return kind(component, md, unzipdir, variables, outputs, typed=typed, interface=interface)
 
     def _wire(self) -> tuple[list[tuple[str, str]], np.ndarray, dict[tuple[str, str], int]]:
