@@ -140,16 +140,24 @@ class Instance:
             if status > 1:
                 raise FMICallException(self.typed_names[i], status)
 
+    def gather(self, view: np.ndarray) -> None:
+        """Gather the inputs from the output buffer ``view`` (forced ones as forced)."""
+        np.take(view, self.in_src, out=self.in_view)
+        if self.forced:
+            for position, feed in self.forced.items():
+                self.in_view[position] = feed(float(self.in_view[position]))
+
+    def set_gathered(self) -> None:
+        """Set the gathered inputs (one call)."""
+        status = self.c_set(self.handle, self.in_vr, self.n_in, self.in_values, *self.set_tail)
+        if status > 1:
+            raise FMICallException(self.names[0], status)
+
     def set_inputs(self, view: np.ndarray) -> None:
         """Gather the inputs from the output buffer ``view`` and set them (one call)."""
         if self.n_in:
-            np.take(view, self.in_src, out=self.in_view)
-            if self.forced:
-                for position, feed in self.forced.items():
-                    self.in_view[position] = feed(float(self.in_view[position]))
-            status = self.c_set(self.handle, self.in_vr, self.n_in, self.in_values, *self.set_tail)
-            if status > 1:
-                raise FMICallException(self.names[0], status)
+            self.gather(view)
+            self.set_gathered()
 
     def get_outputs(self) -> None:
         """Read every output into its slice of the buffer (one call)."""

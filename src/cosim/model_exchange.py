@@ -255,6 +255,10 @@ class ModelExchangeInstance(Instance):
     """An instance of a Model Exchange FMU (FMU2Model/FMU3Model) that steps like a
     co-simulation one: :meth:`step` integrates it from ``t`` over ``h``."""
 
+    continuous: bool = False  # in continuous-time mode (initialization is over)
+    pending: bool = False  # connected inputs changed: set them at the next step
+    asked: TerminateRequested | None = None  # a request to end, raised at the next step
+
     def attach_step(self, dll: Any) -> None:
         self.c_step = None
         self.names = (self.names[0], "integration", self.names[2])
@@ -331,24 +335,22 @@ class ModelExchangeInstance(Instance):
     def set_inputs(self, view: np.ndarray) -> None:
         """Gather the inputs; in continuous time a change is set at the next step, as an
         input event."""
-        if not getattr(self, "continuous", False):
+        if not self.continuous:
             super().set_inputs(view)
             return
         if self.n_in:
-            np.take(view, self.in_src, out=self.in_view)
-            if self.forced:
-                for position, feed in self.forced.items():
-                    self.in_view[position] = feed(float(self.in_view[position]))
+            self.gather(view)
             self.pending = not np.array_equal(self.in_view, self.applied, equal_nan=True)
 
     def step(self, t: float, h: float) -> None:
         """Integrate from ``t`` to ``t + h`` (the master's grid point ``t0 + (k+1) h``)."""
         end = self.t0 + (round((t - self.t0) / h) + 1) * h
-        asked = getattr(self, "asked", None)
-        if asked is not None:
-            raise asked
-        if getattr(self, "pending", False):
-            self._input_event()
+        if self.asked is not None:
+            raise self.asked
+        if self.pending:
+            self.pending = False
+            self._event(self.set_gathered)
+            self.applied[:] = self.in_view
         integrator, fmu, inputs = self.integrator, self.slave, self.inputs
         time = self.time
         while not (time > end or math.isclose(time, end)):
@@ -393,27 +395,20 @@ class ModelExchangeInstance(Instance):
         self.time = time
 
     def between_steps(self, action: Callable[[], None]) -> None:
-        """A variable set between steps (an event's): in continuous time, an event."""
-        if not getattr(self, "continuous", False):
+        """A variable set between steps (an event's): in continuous time, an event; a
+        request to end the run that follows ends it at the next step."""
+        if not self.continuous:
             action()
             return
+        try:
+            self._event(action)
+        except TerminateRequested as request:
+            self.asked = request
+
+    def _event(self, action: Callable[[], None]) -> None:
+        """``action`` in event mode at the current time, the discrete states updated, and
+        the solver restarted there."""
         self.slave.enterEventMode()
         action()
-        try:
-            self._update_discrete_states(self.time)
-        except TerminateRequested as request:
-            self.asked = request  # ends the run in the coming step, as in a step's events
-            return
-        self.integrator.reset(self.time)
-
-    def _input_event(self) -> None:
-        """Set inputs that changed, in event mode, and restart the solver there."""
-        self.pending = False
-        fmu = self.slave
-        fmu.enterEventMode()
-        status = self.c_set(self.handle, self.in_vr, self.n_in, self.in_values, *self.set_tail)
-        if status > 1:
-            raise FMICallException(self.names[0], status)
-        self.applied[:] = self.in_view
         self._update_discrete_states(self.time)
         self.integrator.reset(self.time)
