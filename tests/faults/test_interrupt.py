@@ -208,3 +208,29 @@ def test_a_signal_stops_a_table_driven_run_and_leaves_its_table(tmp_path):
     rows = pd.read_csv(tmp_path / "out.incomplete.csv")
     assert len(rows) > 1 and (rows["Int32_output"] == 1).all()  # 7 only from t = 1000
     assert table.read_bytes() == before
+
+
+@pytest.mark.parametrize("signum, status", [(signal.SIGINT, 130), (signal.SIGKILL, 1)])
+def test_a_model_exchange_run_stopped_or_killed_keeps_its_rows(
+    foreign_plants, tmp_path, signum, status
+):
+    """The C plant as Model Exchange (CVode inside the step): Ctrl-C stops at a step
+    boundary, a kill of the child ends it in one line; either way the rows stay."""
+    names = ROOT / "tests" / "foreign_plant" / "names.toml"
+    proc = _start(
+        "run", "helix", "--plant", str(foreign_plants["me2"]), "--names", f"plant={names}",
+        "--stop", "3600", "--out", "out.csv", "--quiet", cwd=tmp_path,
+    )  # fmt: skip
+    _wait_for(lambda: any(tmp_path.glob(".out.csv.*.tmp")))
+    time.sleep(2.0)  # past the first block of rows handed over
+    if signum == signal.SIGKILL:
+        os.kill(child_of(proc.pid), signum)  # the guarded child, as the OOM killer would
+    else:
+        os.killpg(proc.pid, signum)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == status, err
+    assert err.count("\n") == 1 and "Traceback" not in err, err
+    assert not (tmp_path / "out.csv").exists()
+    df = pd.read_csv(tmp_path / "out.incomplete.csv")
+    assert len(df) > 100 and np.isfinite(df[["x", "y", "z"]].to_numpy()).all()
+    assert list(df.columns[:8]) == ["time", "x", "y", "z", "psi", "u", "w", "r"]
