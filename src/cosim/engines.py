@@ -28,9 +28,8 @@ import pandas as pd
 from . import paths, scratch
 from .api import prepare
 from .errors import InputError, SimulationError
-from .fmi import chosen_interface, is_real
-from .fmu_files import model_description
-from .integration import MODEL_EXCHANGE
+from .fmi import is_real
+from .fmu_files import model_description, runs_exchanged
 from .names import renamed, theirs
 from .results import Result
 from .scenario import Scenario
@@ -57,7 +56,7 @@ def _variables(sc: Scenario) -> dict[str, dict]:
 def _refuse_model_exchange(sc: Scenario, engine: str) -> None:
     """libcosim and ecos run co-simulation FMUs only."""
     for comp in sc.components:
-        if chosen_interface(model_description(comp.fmu), comp.interface) == MODEL_EXCHANGE:
+        if runs_exchanged(comp.fmu, comp.interface):
             raise InputError(
                 f"{engine} runs co-simulation FMUs only: {comp.name} ({comp.fmu.name}) runs "
                 "as Model Exchange"

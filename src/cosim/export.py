@@ -14,12 +14,10 @@ from xml.etree import ElementTree as ET
 from . import api, files, fingerprint, results, scratch
 from .checks import check_parameters
 from .errors import InputError
-from .fmi import chosen_interface
-from .fmu_files import model_description
-from .integration import MODEL_EXCHANGE
+from .fmu_files import model_description, runs_exchanged
 from .names import theirs
 from .parameters import ParameterValue, ssv_bytes, typed_text
-from .scenario import Component, Scenario
+from .scenario import Scenario
 from .ssp import PARAMETER_SET, applied_parameters, parameter_file, system_structure
 
 
@@ -152,7 +150,9 @@ def export_osp(scenario, out: Path, warnings: list[str] | None = None, **options
                 f"warning: {', '.join(fmi3)} {'is' if len(fmi3) == 1 else 'are'} FMI 3.0: "
                 "libcosim, which reads OspSystemStructure.xml, runs FMI 1.0 and 2.0 FMUs only"
             )
-        exchange = [f"{c.name} ({c.fmu.name})" for c in sc.components if _exchanged(c)]
+        exchange = [
+            f"{c.name} ({c.fmu.name})" for c in sc.components if runs_exchanged(c.fmu, c.interface)
+        ]
         if exchange and warnings is not None:
             warnings.append(
                 f"warning: {', '.join(exchange)} {'runs' if len(exchange) == 1 else 'run'} as "
@@ -188,12 +188,6 @@ def _fmu_of(sc: Scenario, target: Path) -> Path | None:
 
 def _fmi3(fmu: Path) -> bool:
     return model_description(fmu).fmiVersion != "2.0"
-
-
-def _exchanged(comp: Component) -> bool:
-    """Whether the component runs as Model Exchange (asked to, or offering only that)."""
-    md = model_description(comp.fmu)
-    return chosen_interface(md, comp.interface) == MODEL_EXCHANGE
 
 
 def _write_folder(out: Path, copies: dict[str, Path], texts: dict[str, bytes]) -> None:

@@ -12,7 +12,7 @@ from fmpy.model_description import ModelDescription
 
 from .archives import check_entries
 from .errors import CosimError, ResourceError
-from .fmi import major, unsupported
+from .fmi import MODEL_EXCHANGE, chosen_interface, major, unsupported
 
 #: The largest model description read (the shipped FMUs': 4 KiB to 14 KiB) and the most
 #: variables an FMU may declare (theirs: 10 to 49), so that a hostile or broken FMU cannot
@@ -95,3 +95,9 @@ def _count(stream, tokens: tuple[bytes, ...], chunk: int = 2**20) -> list[int]:
             found[i] += data.count(token) - tail.count(token)
         tail = data[-keep:]  # too short to hold the longest token
     return found
+
+
+def runs_exchanged(fmu: Path, wanted: str | None) -> bool:
+    """Whether a component of ``fmu`` asking for the interface ``wanted`` (None: the
+    default) runs as Model Exchange: asked to, or the FMU offers only that."""
+    return chosen_interface(model_description(fmu), wanted) == MODEL_EXCHANGE

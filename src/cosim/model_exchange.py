@@ -192,11 +192,10 @@ class FixedStep:
         self.completed = completed  # call completedIntegratorStep after each inner step
         #: (enterEventMode, terminateSimulation) of the call that ended a step early
         self.called: tuple[bool, bool] | None = None
-        self.x, self.dx = np.zeros(nx), np.zeros(nx)
-        self.k = np.zeros((4, nx))
+        self.x, self.k = np.zeros(nx), np.zeros((4, nx))
         self.z, self.z_before = np.zeros(nz), np.zeros(nz)
         as_pointer = lambda a: a.ctypes.data_as(ctypes.POINTER(ctypes.c_double))  # noqa: E731
-        self.px, self.pdx, self.pz = as_pointer(self.x), as_pointer(self.dx), as_pointer(self.z)
+        self.px, self.pz = as_pointer(self.x), as_pointer(self.z)
         self.pk = [as_pointer(row) for row in self.k]
         self.state = np.zeros(nx)
         self.pstate = as_pointer(self.state)

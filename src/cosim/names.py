@@ -137,9 +137,3 @@ def theirs(names: Mapping[str, str], ours: str) -> str:
 def inverse(names: Mapping[str, str]) -> dict[str, str]:
     """The FMU's name -> the scenario's, for the mapped variables."""
     return {fmu: ours for ours, fmu in names.items() if fmu}
-
-
-def describe(names: Mapping[str, str]) -> str:
-    """The map in one short line (for messages)."""
-    items = [f"{k}={v or '(none)'}" for k, v in names.items()]
-    return ", ".join(items[:4]) + (f" and {len(items) - 4} more" if len(items) > 4 else "")

@@ -746,11 +746,7 @@ def _names(value: Any, where: str, base: Path, digest) -> dict[str, Any]:
                 f"{where}: {value!r} is outside the scenario's folder (give such a map on the "
                 "command line: --names NAME=FILE)"
             )
-        data = files.read_bounded(file, "text", f"{where}: names file")
-        digest.update(data)
-        try:
-            text = data.decode("utf-8-sig")
-        except UnicodeDecodeError:
-            raise InputError(f"{where}: names file {file} is not UTF-8 text") from None
+        text = files.read_text(file, "text", f"{where}: names file")
+        digest.update(text.encode())
         return {"names": names_module.parse(text, f"{where}: {file}"), "names_from": str(file)}
     return {"names": names_module.checked(value, where), "names_from": "scenario"}
