@@ -1,4 +1,4 @@
-"""Build the FMUs (the paper's five and the plant variants) into ``build/fmus/`` or ``--out``.
+"""Build the FMUs (the paper's five, the controller as one, the plant variants) into ``--out``.
 
 Each FMU bundles its wrapper script from ``fmus/``, the modules of the math (``auv``) and
 the FMU kit (``auv_fmu``) it imports, directly or not, and pythonfmu, so it runs without
@@ -57,6 +57,7 @@ FMUS = {
     "NeuroVelocityController": "neuro_velocity_controller.py",
     "AdaptiveSMC": "adaptive_smc.py",
     "ThrusterAllocation": "thruster_allocation.py",
+    "AUVController": "auv_controller.py",
     "ThrusterHealth": "thruster_health.py",
     "AUVPlant": "auv_plant.py",
     "AUVPlantCurrent": "auv_plant_current.py",
@@ -397,6 +398,38 @@ def readme_table(document: dict | None = None) -> str:
     return "\n".join(lines)
 
 
+DROP_IN = ROOT / "docs" / "drop-in.md"
+DROP_IN_START = "<!-- controller-table:start -->"
+DROP_IN_END = "<!-- controller-table:end -->"
+#: The FMU the drop-in documentation leads with.
+DROP_IN_MODEL = "AUVController"
+
+
+def controller_table(document: dict | None = None) -> str:
+    """The one table of :data:`DROP_IN_MODEL`'s variables: inputs, outputs, parameters."""
+    document = document or contract()
+    variables = document["fmus"][DROP_IN_MODEL]["variables"]
+    lines = [
+        DROP_IN_START,
+        "| name | causality | unit | start | description |",
+        "|---|---|---|---|---|",
+    ]
+    for causality in ("input", "output", "parameter"):
+        for v in (v for v in variables if v["causality"] == causality):
+            start = str(v["start"]).lower() if isinstance(v["start"], bool) else repr(v["start"])
+            unit = v["unit"] if v["type"] == "Real" else ""
+            lines.append(f"| `{v['name']}` | {causality} | {unit} | {start} | {v['description']} |")
+    lines.append(DROP_IN_END)
+    return "\n".join(lines)
+
+
+def _refresh(path: Path, start: str, end: str, block: str) -> None:
+    """Replace the text from ``start`` to ``end`` in ``path`` by ``block``."""
+    text = path.read_text()
+    first, last = text.index(start), text.index(end) + len(end)
+    path.write_text(text[:first] + block + text[last:])
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument(
@@ -417,7 +450,7 @@ def main(argv: list[str] | None = None) -> int:
         type=Path,
         metavar="FILE",
         help="write the variable tables (Markdown) to FILE, refresh the "
-        "README's roles table, and stop",
+        "README's roles table and the controller's table in docs/drop-in.md, and stop",
     )
     parser.add_argument(
         "--script", type=Path, help="build only this wrapper script (e.g. a plant variant)"
@@ -430,10 +463,9 @@ def main(argv: list[str] | None = None) -> int:
         document = contract()
         args.interface.write_text(interface_markdown(document))
         readme = ROOT / "README.md"
-        text = readme.read_text()
-        start, end = text.index(README_START), text.index(README_END) + len(README_END)
-        readme.write_text(text[:start] + readme_table(document) + text[end:])
-        print(f"wrote {args.interface} and the roles table of {readme}")
+        _refresh(readme, README_START, README_END, readme_table(document))
+        _refresh(DROP_IN, DROP_IN_START, DROP_IN_END, controller_table(document))
+        print(f"wrote {args.interface}, the roles table of {readme} and the table of {DROP_IN}")
         return 0
     if args.script or args.model_id:
         if not (args.script and args.model_id):

@@ -22,6 +22,10 @@ its repeats. Targets are in the README, never asserted in tests.
 * ``fmi3_vs_fmi2``: the helix with the FMI 3.0 builds (``build.py --fmi-version 3``, made
   into a temporary folder first) against the FMI 2.0 builds (target <= 1.1: the same code
   behind another API).
+* ``controller_vs_chain``: the helix with the controller as one FMU
+  (``scenarios/helix-controller.toml``: three components) against the five-component helix,
+  equal results (target <= 0.75, stretch 0.6); ``controller_realtime_factor`` and
+  ``chain_realtime_factor`` the two runs' simulated over wall-clock time.
 * ``instantiate_ms`` / ``reset_ms``: extracting and instantiating one FMU, against
   ``fmi2Reset`` of an instance (the campaign workers reset).
 
@@ -57,6 +61,7 @@ from cosim import paths, sweep  # noqa: E402
 from cosim.api import prepare, simulate  # noqa: E402
 
 HELIX = ROOT / "scenarios" / "helix.toml"
+HELIX_CONTROLLER = ROOT / "scenarios" / "helix-controller.toml"
 CALLS_PER_STEP = 14  # five FMUs: set, step, get each; the reference has no inputs
 
 
@@ -267,7 +272,7 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true", help="fewer repeats and runs")
     parser.add_argument(
         "--only",
-        choices=("master_vs_raw_ctypes", "fmi3_vs_fmi2"),
+        choices=("master_vs_raw_ctypes", "fmi3_vs_fmi2", "controller_vs_chain"),
         help="measure only this figure (with step_us)",
     )
     parser.add_argument("--repeats", type=int, help="pairs per ratio (default 9, --quick 3)")
@@ -284,6 +289,17 @@ def main() -> None:
     def raw() -> None:
         raw_loop.run(HELIX)
 
+    def controller_vs_chain() -> None:
+        ratio, one_s, chain_s = paired(lambda: simulate(HELIX_CONTROLLER), master, repeats)
+        span = prepare(HELIX).stop_time - prepare(HELIX).start_time
+        line("controller_vs_chain", ratio)
+        line("controller_realtime_factor", span / one_s)
+        line("chain_realtime_factor", span / chain_s)
+
+    if args.only == "controller_vs_chain":
+        controller_vs_chain()
+        line("step_us", min(best(master, 1), 1e9) / prepare(HELIX).n_steps * 1e6)
+        return
     if args.only == "fmi3_vs_fmi2":
         with tempfile.TemporaryDirectory(prefix="bench-fmi3-") as tmp:
             vs_fmi2, three_s, _ = paired(fmi3_helix(build_fmi3(Path(tmp))), master, repeats)
@@ -311,6 +327,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory(prefix="bench-fmi3-") as tmp:
         vs_fmi2, _, _ = paired(fmi3_helix(build_fmi3(Path(tmp))), master, repeats)
     line("fmi3_vs_fmi2", vs_fmi2)
+    controller_vs_chain()
     new_ms, reset_ms = instantiate_and_reset_ms(repeats)
     line("instantiate_ms", new_ms)
     line("reset_ms", reset_ms)

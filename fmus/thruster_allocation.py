@@ -1,73 +1,14 @@
-"""FMU wrapper of the thruster allocation of Section 3 (eqs 7-11)."""
+"""FMU of the thruster allocation of Section 3 (eqs 7-11): the part
+:class:`auv_fmu.allocation.Allocation` alone."""
 
 from __future__ import annotations
 
-from operator import attrgetter
-
-from auv.allocation import HEALTHY, allocate_with_health, delivered, generalized_force
-from auv.parameters import ThrusterParameters
-from auv_fmu.rows import HEALTH, health, thruster_parameters
-from auv_fmu.slave import ModelSlave, Var
-
-TAU = ("tau_X", "tau_Z", "tau_N")
-COMMANDS = ("T1", "T2", "T3", "T4")
-UNMET = ("tau_X_unmet", "tau_Z_unmet", "tau_N_unmet")
-tau = attrgetter(*TAU)
+from auv_fmu.allocation import Allocation
+from auv_fmu.parts import PartsSlave
 
 
-class ThrusterAllocation(ModelSlave):
+class ThrusterAllocation(PartsSlave):
     """Surge/heave force and yaw moment to four normalized thruster commands (eq 11), over
     the thrusters the health inputs say are left (auv.allocation.allocate_with_health)."""
 
-    VARIABLES = (
-        Var("tau_X", "input", "N", "surge force demand"),
-        Var("tau_Z", "input", "N", "heave force demand"),
-        Var("tau_N", "input", "N.m", "yaw moment demand"),
-        *(
-            Var(
-                n,
-                "output",
-                "1",
-                f"demanded normalized command of thruster {n[1]}, T/Tm, never clipped",
-            )
-            for n in COMMANDS
-        ),
-        *HEALTH,
-        Var(
-            "reconfigure",
-            "parameter",
-            "",
-            "spread the demand over the thrusters the health inputs leave (false: allocate "
-            "as if all were healthy)",
-            True,
-        ),
-        Var(
-            "yaw_priority",
-            "parameter",
-            "1",
-            "with one horizontal thruster left, the weight of yaw against surge: 1 yaw first, "
-            "0 surge first",
-            1.0,
-            min=0.0,
-            max=1.0,
-        ),
-        Var("tau_X_unmet", "output", "N", "surge force the healthy thrusters cannot give"),
-        Var("tau_Z_unmet", "output", "N", "heave force the healthy thrusters cannot give"),
-        Var("tau_N_unmet", "output", "N.m", "yaw moment the healthy thrusters cannot give"),
-        *thruster_parameters(),
-    )
-
-    def configure(self) -> None:
-        self.params = ThrusterParameters(self.K, self.R, self.Tm)
-
-    def compute_outputs(self) -> None:
-        demand, known = tau(self), health(self)
-        if self.reconfigure:
-            commands, unmet = allocate_with_health(demand, self.params, known, self.yaw_priority)
-        else:  # blind to the faults: what the thrusters left cannot give is unmet
-            commands, unmet = allocate_with_health(demand, self.params)
-            if known != HEALTHY:
-                done = generalized_force(delivered(commands, known), self.params)
-                unmet = (demand[0] - done[0], demand[1] - done[1], demand[2] - done[2])
-        self.put(COMMANDS, commands)
-        self.put(UNMET, unmet)
+    PARTS = (Allocation,)

@@ -20,6 +20,7 @@ MODEL_IDS = (
     "NeuroVelocityController",
     "AdaptiveSMC",
     "ThrusterAllocation",
+    "AUVController",
     "ThrusterHealth",
     "AUVPlant",
     "AUVPlantCurrent",

@@ -174,6 +174,9 @@ def test_interface_doc_and_readme_table_are_generated_from_the_contract(fmu_dir)
     assert build.readme_table(document) in (ROOT / "README.md").read_text(), (
         "the README's roles table is stale: run python build.py --interface docs/interface.md"
     )
+    assert build.controller_table(document) in (ROOT / "docs" / "drop-in.md").read_text(), (
+        "docs/drop-in.md's table is stale: run python build.py --interface docs/interface.md"
+    )
 
 
 @pytest.mark.parametrize("model_id", MODEL_IDS)

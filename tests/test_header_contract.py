@@ -8,13 +8,16 @@ import csv
 import pytest
 from conftest import ROOT, run_cli
 
-from auv_study.columns import AUV_ROLES, HEADER_PREFIX
+from auv_study.columns import AUV_ROLES, CONTROL_ROLES, HEADER_PREFIX
 from cosim import scenario as scenarios
 
 SHIPPED = [
     name
     for name in scenarios.available()
-    if {c.role for c in scenarios.load(name).components} >= AUV_ROLES
+    if any(
+        {c.role for c in scenarios.load(name).components} >= roles
+        for roles in (AUV_ROLES, CONTROL_ROLES)
+    )
 ]
 
 
@@ -25,6 +28,7 @@ def test_the_readme_states_the_declared_prefix():
 
 def test_every_paper_scenario_is_shipped_with_the_contract():
     assert {"helix", "broken-line", "survey", "helix-realistic"} <= set(SHIPPED)
+    assert {"helix-controller", "broken-line-controller"} <= set(SHIPPED)
 
 
 @pytest.mark.parametrize("name", SHIPPED)

@@ -59,6 +59,15 @@ ROLES: tuple[Role, ...] = (
         _names("tau_X tau_Z tau_N", "T1 T2 T3 T4", "K R Tm"),
         optional=_names("h1 h2 h3 h4"),
     ),
+    Role(
+        "control",
+        "AUVController",
+        _names(
+            "x y z psi u w r x_d y_d z_d psi_d u_d w_d r_d",
+            "u_c w_c r_c tau_X tau_Z tau_N T1 T2 T3 T4",
+        ),
+        optional=_names("h1 h2 h3 h4"),
+    ),
     Role("health", "ThrusterHealth", _names("h1 h2 h3 h4")),
     Role("reference", "ReferenceTrajectory", _names("x_d y_d z_d psi_d u_d w_d r_d")),
 )

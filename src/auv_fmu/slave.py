@@ -108,6 +108,12 @@ class ModelSlave(face.Base):
     def advance(self, h: float) -> None:
         """Advance the state from ``self.time`` by ``h`` with the inputs held."""
 
+    def step(self, t: float, h: float) -> None:
+        """Advance from ``t`` by ``h`` and compute the outputs at ``t + h``."""
+        self.advance(h)
+        self.time = t + h
+        self.compute_outputs()
+
     def save_state(self) -> dict:
         """Everything that evolves and is not a variable, as JSON-ready values."""
         return {}
@@ -224,9 +230,7 @@ class ModelSlave(face.Base):
             if self._params_dirty:
                 self.configure()
                 self._params_dirty = False
-            self.advance(step_size)
-            self.time = current_time + step_size
-            self.compute_outputs()
+            self.step(current_time, step_size)
         except Exception as exc:  # bad data must not become fmi2Fatal (module docstring)
             self.time = current_time
             self._outputs_dirty = True

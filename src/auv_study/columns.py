@@ -1,6 +1,7 @@
 """The result columns this study promises: every run of a scenario with the AUV roles
-(reference, velocity, smc, allocation, plant) starts its CSV with :data:`HEADER_PREFIX`, in
-this order (the README says so, and a test reads the header of every shipped scenario)."""
+(reference, velocity, smc, allocation, plant; or reference, control, plant with the
+controller as one FMU) starts its CSV with :data:`HEADER_PREFIX`, in this order (the README
+says so, and a test reads the header of every shipped scenario)."""
 
 from __future__ import annotations
 
@@ -14,5 +15,6 @@ HEADER_PREFIX: tuple[str, ...] = (
     *("tau_X", "tau_Z", "tau_N"),
     *("T1", "T2", "T3", "T4"),
 )
-#: The roles whose scenarios keep the prefix.
+#: The roles whose scenarios keep the prefix: the chain's, or the one-FMU controller's.
 AUV_ROLES = frozenset({"reference", "velocity", "smc", "allocation", "plant"})
+CONTROL_ROLES = frozenset({"reference", "control", "plant"})

@@ -17,7 +17,7 @@ from dataclasses import replace as dataclass_replace
 from pathlib import Path
 from typing import Any
 
-from . import events, files, inputs, integration, paths, plugins
+from . import events, files, inputs, integration, paths, plugins, replacing
 from . import names as names_module
 from .errors import InputError
 from .events import Event
@@ -127,6 +127,8 @@ class Scenario:
     events: tuple[Event, ...] = ()  # the [[events]] (cosim.events)
     inputs: tuple[InputTable, ...] = ()  # the [[inputs]] and --input tables (cosim.inputs)
     parameter_files: tuple[Path, ...] = ()  # the files of the parameter sets applied on top
+    #: replaced component -> the one replacing it (cosim.replacing): old names address it
+    aliases: dict[str, str] = field(default_factory=dict)
 
     @property
     def n_steps(self) -> int:
@@ -134,7 +136,8 @@ class Scenario:
         return steps_between(self.start_time, self.stop_time, self.step_size)
 
     def component(self, name: str) -> Component:
-        """The component called ``name``."""
+        """The component called ``name`` (or replacing the one so called)."""
+        name = self.aliases.get(name, name)
         for c in self.components:
             if c.name == name:
                 return c
@@ -209,6 +212,11 @@ class Scenario:
         chosen = [c for c in self.components if c.role == name] or [
             c for c in self.components if c.name == name
         ]
+        if not chosen and name in self.aliases:
+            raise InputError(
+                f"scenario {self.name}: {option} {name}: {name!r} is part of "
+                f"{self.aliases[name]!r} here, which replaces it"
+            )
         if not chosen:
             roles = sorted({c.role for c in self.components if c.role})
             raise InputError(
@@ -234,12 +242,13 @@ class Scenario:
 
     def with_inputs(self, more: Iterable[InputTable]) -> Scenario:
         """This scenario with the input tables ``more`` too (each ``to`` a component)."""
-        more = tuple(more)
+        more = tuple(replacing.table(self.aliases, t) for t in more)
         _check_feeds(more, {c.name for c in self.components}, f"scenario {self.name}")
         return dataclass_replace(self, inputs=(*self.inputs, *more))
 
     def with_events(self, more: Iterable[Event]) -> Scenario:
         """This scenario with ``more`` events too (names unique)."""
+        more = (replacing.event(self.aliases, e, f"scenario {self.name}") for e in more)
         added = events.unique((*self.events, *more), f"scenario {self.name}")
         return dataclass_replace(self, events=added)
 
@@ -249,7 +258,7 @@ class Scenario:
         A name of no component is an :class:`InputError`; whether each parameter exists in
         its FMU, with that type, is checked when the FMUs are read.
         """
-        by_component = dict(pset.by_component)
+        by_component = replacing.by_component(self.aliases, dict(pset.by_component), pset.layer)
         out = self
         if events.PREFIX in by_component:  # events.NAME.FIELD: an event's field
             fields = by_component.pop(events.PREFIX)
@@ -581,6 +590,7 @@ def load(reference: str | Path) -> Scenario:
     data = _read(path, digest)
     where = str(path)
     _table(data, where, _TOP_KEYS)
+    aliases = replacing.apply(data, where)
     for key in ("stop_time", "step_size", "components"):
         if key not in data:
             raise InputError(f"{where}: missing key {key!r}")
@@ -675,8 +685,13 @@ def load(reference: str | Path) -> Scenario:
         raise InputError(f"{where}: default_controller {default!r} is not in controllers")
 
     metric_options = metric_table(data.get("metrics", {}), f"{where}: metrics")
-    scheduled = events.parse(data.get("events", []), f"{where}: events")
-    tables = inputs.from_scenario(data.get("inputs", []), where)
+    scheduled = tuple(
+        replacing.event(aliases, e, where)
+        for e in events.parse(data.get("events", []), f"{where}: events")
+    )
+    tables = tuple(
+        replacing.table(aliases, t) for t in inputs.from_scenario(data.get("inputs", []), where)
+    )
     _check_feeds(tables, set(components), where)
 
     return Scenario(
@@ -697,6 +712,7 @@ def load(reference: str | Path) -> Scenario:
         metric_options=metric_options,
         events=scheduled,
         inputs=tables,
+        aliases=aliases,
     )
 
 

@@ -84,6 +84,7 @@ def _check_varied(campaign: Campaign, sc) -> None:
             events.check_field(sc.events, key.partition(".")[2], f"campaign {campaign.path}: vary")
             continue
         comp, _, param = key.partition(".")
+        comp = sc.aliases.get(comp, comp)
         if comp not in names:
             raise InputError(
                 f"campaign {campaign.path}: vary.{key}: no component {comp!r} in scenario {sc.name}"

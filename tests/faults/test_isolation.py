@@ -18,7 +18,23 @@ from cosim.api import prepare, simulate
 from cosim.errors import InputError
 from faults.helpers import ROOT, scenario_with
 
-DOUBLED = "self.put(COMMANDS, [2.0 * v for v in commands])"
+#: A ThrusterAllocation whose allocation part doubles its commands.
+DOUBLED = """
+from auv_fmu.allocation import COMMANDS, Allocation
+from auv_fmu.parts import PartsSlave
+
+
+class Doubled(Allocation):
+    def compute_outputs(self, s):
+        super().compute_outputs(s)
+        s.put(COMMANDS, [2.0 * getattr(s, n) for n in COMMANDS])
+
+
+class ThrusterAllocation(PartsSlave):
+    \"\"\"The allocation, doubled.\"\"\"
+
+    PARTS = (Doubled,)
+"""
 
 
 @pytest.fixture(scope="module")
@@ -26,10 +42,7 @@ def doubled(tmp_path_factory) -> Path:
     """ThrusterAllocation.fmu built from a script whose commands are doubled."""
     where = tmp_path_factory.mktemp("doubled")
     script = where / "thruster_allocation.py"
-    text = (ROOT / "fmus" / "thruster_allocation.py").read_text()
-    original = "self.put(COMMANDS, commands)"
-    assert original in text
-    script.write_text(text.replace(original, DOUBLED))
+    script.write_text(DOUBLED)
     subprocess.run(
         [
             sys.executable,
