@@ -2,7 +2,8 @@
 starts afresh, in FMI 2.0 and in FMI 3.0.
 
 A small host written here (not the master) steps the five FMUs of the helix with fmpy,
-Gauss-Seidel in the scenario's order.
+Gauss-Seidel in the scenario's order, and the three of the helix with the controller as one
+FMU (AUVController).
 """
 
 from __future__ import annotations
@@ -21,10 +22,10 @@ from cosim.api import prepare
 
 
 class Host:
-    """Five FMUs wired per the scenario, stepped on t_k = k h."""
+    """The FMUs of ``scenario`` wired per the scenario, stepped on t_k = k h."""
 
-    def __init__(self, fmu_dir, version):
-        self.sc = prepare(SCENARIOS / "helix.toml", controller="hybrid")
+    def __init__(self, fmu_dir, version, scenario="helix"):
+        self.sc = prepare(SCENARIOS / f"{scenario}.toml", controller="hybrid")
         self.version = version
         self.dirs, self.slaves, self.vrs = [], {}, {}
         for comp in self.sc.components:
@@ -141,10 +142,14 @@ class Host:
             shutil.rmtree(d, ignore_errors=True)
 
 
-@pytest.fixture(params=[2, 3], ids=["fmi2", "fmi3"])
+@pytest.fixture(
+    params=[(2, "helix"), (3, "helix"), (2, "helix-controller"), (3, "helix-controller")],
+    ids=["fmi2", "fmi3", "fmi2-controller", "fmi3-controller"],
+)
 def host(request, fmu_dir):
-    folder = fmu_dir if request.param == 2 else request.getfixturevalue("fmu3_dir")
-    h = Host(folder, request.param)
+    version, scenario = request.param
+    folder = fmu_dir if version == 2 else request.getfixturevalue("fmu3_dir")
+    h = Host(folder, version, scenario)
     yield h
     h.close()
 

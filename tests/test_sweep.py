@@ -68,8 +68,10 @@ def test_table_summary_and_plot(monte_carlo):
 
 
 def test_resume_runs_only_what_is_missing(fmu_dir, tmp_path):
+    assert 'scenario = "../helix-controller.toml"' in MC.read_text()
     text = MC.read_text().replace(
-        'scenario = "../helix.toml"', f'scenario = "{SCENARIOS / "helix.toml"}"'
+        'scenario = "../helix-controller.toml"',
+        f'scenario = "{SCENARIOS / "helix-controller.toml"}"',
     )
     path = tmp_path / "mc.toml"
     # a criterion taken after 20 s could judge no run of 5 s: refused, so not asked

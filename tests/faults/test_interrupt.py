@@ -65,7 +65,11 @@ def test_a_signal_stops_a_run_at_a_step_boundary(fmu_dir, tmp_path, signum, stat
 
 def _campaign(tmp_path: Path, runs: int) -> Path:
     text = (SCENARIOS / "campaigns" / "helix-monte-carlo.toml").read_text()
-    text = text.replace('scenario = "../helix.toml"', f'scenario = "{SCENARIOS / "helix.toml"}"')
+    assert 'scenario = "../helix-controller.toml"' in text
+    text = text.replace(
+        'scenario = "../helix-controller.toml"',
+        f'scenario = "{SCENARIOS / "helix-controller.toml"}"',
+    )
     text = text.replace("runs = 20", f"runs = {runs}")
     path = tmp_path / "mc.toml"
     path.write_text(text)
