@@ -13,6 +13,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 from . import allocation, kinematic, neuron, plant, smc
+from . import current as currents
 from .parameters import KinematicGains, ThrusterParameters, VehicleParameters
 
 Floats = Sequence[float]
@@ -64,15 +65,37 @@ class VelocityController:
     gains: KinematicGains = field(default_factory=KinematicGains)
     neurodynamics: bool = True
     activity: Vector = (0.0,) * 4
+    #: the current compensation (auv.current; None: the paper's law) and its estimate
+    current: currents.CurrentGains | None = None
+    estimate: currents.Estimate = field(default_factory=currents.Estimate)
 
     def reset(self) -> None:
-        """Neurons at rest (V = 0)."""
+        """Neurons at rest (V = 0), no current estimated."""
         self.activity = (0.0,) * 4
+        self.estimate = currents.Estimate()
+
+    def reference(
+        self, eta: Floats, eta_d: Floats, q_d: Floats
+    ) -> tuple[Floats, Floats, tuple[float, float]]:
+        """The pose and speeds the law tracks, and the rates of its surge and yaw rate: the
+        reference's (rates 0, as eq 13's rate takes them), or with the current compensation
+        the water-relative ones (:func:`auv.current.water_reference`)."""
+        g = self.current
+        if g is None:
+            return eta_d, q_d, (0.0, 0.0)
+        e = (eta_d[0] - eta[0], eta_d[1] - eta[1])
+        rate = currents.estimate_rate(self.estimate, eta, e, g)
+        psi_r, u_r, r_r, u_r_dot, r_r_dot = currents.water_reference(
+            eta_d[3], q_d[0], q_d[2], self.estimate.v_hat, rate, g
+        )
+        return (eta_d[0], eta_d[1], eta_d[2], psi_r), (u_r, q_d[1], r_r), (u_r_dot, r_r_dot)
 
     def outputs(
         self, eta: Floats, q: Floats, eta_d: Floats, q_d: Floats
     ) -> tuple[Vector, Vector, Vector]:
-        """``(q_c, q_c_dot, e)``: command [m/s, m/s, rad/s], its rate, and the error."""
+        """``(q_c, q_c_dot, e)``: command [m/s, m/s, rad/s], its rate, and the error (the
+        heading's against the water-relative reference with the current compensation)."""
+        eta_d, q_d, accel = self.reference(eta, eta_d, q_d)
         e = kinematic.tracking_error(eta, eta_d)
         if self.neurodynamics:
             g = self.gains
@@ -83,14 +106,29 @@ class VelocityController:
             s_dot = kinematic.tracking_error_rate(eta, q, eta_d, q_d)
         q_c = kinematic.velocity_command(s, eta[3], eta_d[3], q_d, self.gains)
         q_c_dot = kinematic.velocity_command_rate(s, s_dot, eta[3], eta_d[3], q, q_d, self.gains)
+        if self.current is not None:  # the water-relative reference accelerates
+            q_c_dot = (q_c_dot[0] + accel[0], q_c_dot[1], q_c_dot[2] + accel[1])
         return q_c, q_c_dot, e
 
-    def advance(self, eta: Floats, eta_d: Floats, h: float) -> None:
-        """Move the neurons over ``h`` [s] (exact solution of eq 16 with the error held)."""
+    def advance(
+        self,
+        eta: Floats,
+        eta_d: Floats,
+        h: float,
+        q_d: Floats = (0.0, 0.0, 0.0),
+        q: Floats = (0.0, 0.0, 0.0),
+    ) -> None:
+        """Move the neurons over ``h`` [s] (exact solution of eq 16 with the error held), and
+        the current estimate (Euler, projected) with the current compensation; ``q_d`` and
+        the vehicle's ``q`` are needed with it only."""
+        tracked, _, _ = self.reference(eta, eta_d, q_d)
         if self.neurodynamics:
             g = self.gains
-            e = kinematic.tracking_error(eta, eta_d)
+            e = kinematic.tracking_error(eta, tracked)
             self.activity = neuron.shunting_step(self.activity, e, g.A, g.B, g.D, h)
+        if self.current is not None:
+            e_p = (eta_d[0] - eta[0], eta_d[1] - eta[1])
+            self.estimate = currents.estimate_step(self.estimate, eta, q, e_p, self.current, h)
 
 
 @dataclass

@@ -65,7 +65,7 @@ def compose(
         ref_new = reference(t + h)
         # velocity controller: sees the new reference (GS) or the old one (Jacobi)
         ref_in = ref if jacobi else ref_new
-        velocity.advance(y[:4], ref_in[:4], h)
+        velocity.advance(y[:4], ref_in[:4], h, ref_in[4:], y[4:])
         q_c_new, q_c_dot_new, _ = velocity.outputs(y[:4], y[4:], ref_in[:4], ref_in[4:])
         qc_in, qcd_in = (q_c, q_c_dot) if jacobi else (q_c_new, q_c_dot_new)
         smc.advance(qc_in, qcd_in, y[4:], h)

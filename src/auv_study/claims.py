@@ -179,20 +179,27 @@ def replace_table(text: str, table: str, name: str | None = None) -> str:
 
 
 def measure(
-    out, progress=None, parameter_sets=(), stop_token=None
+    out, progress=None, parameter_sets=(), stop_token=None, hybrid: str = "hybrid"
 ) -> dict[str, dict[str, dict[str, float]]]:
     """Run backstepping and hybrid on both paper scenarios into ``out``; their metrics.
 
-    ``parameter_sets`` go on top of the scenarios' values (``--parameters``)."""
-    from .compare import PAPER, run_all
+    ``parameter_sets`` go on top of the scenarios' values (``--parameters``); ``hybrid``
+    is the controller in the hybrid's place (``--hybrid``, e.g. ``hybrid-current``)."""
+    from .compare import run_all
     from .metrics import metrics
 
     found = {}
     for scenario in sorted({c.scenario for c in CLAIMS}):
         runs = run_all(
-            scenario, PAPER, Path(out) / scenario, progress, parameter_sets=tuple(parameter_sets)
+            scenario,
+            ("backstepping", hybrid),
+            Path(out) / scenario,
+            progress,
+            parameter_sets=tuple(parameter_sets),
         )
-        found[scenario] = {ctrl: metrics(df) for ctrl, df in runs.items()}
+        found[scenario] = {
+            "hybrid" if ctrl == hybrid else ctrl: metrics(df) for ctrl, df in runs.items()
+        }
     return found
 
 
@@ -295,7 +302,15 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--write", type=Path, help="replace the table between the markers")
     parser.add_argument("--out", type=Path, help="keep the runs' CSVs here")
     parser.add_argument("--parameters", type=Path, help="an SSP parameter set on top")
-    parser.add_argument("--table", help="markers <!-- NAME-table:start --> (with --parameters)")
+    parser.add_argument(
+        "--table", help="markers <!-- NAME-table:start --> (with --parameters or --hybrid)"
+    )
+    parser.add_argument(
+        "--hybrid",
+        default="hybrid",
+        metavar="CONTROLLER",
+        help="the controller in the hybrid's column (default hybrid; e.g. hybrid-current)",
+    )
     parser.add_argument(
         "--real-thrusters",
         action="store_true",
@@ -337,7 +352,11 @@ def run(args: argparse.Namespace) -> int:
             )
         else:
             table = markdown(
-                evaluate(measure(out, parameter_sets=sets, stop_token=args.stop_token))
+                evaluate(
+                    measure(
+                        out, parameter_sets=sets, stop_token=args.stop_token, hybrid=args.hybrid
+                    )
+                )
             )
     print(table)
     if args.write:
