@@ -147,3 +147,31 @@ def test_a_current_that_outruns_a_leg_is_beyond_reach():
         samples, 0.01, (0.35, 0.0), VehicleParameters(), ThrusterParameters()
     )
     assert np.isinf(demand).all()
+
+
+def test_the_campaign_table_counts_the_directions_that_pass(tmp_path):
+    from auv_study import current_campaign
+
+    rows = [
+        {
+            "label": "run",
+            "controller": c,
+            "events.current.set": v,
+            "plant.current_direction": d,
+            "passed": c == "hybrid-current" and (v < 0.15 or d < 3),
+            "max_position_error_last": 0.01 + v * (1 if c == "hybrid-current" else 5) + 0.001 * d,
+            "peak_thrust": 0.9 + v,
+        }
+        for c in ("hybrid", "hybrid-current")
+        for v in (0.0, 0.15)
+        for d in range(8)
+    ]
+    import pandas as pd
+
+    pd.DataFrame(rows).to_csv(tmp_path / "table.csv", index=False)
+    runs = current_campaign.load(tmp_path)
+    text = current_campaign.markdown(runs)
+    assert "| 0.15 | 0/8 / 0.767 m / 1.05 | 3/8 / 0.167 m / 1.05 |" in text
+    assert "| 0 | 0/8 / 0.017 m / 0.90 | 8/8 / 0.017 m / 0.90 |" in text
+    png = current_campaign.figure(runs, tmp_path / "f.png")
+    assert png.stat().st_size > 10_000

@@ -145,8 +145,8 @@ def test_a_report_without_built_fmus_says_build_them(fmu_dir, tmp_path, monkeypa
 def test_a_run_whose_csv_would_be_huge_is_refused_before_its_first_step(fmu_dir, tmp_path):
     line = _bad(
         run_cli("helix", "--step", "1e-6", "--out", str(tmp_path / "big.csv")),
-        "would be about 53.6 GiB, more than 10 GiB",
-        "--max-output 53.7",
+        "of 50 columns would be about 55.9 GiB, more than 10 GiB",
+        "--max-output 55.9",
     )
     assert "60000001 rows" in line
     assert not list(tmp_path.iterdir())
