@@ -110,7 +110,7 @@ def test_the_observer_finds_a_steady_current_and_nothing_in_still_water():
     assert max(abs(v) for v in still.v_hat) < 1e-3  # the tracking error (9, -9) plays no part
 
 
-def test_the_paper_law_is_untouched_without_the_compensation():
+def test_with_a_zero_estimate_the_compensation_gives_the_papers_outputs():
     eta, q, eta_d, q_d = (0.1, -0.2, 0.0, 0.3), (0.4, 0.0, 0.1), (0.5, 0.5, 0.1, 0.2), (0.5, 0, 0.5)
     a, b = VelocityController(), VelocityController(current=OBSERVER)
     assert a.outputs(eta, q, eta_d, q_d) == b.outputs(eta, q, eta_d, q_d)  # estimate 0 yet
@@ -175,3 +175,36 @@ def test_the_campaign_table_counts_the_directions_that_pass(tmp_path):
     assert "| 0 | 0/8 / 0.017 m / 0.90 | 8/8 / 0.017 m / 0.90 |" in text
     png = current_campaign.figure(runs, tmp_path / "f.png")
     assert png.stat().st_size > 10_000
+
+
+def test_the_command_rate_is_the_derivative_of_the_command_in_a_known_current():
+    """q_c_dot (the SMC's feedforward) against central differences of q_c, for a vehicle
+    that turns and moves through the water in the current the law knows (estimate held)."""
+    fixed = CurrentGains(estimator="tracking", gamma=0.0)
+    v_hat, u, w, r = (0.08, -0.05), 0.45, 0.1, 0.3
+    law = VelocityController(neurodynamics=False, current=fixed, estimate=Estimate(v_hat))
+    helix = Helix()
+
+    def eta(t):  # over ground: u (cos psi, sin psi) + V, psi = 0.2 + r t
+        psi = 0.2 + r * t
+        x = 0.1 + u * (math.sin(psi) - math.sin(0.2)) / r + v_hat[0] * t
+        y = -0.9 - u * (math.cos(psi) - math.cos(0.2)) / r + v_hat[1] * t
+        return (x, y, w * t, psi)
+
+    def command(t):
+        ref = helix(t)
+        return law.outputs(eta(t), (u, w, r), ref[:4], ref[4:])
+
+    dt = 1e-5
+    for t in (2.0, 5.0, 9.0):
+        rate = command(t)[1]
+        ahead, behind = command(t + dt)[0], command(t - dt)[0]
+        numeric = [(a - b) / (2 * dt) for a, b in zip(ahead, behind)]
+        assert numeric == pytest.approx(rate, rel=1e-5, abs=1e-7)
+
+
+def test_a_floor_of_zero_is_refused():
+    with pytest.raises(ValueError, match="current_min_speed 0.0 must be positive"):
+        CurrentGains(min_speed=0.0)
+    with pytest.raises(ValueError, match="the current compensation advances with q_d and q"):
+        VelocityController(current=OBSERVER).advance((0, 0, 0, 0), (1, 0, 0, 0), 0.01)

@@ -24,8 +24,8 @@ from cosim.api import prepare
 class Host:
     """The FMUs of ``scenario`` wired per the scenario, stepped on t_k = k h."""
 
-    def __init__(self, fmu_dir, version, scenario="helix"):
-        self.sc = prepare(SCENARIOS / f"{scenario}.toml", controller="hybrid")
+    def __init__(self, fmu_dir, version, scenario="helix", controller="hybrid"):
+        self.sc = prepare(SCENARIOS / f"{scenario}.toml", controller=controller)
         self.version = version
         self.dirs, self.slaves, self.vrs = [], {}, {}
         for comp in self.sc.components:
@@ -143,13 +143,19 @@ class Host:
 
 
 @pytest.fixture(
-    params=[(2, "helix"), (3, "helix"), (2, "helix-controller"), (3, "helix-controller")],
-    ids=["fmi2", "fmi3", "fmi2-controller", "fmi3-controller"],
+    params=[
+        (2, "helix", "hybrid"),
+        (3, "helix", "hybrid"),
+        (2, "helix-controller", "hybrid"),
+        (3, "helix-controller", "hybrid"),
+        (2, "broken-line-current", "hybrid-current"),  # with the current observer's state
+    ],
+    ids=["fmi2", "fmi3", "fmi2-controller", "fmi3-controller", "fmi2-current"],
 )
 def host(request, fmu_dir):
-    version, scenario = request.param
+    version, scenario, controller = request.param
     folder = fmu_dir if version == 2 else request.getfixturevalue("fmu3_dir")
-    h = Host(folder, version, scenario)
+    h = Host(folder, version, scenario, controller)
     yield h
     h.close()
 

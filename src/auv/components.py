@@ -105,9 +105,9 @@ class VelocityController:
             s = e
             s_dot = kinematic.tracking_error_rate(eta, q, eta_d, q_d)
         q_c = kinematic.velocity_command(s, eta[3], eta_d[3], q_d, self.gains)
-        q_c_dot = kinematic.velocity_command_rate(s, s_dot, eta[3], eta_d[3], q, q_d, self.gains)
-        if self.current is not None:  # the water-relative reference accelerates
-            q_c_dot = (q_c_dot[0] + accel[0], q_c_dot[1], q_c_dot[2] + accel[1])
+        q_c_dot = kinematic.velocity_command_rate(
+            s, s_dot, eta[3], eta_d[3], q, q_d, self.gains, (accel[0], 0.0, accel[1])
+        )
         return q_c, q_c_dot, e
 
     def advance(
@@ -115,18 +115,23 @@ class VelocityController:
         eta: Floats,
         eta_d: Floats,
         h: float,
-        q_d: Floats = (0.0, 0.0, 0.0),
-        q: Floats = (0.0, 0.0, 0.0),
+        q_d: Floats | None = None,
+        q: Floats | None = None,
     ) -> None:
         """Move the neurons over ``h`` [s] (exact solution of eq 16 with the error held), and
-        the current estimate (Euler, projected) with the current compensation; ``q_d`` and
-        the vehicle's ``q`` are needed with it only."""
-        tracked, _, _ = self.reference(eta, eta_d, q_d)
+        the current estimate (Euler, projected) with the current compensation, which needs
+        the reference's speeds ``q_d`` and the vehicle's ``q``."""
+        if self.current is None:
+            tracked = eta_d
+        elif q_d is None or q is None:
+            raise ValueError("the current compensation advances with q_d and q given")
+        else:
+            tracked = self.reference(eta, eta_d, q_d)[0]
         if self.neurodynamics:
             g = self.gains
             e = kinematic.tracking_error(eta, tracked)
             self.activity = neuron.shunting_step(self.activity, e, g.A, g.B, g.D, h)
-        if self.current is not None:
+        if self.current is not None and q is not None:
             e_p = (eta_d[0] - eta[0], eta_d[1] - eta[1])
             self.estimate = currents.estimate_step(self.estimate, eta, q, e_p, self.current, h)
 

@@ -4,25 +4,26 @@ Over ground a sway-free vehicle moves at ``u (cos psi, sin psi) + V_c``: a horiz
 current ``V_c`` adds to its water-relative velocity. To follow a reference that moves over
 ground at ``v_d = u_d (cos psi_d, sin psi_d)`` it must move through the water at
 ``a = v_d - V_c``: speed ``|a|``, heading ``atan2(a)`` (it crabs). Not knowing ``V_c``, the
-law tracks the **water-relative reference** built from an estimate ``V_hat``, and adapts
-the estimate from the horizontal position error ``e_p = p_d - p``:
+law tracks the **water-relative reference** built from an estimate ``V_hat``, projected onto
+``|V_hat| <= limit``, by one of two estimators:
 
-    dV_hat/dt = -gamma sat(e_p),   |V_hat| <= limit (projection)
+* ``"observer"`` (the default), from the measured motion: ``dp_hat/dt = u (cos psi, sin psi)
+  + V_hat + 2 omega (p - p_hat)``, ``dV_hat/dt = omega^2 (p - p_hat)``;
+* ``"tracking"``, from the tracking error ``e_p = p_d - p``: ``dV_hat/dt = -gamma sat(e_p)``
+  (``sat`` scales ``e_p`` back to the length ``error_limit``). With the paper's law (13) fed
+  the water-relative reference, ``V = |e|^2/2 + 2 (1 - cos(e_psi/2))`` gains the term
+  ``-e_p . (V_c - V_hat)``, which the update cancels in ``V + |V_c - V_hat|^2 / (2 gamma)``.
 
-(``sat`` scales ``e_p`` back to the length ``error_limit``).
-
-With the paper's law (13) fed the water-relative reference, the Lyapunov function
-``V = |e|^2/2 + 2 (1 - cos(e_psi/2))`` gains the term ``-e_p . (V_c - V_hat)``; the update
-law cancels it in ``V + |V_c - V_hat|^2 / (2 gamma)`` (docs/paper-notes.md, section 12).
+The arguments for both: docs/paper-notes.md, section 10.
 
 The water-relative heading is taken relative to the reference's: ``psi_r = psi_d + delta``
 with the crab angle ``delta = atan2(a_n, a_t)`` of ``a`` in the reference's path frame. It
 is singular where ``a = 0`` (the current carries the vehicle along the path by itself: any
 heading would do) and beyond it, where the current outruns the reference along its path
 (the vehicle would have to face about). The law keeps the along-track water speed
-``a_t >= min(min_speed, u_d)``: there ``delta`` stays within (-pi/2, pi/2), continuous, and
-its rate finite for a moving reference. With ``V_hat = 0`` the water-relative reference is
-the paper's.
+``a_t >= min(min_speed, u_d) > 0`` for a moving reference: there ``delta`` stays within
+(-pi/2, pi/2), continuous, and its rate finite. With ``V_hat = 0``, and for a reference at
+rest, the water-relative reference is the paper's.
 """
 
 from __future__ import annotations
@@ -30,11 +31,12 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from . import allocation
+from . import allocation, plant
 from .parameters import (
     CURRENT_BANDWIDTH,
     CURRENT_ERROR_LIMIT,
@@ -75,6 +77,8 @@ class CurrentGains:
             raise ValueError(
                 f"current estimator {self.estimator!r}: it must be one of {', '.join(ESTIMATORS)}"
             )
+        if not self.min_speed > 0.0:
+            raise ValueError(f"current_min_speed {self.min_speed!r} must be positive")
 
 
 @dataclass(frozen=True)
@@ -120,7 +124,9 @@ def estimate_rate(est: Estimate, eta: Floats, e: Floats, g: CurrentGains) -> Vec
     v = est.v_hat
     norm = math.hypot(v[0], v[1])
     outward = v[0] * rate[0] + v[1] * rate[1]
-    if norm >= g.limit and norm > 0.0 and outward > 0.0:
+    if norm == 0.0 and g.limit == 0.0:
+        return (0.0, 0.0)
+    if norm >= g.limit * (1.0 - 1e-12) and norm > 0.0 and outward > 0.0:  # on the bound
         c = outward / (norm * norm)
         return (rate[0] - c * v[0], rate[1] - c * v[1])
     return rate
@@ -166,12 +172,12 @@ def water_reference(
     a_n_dot = -rn + vt * r_d
     a_t_ddot = -2.0 * r_d * rn + r_d * r_d * vt
     a_n_ddot = 2.0 * r_d * rt + r_d * r_d * vn
-    floor = min(g.min_speed, u_d)  # never above the reference's own speed
+    if u_d <= 0.0:  # a reference at rest: no sway to crab with, the paper's reference
+        return psi_d, u_d, r_d, 0.0, 0.0
+    floor = min(g.min_speed, u_d)  # never above the reference's own speed, always > 0
     if a_t < floor:  # the floor: no singular crab angle
         a_t, a_t_dot, a_t_ddot = floor, 0.0, 0.0
     speed2 = a_t * a_t + a_n * a_n
-    if speed2 == 0.0:  # a reference at rest in still water: the paper's reference
-        return psi_d, 0.0, r_d, 0.0, 0.0
     speed = math.sqrt(speed2)
     cross = a_t * a_n_dot - a_n * a_t_dot
     along = a_t * a_t_dot + a_n * a_n_dot
@@ -202,11 +208,14 @@ def feedforward_demand(
     u = np.hypot(ax, ay)
     psi = np.unwrap(np.arctan2(ay, ax))
     r = np.gradient(psi, dt)
-    v = vehicle
-    surge = v.m11 * np.gradient(u, dt) + v.d11 * u + v.d11q * u * np.abs(u)
-    heave = v.m22 * np.gradient(w_d, dt) + v.d22 * w_d + v.d22q * w_d * np.abs(w_d)
-    yaw = v.m33 * np.gradient(r, dt) + v.d33 * r + v.d33q * r * np.abs(r)
-    m_x, m_z, m_n = allocation.max_generalized_force(thrusters)
-    x, z, n = surge / m_x, heave / m_z, yaw / m_n
-    demand = np.maximum(np.maximum(np.abs(x + n), np.abs(x - n)), np.abs(z))
+    m = plant.inertia(vehicle)
+    speeds: Any = (u, w_d, r)  # the plain-float laws work element by element on arrays
+    drag = plant.damping(speeds, vehicle)
+    tau: Any = (
+        m[0] * np.gradient(u, dt) + drag[0],
+        m[1] * np.gradient(w_d, dt) + drag[1],
+        m[2] * np.gradient(r, dt) + drag[2],
+    )
+    commands: Any = allocation.allocate(tau, thrusters)
+    demand = np.max(np.abs(np.array(commands)), axis=0)
     return np.where(ax * c + ay * s > 0.0, demand, np.inf)

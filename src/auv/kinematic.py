@@ -79,11 +79,13 @@ def velocity_command_rate(
     q: Floats,
     q_d: Floats,
     gains: KinematicGains,
+    q_d_dot: Floats = (0.0, 0.0, 0.0),
 ) -> Vector3:
     """Analytic time derivative of :func:`velocity_command` [m/s^2, m/s^2, rad/s^2].
 
-    ``s_dot`` is the error rate (eq 13) or the neuron rate of eq (16) (eq 17). The reference
-    accelerations are zero: true for both paper trajectories between their corners.
+    ``s_dot`` is the error rate (eq 13) or the neuron rate of eq (16) (eq 17).
+    ``q_d_dot`` are the reference's accelerations: zero for both paper trajectories between
+    their corners (the default); a water-relative reference (:mod:`auv.current`) has some.
     """
     s1, s2, s3, s4 = s
     d1, d2, d3, d4 = s_dot
@@ -98,6 +100,11 @@ def velocity_command_rate(
         d2 * cm - d1 * sm - (s2 * sm + s1 * cm) * mean_dot
     )
     w_c_dot = gains.k_z * d3
+    a_u, a_w, a_r = q_d_dot
+    if a_u or a_w or a_r:  # the reference accelerates (not the paper's references)
+        u_c_dot += a_u
+        w_c_dot += a_w
+        r_c_dot += a_r + 2.0 * a_u * (s2 * cm - s1 * sm)
     return (u_c_dot, w_c_dot, r_c_dot)
 
 

@@ -1,6 +1,6 @@
 """The current envelope: the largest steady current each mission can be held in.
 
-    python -m auv_study.envelope        # the Markdown table of docs/paper-notes.md, section 12
+    python -m auv_study.envelope        # the Markdown table of docs/paper-notes.md, section 10.1
 
 Holding a path exactly in a constant current ``V_c`` takes the water-relative motion of
 :func:`auv.current.feedforward_demand`; the thrusters give at most ``|T_i| <= 1``. For each
@@ -90,7 +90,7 @@ def table() -> str:
     lines = [f"| mission | {head} | envelope |", "|---|" + "---|" * (len(SPEEDS) + 1)]
     for name in MISSIONS:
         cells = " | ".join(_cell(peak_demand(name, s)[0]) for s in SPEEDS)
-        lines.append(f"| {name} | {cells} | {largest_current(name):.2f} m/s |")
+        lines.append(f"| {name} | {cells} | {largest_current(name):.3f} m/s |")
     return "\n".join(lines)
 
 
