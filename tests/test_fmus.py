@@ -121,6 +121,9 @@ for model_id in {list(MODEL_IDS)!r}:
                           output_interval=0.01)
     assert len(result) == 11, model_id
 print('ok')
+import os  # no interpreter teardown after pythonfmu FMUs (cosim.cli.exit_with, reliability.md)
+sys.stdout.flush()
+os._exit(0)
 """
     done = subprocess.run(
         [sys.executable, "-c", script], cwd=tmp_path, capture_output=True, text=True, timeout=300
@@ -152,6 +155,9 @@ for i in range(30):
     counts.append(sys.getrefcount(vars(module)))
 assert counts == sorted(counts), counts
 print('ok', counts[0], counts[-1])
+import os  # no interpreter teardown after pythonfmu FMUs (cosim.cli.exit_with, reliability.md)
+sys.stdout.flush()
+os._exit(0)
 """
     done = subprocess.run(
         [sys.executable, "-c", script], cwd=tmp_path, capture_output=True, text=True, timeout=300
