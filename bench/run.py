@@ -291,14 +291,15 @@ def main() -> None:
 
     def controller_vs_chain() -> None:
         ratio, one_s, chain_s = paired(lambda: simulate(HELIX_CONTROLLER), master, repeats)
-        span = prepare(HELIX).stop_time - prepare(HELIX).start_time
+        sc = prepare(HELIX)
+        span = sc.stop_time - sc.start_time
         line("controller_vs_chain", ratio)
         line("controller_realtime_factor", span / one_s)
         line("chain_realtime_factor", span / chain_s)
 
     if args.only == "controller_vs_chain":
         controller_vs_chain()
-        line("step_us", min(best(master, 1), 1e9) / prepare(HELIX).n_steps * 1e6)
+        line("step_us", best(master, 1) / prepare(HELIX).n_steps * 1e6)
         return
     if args.only == "fmi3_vs_fmi2":
         with tempfile.TemporaryDirectory(prefix="bench-fmi3-") as tmp:
