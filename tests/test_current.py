@@ -173,8 +173,12 @@ def test_the_campaign_table_counts_the_directions_that_pass(tmp_path):
     text = current_campaign.markdown(runs)
     assert "| 0.15 | 0/8 / 0.767 m / 1.05 | 3/8 / 0.167 m / 1.05 |" in text
     assert "| 0 | 0/8 / 0.017 m / 0.90 | 8/8 / 0.017 m / 0.90 |" in text
-    png = current_campaign.figure(runs, tmp_path / "f.png")
+    png = current_campaign.figure(runs, tmp_path / "f.png", envelope=0.17)
     assert png.stat().st_size > 10_000
+    # a steady current's campaign varies the plant's speed instead: the same table
+    steady = runs.rename(columns={"events.current.set": "plant.current_speed"})
+    assert current_campaign.applies(steady) and current_campaign.markdown(steady) == text
+    assert not current_campaign.applies(runs.drop(columns=["plant.current_direction"]))
 
 
 def test_the_command_rate_is_the_derivative_of_the_command_in_a_known_current():

@@ -96,3 +96,53 @@ def test_an_interrupted_report_leaves_nothing(fmu_dir, tmp_path, monkeypatch):
     with pytest.raises(KeyboardInterrupt):
         report.build(tmp_path / "r", sets=(("helix", ("switching",)),), campaign=None)
     assert list(tmp_path.iterdir()) == []
+
+
+SMALL_CURRENT = """
+scenario = "helix-current"
+controller = ["hybrid", "hybrid-current"]
+
+[vary]
+"events.current.set" = { values = [0.0, 0.15] }
+"plant.current_direction" = { values = [0.0, 2.356194490192345] }
+
+[criteria]
+max_position_error_last = { max = 0.1 }
+peak_thrust = { max = 1.0 }
+recovery_time = { max = 20.0, event = "current", within = 0.1 }
+"""
+
+
+def test_a_campaign_run_before_is_shown_with_the_current_envelope(fmu_dir, tmp_path):
+    from auv_study import current_campaign
+
+    spec = tmp_path / "current.toml"
+    spec.write_text(SMALL_CURRENT)
+    done = run_cli("sweep", str(spec), "--out", str(tmp_path / "c"), "--quiet", cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    before = {p: p.read_bytes() for p in (tmp_path / "c").iterdir() if p.is_file()}
+    page = report.build(
+        tmp_path / "r", sets=(("helix", ("switching",)),), campaign=None, finished=[tmp_path / "c"]
+    ).read_text()
+    assert "<h2>Campaign run before: c</h2>" in page
+    runs = current_campaign.load(tmp_path / "c")
+    assert len(runs) == 8 and current_campaign.applies(runs)
+    assert current_campaign.html_table(runs) in page  # the envelope's table, as computed
+    for cells in current_campaign.markdown(runs).splitlines()[2:4]:  # one row per speed
+        assert cells.split(" | ")[1] in page
+    section = page[page.index("Campaign run before") :]
+    marks = re.findall(r'<tr class="(passed|failed)">', section)
+    assert len(marks) == 8
+    png = tmp_path / "r" / "finished-0" / "current-envelope.png"
+    assert imread(png).shape[0] > 100 and 'src="finished-0/current-envelope.png"' in page
+    assert {p: p.read_bytes() for p in (tmp_path / "c").iterdir() if p.is_file()} == before
+
+
+def test_a_folder_without_a_campaign_fails_before_any_run(fmu_dir, tmp_path):
+    (tmp_path / "empty").mkdir()
+    done = run_cli(
+        "report", "--out", str(tmp_path / "r"), "--campaign", str(tmp_path / "empty"), cwd=tmp_path
+    )
+    assert done.returncode == 2 and len(done.stderr.strip().splitlines()) == 1, done.stderr
+    assert "no finished campaign there" in done.stderr
+    assert not (tmp_path / "r").exists()

@@ -187,3 +187,15 @@ def test_tradeoff_campaign_is_a_grid_with_a_baseline():
     assert len(specs) == 4 * 4 * 3 + 1 and specs[-1].controller == "backstepping"
     assert all(s.inputs["velocity.B"] == s.inputs["velocity.D"] for s in specs[:-1])
     assert [s.run_id for s in specs] == [s.run_id for s in plan.specs()]  # stable identity
+
+
+@pytest.mark.parametrize(
+    "path", sorted((SCENARIOS / "campaigns").glob("*.toml")), ids=lambda p: p.stem
+)
+def test_every_shipped_campaign_can_run(fmu_dir, path):
+    """Each shipped campaign loads and every run of it can be prepared (before any runs)."""
+    from cosim import sweep
+
+    plan = campaign.load(path)
+    assert plan.count() >= 1
+    sweep.check(plan)

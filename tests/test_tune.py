@@ -429,6 +429,17 @@ BAD = [  # (text of SMALL, replaced by, what the one line names)
         'metric = "final_position_error"\nscenarios = ["broken-line"]',
         "objective.scenarios: 'broken-line' is not one of",
     ),
+    ("[objective]", '[cases]\n"velocity.k_v" = { values = [1.0] }\n[objective]', "also searched"),
+    ("[objective]", '[cases]\n"plant.x0" = { uniform = [0, 1] }\n[objective]', "values = [...]"),
+    ("[objective]", '[cases]\n"plant.x0" = { range = [0, 1, 0] }\n[objective]', "count >= 1"),
+    ("[objective]", "[cases]\nhelix = 3\n[objective]", "cases.helix must be a table"),
+    ("[objective]", "[cases]\nx0 = { values = [1.0] }\n[objective]", "component.parameter"),
+    (
+        "[objective]",
+        '[cases.helix]\n"plant.x0" = { range = [0, 1, 2000] }\n[objective]',
+        "2000 cases, more than 1000",
+    ),
+    ("[objective]", '[cases]\n"plant.x0" = "far"\n[objective]', "cases.plant.x0 must be"),
 ]
 
 
@@ -756,3 +767,74 @@ def test_scenario_controllers_and_objective_scenarios_choose_the_runs(fmu_dir, t
 
         finals.append(metrics(pd.read_csv(out))["final_position_error"])
     assert trials.loc[0, "objective:final_position_error"] == max(finals)
+
+
+def test_cases_repeat_each_run_and_multiply_over_common_and_own_grids(tmp_path):
+    text = SMALL.replace('scenarios = ["helix"]', 'scenarios = ["helix", "broken-line"]')
+    text = text.replace(
+        "[objective]",
+        '[cases]\n"plant.y0" = { values = [0.0, 1.0] }\n'
+        '[cases.helix]\n"plant.x0" = { range = [0.0, 2.0, 3] }\n\n[objective]',
+    )
+    spec = tune_spec.load(_spec(tmp_path, text))
+    assert spec.cases_of("helix") == tuple(
+        {"plant.y0": y, "plant.x0": x} for y in (0.0, 1.0) for x in (0.0, 1.0, 2.0)
+    )
+    assert spec.cases_of("broken-line") == ({"plant.y0": 0.0}, {"plant.y0": 1.0})
+    jobs = tune._jobs(spec, 7, {"velocity.k_v": 0.5})
+    assert [j.run_id for j in jobs][:2] == ["7:0:0:0", "7:0:0:1"] and len(jobs) == 8
+    assert jobs[5].inputs == {"velocity.k_v": 0.5, "plant.y0": 1.0, "plant.x0": 2.0}
+    assert tune._case(spec, "7:1:0:1") == " [plant.y0=1]"
+    # the tuned values alone go to best.ssv and the table: a case is not a result
+    assert spec.inputs({"velocity.k_v": 0.5}) == {"velocity.k_v": 0.5}
+    assert tune_spec.load(_spec(tmp_path, SMALL)).cases_of("helix") == ({},)
+
+
+@pytest.mark.slow
+def test_an_objective_and_a_constraint_over_cases_are_the_worst_case(fmu_dir, tmp_path):
+    text = SMALL.replace("trials = 12", "trials = 1").replace("stop_time = 5.0", "stop_time = 2.0")
+    text = text.replace("[objective]", '[cases]\n"plant.x0" = { values = [0.0, 3.0] }\n[objective]')
+    done = _tune(_spec(tmp_path, text), tmp_path / "out", cwd=tmp_path)
+    assert done.returncode in (0, 1), done.stderr
+    best = json.loads((tmp_path / "out" / "summary.json").read_text())["best"]
+    k_v = best["parameters"]["velocity.k_v"]
+    finals, peaks = {}, {}
+    from auv_study.metrics import metrics
+
+    for x0 in (0.0, 3.0):
+        out = tmp_path / f"x{x0}.csv"
+        done = run_cli(
+            "run",
+            "helix",
+            "--controller",
+            "hybrid",
+            "--stop",
+            "2",
+            "--quiet",
+            "--out",
+            str(out),
+            "--set",
+            f"velocity.k_v={k_v!r}",
+            "--set",
+            f"plant.x0={x0!r}",
+            cwd=tmp_path,
+        )
+        assert done.returncode == 0, done.stderr
+        m = metrics(pd.read_csv(out))
+        finals[x0], peaks[x0] = m["final_position_error"], m["peak_u_c"]
+    assert finals[0.0] != finals[3.0]
+    assert best["objective"] == max(finals.values())
+    assert best["worst"]["peak_u_c<=0.6"] == max(peaks.values())
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert "velocity.k_v" in best["parameters"] and "plant.x0" not in best["parameters"]
+    assert summary["trials"] == 1
+
+
+@pytest.mark.parametrize(
+    "path", sorted((ROOT / "scenarios" / "tunes").glob("*.toml")), ids=lambda p: p.stem
+)
+def test_every_shipped_tune_spec_can_run(fmu_dir, path):
+    """Each shipped spec loads and every run of a trial can be prepared with its values."""
+    spec = tune_spec.load(path)
+    depends, types = tune.check(spec)
+    assert depends and set(spec.search) <= set(types)

@@ -66,12 +66,14 @@ NEURON_B = 0.15455742312995258  # upper bound of the activity (m or rad), = D
 NEURON_D = 0.15455742312995258  # lower bound of the activity (m or rad)
 # The current compensation (auv.current; docs/paper-notes.md section 10), off by default.
 CURRENT_ESTIMATOR = "observer"  # from the measured motion ("tracking": from the error)
-# chosen by scenarios/tunes/current.toml (trial 12 of 16; docs/paper-notes.md section 10.5)
-CURRENT_BANDWIDTH = 0.2821946527104956  # rad/s, the observer's bandwidth (both poles at -omega)
-CURRENT_GAIN = 0.03  # 1/s^2, adaptation rate gamma of the tracking-error estimate
+# chosen by scenarios/tunes/current.toml (trial 36 of 40, 8 directions; paper-notes section 10.5)
+CURRENT_BANDWIDTH = 0.23696699141291133  # rad/s, the observer's bandwidth (both poles at -omega)
+# chosen by scenarios/tunes/current-tracking.toml (trial 38 of 40, none feasible: the least
+# violating; docs/paper-notes.md section 10.5)
+CURRENT_GAIN = 0.03138909177589936  # 1/s^2, adaptation rate gamma of the tracking-error estimate
 CURRENT_LIMIT = 0.4  # m/s, bound of the estimate: the largest current the study considers
 CURRENT_MIN_SPEED = 0.1  # m/s, floor of the along-track water speed (u_d - limit on the helix)
-CURRENT_ERROR_LIMIT = 0.2  # m, the largest position error the estimate adapts from
+CURRENT_ERROR_LIMIT = 0.23692876474349123  # m, the largest error the estimate adapts from
 #: SMC per axis (u, w, r): surface bandwidth Lambda [1/s], sliding gain K_s, rate Gamma.
 SMC_LAMBDA = (0.5060613156197755, 0.5019838835223966, 0.591737307905135)
 SMC_K_S = (66.71954148270666, 155.6993925456164, 78.48979197976811)

@@ -198,6 +198,15 @@ def _report_arguments(rep: argparse.ArgumentParser) -> None:
         default=Path("results") / "report",
         help="folder (default results/report)",
     )
+    rep.add_argument(
+        "--campaign",
+        type=Path,
+        action="append",
+        default=[],
+        metavar="DIR",
+        help="also show the campaign already run into DIR (cosim sweep --out DIR), with "
+        "the current envelope's table and figure if it varies the current; repeatable",
+    )
     rep.add_argument("--quiet", action="store_true", help="no progress lines")
 
 
@@ -208,7 +217,8 @@ def _report(args: argparse.Namespace) -> int:
         sys.stderr.write(f"report {text}\n")
         sys.stderr.flush()
 
-    print(report.build(args.out, log=None if args.quiet else log, stop_token=args.stop_token))
+    log_to = None if args.quiet else log
+    print(report.build(args.out, log_to, stop_token=args.stop_token, finished=args.campaign))
     return 0
 
 

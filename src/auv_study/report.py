@@ -18,13 +18,14 @@ import os
 import shutil
 import sys
 import tempfile
+from collections.abc import Sequence
 from pathlib import Path
 
-from cosim import __version__, api, files, folders, pages
+from cosim import __version__, api, files, folders, pages, sweep
 from cosim.errors import CosimError
 from cosim.results import Interrupted, write_text
 
-from . import claims, figures, interactive
+from . import claims, current_campaign, figures, interactive
 from .compare import PAPER
 from .metrics import metrics
 from .plugin import scenario_folder
@@ -131,6 +132,23 @@ def _campaign(path: Path, folder: Path, stop_token) -> str:
     )
 
 
+def _finished(folder: Path, table, into: Path) -> str:
+    """A campaign run before (its folder ``folder`` and ``table``) as a report section, with
+    the current envelope's table and figure when it varies the current."""
+    title = f"<h2>Campaign run before: {html.escape(folder.name)}</h2>"
+    said = f"<p>From <code>{html.escape(str(folder))}</code>, as it was when the report ran.</p>"
+    extra = ""
+    if current_campaign.applies(table):
+        runs = current_campaign.runs_of(table)
+        into.mkdir(parents=True, exist_ok=True)
+        png = current_campaign.figure(runs, into / "current-envelope.png")
+        extra = current_campaign.html_table(runs) + (
+            f'<p><img src="{html.escape(png.relative_to(into.parent).as_posix())}" '
+            'alt="worst error and thrust against the current"></p>'
+        )
+    return title + said + extra + pages.campaign_body(table)
+
+
 def _metrics_table(found: dict[str, dict[str, float]], failures: dict[str, str]) -> str:
     head = "".join(f"<th>{html.escape(c)}</th>" for c in [*found, *failures])
     rows = []
@@ -198,16 +216,24 @@ def _require_fmus(sets) -> None:
 
 
 def build(
-    out: Path, log=None, sets=SETS, stop_token=None, campaign: Path | None = CAMPAIGN
+    out: Path,
+    log=None,
+    sets=SETS,
+    stop_token=None,
+    campaign: Path | None = CAMPAIGN,
+    finished: Sequence[Path] = (),
 ) -> Path:
     """Write the report into ``out``, a new folder or an earlier report's (its files
     replaced, nothing else touched); return ``out/index.html``.
 
     ``sets`` lists ``(scenario, controllers)`` to run; ``campaign`` (None: none) is swept
-    into ``out/campaign`` and shown as a campaign section; ``log`` gets one line per run;
+    into ``out/campaign`` and shown as a campaign section; ``finished`` names the folders
+    of campaigns already run (``cosim sweep --out``), each shown as a section too (read
+    first: a folder without a table fails before any run); ``log`` gets one line per run;
     ``stop_token`` stops the run under way (and the report) at its next step.
     """
     log = log or (lambda text: None)
+    tables = [(Path(f), sweep.read_table(f)) for f in finished]
     _require_fmus(sets)  # a report of cells that all failed to find their FMUs says nothing
     held = f" (what {out} held stays)" if Path(out).exists() else ""  # a new one goes again
     with folders.owned(out, "report", _earlier_report) as out:
@@ -216,7 +242,7 @@ def build(
         tmp = Path(tempfile.mkdtemp(dir=out, prefix=STAGING))
         tmp.chmod(0o755)
         try:
-            _build(tmp, log, sets, stop_token, campaign)
+            _build(tmp, log, sets, stop_token, campaign, tables)
         except CosimError:
             if stop_token:  # its runs' partial results were in the staging folder
                 raise CosimError(f"report interrupted: nothing of it is written{held}") from None
@@ -261,7 +287,9 @@ def _move_into(tmp: Path, out: Path) -> None:
         ) from None
 
 
-def _build(tmp: Path, log, sets, stop_token, campaign: Path | None) -> None:
+def _build(
+    tmp: Path, log, sets, stop_token, campaign: Path | None, tables: Sequence[tuple]
+) -> None:
     """Run everything and write the report's files into ``tmp``."""
     sections: list[str] = []
     found: dict[str, dict[str, dict[str, float]]] = {}
@@ -306,6 +334,9 @@ def _build(tmp: Path, log, sets, stop_token, campaign: Path | None) -> None:
     if campaign is not None:
         log(f"campaign {campaign.stem}")
         campaign_html = _campaign(campaign, tmp / "campaign", stop_token)
+    campaign_html += "".join(
+        _finished(folder, table, tmp / f"finished-{i}") for i, (folder, table) in enumerate(tables)
+    )
     needed = {(c.scenario, ctrl) for c in claims.CLAIMS for ctrl in PAPER}
     if all(ctrl in found.get(s, {}) for s, ctrl in needed):
         claims_html = _claims_table(claims.evaluate(found))

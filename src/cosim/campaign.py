@@ -121,7 +121,7 @@ class Campaign:
     def iter_specs(self) -> Iterator[RunSpec]:
         """:meth:`specs` one at a time (100000 runs take about 5 s and 100 MiB in all)."""
         grid_keys = [k for k, v in self.vary.items() if _kind(v) in GRIDS]
-        grid_values = [_grid(self.vary[k]) for k in grid_keys]
+        grid_values = [grid(self.vary[k]) for k in grid_keys]
         i = -1
         points = list(itertools.product(*grid_values)) if grid_keys else [()]
         for controller in self.controllers or (self.controller,):
@@ -181,14 +181,14 @@ def _kind(spec: dict) -> str:
     return next(iter(spec))
 
 
-def _grid(spec: dict) -> list[float]:
+def grid(spec: dict) -> list[float]:
     if "values" in spec:
         return list(spec["values"])
     start, stop, count = spec["range"]
     return list(np.linspace(start, stop, int(count)))
 
 
-def _check_vary(key: str, spec, where: str, keys: set[str]) -> dict:
+def check_vary(key: str, spec, where: str, keys: set[str]) -> dict:
     w = f"{where}: vary.{key}"
     if "." not in key:
         raise InputError(f"{w}: name it 'component.parameter'")
@@ -268,7 +268,7 @@ def load(path: Path) -> Campaign:
     vary_raw = data.get("vary", {})
     if not isinstance(vary_raw, dict):
         raise InputError(f"{where}: vary must be a table")
-    vary = {k: _check_vary(k, v, where, set(vary_raw)) for k, v in vary_raw.items()}
+    vary = {k: check_vary(k, v, where, set(vary_raw)) for k, v in vary_raw.items()}
     for key, spec in vary.items():
         if _kind(spec) == "same_as" and _kind(vary[spec["same_as"]]) == "same_as":
             raise InputError(

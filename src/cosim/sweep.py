@@ -371,6 +371,23 @@ def run(
         return table
 
 
+def read_table(out: Path) -> pd.DataFrame:
+    """The table of the finished campaign in folder ``out`` (``table.csv`` or
+    ``table.parquet``), read with the result bound; InputError if it has none."""
+    out = Path(out)
+    for name in ("table.csv", "table.parquet"):
+        path = out / name
+        if path.is_file():
+            with files.open_bounded(path, "result", "campaign table") as handle:
+                try:
+                    if name.endswith(".csv"):
+                        return pd.read_csv(handle)
+                    return pd.read_parquet(handle)
+                except (ValueError, OSError, pd.errors.ParserError) as exc:
+                    raise InputError(f"campaign table {path} cannot be read: {exc}") from None
+    raise InputError(f"{out}: no finished campaign there (no table.csv or table.parquet)")
+
+
 def summary(table: pd.DataFrame) -> dict:
     """Pass rate and the worst runs (largest value of the registered error metric: the first
     of a metric set's ``pareto`` pair)."""

@@ -74,26 +74,28 @@ def check(spec: TuneSpec) -> tuple[dict[str, str], dict[str, str]]:
                 controller,
                 spec.stop_time,
                 spec.parameter_sets,
-                spec.inputs(probe),
+                spec.inputs(probe, spec.cases_of(scenario)[0]),
                 "tune",
             )
             sc = job.prepare()
             try:
                 check_parameters(sc)
-                types.update(_check_domains(spec, sc))
+                types.update(_check_domains(spec, sc, spec.cases_of(scenario)[0]))
             finally:
                 api.cleanup(sc)
             depends.update(fingerprint.parts([sc]))
     return depends, types
 
 
-def _check_domains(spec: TuneSpec, sc) -> dict[str, str]:
+def _check_domains(spec: TuneSpec, sc, case: dict) -> dict[str, str]:
     """The FMI type of each value a trial sets; every value it may take checked."""
     types = {}
     given = [key for pset in spec.parameter_sets for key in pset.values]
     for key in [
         *given,
-        *spec.inputs({k: _probe_value(s) for k, s in spec.search.items() if "same_as" not in s}),
+        *spec.inputs(
+            {k: _probe_value(s) for k, s in spec.search.items() if "same_as" not in s}, case
+        ),
     ]:
         comp, _, name = key.partition(".")
         if comp == events.PREFIX:  # an event's field: a number (checked as the job was made)
@@ -256,24 +258,37 @@ def _finished(study) -> list:
 
 # ------------------------------------------------------------------------- trials --------
 def _jobs(spec: TuneSpec, number: int, params: dict) -> list[Job]:
-    inputs = spec.inputs(params)
     return [
         Job(
-            f"{number}:{i}:{j}",
+            f"{number}:{i}:{j}:{k}",
             scenario,
             controller,
             spec.stop_time,
             spec.parameter_sets,
-            inputs,
+            spec.inputs(params, case),
             "tune",
         )
         for i, scenario, j, controller in spec.runs()
+        for k, case in enumerate(spec.cases_of(scenario))
     ]
 
 
 def _label(spec: TuneSpec, job_id: str) -> tuple[str, str | None]:
-    _, i, j = job_id.split(":")
+    _, i, j, _ = job_id.split(":")
     return scenario_label(spec.scenarios[int(i)]), spec.controllers[int(j)]
+
+
+def _case(spec: TuneSpec, job_id: str) -> str:
+    """`` [key=value, ...]`` of a run's case, if it has one."""
+    _, i, _, k = job_id.split(":")
+    case = spec.cases_of(spec.scenarios[int(i)])[int(k)]
+    if not case:
+        return ""
+    return (
+        " ["
+        + ", ".join(f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}" for k, v in case.items())
+        + "]"
+    )
 
 
 def _value(row: dict, metric: str) -> float:
@@ -295,7 +310,7 @@ def _score(spec: TuneSpec, rows: list[dict]) -> tuple[float, dict, dict, dict, s
     violations, worst, where = {}, {}, {}
     for con in spec.constraints:
         runs = [
-            (f"{s}/{c}" if c else s, _value(r, con.metric))
+            ((f"{s}/{c}" if c else s) + _case(spec, r["run_id"]), _value(r, con.metric))
             for (s, c), r in labelled
             if con.applies(c, s)
         ]

@@ -19,6 +19,11 @@ constraints. A spec is TOML data; every key is checked and an error names it::
     [fixed]                            # set on every run, not searched
     "plant.thrust_saturation" = false
 
+    [cases]                            # every run repeated at each combination (a grid)
+    "plant.current_speed" = { values = [0.1, 0.2] }        # on every scenario
+    [cases.helix]                      # or on one scenario's runs only
+    "plant.current_direction" = { range = [0.0, 5.5, 8] }  # start, stop, count
+
     [objective]
     metric = "rms_position_error_after"   # any metric of docs/metrics.md, or peak_thrust
     aggregate = "max"                  # over the runs: max, mean or min
@@ -36,6 +41,7 @@ constraints. A spec is TOML data; every key is checked and an error names it::
 from __future__ import annotations
 
 import hashlib
+import itertools
 import json
 import math
 from collections.abc import Sequence
@@ -43,7 +49,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from . import plugins
-from .campaign import read_toml, run_timeout, scenario_reference
+from .campaign import GRIDS, check_vary, grid, read_toml, run_timeout, scenario_reference
 from .errors import InputError
 from .parameters import (
     ParameterSet,
@@ -70,6 +76,7 @@ _TOP = {
     "constraints",
     "scenario_controllers",
     "run_timeout",
+    "cases",
 }
 _OBJECTIVE = {"metric", "aggregate", "direction", "controllers", "scenarios"}
 SAMPLERS = ("tpe", "random")
@@ -164,6 +171,13 @@ class TuneSpec:
     content: str = ""  # the spec as canonical JSON, without the trial budget
     scenario_controllers: dict[str, tuple[str, ...]] = field(default_factory=dict)
     run_timeout: float | None = None  # [s] a run taking longer is an error (not identity)
+    #: the ``[cases]`` grid of each scenario (by label; none: one case with no values): each
+    #: run of a trial once per entry, constraints and objective taken over them all
+    cases: dict[str, tuple[dict[str, ParameterValue], ...]] = field(default_factory=dict)
+
+    def cases_of(self, scenario: Path | str) -> tuple[dict[str, ParameterValue], ...]:
+        """The cases each run on ``scenario`` is repeated over."""
+        return self.cases.get(scenario_label(scenario), ({},))
 
     def runs(self) -> list[tuple[int, Path | str, int, str | None]]:
         """``(i, scenario, j, controller)`` of every run of a trial, in a fixed order: each
@@ -192,13 +206,16 @@ class TuneSpec:
         )
         return hashlib.sha256(key.encode()).hexdigest()
 
-    def inputs(self, params: dict[str, ParameterValue]) -> dict[str, ParameterValue]:
-        """Every value a trial sets: the fixed ones, the sampled ones, the tied ones."""
+    def inputs(
+        self, params: dict[str, ParameterValue], case: dict[str, ParameterValue] | None = None
+    ) -> dict[str, ParameterValue]:
+        """Every value a trial sets: the fixed ones, the sampled ones, the tied ones, and a
+        run's ``case`` when given."""
         out = {**self.fixed, **params}
         for key, spec in self.search.items():
             if "same_as" in spec:
                 out[key] = params[spec["same_as"]]
-        return out
+        return {**out, **(case or {})}
 
 
 def _whole(data: dict, key: str, default: int, where: str, low: int, high: int) -> int:
@@ -270,6 +287,44 @@ def _fixed(data, where: str) -> dict[str, ParameterValue]:
     for key in data:
         split_name(key, f"{where}: fixed")
     return values_table(data, f"{where}: fixed")
+
+
+def _grid_table(data: dict, where: str, taken: set[str]) -> list[tuple[str, list]]:
+    """``key = { values = [...] }`` or ``{ range = [a, b, n] }`` rows, checked."""
+    out = []
+    for key, spec in data.items():
+        if key in taken:
+            raise InputError(f"{where}.{key} is also searched or fixed")
+        if not (isinstance(spec, dict) and len(spec) == 1 and next(iter(spec)) in GRIDS):
+            raise InputError(f"{where}.{key} must be {{ values = [...] }} or {{ range = ... }}")
+        values = grid(check_vary(key, spec, where, set(data)))
+        out.append((key, [v if isinstance(v, str) else float(v) for v in values]))
+    return out
+
+
+def _cases(
+    data, where: str, taken: set[str], scenarios: tuple[str, ...]
+) -> dict[str, tuple[dict[str, ParameterValue], ...]]:
+    """The ``[cases]`` grid of each scenario: the rows for all, times the scenario's own."""
+    w = f"{where}: cases"
+    if not isinstance(data, dict):
+        raise InputError(f"{w} must be a table")
+    common = {k: v for k, v in data.items() if k not in scenarios}
+    rows = _grid_table(common, w, taken)
+    out = {}
+    for label in scenarios:
+        own = data.get(label, {})
+        if not isinstance(own, dict):
+            raise InputError(f"{w}.{label} must be a table of grids")
+        these = rows + _grid_table(own, f"{w}.{label}", taken | set(common))
+        count = math.prod(len(values) for _, values in these)
+        if count > MAX_RUNS_PER_TRIAL:
+            raise InputError(f"{w}: {label} has {count} cases, more than {MAX_RUNS_PER_TRIAL}")
+        out[label] = tuple(
+            dict(zip([k for k, _ in these], point))
+            for point in itertools.product(*(values for _, values in these))
+        )
+    return out
 
 
 def _metric(name, where: str) -> str:
@@ -440,7 +495,9 @@ def load(
             raise InputError(f"{where}: fixed.{key} is also searched")
     if "objective" not in data:
         raise InputError(f'{where}: needs an [objective] table with metric = "..."')
-    runs = len(scenarios) * len(controllers)  # an upper bound (scenario_controllers)
+    cases = _cases(data.get("cases", {}), where, set(search) | set(fixed), tuple(labels))
+    # a bound (scenario_controllers)
+    runs = len(controllers) * sum(len(c) for c in cases.values())
     if runs > MAX_RUNS_PER_TRIAL:
         raise InputError(f"{where}: {runs} runs per trial is more than {MAX_RUNS_PER_TRIAL}")
     budget = _whole(data, "trials", 20, where, 1, MAX_TRIALS)
@@ -470,4 +527,5 @@ def load(
         parameter_sets=tuple(parameter_sets),
         content=json.dumps(content, sort_keys=True, default=str),
         run_timeout=run_timeout(data.get("run_timeout"), f"{where}: run_timeout"),
+        cases=cases,
     )
