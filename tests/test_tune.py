@@ -595,7 +595,10 @@ def test_the_documented_spec_is_a_valid_spec(fmu_dir, tmp_path):
         "velocity.B": "Real",
         "smc.switching_law": "Boolean",
         "plant.thrust_saturation": "Boolean",
+        "plant.psi0": "Real",  # the cases' keys
+        "plant.x0": "Real",
     }
+    assert len(spec.cases_of("helix")) == 6
     shipped = tune_spec.load(ROOT / "scenarios" / "tunes" / "helix-gains.toml")
     assert set(tune.check(shipped)[1]) == set(shipped.inputs({k: 1.0 for k in shipped.search}))
 

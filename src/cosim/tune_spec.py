@@ -20,9 +20,9 @@ constraints. A spec is TOML data; every key is checked and an error names it::
     "plant.thrust_saturation" = false
 
     [cases]                            # every run repeated at each combination (a grid)
-    "plant.current_speed" = { values = [0.1, 0.2] }        # on every scenario
+    "plant.psi0" = { values = [0.0, 0.5] }     # on every scenario
     [cases.helix]                      # or on one scenario's runs only
-    "plant.current_direction" = { range = [0.0, 5.5, 8] }  # start, stop, count
+    "plant.x0" = { range = [0.0, 2.0, 3] }     # start, stop, count
 
     [objective]
     metric = "rms_position_error_after"   # any metric of docs/metrics.md, or peak_thrust
