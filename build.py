@@ -308,7 +308,7 @@ def contract(scripts: dict[str, Path] | None = None) -> dict:
                 for kind, names in (("required", role.required), ("optional", role.optional))
             },
         }
-    from cosim.contracts import FORMAT
+    from cosim.fmi.contracts import FORMAT
 
     return {"format": FORMAT, "fmus": fmus, "roles": roles}
 

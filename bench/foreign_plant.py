@@ -21,8 +21,9 @@ from pathlib import Path
 
 import numpy as np
 
-from cosim import api, names
-from cosim.integration import Solver
+from cosim import api
+from cosim.config import names
+from cosim.config.integration import Solver
 
 ROOT = Path(__file__).resolve().parents[1]
 _SPEC = importlib.util.spec_from_file_location("foreign", ROOT / "tests/foreign_plant/build.py")

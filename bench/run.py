@@ -56,9 +56,10 @@ import raw_loop  # noqa: E402  (the benchmark's own loop, next to this file)
 from auv import composition  # noqa: E402
 from auv.components import AdaptiveSMC, Plant, ThrusterAllocation, VelocityController  # noqa: E402
 from auv.reference import Helix  # noqa: E402
-from cosim import campaign as campaigns  # noqa: E402
-from cosim import paths, sweep  # noqa: E402
 from cosim.api import prepare, simulate  # noqa: E402
+from cosim.campaigns import campaign as campaigns  # noqa: E402
+from cosim.campaigns import sweep  # noqa: E402
+from cosim.config import paths  # noqa: E402
 
 HELIX = ROOT / "scenarios" / "helix.toml"
 HELIX_CONTROLLER = ROOT / "scenarios" / "helix-controller.toml"
@@ -109,7 +110,7 @@ def compose_helix() -> None:
 
 
 def libcosim_helix() -> None:
-    from cosim.engines import run_libcosim
+    from cosim.interop.engines import run_libcosim
 
     run_libcosim(HELIX)
 
@@ -230,7 +231,7 @@ def tune_overhead(trials: int) -> tuple[float, float]:
     [ms]."""
     import pandas as pd
 
-    from cosim import tune, tune_spec
+    from cosim.campaigns import tune, tune_spec
 
     spec = tune_spec.load(ROOT / "scenarios" / "tunes" / "helix-gains.toml", trials=trials)
     out = Path(tempfile.mkdtemp(prefix="bench-tune-"))

@@ -175,7 +175,7 @@ def run_cli(
 
 
 def _in_process(args: list[str], cwd: Path | None, tmpdir: Path | None) -> Ran:
-    from cosim import cli
+    from cosim.cli import commands as cli
 
     out, err = io.StringIO(), io.StringIO()
     here, saved = os.getcwd(), (os.environ.get("TMPDIR"), tempfile.tempdir)

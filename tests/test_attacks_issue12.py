@@ -11,8 +11,8 @@ from pathlib import Path
 import pytest
 from conftest import SCENARIOS, run_cli
 
-from cosim import scenario as scenarios
-from cosim.errors import InputError
+from cosim.base.errors import InputError
+from cosim.config import scenario as scenarios
 
 
 def _bad(done, *needles: str) -> str:
@@ -128,7 +128,7 @@ def test_a_contract_file_of_the_wrong_shape_is_one_line(fmu_dir, tmp_path, docum
         ("raise ValueError('at import')\n", "badplug:register", "cannot be loaded: ValueError"),
         ("", ":register", "cannot be loaded"),
         (
-            "from cosim.plugins import Command\n"
+            "from cosim.base.plugins import Command\n"
             "def register(registry):\n"
             "    registry.add_command(Command('run', '', '', lambda p: None, lambda a: 0))\n",
             "badplug:register",

@@ -15,7 +15,7 @@ from auv.parameters import K_V
 from auv_study import claims
 from auv_study.metrics import metrics
 from cosim import run_scenario
-from cosim.parameters import read_ssv
+from cosim.config.parameters import read_ssv
 
 CONTROLLERS = {
     "broken-line": "backstepping,hybrid,switching,backstepping-differenced",

@@ -152,7 +152,8 @@ def test_the_thrust_figure_has_a_legend_entry_for_the_limits(monkeypatch, tmp_pa
 
 
 def test_passed_runs_are_green_in_campaign_plots(monkeypatch, tmp_path):
-    from cosim import plots, sweep
+    from cosim.campaigns import sweep
+    from cosim.tools import plots
 
     shown = _captured(monkeypatch, plots)
     rows = [

@@ -1,5 +1,5 @@
 """The controller as one FMU (AUVController): equal to the three-FMU chain it is made of,
-in scenarios that replace the chain by it (cosim.replacing), in both FMI versions, and in
+in scenarios that replace the chain by it (cosim.config.replacing), in both FMI versions, and in
 the other hosts (libcosim, ecos, a C host, FMPy's simulate_fmu)."""
 
 from __future__ import annotations
@@ -15,10 +15,11 @@ import pytest
 from conftest import ROOT, SCENARIOS, run_cli
 from fmpy import read_model_description, simulate_fmu
 
-from cosim import paths, run_scenario, simulate
-from cosim import scenario as scenarios
-from cosim.engines import recorded, run_ecos, run_libcosim
-from cosim.parameters import read_ssv
+from cosim import run_scenario, simulate
+from cosim.config import paths
+from cosim.config import scenario as scenarios
+from cosim.config.parameters import read_ssv
+from cosim.interop.engines import recorded, run_ecos, run_libcosim
 
 PAPER = ("helix", "broken-line")
 CONTROLLERS = tuple(scenarios.load("helix").controllers)

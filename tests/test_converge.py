@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 from conftest import run_cli
 
-from cosim import converge
 from cosim.api import simulate
+from cosim.tools import converge
 
 PLANT = ("x", "y", "z", "psi", "u", "w", "r")
 

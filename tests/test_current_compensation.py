@@ -10,7 +10,8 @@ from conftest import ROOT
 
 from auv_study.envelope import table
 from auv_study.metrics import metrics
-from cosim import paths, run_scenario
+from cosim import run_scenario
+from cosim.config import paths
 
 
 def _error_last(df, seconds: float = 10.0) -> float:

@@ -11,7 +11,7 @@ import pytest
 from conftest import helix_text
 
 from cosim import simulate
-from cosim.engines import recorded, run_ecos, run_libcosim
+from cosim.interop.engines import recorded, run_ecos, run_libcosim
 
 STOP = 60.0
 

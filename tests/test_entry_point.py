@@ -53,7 +53,7 @@ def test_a_plugin_option_finishes_after_its_command(fmu_dir, tmp_path, monkeypat
     after it succeeded; the CSV path stays the last line on stdout."""
     (tmp_path / "shout.py").write_text(
         "import sys\n"
-        "from cosim.plugins import Option\n"
+        "from cosim.base.plugins import Option\n"
         "def register(registry):\n"
         "    registry.add_option(Option(\n"
         "        'run', lambda p: p.add_argument('--shout', action='store_true'),\n"

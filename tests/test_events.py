@@ -292,7 +292,7 @@ def test_a_campaign_samples_event_fields_and_draws_noise_seeds(probe_fmus, tmp_p
 def test_events_survive_an_ssp_archive_that_stays_schema_valid(probe_fmus, tmp_path):
     from fmpy.ssp.ssd import read_ssd
 
-    from cosim.ssp import load_ssp
+    from cosim.config.ssp import load_ssp
 
     events = (
         _event(0.5, "echo.p", "add = 1.0", 1.0, name="bump")
@@ -307,7 +307,7 @@ def test_events_survive_an_ssp_archive_that_stays_schema_valid(probe_fmus, tmp_p
     assert "4 events go into a com.auv-cosim annotation" in done.stderr
     read_ssd(str(ssp), validate=True)
     loaded = load_ssp(ssp, workdir=tmp_path / "x")
-    from cosim import scenario as scenarios
+    from cosim.config import scenario as scenarios
 
     assert loaded.events == scenarios.load(path).events
     direct, archived = _run(path), _run_ssp(ssp)

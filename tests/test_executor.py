@@ -9,7 +9,7 @@ import subprocess
 import sys
 import tempfile
 
-from cosim import executor
+from cosim.campaigns import executor
 
 
 def test_only_folders_whose_lock_is_free_are_removed(tmp_path, monkeypatch):

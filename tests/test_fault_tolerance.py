@@ -71,7 +71,7 @@ def test_a_reconfigured_allocation_never_commands_the_lost_thruster(fmu_dir, tmp
 
 def test_the_figures_mark_the_events_of_the_runs(fmu_dir, tmp_path):
     from auv_study import figures
-    from cosim.plots import plt
+    from cosim.tools.plots import plt
 
     out = tmp_path / "h.csv"
     window = "at=20,until=25,target=plant.X_ext,set=30"

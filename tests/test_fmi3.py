@@ -17,7 +17,7 @@ from conftest import MODEL_IDS, ROOT, SCENARIOS, helix_text, run_cli
 from fmpy import read_model_description, simulate_fmu
 from fmpy.validation import validate_fmu
 
-from cosim.engines import run_ecos, run_libcosim
+from cosim.interop.engines import run_ecos, run_libcosim
 
 
 def _csv(done, path: Path) -> pd.DataFrame:
@@ -135,8 +135,8 @@ def test_fmi3_integer_values_are_checked_against_their_type():
     range (300 as a UInt8 is 44): such values are refused."""
     from fmpy.model_description import ModelVariable
 
-    from cosim.checks import coerce_value
-    from cosim.errors import InputError
+    from cosim.base.errors import InputError
+    from cosim.run.checks import coerce_value
 
     assert coerce_value(ModelVariable(name="n", type="UInt8"), 255, "n") == 255
     for kind, value in (("UInt8", 300), ("UInt8", -1), ("Int16", 40000), ("Int32", 2**31)):
@@ -292,7 +292,7 @@ def test_fmpy_simulate_fmu_runs_the_fmi3_builds_as_the_fmi2_ones(fmu_dir, fmu3_d
 
 
 def test_libcosim_refuses_fmi3_fmus_before_loading_them(fmu3_dir, tmp_path):
-    from cosim import errors
+    from cosim.base import errors
 
     with pytest.raises(errors.InputError, match="libcosim runs FMI 1.0 and 2.0 FMUs only"):
         run_libcosim("helix", replace={"plant": fmu3_dir / "AUVPlant.fmu"}, stop=1.0)

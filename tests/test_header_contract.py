@@ -9,7 +9,7 @@ import pytest
 from conftest import ROOT, run_cli
 
 from auv_study.columns import AUV_ROLES, CONTROL_ROLES, HEADER_PREFIX
-from cosim import scenario as scenarios
+from cosim.config import scenario as scenarios
 
 SHIPPED = [
     name

@@ -14,11 +14,13 @@ from pathlib import Path
 import pytest
 from conftest import run_cli
 
-from cosim import api, fingerprint, inputs
-from cosim.errors import InputError
-from cosim.jobs import Job
-from cosim.master import Master
-from cosim.remote import Packer, unpack
+from cosim import api
+from cosim.base.errors import InputError
+from cosim.campaigns.jobs import Job
+from cosim.campaigns.remote import Packer, unpack
+from cosim.config import inputs
+from cosim.fmi import fingerprint
+from cosim.run.master import Master
 
 FEEDTHROUGH = Path(__file__).parent / "reference_fmus" / "3.0" / "Feedthrough.fmu"
 

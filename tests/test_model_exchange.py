@@ -1,4 +1,4 @@
-"""Model Exchange components: FMUs the master integrates itself (cosim.model_exchange).
+"""Model Exchange components: FMUs the master integrates itself (cosim.fmi.model_exchange).
 
 Without connected inputs a Model Exchange component is FMPy's ``simulateME`` call for call,
 so on the Modelica Reference FMUs (C, built with their CMake) the run must equal

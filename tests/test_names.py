@@ -1,4 +1,4 @@
-"""Name maps (cosim.names): a plant named otherwise runs the paper scenarios unchanged.
+"""Name maps (cosim.config.names): a plant named otherwise runs the paper scenarios unchanged.
 
 The foreign plant (tests/foreign_plant: C, Modelica-style names ``eta[1]`` ... ``cmd[4]``,
 Model Exchange) swaps into both paper scenarios with ``--plant FMU --names plant=MAP``; it
@@ -19,8 +19,8 @@ import pytest
 from conftest import run_cli
 from fmpy import read_model_description
 
-from cosim import names
-from cosim.errors import InputError
+from cosim.base.errors import InputError
+from cosim.config import names
 
 MAP = Path(__file__).parent / "foreign_plant" / "names.toml"
 VANDERPOL = Path(__file__).parent / "reference_fmus" / "2.0" / "VanDerPol.fmu"
@@ -313,7 +313,7 @@ def test_compare_plants_gives_each_plant_its_own_map(foreign_plants, fmu_dir, tm
 def test_libcosim_and_ecos_run_the_mapped_foreign_plant_as_the_master_does(foreign_plants):
     """The co-simulation build under its map, in the other engines: the same numbers."""
     from cosim import api
-    from cosim.engines import recorded, run_ecos, run_libcosim
+    from cosim.interop.engines import recorded, run_ecos, run_libcosim
 
     options = {"replace": {"plant": foreign_plants["both2"]}, "names": {"plant": MAP}, "stop": 10.0}
     ours = recorded(api.simulate("helix", algorithm="jacobi", **options)[0])
@@ -351,9 +351,9 @@ def test_an_event_on_a_mapped_input_acts_on_the_model_exchange_plant(
 
 def test_a_map_and_a_solver_travel_inside_a_dask_parcel(foreign_plants, tmp_path):
     """The worker gets the map inside the scenario: the names file is not needed there."""
-    from cosim.jobs import Job
-    from cosim.master import Master
-    from cosim.remote import Packer, unpack
+    from cosim.campaigns.jobs import Job
+    from cosim.campaigns.remote import Packer, unpack
+    from cosim.run.master import Master
 
     path = _solver_scenario(tmp_path, "helix", foreign_plants["me2"], '{ method = "rk4" }')
     blobs: dict[str, bytes] = {}

@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 
 from cosim import api
-from cosim.errors import InputError
-from cosim.master import Master
-from cosim.observers import Observer, Stop
-from cosim.results import RunFailed
+from cosim.base.errors import InputError
+from cosim.run.master import Master
+from cosim.run.observers import Observer, Stop
+from cosim.run.results import RunFailed
 
 
 class Counting(Observer):

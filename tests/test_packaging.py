@@ -10,7 +10,7 @@ import sys
 import pytest
 from conftest import ROOT
 
-from cosim import scenario as scenarios
+from cosim.config import scenario as scenarios
 
 
 @pytest.mark.slow

@@ -12,9 +12,9 @@ import pytest
 from conftest import SCENARIOS, helix_text, run_cli
 
 from cosim import api
-from cosim.errors import InputError
-from cosim.jobs import Job
-from cosim.parameters import (
+from cosim.base.errors import InputError
+from cosim.campaigns.jobs import Job
+from cosim.config.parameters import (
     SSV,
     from_assignments,
     parameters_of,
@@ -22,7 +22,7 @@ from cosim.parameters import (
     read_ssv,
     ssv_bytes,
 )
-from cosim.ssp import load_ssp
+from cosim.config.ssp import load_ssp
 
 HELIX = SCENARIOS / "helix.toml"
 

@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 from conftest import SCENARIOS
 
-from cosim import paths
 from cosim.api import prepare
-from cosim.errors import SimulationError
-from cosim.master import Master
-from cosim.pool import InstancePool
+from cosim.base.errors import SimulationError
+from cosim.config import paths
+from cosim.fmi.pool import InstancePool
+from cosim.run.master import Master
 
 
 def _with(sc, component: str, **parameters):

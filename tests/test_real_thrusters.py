@@ -14,7 +14,7 @@ from conftest import SCENARIOS, run_cli
 
 from auv_study.metrics import metrics
 from cosim import api, run_scenario
-from cosim.parameters import ParameterSet, read_ssv
+from cosim.config.parameters import ParameterSet, read_ssv
 
 PAPER_SCENARIOS = ("broken-line", "helix")
 #: B3, B4: no windup (docs/real-thrusters.md), per axis u, w, r.

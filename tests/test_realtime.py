@@ -106,7 +106,7 @@ def test_a_stream_without_a_listener_does_not_stop_the_run(probe_fmus, tmp_path)
 
 
 def test_a_non_finite_value_is_streamed_as_null():
-    from cosim.stream import UdpStream
+    from cosim.run.stream import UdpStream
 
     listener = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     listener.bind(("127.0.0.1", 0))
@@ -185,7 +185,7 @@ def test_a_stream_whose_datagrams_could_not_fit_is_refused_before_the_run(
     probe_fmus, tmp_path, monkeypatch
 ):
     """The cap lowered here (65507 bytes would need thousands of columns)."""
-    from cosim import stream
+    from cosim.run import stream
 
     monkeypatch.setattr(stream, "MAX_DATAGRAM", 100)
     out = tmp_path / "out.csv"

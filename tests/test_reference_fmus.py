@@ -22,9 +22,9 @@ from conftest import run_cli
 from fmpy import read_model_description, simulate_fmu
 
 from cosim import api
-from cosim.input_feed import signals
-from cosim.inputs import read_table
-from cosim.master import Master
+from cosim.config.inputs import read_table
+from cosim.run.input_feed import signals
+from cosim.run.master import Master
 
 HERE = Path(__file__).parent / "reference_fmus"
 RESULTS = HERE / "expected"  # (not "results/": .gitignore keeps run outputs out)
@@ -289,7 +289,7 @@ def test_the_udp_stream_carries_the_typed_columns(tmp_path):
 def test_an_fmu_that_ended_a_run_is_not_reused_from_the_pool(tmp_path):
     """Stair keeps its request to end across fmi2Reset/fmi3Reset: a pooled instance of it
     would end every later run after one step."""
-    from cosim.pool import InstancePool
+    from cosim.fmi.pool import InstancePool
 
     for version in VERSIONS:
         sc = api.prepare(scenario(tmp_path, version, "Stair"))
@@ -352,7 +352,7 @@ def test_enumerations_take_their_items_and_numbers_no_booleans(args, message, tm
 def test_a_failed_step_is_a_failure_whatever_its_terminate_flag_says():
     import ctypes
 
-    from cosim.fmi import FMI2, FMI3
+    from cosim.fmi.versions import FMI2, FMI3
 
     asked = ctypes.c_bool(True)
     assert FMI3.asked_to_end(None, 0, asked) and FMI3.asked_to_end(None, 2, asked)

@@ -1,4 +1,4 @@
-"""A component that replaces several of its base's (cosim.replacing), read from scenario
+"""A component that replaces several of its base's (cosim.config.replacing), read from scenario
 files alone: no FMU is built or opened."""
 
 from __future__ import annotations
@@ -6,10 +6,10 @@ from __future__ import annotations
 import pytest
 from conftest import run_cli
 
-from cosim import scenario as scenarios
-from cosim.errors import InputError
-from cosim.events import Event
-from cosim.parameters import ParameterSet
+from cosim.base.errors import InputError
+from cosim.config import scenario as scenarios
+from cosim.config.events import Event
+from cosim.config.parameters import ParameterSet
 
 BASE = """
 stop_time = 1.0

@@ -146,3 +146,25 @@ def test_a_folder_without_a_campaign_fails_before_any_run(fmu_dir, tmp_path):
     assert done.returncode == 2 and len(done.stderr.strip().splitlines()) == 1, done.stderr
     assert "no finished campaign there" in done.stderr
     assert not (tmp_path / "r").exists()
+
+
+def test_a_campaign_run_before_that_varies_no_current_shows_its_table_only(fmu_dir, tmp_path):
+    folder = tmp_path / "mc"
+    folder.mkdir()
+    rows = [
+        {
+            "label": "run",
+            "controller": "hybrid",
+            "velocity.k_v": k,
+            "passed": k > 1,
+            "final_position_error": 1 / k,
+        }
+        for k in (0.5, 1.5, 2.5)
+    ]
+    pd.DataFrame(rows).to_csv(folder / "table.csv", index=False)
+    page = report.build(
+        tmp_path / "r", sets=(("helix", ("switching",)),), campaign=None, finished=[folder]
+    ).read_text()
+    section = page[page.index("<h2>Campaign run before: mc</h2>") :]
+    assert "2 of 3 runs passed" in section
+    assert "current-envelope.png" not in page and not (tmp_path / "r" / "finished-0").exists()

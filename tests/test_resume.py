@@ -12,7 +12,7 @@ import pandas as pd
 import pytest
 from conftest import ROOT, helix_text, run_cli
 
-from cosim import fingerprint
+from cosim.fmi import fingerprint
 
 
 def _campaign(folder, radius: float = 1.0, plant: str | None = None):
@@ -155,9 +155,9 @@ def test_a_tune_refuses_a_folder_made_with_another_fmu(fmu_dir, tmp_path):
 def test_an_input_changed_while_the_campaign_runs_is_not_run_with(fmu_dir, tmp_path):
     """A run checks, before it starts, that its scenario and FMUs are still what the
     campaign was fingerprinted with; if not, it could not run (environment): retried."""
-    from cosim import campaign as campaigns
-    from cosim import sweep
-    from cosim.jobs import evaluate
+    from cosim.campaigns import campaign as campaigns
+    from cosim.campaigns import sweep
+    from cosim.campaigns.jobs import evaluate
 
     spec = _campaign(tmp_path / "c")
     plan = campaigns.load(spec)
@@ -218,8 +218,8 @@ def test_a_campaign_on_an_ssp_archive_resumes_with_the_same_fingerprint(fmu_dir,
 def test_a_file_gone_while_the_campaign_runs_is_an_environment_row(fmu_dir, tmp_path, gone):
     """A controller's SSP parameter set or the scenario itself missing when the run starts
     (a network share away for a moment): the run could not run here, and is retried."""
-    from cosim.jobs import Job, evaluate
-    from cosim.parameters import ssv_bytes
+    from cosim.campaigns.jobs import Job, evaluate
+    from cosim.config.parameters import ssv_bytes
 
     _campaign(tmp_path)
     scenario = tmp_path / "h.toml"

@@ -13,10 +13,10 @@ import pytest
 from conftest import run_cli
 
 from cosim import run_scenario, simulate
-from cosim.archives import safe_extract
-from cosim.engines import recorded, run_ecos_ssp, run_libcosim_file
-from cosim.errors import InputError
-from cosim.ssp import load_ssp
+from cosim.base.archives import safe_extract
+from cosim.base.errors import InputError
+from cosim.config.ssp import load_ssp
+from cosim.interop.engines import recorded, run_ecos_ssp, run_libcosim_file
 
 
 @pytest.fixture(scope="module")
@@ -209,7 +209,7 @@ def test_export_without_built_fmus_says_build(tmp_path, monkeypatch):
 def test_what_load_ssp_does_not_support_is_refused_not_dropped(
     exported, tmp_path, old, new, needle
 ):
-    from cosim import cli
+    from cosim.cli import commands as cli
 
     ssp, *_ = exported
     bad = tmp_path / "bad.ssp"
@@ -223,8 +223,9 @@ def test_what_load_ssp_does_not_support_is_refused_not_dropped(
 def test_roles_and_metric_options_survive_the_archive(fmu_dir, tmp_path):
     """An exported survey keeps its components' roles (so --replace plant=... works on the
     archive) and its [metrics] windows (so its metrics are taken as the scenario's)."""
-    from cosim import api, cli
-    from cosim import scenario as scenarios
+    from cosim import api
+    from cosim.cli import commands as cli
+    from cosim.config import scenario as scenarios
 
     path = tmp_path / "survey.ssp"
     assert cli.main(["export-ssp", "survey", "--out", str(path)]) == 0

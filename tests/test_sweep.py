@@ -8,7 +8,7 @@ import pandas as pd
 import pytest
 from conftest import SCENARIOS, run_cli
 
-from cosim import campaign
+from cosim.campaigns import campaign
 
 MC = SCENARIOS / "campaigns" / "helix-monte-carlo.toml"
 
@@ -194,7 +194,7 @@ def test_tradeoff_campaign_is_a_grid_with_a_baseline():
 )
 def test_every_shipped_campaign_can_run(fmu_dir, path):
     """Each shipped campaign loads and every run of it can be prepared (before any runs)."""
-    from cosim import sweep
+    from cosim.campaigns import sweep
 
     plan = campaign.load(path)
     assert plan.count() >= 1

@@ -21,7 +21,9 @@ import pytest
 from conftest import ROOT, run_cli
 
 import cosim
-from cosim import api, tune, tune_spec
+from cosim import api
+from cosim.campaigns import tune, tune_spec
+from cosim.config.parameters import ParameterSet
 
 # A 5 s helix, one gain: the final error falls as k_v grows, while the surge
 # command's peak (0.50 m/s at k_v = 0.05, 0.71 at 5) passes 0.6 m/s near k_v = 2.3: only
@@ -436,10 +438,28 @@ BAD = [  # (text of SMALL, replaced by, what the one line names)
     ("[objective]", "[cases]\nx0 = { values = [1.0] }\n[objective]", "component.parameter"),
     (
         "[objective]",
-        '[cases.helix]\n"plant.x0" = { range = [0, 1, 2000] }\n[objective]',
-        "2000 cases, more than 1000",
+        '[cases.helix]\n"plant.x0" = { range = [0, 1, 40] }\n"plant.y0" = { range = [0, 1, 40] }'
+        "\n[objective]",
+        "helix has 1600 cases, more than 1000",
     ),
     ("[objective]", '[cases]\n"plant.x0" = "far"\n[objective]', "cases.plant.x0 must be"),
+    (
+        "[objective]",
+        '[cases]\n"plant.x0" = { range = [0, 1, 1e12] }\n[objective]',
+        "has 1e+12 points, more than 1000",
+    ),
+    (
+        "[objective]",
+        '[cases.nothelix]\n"plant.x0" = { values = [1.0] }\n[objective]',
+        "'nothelix' is not one of the spec's scenarios",
+    ),
+    (
+        "[objective]",
+        '[cases]\n"plant.x0" = { values = [1.0] }\n[cases.helix]\n"plant.x0" = { values = [2.0] }'
+        "\n[objective]",
+        "cases.helix.plant.x0 is also in [cases]",
+    ),
+    ("[objective]", '[cases]\n"plant.x0" = { values = ["a"] }\n[objective]', ": cases.plant.x0"),
 ]
 
 
@@ -512,7 +532,8 @@ def test_ctrl_c_keeps_the_finished_trials_and_resumes(fmu_dir, tmp_path, workers
 
 FILL_DISK_AT_TRIAL_4 = """
 import os, resource, signal, sys
-from cosim import cli, tune
+from cosim.cli import commands as cli
+from cosim.campaigns import tune
 real, calls = tune._tell, []
 def tell(*args):
     calls.append(1)
@@ -841,3 +862,20 @@ def test_every_shipped_tune_spec_can_run(fmu_dir, path):
     spec = tune_spec.load(path)
     depends, types = tune.check(spec)
     assert depends and set(spec.search) <= set(types)
+
+
+def test_cases_are_bounded_by_the_runs_they_make_and_kept_apart_from_set(tmp_path):
+    text = SMALL.replace('scenarios = ["helix"]', 'scenarios = ["helix", "broken-line"]')
+    text = text.replace('controllers = ["hybrid"]', 'controllers = ["hybrid", "backstepping"]')
+    text = text.replace(
+        "[objective]",
+        '[scenario_controllers]\n"broken-line" = ["hybrid"]\n'
+        '[cases]\n"plant.x0" = { range = [0.0, 1.0, 300] }\n[objective]',
+    )
+    spec = tune_spec.load(_spec(tmp_path, text))  # 2 x 300 + 1 x 300 = 900 runs: allowed
+    assert len(tune._jobs(spec, 0, {"velocity.k_v": 1.0})) == 900
+    with pytest.raises(cosim.InputError, match="1200 runs per trial"):
+        tune_spec.load(_spec(tmp_path, text.replace('"broken-line" = ["hybrid"]\n', "")))
+    given = ParameterSet({"plant.x0": 1.0}, "--set")
+    with pytest.raises(cosim.InputError, match="cases.plant.x0 is also set by --set"):
+        tune_spec.load(spec.path, parameter_sets=[given])

@@ -10,7 +10,7 @@ import pytest
 from conftest import helix_text, run_cli
 
 from cosim import simulate
-from cosim.engines import recorded, run_libcosim
+from cosim.interop.engines import recorded, run_libcosim
 
 STOP = "10"
 

@@ -21,8 +21,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from cosim.errors import CosimError, InputError
-from cosim.plots import plt
+from cosim.base.errors import CosimError, InputError
+from cosim.tools.plots import plt
 
 from .figures import events_of, read_run, style
 

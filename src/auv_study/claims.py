@@ -18,7 +18,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from cosim import files
+from cosim.base import files
 
 REPRODUCED, DIRECTION, NOT_REPRODUCED = "reproduced", "direction only", "not reproduced"
 TABLE_START = "<!-- claims-table:start -->"
@@ -241,8 +241,8 @@ def real_thrusters(out, progress=None, stop_token=None) -> list[dict]:
     """Backstepping and hybrid with real thrusters: the paper's plant with its thrust clipped
     to [-1, 1], and the realistic plant; one row per scenario, plant and controller."""
     from cosim import api
-    from cosim.parameters import ParameterSet
-    from cosim.paths import fmu_dir
+    from cosim.config.parameters import ParameterSet
+    from cosim.config.paths import fmu_dir
 
     from .compare import PAPER, run_variants
     from .metrics import metrics
@@ -328,9 +328,9 @@ def run(args: argparse.Namespace) -> int:
     """Measure and print the table ``args`` asks for (and write it between its markers)."""
     import tempfile
 
-    from cosim.errors import InputError
-    from cosim.parameters import read_ssv
-    from cosim.results import write_text
+    from cosim.base.errors import InputError
+    from cosim.config.parameters import read_ssv
+    from cosim.run.results import write_text
 
     name = "real-thrusters" if args.real_thrusters else "price" if args.price else args.table
     sets = (
@@ -373,12 +373,12 @@ def run(args: argparse.Namespace) -> int:
 def main(argv: list[str] | None = None) -> int:
     """``python -m auv_study.claims [--write DOC] [--out DIR] [--parameters F.ssv --table NAME]
     [--real-thrusters]`` (= ``python -m cosim claims ...``)."""
-    from cosim.cli import main as cosim_main
+    from cosim.cli.commands import main as cosim_main
 
     return cosim_main(["claims", *(sys.argv[1:] if argv is None else argv)])
 
 
 if __name__ == "__main__":
-    from cosim.cli import exit_with
+    from cosim.cli.commands import exit_with
 
     exit_with(["claims", *sys.argv[1:]])

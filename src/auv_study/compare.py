@@ -7,11 +7,12 @@ from pathlib import Path
 
 import pandas as pd
 
-from cosim import api, results
-from cosim.checks import check_parameters
-from cosim.errors import CosimError, InputError, SimulationError
-from cosim.results import Interrupted
-from cosim.stop import StopToken
+from cosim import api
+from cosim.base.errors import CosimError, InputError, SimulationError
+from cosim.base.stop import StopToken
+from cosim.run import results
+from cosim.run.checks import check_parameters
+from cosim.run.results import Interrupted
 
 from . import figures
 from .metrics import metrics

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from cosim import sweep
+from cosim.campaigns import pages, sweep
 
 #: The varied current speed: a step's (an event's value) or a steady current's.
 SPEEDS = ("events.current.set", "plant.current_speed")
@@ -26,12 +26,7 @@ DIRECTION = "plant.current_direction"
 
 def load(folder: Path) -> pd.DataFrame:
     """The campaign's table, its run rows only."""
-    return runs_of(sweep.read_table(folder))
-
-
-def runs_of(table: pd.DataFrame) -> pd.DataFrame:
-    """A campaign table's run rows (not its baselines)."""
-    return table[table.label == "run"] if "label" in table else table
+    return pages.run_rows(sweep.read_table(folder))
 
 
 def speed(table: pd.DataFrame) -> str | None:
@@ -48,6 +43,7 @@ def applies(table: pd.DataFrame) -> bool:
 def worst(runs: pd.DataFrame) -> pd.DataFrame:
     """Per controller and speed (column ``speed``): directions passed, worst last-10-s
     error and peak |T|."""
+    runs = runs.fillna({"controller": ""})  # a campaign of the scenario's own controller
     grouped = runs.groupby(["controller", speed(runs)], sort=False)
     return (
         pd.DataFrame(

@@ -14,7 +14,7 @@ from collections.abc import Iterable
 from typing import Any
 
 from cosim import run_scenario
-from cosim.parameters import ParameterSet
+from cosim.config.parameters import ParameterSet
 
 from .metrics import metrics
 

@@ -22,7 +22,7 @@ import numpy as np
 from auv.current import feedforward_demand
 from auv.parameters import ThrusterParameters, VehicleParameters
 from auv.reference import Helix, Trajectory, Waypoints, broken_line, parse_waypoints
-from cosim import scenario as scenarios
+from cosim.config import scenario as scenarios
 
 MISSIONS = ("helix", "broken-line", "survey")
 SPEEDS = (0.0, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4)

@@ -14,13 +14,15 @@ from pathlib import Path
 
 import pandas as pd
 
+from cosim.campaigns import pages
+
 #: Columns of a campaign table that are no inputs.
 _OUTCOME = {"run_id", "index", "label", "passed", "error", "error_kind", "wall_time"}
 
 
 def summary(table: pd.DataFrame) -> str:
     """One campaign's table as Markdown (see the module's docstring)."""
-    runs = table[table.label == "run"] if "label" in table else table
+    runs = pages.run_rows(table)
     criteria = [c for c in runs.columns if "@" in c]
     shown = [*criteria, "final_position_error"]
     varied = [

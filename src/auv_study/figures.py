@@ -12,9 +12,9 @@ from pathlib import Path
 import pandas as pd
 
 from auv.angles import wrap_angles
-from cosim import files
-from cosim.errors import InputError
-from cosim.plots import plt, save_figure
+from cosim.base import files
+from cosim.base.errors import InputError
+from cosim.tools.plots import plt, save_figure
 
 STYLES = {
     "backstepping": dict(color="tab:blue", linestyle=":", linewidth=1.6),
@@ -39,7 +39,7 @@ COLUMNS = (
 
 def read_frame(path: Path, what: str = "run") -> pd.DataFrame:
     """A CSV or Parquet table a user names, read with the bound of a result
-    (:mod:`cosim.files`); a CSV whose last line is cut, or that pandas cannot read, is an
+    (:mod:`cosim.base.files`); a CSV whose last line is cut, or that pandas cannot read, is an
     :class:`InputError`."""
     path = Path(path)
     if path.suffix == ".parquet":

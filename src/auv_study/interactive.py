@@ -1,5 +1,5 @@
 """Interactive figures for the HTML pages (plotly), offline: the library is embedded once
-per page (:func:`cosim.pages.library`), each figure is a ``<div>`` of data.
+per page (:func:`cosim.campaigns.pages.library`), each figure is a ``<div>`` of data.
 
 The time series are the PNG figures' (errors, velocities, thrust demands with the ±1
 limits), zoomable with hover and the run's events marked; the 3-D trajectory rotates. A
@@ -16,7 +16,7 @@ import plotly.graph_objects as go
 from plotly.subplots import make_subplots
 
 from auv.angles import wrap_angles
-from cosim.pages import div
+from cosim.campaigns.pages import div
 
 from .figures import events_of
 

@@ -115,7 +115,7 @@ def metrics(
     "at the start" peaks are over t <= start; ``window`` [s]: the corner window of the broken
     line for the thrust peaks; ``tol`` [m]: the settling tolerance; ``last`` [s]: the final
     stretch of ``max_position_error_last``; ``event_time`` [s] and ``within`` [m]: the
-    recovery after an event (set by a criterion tied to it, :mod:`cosim.criteria`). Keys
+    recovery after an event (set by a criterion tied to it, :mod:`cosim.campaigns.criteria`). Keys
     are listed in ``docs/metrics.md``.
     """
     t = df.time.to_numpy()

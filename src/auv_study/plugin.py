@@ -12,10 +12,10 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from cosim import cli
-from cosim.errors import InputError
-from cosim.paths import results_dir
-from cosim.plugins import Command, MetricSet, Option, Registry
+from cosim.base.errors import InputError
+from cosim.base.plugins import Command, MetricSet, Option, Registry
+from cosim.cli import commands as cli
+from cosim.config.paths import results_dir
 
 
 def register(registry: Registry) -> None:
@@ -320,8 +320,8 @@ def _xcheck_arguments(parser: argparse.ArgumentParser) -> None:
 def _xcheck(args: argparse.Namespace) -> int:
     import json
 
-    from cosim import results
-    from cosim.scenario import positive
+    from cosim.config.scenario import positive
+    from cosim.run import results
 
     from .xcheck import table, verdict, xcheck
 

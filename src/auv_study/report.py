@@ -4,7 +4,7 @@ The report is one self-contained ``index.html`` with the claims table and its ma
 metrics of every run, interactive figures (plotly, its library embedded once: the page works
 with no network; :mod:`auv_study.interactive`) and the parameters and FMU versions used; the
 CSVs and the PNG figures (matplotlib, for papers) stay beside it, linked. It writes only
-into a new folder or its own (:func:`cosim.folders.claim`), and is built in a staging folder
+into a new folder or its own (:func:`cosim.run.folders.claim`), and is built in a staging folder
 inside it whose files then replace only their own names there (a user's other files stay),
 so a failed or interrupted report leaves what was there. A run that fails is shown as
 failed; the report goes on.
@@ -21,9 +21,12 @@ import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 
-from cosim import __version__, api, files, folders, pages, sweep
-from cosim.errors import CosimError
-from cosim.results import Interrupted, write_text
+from cosim import __version__, api
+from cosim.base import files
+from cosim.base.errors import CosimError
+from cosim.campaigns import pages, sweep
+from cosim.run import folders
+from cosim.run.results import Interrupted, write_text
 
 from . import claims, current_campaign, figures, interactive
 from .compare import PAPER
@@ -116,7 +119,7 @@ def _real_table(rows: list[dict]) -> str:
 
 def _campaign(path: Path, folder: Path, stop_token) -> str:
     """The campaign ``path`` swept into ``folder`` (serially), as a report section."""
-    from cosim import campaign, sweep
+    from cosim.campaigns import campaign, sweep
 
     title = f"<h2>Validation campaign: {html.escape(path.stem)}</h2>"
     try:
@@ -139,7 +142,7 @@ def _finished(folder: Path, table, into: Path) -> str:
     said = f"<p>From <code>{html.escape(str(folder))}</code>, as it was when the report ran.</p>"
     extra = ""
     if current_campaign.applies(table):
-        runs = current_campaign.runs_of(table)
+        runs = pages.run_rows(table)
         into.mkdir(parents=True, exist_ok=True)
         png = current_campaign.figure(runs, into / "current-envelope.png")
         extra = current_campaign.html_table(runs) + (
@@ -204,7 +207,7 @@ def _provenance(meta: dict) -> str:
 
 def _require_fmus(sets) -> None:
     """Every FMU the report's scenarios name is there (else the build hint, exit 2)."""
-    from cosim.checks import model_variables
+    from cosim.run.checks import model_variables
 
     for scenario in dict.fromkeys(s for s, _ in sets):
         sc = api.prepare(scenario)

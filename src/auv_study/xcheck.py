@@ -26,11 +26,11 @@ from typing import Any
 import numpy as np
 
 from cosim import api
-from cosim.engines import need, recorded, run_ecos_ssp, run_libcosim_file
-from cosim.errors import InputError
-from cosim.export import export_ssp
-from cosim.fmu_files import model_description
-from cosim.ssp import load_ssp
+from cosim.base.errors import InputError
+from cosim.config.ssp import load_ssp
+from cosim.fmi.fmu_files import model_description
+from cosim.interop.engines import need, recorded, run_ecos_ssp, run_libcosim_file
+from cosim.interop.export import export_ssp
 
 #: The roles whose outputs are compared: the components without direct feedthrough.
 COMPARED_ROLES = ("plant", "reference")

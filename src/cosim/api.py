@@ -7,19 +7,21 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from . import fingerprint, results, scratch
-from . import names as name_map
-from . import scenario as scenarios
-from .errors import InputError
-from .events import Event
-from .inputs import InputTable
-from .master import Master
-from .observers import Observer, OutputLimit, Progress
-from .parameters import ParameterSet
-from .paths import results_dir
-from .results import Result, RunFailed
-from .ssp import load_ssp
-from .stop import StopToken
+from cosim.base import scratch
+from cosim.base.errors import InputError
+from cosim.base.stop import StopToken
+from cosim.config import names as name_map
+from cosim.config import scenario as scenarios
+from cosim.config.events import Event
+from cosim.config.inputs import InputTable
+from cosim.config.parameters import ParameterSet
+from cosim.config.paths import results_dir
+from cosim.config.ssp import load_ssp
+from cosim.fmi import fingerprint
+from cosim.run import results
+from cosim.run.master import Master
+from cosim.run.observers import Observer, OutputLimit, Progress
+from cosim.run.results import Result, RunFailed
 
 #: The largest CSV a run writes unless told otherwise (the 1-hour mission writes ~0.3 GiB).
 MAX_CSV_BYTES = 10 * 2**30
@@ -41,12 +43,13 @@ def prepare(
     """Load a scenario (name, path or loaded) and apply the run options.
 
     ``replace`` maps a role (or a component's name) to the FMU that plays it instead;
-    ``names`` maps one to a names file (:mod:`cosim.names`) for the FMU that plays it;
+    ``names`` maps one to a names file (:mod:`cosim.config.names`) for the FMU that plays it;
     ``algorithm`` (``gauss-seidel`` or ``jacobi``) overrides the scenario's coupling.
 
     ``parameter_sets`` (``--parameters`` files, then ``--set``) go on top of the scenario's
     and the controller's values, in order; ``events`` (``--event``) join the scenario's
-    (:mod:`cosim.events`), and so do ``inputs`` (``--input`` tables, :mod:`cosim.inputs`).
+    (:mod:`cosim.config.events`), and so do ``inputs`` (``--input`` tables,
+    :mod:`cosim.config.inputs`).
     """
     if isinstance(scenario, scenarios.Scenario):
         sc = scenario
@@ -107,7 +110,7 @@ def simulate(
 ) -> tuple[Result, list[str]]:
     """Run a scenario; return the result and any warnings. Options as :func:`prepare`;
     ``stop_token`` ends the run at the next step boundary once set; ``observers`` watch
-    (and may act on) every step (:mod:`cosim.observers`)."""
+    (and may act on) every step (:mod:`cosim.run.observers`)."""
     sc = prepare(scenario, **options)
     try:
         master = Master(sc)
@@ -130,7 +133,7 @@ def run_scenario(scenario: str | Path | scenarios.Scenario, **options):
     Options: ``controller`` (a controller table of the scenario), ``replace`` ({role or
     component: FMU path}),
     ``step`` and ``stop`` [s],
-    ``parameter_sets`` (:class:`~cosim.parameters.ParameterSet`, e.g. ``read_ssv(path)``).
+    ``parameter_sets`` (:class:`~cosim.config.parameters.ParameterSet`, e.g. ``read_ssv(path)``).
     """
     result, _ = simulate(scenario, **options)
     return result.to_dataframe()

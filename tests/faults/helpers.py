@@ -109,7 +109,7 @@ def limited_address_space() -> None:
 
 
 def child_of(pid: int) -> int:
-    """The guarded command's process (:mod:`cosim.process_guard`), a child of ``pid``."""
+    """The guarded command's process (:mod:`cosim.cli.process_guard`), a child of ``pid``."""
     for entry in Path("/proc").iterdir():
         if entry.name.isdigit():
             try:

@@ -27,8 +27,8 @@ from pathlib import Path
 from fmpy.fmi2 import FMU2Slave
 
 from cosim.api import prepare
-from cosim.master import Master
-from cosim.pool import InstancePool, release_shared
+from cosim.fmi.pool import InstancePool, release_shared
+from cosim.run.master import Master
 
 SCENARIO = Path(__file__).resolve().parents[2] / "scenarios" / "helix.toml"
 
@@ -86,7 +86,7 @@ def main(mode: str = "new", cycles: int = 1000, warmup: int = 100) -> dict:
     made = pool.instantiated
     pool.close()
     for _ in range(20):
-        Master(sc).run()  # runs without a pool: the process's shared pool (cosim.pool)
+        Master(sc).run()  # runs without a pool: the process's shared pool (cosim.fmi.pool)
     release_shared()  # as a command does when it ends: then nothing may stay
     return {
         "mode": mode,

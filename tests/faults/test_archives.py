@@ -79,7 +79,7 @@ def test_a_scenario_file_is_data_never_code(tmp_path):
 def test_an_archive_too_large_to_extract_is_refused_before_writing(fmu_dir, tmp_path, monkeypatch):
     """A small FMU of a huge entry (the cap lowered here: a real 2 GiB bomb takes long to
     make) is refused by its declared sizes, before anything is written."""
-    from cosim import archives
+    from cosim.base import archives
 
     monkeypatch.setattr(archives, "MAX_BYTES", 100_000)
     target = tmp_path / "x"
@@ -111,8 +111,8 @@ def test_an_fmu_with_a_corrupt_entry_is_one_line(fmu_dir, tmp_path):
 
 
 def test_a_base_that_links_out_of_its_folder_is_refused(tmp_path):
-    from cosim import scenario as scenarios
-    from cosim.errors import InputError
+    from cosim.base.errors import InputError
+    from cosim.config import scenario as scenarios
 
     outside = tmp_path / "outside"
     outside.mkdir()
@@ -143,7 +143,7 @@ def _with_description(fmu_dir, tmp_path, extra_variables: int):
 
 
 def test_an_fmu_of_too_many_variables_is_refused_before_it_runs(fmu_dir, tmp_path):
-    from cosim.fmu_files import MAX_VARIABLES
+    from cosim.fmi.fmu_files import MAX_VARIABLES
 
     wide = _with_description(fmu_dir, tmp_path, MAX_VARIABLES)  # 34 of its own on top
     done = cosim(
@@ -158,7 +158,7 @@ def test_an_fmu_of_too_many_variables_is_refused_before_it_runs(fmu_dir, tmp_pat
 def test_an_fmu_of_a_huge_model_description_is_refused_unread(fmu_dir, tmp_path, monkeypatch):
     """The cap lowered here (a 64 MiB description takes long to write): its declared size
     is checked before it is parsed."""
-    from cosim import fmu_files
+    from cosim.fmi import fmu_files
 
     monkeypatch.setattr(fmu_files, "MAX_DESCRIPTION_BYTES", 50_000)
     wide = _with_description(fmu_dir, tmp_path, 1000)

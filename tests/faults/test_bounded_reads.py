@@ -1,5 +1,5 @@
 """Every file a user names is read safely (issue 25, item 1): a regular file or a pipe,
-never past its kind's bound (:mod:`cosim.files`). The commands fed ``/dev/zero`` run under
+never past its kind's bound (:mod:`cosim.base.files`). The commands fed ``/dev/zero`` run under
 ``RLIMIT_AS``, so that a regression is a MemoryError in the test, never the machine's
 out-of-memory killer."""
 
@@ -13,8 +13,8 @@ from pathlib import Path
 import pytest
 from conftest import SCENARIOS
 
-from cosim import files
-from cosim.errors import InputError
+from cosim.base import files
+from cosim.base.errors import InputError
 from faults.helpers import limited_address_space
 
 

@@ -13,7 +13,7 @@ import pandas as pd
 import pytest
 from conftest import helix_text, run_cli
 
-from cosim import folders
+from cosim.run import folders
 from faults.helpers import limited_address_space
 
 

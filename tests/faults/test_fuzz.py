@@ -18,9 +18,9 @@ from fmpy.fmi1 import FMICallException
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from cosim import scenario as scenarios
 from cosim.api import simulate
-from cosim.errors import CosimError, InputError
+from cosim.base.errors import CosimError, InputError
+from cosim.config import scenario as scenarios
 from faults.helpers import SCENARIOS, helix_text, logged_instance
 
 KEYS = sorted(

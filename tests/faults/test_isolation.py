@@ -15,7 +15,7 @@ from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 
 from cosim.api import prepare, simulate
-from cosim.errors import InputError
+from cosim.base.errors import InputError
 from faults.helpers import ROOT, scenario_with
 
 #: A ThrusterAllocation whose allocation part doubles its commands.

@@ -11,7 +11,7 @@ import pandas as pd
 import pytest
 from conftest import run_cli
 
-from cosim import scratch
+from cosim.base import scratch
 from faults.test_interrupt import _start, _wait_for
 
 

@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 from conftest import SCENARIOS, helix_text, run_cli
 
-from cosim import scratch
+from cosim.base import scratch
 from faults.helpers import mount_namespace
 
 

@@ -17,8 +17,8 @@ from pathlib import Path
 import pytest
 from conftest import SCENARIOS, run_cli
 
-from cosim import folders
-from cosim.errors import InputError
+from cosim.base.errors import InputError
+from cosim.run import folders
 from faults.helpers import scenario_with
 
 

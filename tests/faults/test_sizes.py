@@ -12,8 +12,8 @@ from pathlib import Path
 import pytest
 from conftest import ROOT
 
-from cosim import memory
-from cosim.errors import InputError
+from cosim.base import memory
+from cosim.base.errors import InputError
 
 DAHLQUIST = ROOT / "tests" / "reference_fmus" / "2.0" / "Dahlquist.fmu"
 FEEDTHROUGH = DAHLQUIST.with_name("Feedthrough.fmu")

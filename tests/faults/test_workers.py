@@ -177,7 +177,7 @@ def test_the_first_interrupt_stops_a_hung_campaign_within_a_second(faulty_plant,
 
 def _children(pid: int) -> list[int]:
     """The worker processes below ``pid`` (spawned processes running cosim's worker; the
-    command itself runs in a child of ``pid``, :mod:`cosim.process_guard`)."""
+    command itself runs in a child of ``pid``, :mod:`cosim.cli.process_guard`)."""
     parents, commands = {}, {}
     for entry in Path("/proc").iterdir():
         if not entry.name.isdigit():

@@ -1,0 +1,1 @@
+"""Many runs: campaigns, tunes, their executors (local, Dask), pages."""

@@ -1,0 +1,1 @@
+"""Scenarios as data: TOML and SSP reading, parameters, events, inputs, names, paths."""

@@ -1,0 +1,1 @@
+"""Other tools: SSP and OSP export, and the libcosim and ecos engines."""

@@ -1,0 +1,1 @@
+"""The run loop: the master, the system, coupling algorithms, observers, events, checks, results."""

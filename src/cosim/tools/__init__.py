@@ -1,0 +1,1 @@
+"""Studies of one scenario: step-size convergence, timing, plots."""
