@@ -175,7 +175,7 @@ def run_cli(
 
 
 def _in_process(args: list[str], cwd: Path | None, tmpdir: Path | None) -> Ran:
-    from cosim.cli import commands as cli
+    from cosim import cli
 
     out, err = io.StringIO(), io.StringIO()
     here, saved = os.getcwd(), (os.environ.get("TMPDIR"), tempfile.tempdir)

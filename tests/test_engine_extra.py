@@ -14,7 +14,7 @@ def test_xcheck_without_an_engine_names_the_extra(engine, tmp_path):
     """The engine blocked as if not installed: one line naming the extra, nothing written."""
     code = (
         f"import sys; sys.modules[{engine!r}] = None\n"
-        "from cosim.cli.commands import main\n"
+        "from cosim.cli import main\n"
         "sys.exit(main(['xcheck', 'helix', '--stop', '0.1']))\n"
     )
     done = subprocess.run(

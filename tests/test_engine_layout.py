@@ -47,3 +47,17 @@ def test_every_moved_module_is_named_and_the_new_packages_are_not_shadowed():
     assert "fmi" not in cosim.MOVED and "cli" not in cosim.MOVED
     fmi, cli = (importlib.import_module(f"cosim.{name}") for name in ("fmi", "cli"))
     assert fmi.__path__ and callable(cli.main)  # the packages, not the old modules
+
+
+def test_the_engine_commands_are_declared_once():
+    """Each engine command is one Command record; the parser lists them in their order, then
+    the plugins' (the base layer's list of names, which the scenario loader reads, is theirs)."""
+    from cosim.base import plugins
+    from cosim.cli import program
+    from cosim.cli.commands import ENGINE
+
+    names = tuple(c.name for c in ENGINE)
+    assert plugins.ENGINE_COMMANDS == names == program.ENGINE_COMMANDS
+    sub = next(a for a in program._parser()._actions if a.dest == "command")
+    assert tuple(sub.choices)[: len(names)] == names
+    assert set(sub.choices) - set(names) == set(plugins.registry().commands)

@@ -13,7 +13,7 @@ from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 
 from auv_fmu.roles import ROLES
-from cosim.cli import commands as cli
+from cosim import cli
 from cosim.fmi import contracts
 
 #: The role each built FMU plays: the roles' own FMUs (auv_fmu.roles), and the plant

@@ -209,7 +209,7 @@ def test_export_without_built_fmus_says_build(tmp_path, monkeypatch):
 def test_what_load_ssp_does_not_support_is_refused_not_dropped(
     exported, tmp_path, old, new, needle
 ):
-    from cosim.cli import commands as cli
+    from cosim import cli
 
     ssp, *_ = exported
     bad = tmp_path / "bad.ssp"
@@ -223,8 +223,7 @@ def test_what_load_ssp_does_not_support_is_refused_not_dropped(
 def test_roles_and_metric_options_survive_the_archive(fmu_dir, tmp_path):
     """An exported survey keeps its components' roles (so --replace plant=... works on the
     archive) and its [metrics] windows (so its metrics are taken as the scenario's)."""
-    from cosim import api
-    from cosim.cli import commands as cli
+    from cosim import api, cli
     from cosim.config import scenario as scenarios
 
     path = tmp_path / "survey.ssp"

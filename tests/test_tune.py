@@ -532,7 +532,7 @@ def test_ctrl_c_keeps_the_finished_trials_and_resumes(fmu_dir, tmp_path, workers
 
 FILL_DISK_AT_TRIAL_4 = """
 import os, resource, signal, sys
-from cosim.cli import commands as cli
+from cosim import cli
 from cosim.campaigns import tune
 real, calls = tune._tell, []
 def tell(*args):

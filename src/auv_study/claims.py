@@ -373,12 +373,12 @@ def run(args: argparse.Namespace) -> int:
 def main(argv: list[str] | None = None) -> int:
     """``python -m auv_study.claims [--write DOC] [--out DIR] [--parameters F.ssv --table NAME]
     [--real-thrusters]`` (= ``python -m cosim claims ...``)."""
-    from cosim.cli.commands import main as cosim_main
+    from cosim.cli import main as cosim_main
 
     return cosim_main(["claims", *(sys.argv[1:] if argv is None else argv)])
 
 
 if __name__ == "__main__":
-    from cosim.cli.commands import exit_with
+    from cosim.cli import exit_with
 
     exit_with(["claims", *sys.argv[1:]])

@@ -12,9 +12,9 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from cosim import cli
 from cosim.base.errors import InputError
 from cosim.base.plugins import Command, MetricSet, Option, Registry
-from cosim.cli import commands as cli
 from cosim.config.paths import results_dir
 
 

@@ -1,4 +1,4 @@
-"""``python -m cosim`` and the ``cosim`` command: see :mod:`cosim.cli.commands`."""
+"""``python -m cosim`` and the ``cosim`` command: see :mod:`cosim.cli.program`."""
 
 import os
 import sys
@@ -7,7 +7,7 @@ import sys
 def main() -> None:
     """Load the command line and run it; a Ctrl-C while it loads ends without a traceback."""
     try:
-        from cosim.cli.commands import exit_with
+        from cosim.cli.program import exit_with
     except KeyboardInterrupt:
         sys.stderr.write("cosim: interrupted\n")
         sys.stderr.flush()

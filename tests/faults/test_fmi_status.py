@@ -171,9 +171,8 @@ def test_a_stop_token_ends_the_run_at_the_next_step_and_stays_its_own(fmu_dir, t
     kept as the incomplete result); the token is the run's own: the next command runs."""
     import pandas as pd
 
-    from cosim import api
+    from cosim import api, cli
     from cosim.base.stop import StopToken
-    from cosim.cli import commands as cli
     from cosim.run.results import Interrupted
 
     token = StopToken()

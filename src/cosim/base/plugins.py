@@ -33,9 +33,11 @@ from cosim.base.errors import InputError
 
 GROUP = "cosim.plugins"
 #: The engine's own subcommands: never a plugin's.
+#: (the names of :data:`cosim.cli.commands.ENGINE`, in its order: the scenario loader, below
+#: the command line, needs them; a test ties the two)
 ENGINE_COMMANDS = (
-    *("run", "list", "check", "export-ssp", "export-osp", "sweep", "tune", "timing"),
-    "converge",
+    *("run", "list", "timing", "converge", "check", "export-ssp", "export-osp", "sweep"),
+    "tune",
 )
 #: A metric function: (result table, the scenario's [metrics] options) -> {key: value}.
 MetricFunction = Callable[..., Mapping[str, float]]
@@ -73,7 +75,7 @@ class Command:
 
     name: str
     help: str
-    description: str
+    description: str | None  # None: none (the help line only)
     configure: Callable[[argparse.ArgumentParser], None]
     run: Callable[[argparse.Namespace], int]
 

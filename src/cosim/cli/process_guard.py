@@ -10,7 +10,7 @@ in a forked child (:func:`run_guarded`); the parent only waits:
   boundary as before. The child stays in the parent's process group (the terminal's
   foreground: Ctrl-Z, ``stty tostop`` and job control work as for one process), so a signal
   to the whole group reaches it twice, directly and forwarded: the command line counts the
-  same signal within a second once (:func:`cosim.cli.commands._interruptible`);
+  same signal within a second once (:func:`cosim.cli.program._interruptible`);
 * the child says when it has finished (:func:`finished`), or that it stops at once on a
   second interrupt (:func:`stopping_at_once`: its rows are kept, its status is its own).
   Every other end is a failure, exit 1 and one line: the child died of a
