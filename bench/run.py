@@ -59,6 +59,7 @@ from auv.reference import Helix  # noqa: E402
 from cosim.api import prepare, simulate  # noqa: E402
 from cosim.campaigns import campaign as campaigns  # noqa: E402
 from cosim.campaigns import sweep  # noqa: E402
+from cosim.campaigns.options import EngineOptions  # noqa: E402
 from cosim.config import paths  # noqa: E402
 
 HELIX = ROOT / "scenarios" / "helix.toml"
@@ -220,7 +221,7 @@ def sweep_seconds(workers: int, runs: int) -> float:
     out = Path(tempfile.mkdtemp(prefix="bench-sweep-"))
     try:
         start = time.perf_counter()
-        sweep.run(campaign, out, workers=workers, quiet=True)
+        sweep.run(campaign, out, EngineOptions(workers=workers, quiet=True))
         return time.perf_counter() - start
     finally:
         shutil.rmtree(out, ignore_errors=True)
@@ -237,7 +238,7 @@ def tune_overhead(trials: int) -> tuple[float, float]:
     out = Path(tempfile.mkdtemp(prefix="bench-tune-"))
     try:
         start = time.perf_counter()
-        tune.run(spec, out, quiet=True)
+        tune.run(spec, out, EngineOptions(quiet=True))
         wall = time.perf_counter() - start
         runs = pd.read_csv(out / "trials.csv").wall_time.sum()
         return wall / runs, (wall - runs) / trials * 1e3

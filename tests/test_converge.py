@@ -10,6 +10,7 @@ import pytest
 from conftest import run_cli
 
 from cosim.api import simulate
+from cosim.config.options import RunOptions
 from cosim.tools import converge
 
 PLANT = ("x", "y", "z", "psi", "u", "w", "r")
@@ -17,7 +18,7 @@ PLANT = ("x", "y", "z", "psi", "u", "w", "r")
 
 @pytest.fixture(scope="module")
 def helix(fmu_dir):
-    return converge.measure("helix", stop=10.0)
+    return converge.measure("helix", options=RunOptions(stop=10.0))
 
 
 def test_the_observed_order_is_one(helix):

@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from cosim.base import files
+from cosim.config.options import RunOptions
 
 REPRODUCED, DIRECTION, NOT_REPRODUCED = "reproduced", "direction only", "not reproduced"
 TABLE_START = "<!-- claims-table:start -->"
@@ -195,7 +196,7 @@ def measure(
             ("backstepping", hybrid),
             Path(out) / scenario,
             progress,
-            parameter_sets=tuple(parameter_sets),
+            options=RunOptions(parameter_sets=tuple(parameter_sets)),
         )
         found[scenario] = {
             "hybrid" if ctrl == hybrid else ctrl: metrics(df) for ctrl, df in runs.items()

@@ -10,6 +10,7 @@ import pandas as pd
 from cosim import api
 from cosim.base.errors import CosimError, InputError, SimulationError
 from cosim.base.stop import StopToken
+from cosim.config.options import RunOptions, merged
 from cosim.run import results
 from cosim.run.checks import check_parameters
 from cosim.run.results import Interrupted
@@ -27,18 +28,24 @@ def run_variants(
     out: Path,
     progress=None,
     stop_token: StopToken | None = None,
-    **options,
+    options: RunOptions | None = None,
 ) -> dict[str, pd.DataFrame]:
-    """Run the scenario once per ``{label: run options}`` into ``out/<scenario>-<label>.csv``.
+    """Run the scenario once per ``{label: run options}`` into ``out/<scenario>-<label>.csv``,
+    each label's over ``options`` (:class:`~cosim.config.options.RunOptions`).
 
     A failure names the scenario and the label; the tables are returned in order.
     ``stop_token`` ends the run under way at its next step (:class:`Interrupted`).
     """
     runs = {}
     name = api.scenario_name(scenario)
+    given = options if options is not None else RunOptions()
+    for label, extra in variants.items():
+        clash = [k for k in extra if getattr(given, k) != getattr(RunOptions(), k)]
+        if clash:
+            raise ValueError(f"variant {label!r} sets {clash[0]!r}, which options sets too")
     for label, extra in variants.items():  # every variant checked before the first runs
         try:
-            sc = api.prepare(scenario, **options, **extra)
+            sc = api.prepare(scenario, merged(options, extra))
             try:
                 check_parameters(sc)
             finally:
@@ -52,8 +59,7 @@ def run_variants(
                 out / f"{name}-{label}.csv",
                 progress=progress(label) if progress else None,
                 stop_token=stop_token,
-                **options,
-                **extra,
+                options=merged(options, extra),
             )
         except Interrupted:
             raise
@@ -71,12 +77,16 @@ def _without(message: str, name: str) -> str:
 
 
 def run_all(
-    scenario: str | Path, controllers: tuple[str, ...], out: Path, progress=None, **options
+    scenario: str | Path,
+    controllers: tuple[str, ...],
+    out: Path,
+    progress=None,
+    stop_token: StopToken | None = None,
+    options: RunOptions | None = None,
 ) -> dict[str, pd.DataFrame]:
     """Run each controller into ``out/<scenario>-<controller>.csv``; return the tables."""
-    return run_variants(
-        scenario, {c: {"controller": c} for c in controllers}, out, progress, **options
-    )
+    variants = {c: {"controller": c} for c in controllers}
+    return run_variants(scenario, variants, out, progress, stop_token, options)
 
 
 def summarize(
@@ -94,10 +104,16 @@ def summarize(
 
 
 def compare(
-    scenario: str | Path, out: Path, controllers: tuple[str, ...] = PAPER, progress=None, **options
+    scenario: str | Path,
+    out: Path,
+    controllers: tuple[str, ...] = PAPER,
+    progress=None,
+    stop_token: StopToken | None = None,
+    options: RunOptions | None = None,
 ) -> dict[str, dict[str, float]]:
     """Run, then write ``metrics.json`` and the four PNG figures into ``out``."""
-    return summarize(scenario, run_all(scenario, controllers, Path(out), progress, **options), out)
+    runs = run_all(scenario, controllers, Path(out), progress, stop_token, options)
+    return summarize(scenario, runs, out)
 
 
 def compare_plants(
@@ -106,7 +122,8 @@ def compare_plants(
     out: Path,
     progress=None,
     names: dict[str, Path] | None = None,
-    **options,
+    stop_token: StopToken | None = None,
+    options: RunOptions | None = None,
 ) -> dict[str, dict[str, float]]:
     """One controller against each plant FMU (labels: the FMU file names); ``names`` maps
     a label to the names map its plant is seen through."""
@@ -126,7 +143,7 @@ def compare_plants(
         for label, p in zip(labels, plants)
     }
     return summarize(
-        scenario, run_variants(scenario, variants, Path(out), progress, **options), out
+        scenario, run_variants(scenario, variants, Path(out), progress, stop_token, options), out
     )
 
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -173,11 +174,8 @@ def _compare(args: argparse.Namespace) -> int:
         out,
         controllers,
         progress=progress,
-        step=args.step,
-        stop=args.stop,
-        parameter_sets=cli.parameter_sets(args),
-        events=cli.scheduled(args),
         stop_token=args.stop_token,
+        options=cli.run_options(args),
     )
     print(compare.format_table(table))
     print(out)
@@ -251,17 +249,15 @@ def _compare_plants(args: argparse.Namespace) -> int:
     name = api.scenario_name(args.scenario)
     out = args.out or results_dir() / f"{name}-plants"
     progress = None if args.quiet else (lambda label: cli.progress_bar(f"{name} {label}"))
+    options = cli.run_options(args)
     table = compare.compare_plants(
         args.scenario,
         args.plant,
         out,
         progress=progress,
-        names=cli.swaps(args)["names"],
-        controller=args.controller,
-        stop=args.stop,
-        parameter_sets=cli.parameter_sets(args),
-        events=cli.scheduled(args),
+        names={k: Path(v) for k, v in options.names.items()},
         stop_token=args.stop_token,
+        options=replace(options, names={}),
     )
     print(compare.format_table(table, compare.PLANT_KEYS))
     print(out)
@@ -326,12 +322,7 @@ def _xcheck(args: argparse.Namespace) -> int:
     from .xcheck import table, verdict, xcheck
 
     tol = positive(args.tol, "--tol")
-    found = xcheck(
-        args.scenario,
-        controller=args.controller,
-        stop=args.stop,
-        parameter_sets=cli.parameter_sets(args),
-    )
+    found = xcheck(args.scenario, cli.run_options(args))
     if args.out is not None:
         results.write_text(args.out, json.dumps(results.json_safe(found), indent=2) + "\n")
     print(table(found, tol), end="")

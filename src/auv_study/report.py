@@ -25,6 +25,7 @@ from cosim import __version__, api
 from cosim.base import files
 from cosim.base.errors import CosimError
 from cosim.campaigns import pages, sweep
+from cosim.campaigns.options import EngineOptions
 from cosim.run import folders
 from cosim.run.results import Interrupted, write_text
 
@@ -123,7 +124,8 @@ def _campaign(path: Path, folder: Path, stop_token) -> str:
 
     title = f"<h2>Validation campaign: {html.escape(path.stem)}</h2>"
     try:
-        table = sweep.run(campaign.load(path), folder, quiet=True, stop_token=stop_token)
+        serial = EngineOptions(quiet=True)
+        table = sweep.run(campaign.load(path), folder, serial, stop_token=stop_token)
     except CosimError as exc:
         if stop_token:  # interrupted: the report ends, as for a run
             raise

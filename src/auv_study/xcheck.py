@@ -27,6 +27,7 @@ import numpy as np
 
 from cosim import api
 from cosim.base.errors import InputError
+from cosim.config.options import RunOptions
 from cosim.config.ssp import load_ssp
 from cosim.fmi.fmu_files import model_description
 from cosim.interop.engines import need, recorded, run_ecos_ssp, run_libcosim_file
@@ -59,13 +60,13 @@ def refuse(sc) -> None:
             )
 
 
-def xcheck(scenario: str | Path, **options: Any) -> dict[str, Any]:
+def xcheck(scenario: str | Path, options: RunOptions | None = None) -> dict[str, Any]:
     """Run the scenario's archive in the three engines; the largest difference of every
     compared signal per pair, as JSON-ready values. ``options`` as
     :func:`cosim.api.prepare`."""
     for engine in ("libcosimpy", "ecospy"):  # before any work
         need(engine)
-    sc = api.prepare(scenario, **options)
+    sc = api.prepare(scenario, options)
     try:
         refuse(sc)
         with tempfile.TemporaryDirectory(prefix="cosim-xcheck-") as tmp:

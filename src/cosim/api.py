@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import os
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -12,9 +12,7 @@ from cosim.base.errors import InputError
 from cosim.base.stop import StopToken
 from cosim.config import names as name_map
 from cosim.config import scenario as scenarios
-from cosim.config.events import Event
-from cosim.config.inputs import InputTable
-from cosim.config.parameters import ParameterSet
+from cosim.config.options import RunOptions, merged
 from cosim.config.paths import results_dir
 from cosim.config.ssp import load_ssp
 from cosim.fmi import fingerprint
@@ -28,29 +26,14 @@ MAX_CSV_BYTES = 10 * 2**30
 
 
 def prepare(
-    scenario: str | Path | scenarios.Scenario,
-    *,
-    controller: str | None = None,
-    replace: Mapping[str, str | Path] | None = None,
-    names: Mapping[str, str | Path] | None = None,
-    step: float | None = None,
-    stop: float | None = None,
-    algorithm: str | None = None,
-    parameter_sets: Sequence[ParameterSet] = (),
-    events: Sequence[Event] = (),
-    inputs: Sequence[InputTable] = (),
+    scenario: str | Path | scenarios.Scenario, options: RunOptions | None = None, **keywords: Any
 ) -> scenarios.Scenario:
-    """Load a scenario (name, path or loaded) and apply the run options.
-
-    ``replace`` maps a role (or a component's name) to the FMU that plays it instead;
-    ``names`` maps one to a names file (:mod:`cosim.config.names`) for the FMU that plays it;
-    ``algorithm`` (``gauss-seidel`` or ``jacobi``) overrides the scenario's coupling.
-
-    ``parameter_sets`` (``--parameters`` files, then ``--set``) go on top of the scenario's
-    and the controller's values, in order; ``events`` (``--event``) join the scenario's
-    (:mod:`cosim.config.events`), and so do ``inputs`` (``--input`` tables,
-    :mod:`cosim.config.inputs`).
+    """Load a scenario (name, path or loaded) and apply the run ``options``
+    (:class:`~cosim.config.options.RunOptions`), or its fields as keyword arguments
+    (``controller=``, ``replace=``, ``names=``, ``step=``, ``stop=``, ``algorithm=``,
+    ``parameter_sets=``, ``events=``, ``inputs=``) over them.
     """
+    o = merged(options, keywords)
     if isinstance(scenario, scenarios.Scenario):
         sc = scenario
     elif str(scenario).endswith(".ssp"):
@@ -59,21 +42,21 @@ def prepare(
         sc = scenarios.load(scenario)
     try:
         sc = sc.with_options(
-            controller=controller,
-            replace={k: Path(v) for k, v in (replace or {}).items()},
-            step=step,
-            stop=stop,
-            algorithm=algorithm,
+            controller=o.controller,
+            replace={k: Path(v) for k, v in (o.replace or {}).items()},
+            step=o.step,
+            stop=o.stop,
+            algorithm=o.algorithm,
         )
-        for name, file in (names or {}).items():
+        for name, file in (o.names or {}).items():
             mapping = name_map.read(Path(file), f"--names {name}")
             sc = sc.with_names(name, mapping, str(Path(file).resolve()))
-        for pset in parameter_sets:
+        for pset in o.parameter_sets:
             sc = sc.with_parameters(pset)
-        if events:
-            sc = sc.with_events(events)
-        if inputs:
-            sc = sc.with_inputs(inputs)
+        if o.events:
+            sc = sc.with_events(o.events)
+        if o.inputs:
+            sc = sc.with_inputs(o.inputs)
     except BaseException:
         if not isinstance(scenario, scenarios.Scenario):
             cleanup(sc)
@@ -106,12 +89,13 @@ def simulate(
     progress: Progress | None = None,
     stop_token: StopToken | None = None,
     observers: Sequence[Observer] = (),
-    **options,
+    options: RunOptions | None = None,
+    **keywords: Any,
 ) -> tuple[Result, list[str]]:
     """Run a scenario; return the result and any warnings. Options as :func:`prepare`;
     ``stop_token`` ends the run at the next step boundary once set; ``observers`` watch
     (and may act on) every step (:mod:`cosim.run.observers`)."""
-    sc = prepare(scenario, **options)
+    sc = prepare(scenario, merged(options, keywords))
     try:
         master = Master(sc)
         return master.run(progress, stop_token=stop_token, observers=observers), master.warnings
@@ -127,7 +111,15 @@ def scenario_name(scenario: str | Path) -> str:
     return scenarios.load(scenario).name
 
 
-def run_scenario(scenario: str | Path | scenarios.Scenario, **options):
+def run_scenario(
+    scenario: str | Path | scenarios.Scenario,
+    options: RunOptions | None = None,
+    *,
+    progress: Progress | None = None,
+    stop_token: StopToken | None = None,
+    observers: Sequence[Observer] = (),
+    **keywords: Any,
+):
     """Run a scenario and return its result as a pandas DataFrame (``time`` first).
 
     Options: ``controller`` (a controller table of the scenario), ``replace`` ({role or
@@ -135,7 +127,7 @@ def run_scenario(scenario: str | Path | scenarios.Scenario, **options):
     ``step`` and ``stop`` [s],
     ``parameter_sets`` (:class:`~cosim.config.parameters.ParameterSet`, e.g. ``read_ssv(path)``).
     """
-    result, _ = simulate(scenario, **options)
+    result, _ = simulate(scenario, progress, stop_token, observers, merged(options, keywords))
     return result.to_dataframe()
 
 
@@ -204,7 +196,8 @@ def run_to_csv(
     observers: Sequence[Observer] = (),
     max_output: float = MAX_CSV_BYTES,
     result_format: str | None = None,
-    **options,
+    options: RunOptions | None = None,
+    **keywords: Any,
 ) -> tuple[Path, list[str]]:
     """Run and write the CSV and sidecar; if the run fails write ``<name>.incomplete.csv``.
 
@@ -219,7 +212,7 @@ def run_to_csv(
     """
     chosen = choose_format(out, result_format)
     writer, suffix = results.FORMATS[chosen]
-    sc = prepare(scenario, **options)
+    sc = prepare(scenario, merged(options, keywords))
     stream = None
     try:
         named = output_path(out, sc, suffix)
@@ -302,9 +295,14 @@ def refuse_overwriting(outputs: Sequence[Path], sc: scenarios.Scenario) -> None:
             )
 
 
-def check_outputs(scenario: str | Path, outputs: Sequence[Path], **options) -> None:
+def check_outputs(
+    scenario: str | Path,
+    outputs: Sequence[Path],
+    options: RunOptions | None = None,
+    **keywords: Any,
+) -> None:
     """:func:`refuse_overwriting` for a command that prepares the scenario itself."""
-    sc = prepare(scenario, **options)
+    sc = prepare(scenario, merged(options, keywords))
     try:
         refuse_overwriting(outputs, sc)
     finally:

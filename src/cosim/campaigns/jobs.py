@@ -22,6 +22,7 @@ from cosim.base import plugins
 from cosim.base.errors import CosimError, ResourceError
 from cosim.base.stop import StopToken
 from cosim.campaigns.criteria import Criterion, measured, unjudged
+from cosim.config.options import RunOptions
 from cosim.config.parameters import ParameterSet, ParameterValue
 from cosim.config.scenario import Scenario
 from cosim.fmi import fingerprint
@@ -56,11 +57,13 @@ class Job:
         """The scenario of this run, every layer applied (check it before running)."""
         return api.prepare(
             self.scenario,
-            controller=self.controller,
-            stop=self.stop_time,
-            replace=self.replace,
-            names=self.names,
-            parameter_sets=(*self.parameter_sets, ParameterSet(dict(self.inputs), self.layer)),
+            RunOptions(
+                controller=self.controller,
+                stop=self.stop_time,
+                replace=self.replace,
+                names=self.names,
+                parameter_sets=(*self.parameter_sets, ParameterSet(dict(self.inputs), self.layer)),
+            ),
         )
 
 

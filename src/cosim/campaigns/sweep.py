@@ -31,9 +31,11 @@ from cosim.campaigns import criteria
 from cosim.campaigns.campaign import MAX_RUNS, Campaign, RunSpec
 from cosim.campaigns.executor import Executor
 from cosim.campaigns.jobs import Job
+from cosim.campaigns.options import SERIAL, EngineOptions
 from cosim.campaigns.pages import campaign_page, pareto
 from cosim.campaigns.supervisor import TIMED_OUT
 from cosim.config import events
+from cosim.config.options import RunOptions
 from cosim.config.parameters import ParameterSet
 from cosim.fmi import fingerprint
 from cosim.fmi.versions import is_real
@@ -51,11 +53,13 @@ def check(campaign: Campaign) -> dict[str, str]:
     ):
         sc = api.prepare(
             campaign.scenario,
-            controller=controller,
-            stop=campaign.stop_time,
-            parameter_sets=campaign.parameter_sets,
-            replace=campaign.replace,
-            names=campaign.names,
+            RunOptions(
+                controller=controller,
+                stop=campaign.stop_time,
+                parameter_sets=campaign.parameter_sets,
+                replace=campaign.replace,
+                names=campaign.names,
+            ),
         )
         try:
             check_parameters(sc)
@@ -75,7 +79,9 @@ def check(campaign: Campaign) -> dict[str, str]:
 
 def noise_events(campaign: Campaign) -> tuple[str, ...]:
     """The scenario's noise events that name no seed: each run of the campaign draws one."""
-    sc = api.prepare(campaign.scenario, controller=campaign.controller, stop=campaign.stop_time)
+    sc = api.prepare(
+        campaign.scenario, RunOptions(controller=campaign.controller, stop=campaign.stop_time)
+    )
     try:
         return tuple(e.name for e in sc.events if e.action == "noise" and e.seed is None)
     finally:
@@ -265,10 +271,7 @@ def _specs(campaign: Campaign, stop_token: StopToken | None) -> list[RunSpec]:
 def run(
     campaign: Campaign,
     out: Path,
-    workers: int = 1,
-    quiet: bool = False,
-    dask: str | None = None,
-    scheduler: str | None = None,
+    engine: EngineOptions = SERIAL,
     parameter_sets: Sequence[ParameterSet] = (),
     stop_token: StopToken | None = None,
     rerun_changed: bool = False,
@@ -278,8 +281,9 @@ def run(
     """Run (or resume) the campaign into ``out``; return the table, one row per run
     (written as ``table.csv``, or ``table.parquet`` with ``table_format="parquet"``).
 
-    Engines: serial (``workers == 1``), a local process pool (``workers > 1``), or Dask
-    (``dask="local"`` for a LocalCluster of ``workers`` processes, or ``scheduler``).
+    ``engine`` (:class:`~cosim.campaigns.options.EngineOptions`): serial (``workers == 1``),
+    a local process pool (``workers > 1``), or Dask (``dask="local"`` for a LocalCluster of
+    ``workers`` processes, or ``scheduler``); its ``run_timeout`` over the campaign's.
     ``parameter_sets`` (``--parameters``, ``--set``) apply to every run, under the samples.
     Once ``stop_token`` is set the campaign ends after the runs under way, keeping every finished
     one.
@@ -291,6 +295,8 @@ def run(
     """
     if parameter_sets:
         campaign = replace(campaign, parameter_sets=(*campaign.parameter_sets, *parameter_sets))
+    if engine.run_timeout is not None:
+        campaign = replace(campaign, run_timeout=engine.run_timeout)
     campaign = replace(campaign, noise_events=noise_events(campaign))
     if campaign.count() > max_runs:
         raise InputError(
@@ -316,7 +322,7 @@ def run(
         )
         known[stamp] = depends  # every stamp's parts: a later resume names what changed
         results.write_text(out / FINGERPRINT, json.dumps(known, indent=1, sort_keys=True) + "\n")
-        if resuming and not quiet:
+        if resuming and not engine.quiet:
             sys.stderr.write(
                 f"sweep: {kept} finished runs kept, {retried} retried (could not run "
                 f"there), {changed} rerun (made with other inputs)\n"
@@ -327,12 +333,14 @@ def run(
                 f"sweep: {timed} runs rerun: another run_timeout decided them (now {now})\n"
             )
         todo = {s.run_id: s for s in specs if s.run_id not in done}
-        show = (lambda *a: None) if quiet else _progress(len(specs))
+        show = (lambda *a: None) if engine.quiet else _progress(len(specs))
         wanted = {s.run_id for s in specs}
         failed = sum(1 for r, row in done.items() if r in wanted and not row["passed"])
         count = len(specs) - len(todo)
         with (
-            Executor(workers, dask, scheduler, stop_token, campaign.run_timeout) as executor,
+            Executor(
+                engine.workers, engine.dask, engine.scheduler, stop_token, campaign.run_timeout
+            ) as executor,
             open(log, "a", encoding="utf-8") as handle,
             contextlib.closing(
                 executor.map([job(campaign, s, depends) for s in todo.values()])

@@ -25,7 +25,7 @@ import os
 import time
 import warnings
 from collections.abc import Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -38,6 +38,7 @@ from cosim.base.errors import CosimError, InputError
 from cosim.base.stop import StopToken
 from cosim.campaigns.executor import Executor
 from cosim.campaigns.jobs import Job
+from cosim.campaigns.options import SERIAL, EngineOptions
 from cosim.campaigns.supervisor import TIMED_OUT
 from cosim.campaigns.tune_spec import TuneSpec, scenario_label
 from cosim.config import events
@@ -407,16 +408,13 @@ def _best(spec: TuneSpec, trials: list):
 
 
 def run(
-    spec: TuneSpec,
-    out: Path,
-    workers: int = 1,
-    quiet: bool = False,
-    dask: str | None = None,
-    scheduler: str | None = None,
-    stop_token: StopToken | None = None,
+    spec: TuneSpec, out: Path, engine: EngineOptions = SERIAL, stop_token: StopToken | None = None
 ) -> Outcome:
-    """Run (or resume) the tune into ``out``; write its results; say how it ended. Once
-    ``stop_token`` is set it ends after the trials under way, keeping every finished one."""
+    """Run (or resume) the tune into ``out`` on ``engine`` (its ``run_timeout`` over the
+    spec's); write its results; say how it ended. Once ``stop_token`` is set it ends after
+    the trials under way, keeping every finished one."""
+    if engine.run_timeout is not None:
+        spec = replace(spec, run_timeout=engine.run_timeout)
     depends, types = check(spec)
     identity = spec.sha256([f"{k}={v}" for k, v in sorted(depends.items())])
     out = Path(os.path.abspath(out))
@@ -426,7 +424,7 @@ def run(
     for name in OUTPUTS:
         results.check_writable(out / name)
     with Executor(
-        workers, dask, scheduler, stop_token, spec.run_timeout
+        engine.workers, engine.dask, engine.scheduler, stop_token, spec.run_timeout
     ) as executor:  # unreachable cluster: exit 2
         with folders.owned(out, "tune") as out:
             with _storage_errors(db, opening=True):
@@ -434,7 +432,7 @@ def run(
             with _storage_errors(db, opening=False):
                 distributions = _distributions(spec)
                 _requeue_running(study, len(distributions))
-                _search(spec, study, distributions, executor, quiet, out)
+                _search(spec, study, distributions, executor, engine.quiet, out)
                 if executor.stop:
                     raise CosimError(
                         f"tune interrupted: {len(_finished(study))} of "

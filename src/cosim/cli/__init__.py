@@ -8,6 +8,7 @@ from cosim.cli.options import (
     parameter_options,
     parameter_sets,
     progress_bar,
+    run_options,
     scheduled,
     swaps,
 )
@@ -20,6 +21,7 @@ __all__ = [
     "parameter_options",
     "parameter_sets",
     "progress_bar",
+    "run_options",
     "scheduled",
     "swaps",
 ]

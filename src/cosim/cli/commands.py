@@ -17,17 +17,16 @@ from cosim.base.plugins import Command
 from cosim.cli import process_guard
 from cosim.cli.options import (
     algorithm_option,
-    engine_options,
+    engine_arguments,
+    engine_of,
     event_option,
     input_option,
-    input_tables,
     one_line,
     parameter_options,
     parameter_sets,
     progress_bar,
     replace_option,
-    scheduled,
-    swaps,
+    run_options,
 )
 from cosim.config import scenario as scenarios
 
@@ -49,16 +48,9 @@ def _run(args: argparse.Namespace) -> int:
     path, warnings = api.run_to_csv(
         args.scenario,
         args.out,
-        controller=args.controller,
-        **swaps(args),
-        step=args.step,
-        stop=args.stop,
-        algorithm=args.algorithm,
+        options=run_options(args),
         result_format=args.format,
         progress=None if args.quiet else progress_bar(label),
-        parameter_sets=parameter_sets(args),
-        events=scheduled(args),
-        inputs=input_tables(args),
         stop_token=args.stop_token,
         max_output=scenarios.positive(args.max_output, "--max-output") * 2**30,
         observers=watching,
@@ -77,16 +69,7 @@ def _export(args: argparse.Namespace) -> int:
 
     export = exports.export_ssp if args.command == "export-ssp" else exports.export_osp
     warnings: list[str] = []
-    path = export(
-        args.scenario,
-        args.out,
-        warnings,
-        controller=args.controller,
-        **swaps(args),
-        algorithm=getattr(args, "algorithm", None),  # export-ssp only
-        parameter_sets=parameter_sets(args),
-        events=scheduled(args),
-    )
+    path = export(args.scenario, args.out, warnings, run_options(args))
     for line in warnings:
         sys.stderr.write(line + "\n")
     args.produced = path
@@ -104,17 +87,10 @@ def _sweep(args: argparse.Namespace) -> int:
         if args.runs < 1:
             raise InputError("--runs must be at least 1")
         plan = replace(plan, runs=args.runs)
-    if args.workers < 1:
-        raise InputError("--workers must be at least 1")
-    if args.run_timeout is not None:
-        plan = replace(plan, run_timeout=campaign.run_timeout(args.run_timeout, "--run-timeout"))
     table = sweep.run(
         plan,
         args.out,
-        workers=args.workers,
-        quiet=args.quiet,
-        dask=args.dask,
-        scheduler=args.scheduler,
+        engine_of(args),
         parameter_sets=parameter_sets(args),
         stop_token=args.stop_token,
         rerun_changed=args.rerun_changed,
@@ -142,27 +118,11 @@ def _sweep(args: argparse.Namespace) -> int:
 def _tune(args: argparse.Namespace) -> int:
     from cosim.campaigns import tune, tune_spec
 
-    if args.workers < 1:
-        raise InputError("--workers must be at least 1")
     # the spec's loader checks --trials and --seed as it checks the spec's own values
     spec = tune_spec.load(
         args.spec, trials=args.trials, seed=args.seed, parameter_sets=parameter_sets(args)
     )
-    if args.run_timeout is not None:
-        from dataclasses import replace
-
-        from cosim.campaigns.campaign import run_timeout
-
-        spec = replace(spec, run_timeout=run_timeout(args.run_timeout, "--run-timeout"))
-    outcome = tune.run(
-        spec,
-        args.out,
-        workers=args.workers,
-        quiet=args.quiet,
-        dask=args.dask,
-        scheduler=args.scheduler,
-        stop_token=args.stop_token,
-    )
+    outcome = tune.run(spec, args.out, engine_of(args), stop_token=args.stop_token)
     if not outcome.feasible:  # results written; best.ssv holds the least-violating trial
         sys.stderr.write(f"cosim: error: {one_line(outcome.line)}\n")
         return 1
@@ -173,29 +133,20 @@ def _tune(args: argparse.Namespace) -> int:
 
 
 def _timing(args: argparse.Namespace) -> int:
+    from dataclasses import replace
+
     from cosim.run import results
     from cosim.tools import timing
 
     chain = (
         [c.strip() for c in args.components.split(",") if c.strip()] if args.components else None
     )
+    options = run_options(args)
     if args.out is not None:  # before measuring: never over what the runs read
         args.out = Path(os.path.abspath(args.out))  # nor where an FMU's chdir sends it
-        api.check_outputs(
-            args.scenario,
-            [args.out],
-            controller=args.controller,
-            parameter_sets=parameter_sets(args),
-        )
-    found = timing.measure(
-        args.scenario,
-        args.runs,
-        chain,
-        controller=args.controller,
-        stop=args.stop,
-        algorithm=args.algorithm,
-        parameter_sets=parameter_sets(args),
-    )
+        # what the runs read, as before: without the stop and coupling, checked by measure
+        api.check_outputs(args.scenario, [args.out], replace(options, stop=None, algorithm=None))
+    found = timing.measure(args.scenario, args.runs, chain, options)
     if args.out is not None:
         results.write_text(args.out, json.dumps(results.json_safe(found), indent=2) + "\n")
         args.produced = args.out
@@ -210,22 +161,15 @@ def _converge(args: argparse.Namespace) -> int:
     names = [n.strip() for n in args.signals.split(",") if n.strip()] if args.signals else None
     if args.tol is not None:
         scenarios.positive(args.tol, "--tol")
-    options = dict(
-        controller=args.controller,
-        **swaps(args),
-        step=args.step,
-        stop=args.stop,
-        algorithm=args.algorithm,
-        parameter_sets=parameter_sets(args),
-    )
+    options = run_options(args)
     named = api.scenario_name(args.scenario)
     out = Path(os.path.abspath(args.out or Path("results") / f"{named}-converge"))
-    api.check_outputs(args.scenario, [out / "converge.json", out / "converge.png"], **options)
+    api.check_outputs(args.scenario, [out / "converge.json", out / "converge.png"], options)
     found = converge.measure(
         args.scenario,
         progress=None if args.quiet else progress_bar("converge"),
         stop_token=args.stop_token,
-        **options,
+        options=options,
     )
     converge.chosen(found, names)  # an unknown name: one line, before anything is written
     found["tol"], found["judged"] = args.tol, names
@@ -402,7 +346,7 @@ def _sweep_arguments(swp: argparse.ArgumentParser) -> None:
         default="csv",
         help="the table's format: table.csv (default) or table.parquet (pyarrow)",
     )
-    engine_options(swp)
+    engine_arguments(swp)
     parameter_options(swp)
 
 
@@ -418,7 +362,7 @@ def _tune_arguments(tun: argparse.ArgumentParser) -> None:
         help="end a run that takes longer than S seconds as an error (the spec's run_timeout "
         "otherwise)",
     )
-    engine_options(tun)
+    engine_arguments(tun)
     parameter_options(tun)
 
 

@@ -6,13 +6,19 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from cosim.base import progress
 from cosim.base.errors import InputError
 from cosim.config import scenario as scenarios
+from cosim.config.options import RunOptions
+
+if TYPE_CHECKING:
+    from cosim.campaigns.options import EngineOptions
 
 
-def engine_options(parser: argparse.ArgumentParser) -> None:
+def engine_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--workers``, ``--dask`` | ``--scheduler`` and ``--quiet`` (:func:`engine_of`)."""
     parser.add_argument("--workers", type=int, default=1, help="local processes (default 1)")
     engine = parser.add_mutually_exclusive_group()
     engine.add_argument(
@@ -181,3 +187,33 @@ def progress_bar(label: str):
 def one_line(message: str) -> str:
     """A message as one line: its line breaks written as ``\\n``."""
     return message.replace("\r", "\\r").replace("\n", "\\n")
+
+
+def run_options(args: argparse.Namespace) -> RunOptions:
+    """The run options of a command's parsed arguments, built once (those its parser has
+    not are left at their defaults; files and assignments read and checked here)."""
+    swapped = swaps(args)
+    return RunOptions(
+        controller=getattr(args, "controller", None),
+        replace=swapped["replace"],
+        names=swapped["names"],
+        step=getattr(args, "step", None),
+        stop=getattr(args, "stop", None),
+        algorithm=getattr(args, "algorithm", None),
+        parameter_sets=tuple(parameter_sets(args)) if hasattr(args, "parameters") else (),
+        events=tuple(scheduled(args)) if hasattr(args, "events") else (),
+        inputs=tuple(input_tables(args)),
+    )
+
+
+def engine_of(args: argparse.Namespace) -> EngineOptions:
+    """The engine options of ``sweep`` and ``tune``, built once from their arguments."""
+    from cosim.campaigns.campaign import run_timeout
+    from cosim.campaigns.options import EngineOptions
+
+    if args.workers < 1:
+        raise InputError("--workers must be at least 1")
+    timeout = None
+    if args.run_timeout is not None:
+        timeout = run_timeout(args.run_timeout, "--run-timeout")
+    return EngineOptions(args.workers, args.dask, args.scheduler, timeout, args.quiet)

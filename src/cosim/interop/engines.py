@@ -21,6 +21,7 @@ import ctypes
 import glob
 import os
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -30,6 +31,7 @@ from cosim.base import scratch
 from cosim.base.errors import InputError, SimulationError
 from cosim.config import paths
 from cosim.config.names import renamed, theirs
+from cosim.config.options import RunOptions, merged
 from cosim.config.scenario import Scenario
 from cosim.fmi.fmu_files import model_description, runs_exchanged
 from cosim.fmi.versions import is_real
@@ -93,14 +95,14 @@ def need(module: str) -> None:
         )
 
 
-def run_libcosim(scenario, **options) -> pd.DataFrame:
+def run_libcosim(scenario, options: RunOptions | None = None, **keywords: Any) -> pd.DataFrame:
     """Run a scenario with libcosimpy; ``options`` as :func:`cosim.api.prepare`."""
     need("libcosimpy")
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimSlave import CosimLocalSlave
 
     _quiet_libcosim()
-    sc = prepare(scenario, **options)
+    sc = prepare(scenario, merged(options, keywords))
     _refuse_fmi3(sc)
     _refuse_model_exchange(sc, "libcosim")
     variables = _variables(sc)
@@ -204,10 +206,10 @@ def load_ecospy():
     return ecospy
 
 
-def run_ecos(scenario, **options) -> pd.DataFrame:
+def run_ecos(scenario, options: RunOptions | None = None, **keywords: Any) -> pd.DataFrame:
     """Run a scenario with ecospy; ``options`` as :func:`cosim.api.prepare`."""
     ecospy = load_ecospy()
-    sc = prepare(scenario, **options)
+    sc = prepare(scenario, merged(options, keywords))
     _refuse_model_exchange(sc, "ecos")
     by_name = {c.name: c for c in sc.components}
     with ecospy.EcosSimulationStructure() as ss:

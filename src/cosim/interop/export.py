@@ -9,12 +9,14 @@ import shutil
 import zipfile
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 from xml.etree import ElementTree as ET
 
 from cosim import api
 from cosim.base import files, scratch
 from cosim.base.errors import InputError
 from cosim.config.names import theirs
+from cosim.config.options import RunOptions, merged
 from cosim.config.parameters import ParameterValue, ssv_bytes, typed_text
 from cosim.config.scenario import Scenario
 from cosim.fmi import fingerprint
@@ -30,10 +32,10 @@ from cosim.run.checks import check_parameters
 
 
 @contextlib.contextmanager
-def _prepared(scenario, options: dict, warnings: list[str] | None) -> Iterator[Scenario]:
+def _prepared(scenario, options: RunOptions, warnings: list[str] | None) -> Iterator[Scenario]:
     """The scenario with the run options applied and checked against its FMUs as a run
     would be (its warnings appended to ``warnings``); an archive's extraction removed after."""
-    sc = api.prepare(scenario, **options)
+    sc = api.prepare(scenario, options)
     try:
         found = check_parameters(sc)
         if warnings is not None:
@@ -51,10 +53,16 @@ def _prepared(scenario, options: dict, warnings: list[str] | None) -> Iterator[S
         api.cleanup(sc)
 
 
-def export_ssp(scenario, out: Path, warnings: list[str] | None = None, **options) -> Path:
+def export_ssp(
+    scenario,
+    out: Path,
+    warnings: list[str] | None = None,
+    options: RunOptions | None = None,
+    **keywords: Any,
+) -> Path:
     """Write ``out`` (an .ssp archive) for the scenario with the run ``options`` applied;
     what a run would warn about goes to ``warnings``."""
-    with _prepared(scenario, options, warnings) as sc:
+    with _prepared(scenario, merged(options, keywords), warnings) as sc:
         api.refuse_overwriting([Path(out)], sc)
         if sc.events and warnings is not None:
             warnings.append(
@@ -143,10 +151,16 @@ def _distinct_files(sc: Scenario) -> None:
             )
 
 
-def export_osp(scenario, out: Path, warnings: list[str] | None = None, **options) -> Path:
+def export_osp(
+    scenario,
+    out: Path,
+    warnings: list[str] | None = None,
+    options: RunOptions | None = None,
+    **keywords: Any,
+) -> Path:
     """Write folder ``out`` with the FMUs and an ``OspSystemStructure.xml``; what a run would
     warn about goes to ``warnings``."""
-    with _prepared(scenario, options, warnings) as sc:
+    with _prepared(scenario, merged(options, keywords), warnings) as sc:
         if sc.events and warnings is not None:
             warnings.append(
                 f"warning: the {len(sc.events)} events are not exported: an "

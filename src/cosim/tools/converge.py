@@ -29,6 +29,7 @@ import numpy as np
 
 from cosim import api
 from cosim.base.errors import InputError
+from cosim.config.options import RunOptions
 from cosim.config.scenario import ALGORITHMS
 
 #: The step sizes run, as fractions of the scenario's h.
@@ -59,12 +60,14 @@ class Signal:
         return self.bounded and self.error_h <= tol
 
 
-def measure(scenario: str | Path, progress=None, stop_token=None, **options: Any) -> dict[str, Any]:
+def measure(
+    scenario: str | Path, progress=None, stop_token=None, options: RunOptions | None = None
+) -> dict[str, Any]:
     """Run ``scenario`` at h, h/2, h/4 and with the other coupling at h; the figures of
     every recorded signal, as JSON-ready values. ``options`` as :func:`cosim.api.prepare`
     (``step`` sets h); ``progress(done, total)`` is called after each run; ``stop_token``
     ends the run under way at its next step, and the measurement."""
-    sc = api.prepare(scenario, **options)
+    sc = api.prepare(scenario, options)
     try:
         h, algorithm = sc.step_size, sc.algorithm
         other = next(a for a in ALGORITHMS if a != algorithm)

@@ -17,17 +17,21 @@ import numpy as np
 
 from cosim import api
 from cosim.base.errors import InputError
+from cosim.config.options import RunOptions
 from cosim.run.master import Master
 from cosim.run.pacing import StepTiming, quantiles
 
 
 def measure(
-    scenario: str | Path, runs: int = 3, chain: Sequence[str] | None = None, **options: Any
+    scenario: str | Path,
+    runs: int = 3,
+    chain: Sequence[str] | None = None,
+    options: RunOptions | None = None,
 ) -> dict[str, Any]:
     """The step-time distributions [s] of ``runs`` runs: per component, and of ``chain``."""
     if runs < 1:
         raise InputError(f"--runs {runs}: give 1 or more")
-    sc = api.prepare(scenario, **options)
+    sc = api.prepare(scenario, options)
     try:
         names = [c.name for c in sc.components]
         chosen = list(chain) if chain else [c.name for c in sc.components if c.role != "plant"]
