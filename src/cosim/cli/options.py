@@ -6,15 +6,12 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 from cosim.base import progress
 from cosim.base.errors import InputError
+from cosim.campaigns.options import EngineOptions
 from cosim.config import scenario as scenarios
 from cosim.config.options import RunOptions
-
-if TYPE_CHECKING:
-    from cosim.campaigns.options import EngineOptions
 
 
 def engine_arguments(parser: argparse.ArgumentParser) -> None:
@@ -208,8 +205,7 @@ def run_options(args: argparse.Namespace) -> RunOptions:
 
 def engine_of(args: argparse.Namespace) -> EngineOptions:
     """The engine options of ``sweep`` and ``tune``, built once from their arguments."""
-    from cosim.campaigns.campaign import run_timeout
-    from cosim.campaigns.options import EngineOptions
+    from cosim.campaigns.campaign import run_timeout  # (numpy: not before a command needs it)
 
     if args.workers < 1:
         raise InputError("--workers must be at least 1")
