@@ -7,8 +7,8 @@ this repository. pythonfmu FMUs loaded into one process share one interpreter an
 unique to the FMU, its FMI version and the code's content hash. The model description is
 then completed with units (from the ``Var`` rows) and checked, and ``contracts.json``
 beside the FMUs records every FMU's variables and the roles (``auv_fmu.roles``): the file
-``python -m cosim check`` reads, and the source of ``docs/interface.md`` and the README's
-table.
+``python -m cosim check`` reads, and the source of ``docs/interface.md`` and the roles
+table of ``docs/contract.md``.
 
 ``--fmi-version 3`` builds the same wrappers as FMI 3.0 co-simulation FMUs with
 pythonfmu3 (default folder ``build/fmus3``): the bundled copy of ``auv_fmu/target.py``
@@ -368,16 +368,16 @@ def interface_markdown(document: dict | None = None) -> str:
     return "\n".join(lines)
 
 
-README_START = "<!-- roles-table:start -->"
-README_END = "<!-- roles-table:end -->"
+ROLES_START = "<!-- roles-table:start -->"
+ROLES_END = "<!-- roles-table:end -->"
 
 
-def readme_table(document: dict | None = None) -> str:
-    """The README's interface table: each role's FMU, inputs, outputs and parameters
+def roles_table(document: dict | None = None) -> str:
+    """The roles table of docs/contract.md: each role's FMU, inputs, outputs and parameters
     (``?``: an optional input)."""
     document = document or contract()
     lines = [
-        README_START,
+        ROLES_START,
         "| modelIdentifier (role) | inputs (`?`: optional) | outputs | parameters (at least) |",
         "|---|---|---|---|",
     ]
@@ -394,7 +394,7 @@ def readme_table(document: dict | None = None) -> str:
                 " ".join(f"`{n}`" + ("?" if n in role["optional"] else "") for n in names) or "–"
             )
         lines.append(f"| `{role['model']}` ({name}) | " + " | ".join(cells) + " |")
-    lines.append(README_END)
+    lines.append(ROLES_END)
     return "\n".join(lines)
 
 
@@ -450,7 +450,7 @@ def main(argv: list[str] | None = None) -> int:
         type=Path,
         metavar="FILE",
         help="write the variable tables (Markdown) to FILE, refresh the "
-        "README's roles table and the controller's table in docs/drop-in.md, and stop",
+        "roles table of docs/contract.md and the controller's table in docs/drop-in.md, and stop",
     )
     parser.add_argument(
         "--script", type=Path, help="build only this wrapper script (e.g. a plant variant)"
@@ -462,10 +462,10 @@ def main(argv: list[str] | None = None) -> int:
     if args.interface:
         document = contract()
         args.interface.write_text(interface_markdown(document))
-        readme = ROOT / "README.md"
-        _refresh(readme, README_START, README_END, readme_table(document))
+        roles = ROOT / "docs" / "contract.md"
+        _refresh(roles, ROLES_START, ROLES_END, roles_table(document))
         _refresh(DROP_IN, DROP_IN_START, DROP_IN_END, controller_table(document))
-        print(f"wrote {args.interface}, the roles table of {readme} and the table of {DROP_IN}")
+        print(f"wrote {args.interface}, the roles table of {roles} and the table of {DROP_IN}")
         return 0
     if args.script or args.model_id:
         if not (args.script and args.model_id):

@@ -167,7 +167,7 @@ os._exit(0)
     assert done.stdout.startswith("ok")
 
 
-def test_interface_doc_and_readme_table_are_generated_from_the_contract(fmu_dir):
+def test_interface_doc_and_roles_table_are_generated_from_the_contract(fmu_dir):
     from conftest import ROOT
 
     build = _build_module()
@@ -178,8 +178,8 @@ def test_interface_doc_and_readme_table_are_generated_from_the_contract(fmu_dir)
     assert (ROOT / "docs" / "interface.md").read_text() == build.interface_markdown(document), (
         "docs/interface.md is stale: run python build.py --interface docs/interface.md"
     )
-    assert build.readme_table(document) in (ROOT / "README.md").read_text(), (
-        "the README's roles table is stale: run python build.py --interface docs/interface.md"
+    assert build.roles_table(document) in (ROOT / "docs" / "contract.md").read_text(), (
+        "docs/contract.md's roles table is stale: run python build.py --interface docs/interface.md"
     )
     assert build.controller_table(document) in (ROOT / "docs" / "drop-in.md").read_text(), (
         "docs/drop-in.md's table is stale: run python build.py --interface docs/interface.md"

@@ -1,5 +1,5 @@
 """The header contract: every shipped scenario with the AUV roles writes a CSV that starts
-with ``auv_study.columns.HEADER_PREFIX``, and the README says exactly that prefix."""
+with ``auv_study.columns.HEADER_PREFIX``, and docs/usage.md says exactly that prefix."""
 
 from __future__ import annotations
 
@@ -21,9 +21,9 @@ SHIPPED = [
 ]
 
 
-def test_the_readme_states_the_declared_prefix():
-    readme = (ROOT / "README.md").read_text()
-    assert f"`{','.join(HEADER_PREFIX)}`" in readme.replace("\n", "")
+def test_the_docs_state_the_declared_prefix():
+    usage = (ROOT / "docs" / "usage.md").read_text()
+    assert f"`{','.join(HEADER_PREFIX)}`" in usage.replace("\n", "")
 
 
 def test_every_paper_scenario_is_shipped_with_the_contract():

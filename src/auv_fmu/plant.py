@@ -1,6 +1,6 @@
 """The AUVPlant contract as FMU variables, and the base of every plant FMU wrapper.
 
-Any plant FMU built on :class:`PlantSlave` honours the contract of the README: inputs
+Any plant FMU built on :class:`PlantSlave` honours the contract of docs/contract.md: inputs
 ``T1..T4`` and ``X_ext Z_ext N_ext``, outputs ``x y z psi u w r``, the initial pose and the
 Table 1 / thruster parameters under the same names. Subclasses add their own variables and
 build their model in :meth:`PlantSlave.make_model`; the model has ``reset``, ``outputs``

@@ -1,6 +1,6 @@
 """The result columns this study promises: every run of a scenario with the AUV roles
 (reference, velocity, smc, allocation, plant; or reference, control, plant with the
-controller as one FMU) starts its CSV with :data:`HEADER_PREFIX`, in this order (the README
+controller as one FMU) starts its CSV with :data:`HEADER_PREFIX`, in this order (docs/usage.md
 says so, and a test reads the header of every shipped scenario)."""
 
 from __future__ import annotations

@@ -2,7 +2,7 @@
 
 A scenario is data, never code. Every key is checked; an unknown key, a wrong type or a
 non-finite number is an :class:`~cosim.base.errors.InputError` naming it. The format is
-documented in the README ("Scenario files").
+documented in docs/scenarios.md.
 """
 
 from __future__ import annotations
