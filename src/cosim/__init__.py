@@ -98,8 +98,7 @@ class _Moved(MetaPathFinder, Loader):
 
     def find_spec(self, fullname, path=None, target=None):
         head, _, rest = fullname.partition(".")
-        old, _, below = rest.partition(".")
-        if head != __name__ or old not in MOVED:
+        if head != __name__ or rest.partition(".")[0] not in MOVED:
             return None
         return ModuleSpec(fullname, self)
 

@@ -307,31 +307,28 @@ def _value(row: dict, metric: str) -> float:
 def _score(spec: TuneSpec, rows: list[dict]) -> tuple[float, dict, dict, dict, str]:
     """Objective, constraint values (relative violation), worst metric values and where,
     and the first error, of one trial's runs."""
-    labelled = [(_label(spec, r["run_id"]), r) for r in rows]
+    # each run with its scenario, controller and how messages name it (with its case)
+    labelled = []
+    for r in rows:
+        scen, ctrl = _label(spec, r["run_id"])
+        name = (f"{scen}/{ctrl}" if ctrl else scen) + _case(spec, r["run_id"])
+        labelled.append((scen, ctrl, name, r))
     objective = spec.objective.value(
         [
             _value(r, spec.objective.metric)
-            for (scen, ctrl), r in labelled
+            for scen, ctrl, _, r in labelled
             if spec.objective.takes(scen, ctrl)
         ]
     )
     violations, worst, where = {}, {}, {}
     for con in spec.constraints:
-        runs = [
-            ((f"{s}/{c}" if c else s) + _case(spec, r["run_id"]), _value(r, con.metric))
-            for (s, c), r in labelled
-            if con.applies(c, s)
-        ]
+        runs = [(name, _value(r, con.metric)) for s, c, name, r in labelled if con.applies(c, s)]
         value = con.worst([v for _, v in runs])
         worst[con.id] = value
         violations[con.id] = con.violation(value)
         if runs and math.isfinite(value):
             where[con.id] = next(w for w, v in runs if v == value)
-    errors = [
-        (f"{s}/{c}" if c else s) + f"{_case(spec, r['run_id'])}: {r['error']}"
-        for (s, c), r in labelled
-        if r.get("error")
-    ]
+    errors = [f"{name}: {r['error']}" for _, _, name, r in labelled if r.get("error")]
     return objective, violations, worst, where, errors[0] if errors else ""
 
 

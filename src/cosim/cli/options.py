@@ -87,15 +87,15 @@ def scheduled(args: argparse.Namespace) -> list:
     """The ``--event`` arguments as events."""
     from cosim.config.events import from_assignment
 
-    return [from_assignment(text, i + 1) for i, text in enumerate(args.events)]
+    return [from_assignment(text, i + 1) for i, text in enumerate(getattr(args, "events", []))]
 
 
 def parameter_sets(args: argparse.Namespace) -> list:
     """The ``--parameters`` files, then the ``--set`` assignments, as parameter sets."""
     from cosim.config.parameters import from_assignments, read_ssv
 
-    sets = [read_ssv(path) for path in args.parameters]
-    if args.assignments:
+    sets = [read_ssv(path) for path in getattr(args, "parameters", [])]
+    if getattr(args, "assignments", None):
         sets.append(from_assignments(args.assignments))
     return sets
 
@@ -197,8 +197,8 @@ def run_options(args: argparse.Namespace) -> RunOptions:
         step=getattr(args, "step", None),
         stop=getattr(args, "stop", None),
         algorithm=getattr(args, "algorithm", None),
-        parameter_sets=tuple(parameter_sets(args)) if hasattr(args, "parameters") else (),
-        events=tuple(scheduled(args)) if hasattr(args, "events") else (),
+        parameter_sets=tuple(parameter_sets(args)),
+        events=tuple(scheduled(args)),
         inputs=tuple(input_tables(args)),
     )
 
