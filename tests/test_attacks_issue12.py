@@ -11,6 +11,7 @@ from pathlib import Path
 import pytest
 from conftest import SCENARIOS, run_cli
 
+from cosim import api
 from cosim.base.errors import InputError
 from cosim.config import scenario as scenarios
 
@@ -149,7 +150,7 @@ def test_bases_in_a_cycle_are_named_as_one(tmp_path):
     (tmp_path / "a.toml").write_text('base = "b.toml"\n')
     (tmp_path / "b.toml").write_text('base = "a.toml"\n')
     with pytest.raises(InputError, match=r"in a cycle: a\.toml -> b\.toml -> a\.toml"):
-        scenarios.load(tmp_path / "a.toml")
+        api.load(tmp_path / "a.toml")
 
 
 def test_an_unaskable_scenario_folder_is_skipped_not_a_traceback(fmu_dir, tmp_path, monkeypatch):
@@ -163,7 +164,7 @@ def test_an_unaskable_scenario_folder_is_skipped_not_a_traceback(fmu_dir, tmp_pa
 def test_a_folder_named_like_a_scenario_is_not_listed(tmp_path, monkeypatch):
     (tmp_path / "adir.toml").mkdir()
     monkeypatch.setenv("COSIM_SCENARIO_DIR", str(tmp_path))
-    assert "adir" not in scenarios.available()
+    assert "adir" not in scenarios.available(api.catalog())
 
 
 # -------------------------------------------------------------------------------- SSP --

@@ -113,7 +113,7 @@ def _missing_fmu(tmp_path: Path, case: str, monkeypatch) -> tuple:
 @pytest.mark.parametrize("case", ["unknown-fmu", "empty-fmu-dir"])
 def test_missing_fmu_says_run_build(tmp_path, fmu_dir, monkeypatch, case):
     proc, needle = _missing_fmu(tmp_path, case, monkeypatch)
-    _bad_input(proc, tmp_path, needle, "not found", "run python build.py")
+    _bad_input(proc, tmp_path, needle, "not found", "python -m cosim build")
 
 
 # -- 5. wiring names a variable the FMU lacks -------------------------------------------------

@@ -15,14 +15,14 @@ import pytest
 from conftest import ROOT, SCENARIOS, run_cli
 from fmpy import read_model_description, simulate_fmu
 
-from cosim import run_scenario, simulate
+from cosim import api, run_scenario, simulate
 from cosim.config import paths
 from cosim.config import scenario as scenarios
 from cosim.config.parameters import read_ssv
 from cosim.interop.engines import recorded, run_ecos, run_libcosim
 
 PAPER = ("helix", "broken-line")
-CONTROLLERS = tuple(scenarios.load("helix").controllers)
+CONTROLLERS = tuple(api.load("helix").controllers)
 TIGHT = 1e-12
 
 
@@ -56,7 +56,7 @@ def test_its_parameters_are_the_chains_each_named_once(fmu_dir):
 
 
 def test_the_scenario_has_three_components_in_the_chains_order():
-    sc = scenarios.load("helix-controller")
+    sc = api.load("helix-controller")
     assert [(c.name, c.role) for c in sc.components] == [
         ("reference", "reference"),
         ("control", "control"),
@@ -64,7 +64,7 @@ def test_the_scenario_has_three_components_in_the_chains_order():
     ]
     assert sc.aliases == dict.fromkeys(("velocity", "smc", "allocation"), "control")
     assert [r.partition(".")[2] for r in sc.record] == [
-        r.partition(".")[2] for r in scenarios.load("helix").record
+        r.partition(".")[2] for r in api.load("helix").record
     ]
 
 
@@ -185,9 +185,11 @@ def test_the_drop_in_example_runs_as_written(fmu_dir, tmp_path):
 
 
 def test_a_scenario_shipped_with_it_is_listed():
-    assert {"helix-controller", "broken-line-controller"} <= set(scenarios.available())
+    assert {"helix-controller", "broken-line-controller"} <= set(scenarios.available(api.catalog()))
     assert all((SCENARIOS / f"{n}-controller.toml").is_file() for n in PAPER)
-    assert Path(scenarios.resolve("helix-controller")).name == "helix-controller.toml"
+    assert (
+        Path(scenarios.resolve("helix-controller", api.catalog())).name == "helix-controller.toml"
+    )
 
 
 @pytest.fixture(scope="module")

@@ -18,6 +18,8 @@ import pandas as pd
 import pytest
 from conftest import run_cli
 
+from cosim import api
+
 H = 0.1
 N = 20  # steps: t = 0 .. 2.0
 
@@ -306,10 +308,9 @@ def test_events_survive_an_ssp_archive_that_stays_schema_valid(probe_fmus, tmp_p
     assert done.returncode == 0, done.stderr
     assert "4 events go into a com.auv-cosim annotation" in done.stderr
     read_ssd(str(ssp), validate=True)
-    loaded = load_ssp(ssp, workdir=tmp_path / "x")
-    from cosim.config import scenario as scenarios
+    loaded = load_ssp(ssp, api.catalog(), workdir=tmp_path / "x")
 
-    assert loaded.events == scenarios.load(path).events
+    assert loaded.events == api.load(path).events
     direct, archived = _run(path), _run_ssp(ssp)
     assert archived.equals(direct)
 

@@ -26,14 +26,9 @@ def test_every_built_fmu_has_a_role():
 
 
 def _build_module():
-    import importlib.util
+    from auv_study import fmu_build
 
-    from conftest import ROOT
-
-    spec = importlib.util.spec_from_file_location("auv_cosim_build_doc", ROOT / "build.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return fmu_build
 
 
 @pytest.mark.parametrize("model_id", MODEL_IDS)
@@ -223,4 +218,7 @@ def test_an_fmu_lacking_only_optional_inputs_honours_the_role(fmu_dir):
 def test_check_without_a_contract_file_says_how_to_make_one(tmp_path, monkeypatch, capsys, fmu_dir):
     monkeypatch.setenv("COSIM_FMU_DIR", str(tmp_path))
     assert cli.main(["check", str(fmu_dir / "AUVPlant.fmu"), "--role", "plant"]) == 2
-    assert "contracts.json not found: run python build.py" in capsys.readouterr().err
+    assert (
+        "contracts.json not found: build the FMUs (python -m cosim build)"
+        in capsys.readouterr().err
+    )

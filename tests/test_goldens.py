@@ -72,11 +72,9 @@ def test_the_flat_helix_of_the_tests_is_the_helix(tmp_path):
     helix.toml (which extends _paper.toml) gives."""
     from conftest import helix_text
 
-    from cosim.config import scenario as scenarios
-
     flat = tmp_path / "helix.toml"
     flat.write_text(helix_text())
-    a, b = scenarios.load(flat), scenarios.load("helix")
+    a, b = api.load(flat), api.load("helix")
     for field in (
         "name",
         "description",

@@ -9,14 +9,14 @@ import pytest
 from conftest import ROOT, run_cli
 
 from auv_study.columns import AUV_ROLES, CONTROL_ROLES, HEADER_PREFIX
+from cosim import api
 from cosim.config import scenario as scenarios
 
 SHIPPED = [
     name
-    for name in scenarios.available()
+    for name in scenarios.available(api.catalog())
     if any(
-        {c.role for c in scenarios.load(name).components} >= roles
-        for roles in (AUV_ROLES, CONTROL_ROLES)
+        {c.role for c in api.load(name).components} >= roles for roles in (AUV_ROLES, CONTROL_ROLES)
     )
 ]
 
@@ -34,7 +34,7 @@ def test_every_paper_scenario_is_shipped_with_the_contract():
 @pytest.mark.parametrize("name", SHIPPED)
 def test_a_shipped_scenario_with_the_auv_roles_keeps_the_prefix(name, fmu_dir, tmp_path):
     out = tmp_path / "o.csv"
-    events = scenarios.load(name).events  # each needs a step after it
+    events = api.load(name).events  # each needs a step after it
     stop = max([0.0, *(e.at for e in events), *(e.until or 0.0 for e in events)]) + 0.02
     done = run_cli("run", name, "--stop", repr(stop), "--out", str(out), "--quiet")
     assert done.returncode == 0, done.stderr

@@ -270,7 +270,7 @@ def test_export_ssp_carries_the_applied_set_and_runs_back_identically(fmu_dir, t
         velocity = archive.read("resources/parameters/velocity.ssv")
     # the component's file: plain names, typed as the FMU declares them
     assert parameters_of(ET.fromstring(velocity), "v") == {"neurodynamics": True, "k_v": 0.7}
-    loaded = load_ssp(ssp)
+    loaded = load_ssp(ssp, api.catalog())
     try:
         assert loaded.component("smc").parameters == {"k_s_u": 300.0}
         assert loaded.component("plant").parameters["x0"] == -0.3
@@ -327,7 +327,7 @@ def test_ssp_loader_reads_inline_and_system_level_sets(fmu_dir, tmp_path):
         )
 
     _rewrite(ssp, tmp_path / "edited.ssp", edit, "resources/parameters/plant.ssv")
-    sc = load_ssp(tmp_path / "edited.ssp")
+    sc = load_ssp(tmp_path / "edited.ssp", api.catalog())
     try:
         assert sc.component("plant").parameters == {
             "x0": -0.125,
@@ -340,7 +340,7 @@ def test_ssp_loader_reads_inline_and_system_level_sets(fmu_dir, tmp_path):
     # a binding whose source is not in the archive is bad input
     _rewrite(ssp, tmp_path / "missing.ssp", lambda t: t, "resources/parameters/")
     with pytest.raises(InputError, match="not a file in the archive"):
-        load_ssp(tmp_path / "missing.ssp")
+        load_ssp(tmp_path / "missing.ssp", api.catalog())
 
 
 def test_compare_checks_every_controller_before_running_any(fmu_dir, tmp_path):
@@ -512,7 +512,7 @@ def test_an_ssp_master_annotation_without_algorithm_means_gauss_seidel(fmu_dir, 
                 data = data.replace(b'algorithm="gauss-seidel" ', b"")
                 assert b"algorithm=" not in data
             dst.writestr(name, data)
-    sc = load_ssp(bare)
+    sc = load_ssp(bare, api.catalog())
     try:
         assert sc.algorithm == "gauss-seidel"
     finally:

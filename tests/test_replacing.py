@@ -6,6 +6,7 @@ from __future__ import annotations
 import pytest
 from conftest import run_cli
 
+from cosim import api
 from cosim.base.errors import InputError
 from cosim.config import scenario as scenarios
 from cosim.config.events import Event
@@ -64,7 +65,7 @@ parameters = { m = 4.0 }
 def _load(tmp_path, child: str = ONE, base: str = BASE) -> scenarios.Scenario:
     (tmp_path / "base.toml").write_text(base)
     (tmp_path / "one.toml").write_text(child)
-    return scenarios.load(tmp_path / "one.toml")
+    return api.load(tmp_path / "one.toml")
 
 
 def test_it_steps_where_the_first_it_replaces_stepped(tmp_path):
@@ -153,7 +154,7 @@ def test_two_sources_for_one_of_its_inputs_is_an_error(tmp_path):
 
 def test_a_scenario_without_replaces_is_untouched(tmp_path):
     (tmp_path / "base.toml").write_text(BASE)
-    sc = scenarios.load(tmp_path / "base.toml")
+    sc = api.load(tmp_path / "base.toml")
     assert sc.aliases == {}
     assert [c.name for c in sc.components] == ["src", "a", "b", "c"]
     assert len(sc.connections) == 5

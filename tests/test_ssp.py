@@ -12,7 +12,7 @@ import pandas as pd
 import pytest
 from conftest import run_cli
 
-from cosim import run_scenario, simulate
+from cosim import api, run_scenario, simulate
 from cosim.base.archives import safe_extract
 from cosim.base.errors import InputError
 from cosim.config.ssp import load_ssp
@@ -26,7 +26,7 @@ def exported(fmu_dir, tmp_path_factory):
     for command, out in (("export-ssp", ssp), ("export-osp", osp)):
         done = run_cli(command, "helix", "--out", str(out))
         assert done.returncode == 0, done.stderr
-    sc = load_ssp(ssp, workdir=folder / "extracted")
+    sc = load_ssp(ssp, api.catalog(), workdir=folder / "extracted")
     result, _ = simulate(replace(sc, algorithm="jacobi"))
     return ssp, osp, folder / "extracted", sc, recorded(result)
 
@@ -51,7 +51,7 @@ def test_the_system_structure_validates_against_the_ssp_schema(exported):
     ssp, *_ = exported
     read_ssd(str(ssp), validate=True)  # raises naming the element if it does not
     # the recorded columns travel inside the one element of our annotation
-    loaded = load_ssp(ssp)
+    loaded = load_ssp(ssp, api.catalog())
     try:
         assert loaded.record[:2] == ("plant.x", "plant.y")
     finally:
@@ -176,7 +176,11 @@ def test_export_without_built_fmus_says_build(tmp_path, monkeypatch):
     monkeypatch.setenv("COSIM_FMU_DIR", str(tmp_path / "empty"))
     for command in ("export-ssp", "export-osp"):
         done = run_cli(command, "helix", "--out", str(tmp_path / f"x-{command}"))
-        assert done.returncode == 2 and "run python build.py" in done.stderr, done.stderr
+        assert (
+            done.returncode == 2
+            and "python -m cosim build" in done.stderr
+            and "COSIM_FMU_DIR" in done.stderr
+        ), done.stderr
 
 
 @pytest.mark.parametrize(
@@ -215,7 +219,7 @@ def test_what_load_ssp_does_not_support_is_refused_not_dropped(
     bad = tmp_path / "bad.ssp"
     _rewrite(ssp, bad, old, new)
     with pytest.raises(InputError, match=needle):
-        load_ssp(bad, workdir=tmp_path / "x")
+        load_ssp(bad, api.catalog(), workdir=tmp_path / "x")
     assert cli.main([str(bad), "--out", str(tmp_path / "x.csv")]) == 2
     assert not (tmp_path / "x.csv").exists()
 
@@ -224,12 +228,11 @@ def test_roles_and_metric_options_survive_the_archive(fmu_dir, tmp_path):
     """An exported survey keeps its components' roles (so --replace plant=... works on the
     archive) and its [metrics] windows (so its metrics are taken as the scenario's)."""
     from cosim import api, cli
-    from cosim.config import scenario as scenarios
 
     path = tmp_path / "survey.ssp"
     assert cli.main(["export-ssp", "survey", "--out", str(path)]) == 0
-    sc = load_ssp(path, workdir=tmp_path / "x")
-    shipped = scenarios.load("survey")
+    sc = load_ssp(path, api.catalog(), workdir=tmp_path / "x")
+    shipped = api.load("survey")
     assert [(c.name, c.role) for c in sc.components] == [
         (c.name, c.role) for c in shipped.components
     ]

@@ -22,7 +22,7 @@ import numpy as np
 from auv.current import feedforward_demand
 from auv.parameters import ThrusterParameters, VehicleParameters
 from auv.reference import Helix, Trajectory, Waypoints, broken_line, parse_waypoints
-from cosim.config import scenario as scenarios
+from cosim import api
 
 MISSIONS = ("helix", "broken-line", "survey")
 SPEEDS = (0.0, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4)
@@ -33,7 +33,7 @@ DT = 0.005  # s
 
 def trajectory(name: str) -> tuple[Trajectory, float, tuple[float, ...]]:
     """The reference of scenario ``name``, its stop time and its corner times."""
-    sc = scenarios.load(name)
+    sc = api.load(name)
     p = sc.component("reference").parameters
     path = p.get("path", "helix")
     if path == "helix":

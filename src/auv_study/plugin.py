@@ -1,8 +1,9 @@
 """The paper study's registration with the engine (entry point ``cosim.plugins: auv``).
 
 It adds the tracking metrics (and ``peak_thrust``) to campaigns and tunes, the subcommands
-``compare``, ``compare-plants``, ``report`` and ``claims``, and ``--plant FMU`` on ``run``
-(sugar for ``--replace plant=FMU``: the component playing the role ``plant``).
+``build`` (the FMUs), ``compare``, ``compare-plants``, ``report`` and ``claims``, and
+``--plant FMU`` on ``run`` (sugar for ``--replace plant=FMU``: the component playing the
+role ``plant``).
 """
 
 from __future__ import annotations
@@ -332,7 +333,29 @@ def _xcheck(args: argparse.Namespace) -> int:
     return 0 if line.endswith(f"within --tol {tol:g}") else 1
 
 
+def _build_arguments(parser: argparse.ArgumentParser) -> None:
+    from .fmu_build import configure
+
+    configure(parser)
+
+
+def _build(args: argparse.Namespace) -> int:
+    from .fmu_build import run
+
+    return run(args)
+
+
 COMMANDS = (
+    Command(
+        "build",
+        "build the FMUs (into build/fmus, or $COSIM_FMU_DIR) from the installed wrappers",
+        "Build the study's FMUs (the paper's five, the controller as one FMU, the plant "
+        "variants) with pythonfmu into --out (default: where the engine looks for them: "
+        "$COSIM_FMU_DIR, else build/fmus), and contracts.json beside them; --fmi-version 3 "
+        "builds FMI 3.0 ones with pythonfmu3. The same as python build.py in a checkout.",
+        _build_arguments,
+        _build,
+    ),
     Command(
         "animate",
         "a run as an MP4 or GIF: the vehicle on its path, the thrust demands, events",

@@ -71,7 +71,7 @@ def xcheck(scenario: str | Path, options: RunOptions | None = None) -> dict[str,
         refuse(sc)
         with tempfile.TemporaryDirectory(prefix="cosim-xcheck-") as tmp:
             archive = export_ssp(sc, Path(tmp) / f"{sc.name}.ssp")
-            loaded = load_ssp(archive, workdir=Path(tmp) / "extracted")
+            loaded = load_ssp(archive, api.catalog(), workdir=Path(tmp) / "extracted")
             ours, _ = api.simulate(replace(loaded, algorithm="jacobi"))
             tables = {
                 "cosim": recorded(ours),

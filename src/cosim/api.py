@@ -7,11 +7,12 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from cosim.base import scratch
+from cosim.base import plugins, scratch
 from cosim.base.errors import InputError
 from cosim.base.stop import StopToken
 from cosim.config import names as name_map
 from cosim.config import scenario as scenarios
+from cosim.config.catalog import Catalog
 from cosim.config.options import RunOptions, merged
 from cosim.config.paths import results_dir
 from cosim.config.ssp import load_ssp
@@ -25,6 +26,25 @@ from cosim.run.results import Result, RunFailed
 MAX_CSV_BYTES = 10 * 2**30
 
 
+def catalog() -> Catalog:
+    """What the registered plugins add to reading scenarios (loads them, once): their
+    scenario folders, the commands that are never scenarios, the ``[metrics]`` options."""
+    registry = plugins.registry()
+    return Catalog(
+        scenario_folders=tuple(registry.scenario_folders),
+        commands=(*plugins.ENGINE_COMMANDS, *registry.commands),
+        metric_options=registry.metric_options(),
+    )
+
+
+def load(scenario: str | Path) -> scenarios.Scenario:
+    """A scenario by name, TOML path or SSP archive (``.ssp``: extracted into a temporary
+    folder, :func:`cleanup` removes it), read with the registered plugins' :func:`catalog`."""
+    if str(scenario).endswith(".ssp"):
+        return load_ssp(Path(scenario), catalog())
+    return scenarios.load(scenario, catalog())
+
+
 def prepare(
     scenario: str | Path | scenarios.Scenario, options: RunOptions | None = None, **keywords: Any
 ) -> scenarios.Scenario:
@@ -34,12 +54,7 @@ def prepare(
     ``parameter_sets=``, ``events=``, ``inputs=``) over them.
     """
     o = merged(options, keywords)
-    if isinstance(scenario, scenarios.Scenario):
-        sc = scenario
-    elif str(scenario).endswith(".ssp"):
-        sc = load_ssp(Path(scenario))
-    else:
-        sc = scenarios.load(scenario)
+    sc = scenario if isinstance(scenario, scenarios.Scenario) else load(scenario)
     try:
         sc = sc.with_options(
             controller=o.controller,
@@ -69,13 +84,11 @@ def metric_options(scenario: str | Path | scenarios.Scenario) -> dict[str, Any]:
     keyword arguments of the registered metric functions)."""
     if isinstance(scenario, scenarios.Scenario):
         return dict(scenario.metric_options)
-    if str(scenario).endswith(".ssp"):
-        sc = load_ssp(Path(scenario))
-        try:
-            return dict(sc.metric_options)
-        finally:
-            cleanup(sc)
-    return dict(scenarios.load(scenario).metric_options)
+    sc = load(scenario)
+    try:
+        return dict(sc.metric_options)
+    finally:
+        cleanup(sc)
 
 
 def cleanup(sc: scenarios.Scenario) -> None:
@@ -108,7 +121,7 @@ def scenario_name(scenario: str | Path) -> str:
     """The name of a scenario (file or name), without running or extracting it."""
     if str(scenario).endswith(".ssp"):
         return Path(scenario).stem
-    return scenarios.load(scenario).name
+    return scenarios.load(scenario, catalog()).name
 
 
 def run_scenario(

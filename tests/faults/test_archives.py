@@ -7,6 +7,7 @@ import zipfile
 
 import pytest
 
+from cosim import api
 from faults.helpers import cosim, helix_text, scenario_with
 
 
@@ -112,7 +113,6 @@ def test_an_fmu_with_a_corrupt_entry_is_one_line(fmu_dir, tmp_path):
 
 def test_a_base_that_links_out_of_its_folder_is_refused(tmp_path):
     from cosim.base.errors import InputError
-    from cosim.config import scenario as scenarios
 
     outside = tmp_path / "outside"
     outside.mkdir()
@@ -122,7 +122,7 @@ def test_a_base_that_links_out_of_its_folder_is_refused(tmp_path):
     (mine / "base.toml").symlink_to(outside / "secret.toml")
     (mine / "s.toml").write_text('base = "base.toml"\n')
     with pytest.raises(InputError, match="is a link out of its folder"):
-        scenarios.load(mine / "s.toml")
+        api.load(mine / "s.toml")
 
 
 def _with_description(fmu_dir, tmp_path, extra_variables: int):

@@ -138,7 +138,10 @@ def test_a_plant_by_bare_name_is_looked_up_in_the_build_folder(fmu_dir, tmp_path
 
 def test_a_report_without_built_fmus_says_build_them(fmu_dir, tmp_path, monkeypatch):
     monkeypatch.setenv("COSIM_FMU_DIR", str(tmp_path / "none"))
-    _bad(run_cli("report", "--out", str(tmp_path / "r")), "not found: run python build.py")
+    _bad(
+        run_cli("report", "--out", str(tmp_path / "r")),
+        "not found: build them (python -m cosim build",
+    )
     assert not (tmp_path / "r").exists()
 
 

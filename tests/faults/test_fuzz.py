@@ -18,9 +18,9 @@ from fmpy.fmi1 import FMICallException
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from cosim import api
 from cosim.api import simulate
 from cosim.base.errors import CosimError, InputError
-from cosim.config import scenario as scenarios
 from faults.helpers import SCENARIOS, helix_text, logged_instance
 
 KEYS = sorted(
@@ -101,7 +101,7 @@ def _load(text: str, folder: Path):
     path = folder / "fuzz.toml"
     path.write_text(text, encoding="utf-8", errors="surrogatepass")
     try:
-        return scenarios.load(path)
+        return api.load(path)
     except InputError:
         return None
 
@@ -162,7 +162,7 @@ PLANT_PARAMETERS = ["m11", "m33", "d11", "d33q", "x0", "psi0", "Tm", "X_ext", "N
     | st.sampled_from([0.0, -1.0, 1e300, -1e300, 1e-300]),
 )
 def test_any_finite_plant_parameter_gives_a_result_or_a_clear_failure(fmu_dir, name, value):
-    sc = scenarios.load(SCENARIOS / "helix.toml").with_options(stop=0.05)
+    sc = api.load(SCENARIOS / "helix.toml").with_options(stop=0.05)
     from dataclasses import replace
 
     sc = replace(

@@ -45,6 +45,7 @@ from typing import Any
 
 import numpy as np
 
+from cosim import api
 from cosim.base import files
 from cosim.base.errors import InputError
 from cosim.campaigns.criteria import Criterion
@@ -230,7 +231,7 @@ def scenario_reference(text: str, spec: Path, where: str, kind: str = "campaign"
     if not (text.endswith((".toml", ".ssp")) or "/" in text):
         return text
     scenario = (spec.parent / text).resolve()
-    roots = (spec.parent.resolve(), *(f.resolve() for f in paths.scenario_dirs()))
+    roots = (spec.parent.resolve(), *(f.resolve() for f in api.catalog().folders()))
     if not any(scenario.is_relative_to(root) for root in roots):
         raise InputError(
             f"{where}: scenario {text!r} is outside the {kind}'s folder and the scenario folders"

@@ -198,9 +198,10 @@ def _check(args: argparse.Namespace) -> int:
 
 
 def _list(args: argparse.Namespace) -> int:
-    for name in scenarios.available():
+    catalog = api.catalog()
+    for name in scenarios.available(catalog):
         try:
-            sc = scenarios.load(name)
+            sc = scenarios.load(name, catalog)
             if args.controllers:
                 marked = [c + ("*" if c == sc.default_controller else "") for c in sc.controllers]
                 description = ", ".join(marked) or "(no controllers)"

@@ -23,7 +23,7 @@ import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 
-from cosim import __version__
+from cosim import __version__, api
 from cosim.base import plugins, progress
 from cosim.base.errors import CosimError, InputError
 from cosim.base.stop import StopToken
@@ -48,7 +48,7 @@ def _no_typo(word: str) -> None:
     import difflib
 
     try:
-        scenarios.resolve(word)
+        scenarios.resolve(word, api.catalog())
         return
     except InputError:
         pass

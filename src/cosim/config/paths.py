@@ -1,8 +1,9 @@
 """Where the engine finds named scenarios and built FMUs, and writes results.
 
 * Named scenarios: the folders of ``COSIM_SCENARIO_DIR`` (one or more, separated by
-  ``os.pathsep``), then the folders plugins register (the paper study's ``scenarios/``);
-  the first folder holding ``NAME.toml`` wins.
+  ``os.pathsep``), then the folders plugins register (the paper study's ``scenarios/``,
+  handed over in a :class:`~cosim.config.catalog.Catalog`); the first folder holding
+  ``NAME.toml`` wins.
 * Built FMUs: ``COSIM_FMU_DIR``, else ``build/fmus`` of the source checkout the engine runs
   from (where ``python build.py`` writes them), else ``build/fmus`` in the working folder
   (an installed package: ``python build.py --out DIR`` with ``COSIM_FMU_DIR=DIR``).
@@ -12,21 +13,21 @@ from __future__ import annotations
 
 import contextlib
 import os
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 
-from cosim.base import plugins
 from cosim.base.errors import InputError
 
 #: The source checkout this package runs from, if it does (``src/cosim`` in it).
 CHECKOUT = Path(__file__).resolve().parents[2]
 
 
-def scenario_dirs() -> list[Path]:
-    """The folders searched for named scenarios, in order."""
+def scenario_dirs(registered: Iterable[Path] = ()) -> list[Path]:
+    """The folders searched for named scenarios, in order: ``COSIM_SCENARIO_DIR``'s, then
+    ``registered`` (the plugins')."""
     listed = os.environ.get("COSIM_SCENARIO_DIR", "")
     mine = [Path(p) for p in listed.split(os.pathsep) if p]
-    return [*mine, *plugins.registry().scenario_folders]
+    return [*mine, *registered]
 
 
 def fmu_dir() -> Path:

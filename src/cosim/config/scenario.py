@@ -17,10 +17,11 @@ from dataclasses import replace as dataclass_replace
 from pathlib import Path
 from typing import Any
 
-from cosim.base import files, plugins
+from cosim.base import files
 from cosim.base.errors import InputError
 from cosim.config import events, inputs, integration, paths, replacing
 from cosim.config import names as names_module
+from cosim.config.catalog import Catalog
 from cosim.config.events import Event
 from cosim.config.inputs import InputTable
 from cosim.config.integration import Solver
@@ -445,7 +446,7 @@ def _file_parameter(
     return str(resolved)
 
 
-def resolve(reference: str | Path) -> Path:
+def resolve(reference: str | Path, catalog: Catalog) -> Path:
     """Path of a scenario given by name (in the scenario folders, :mod:`cosim.config.paths`) or by
     path."""
     text = str(reference)
@@ -453,30 +454,25 @@ def resolve(reference: str | Path) -> Path:
     if candidate.suffix == ".toml" or candidate.parent != Path("."):
         files.checked(candidate, "text", "scenario file")
         return candidate
-    if text in reserved():
+    if text in catalog.commands:
         raise InputError(f"{text!r} is a command, not a scenario")
     if not text.startswith("_"):
-        for folder in paths.scenario_dirs():
+        for folder in catalog.folders():
             if _is_file(folder / f"{text}.toml"):
                 return folder / f"{text}.toml"
     import difflib
 
-    names = available()
+    names = available(catalog)
     close = difflib.get_close_matches(text, names, n=1, cutoff=0.75)
     hint = f": did you mean {close[0]!r}?" if close else ""
     raise InputError(f"unknown scenario {text!r}{hint} (known: {', '.join(names) or 'none'})")
 
 
-def reserved() -> tuple[str, ...]:
-    """Names that are never scenarios: the CLI's subcommands, the engine's and plugins'."""
-    return (*plugins.ENGINE_COMMANDS, *plugins.registry().commands)
-
-
-def available() -> list[str]:
+def available(catalog: Catalog) -> list[str]:
     """Names of the scenarios in the scenario folders (files starting with ``_`` are parts
     other scenarios start from, not scenarios)."""
     names = set()
-    for folder in paths.scenario_dirs():
+    for folder in catalog.folders():
         try:
             names |= {
                 p.stem for p in folder.glob("*.toml") if not p.name.startswith("_") and p.is_file()
@@ -533,8 +529,9 @@ def _is_file(path: Path) -> bool:
 MAX_BASE_DEPTH = 4
 
 
-def _read(path: Path, digest, chain: tuple[Path, ...] = ()) -> dict:
-    """Parse ``path`` and the chain of ``base`` files it extends."""
+def _read(path: Path, digest, folders: list[Path], chain: tuple[Path, ...] = ()) -> dict:
+    """Parse ``path`` and the chain of ``base`` files it extends (found in its folder, else
+    in ``folders``)."""
     raw = files.read_bounded(path, "text", "scenario")
     digest.update(raw)
     try:
@@ -555,7 +552,7 @@ def _read(path: Path, digest, chain: tuple[Path, ...] = ()) -> dict:
     chain = (*chain, path.resolve())
     found = [
         f / name
-        for f in (path.parent, *paths.scenario_dirs())
+        for f in (path.parent, *folders)
         if _is_file(f / name) and (f / name).resolve() != path.resolve()
     ]
     if not found and (path.parent / name).resolve() == path.resolve():
@@ -573,22 +570,23 @@ def _read(path: Path, digest, chain: tuple[Path, ...] = ()) -> dict:
         raise InputError(f"{path}: base files extend each other in a cycle: {cycle}")
     if len(chain) > MAX_BASE_DEPTH:
         raise InputError(f"{path}: base files nested deeper than {MAX_BASE_DEPTH}")
-    inherited = _read(base, digest, chain)
+    inherited = _read(base, digest, folders, chain)
     for key in ("name", "description"):
         inherited.pop(key, None)
     return _merge(inherited, data)
 
 
-def load(reference: str | Path) -> Scenario:
-    """Read and validate a scenario by name or path.
+def load(reference: str | Path, catalog: Catalog) -> Scenario:
+    """Read and validate a scenario by name or path; ``catalog`` says what the plugins add
+    (:func:`cosim.api.load` passes the registry's).
 
     A file may say ``base = "other.toml"`` (in its folder, else in a scenario folder): it
     then starts from that file's content (but its name and description) and changes or adds
     tables and keys.
     """
-    path = resolve(reference)
+    path = resolve(reference, catalog)
     digest = hashlib.sha256()
-    data = _read(path, digest)
+    data = _read(path, digest, catalog.folders())
     where = str(path)
     _table(data, where, _TOP_KEYS)
     aliases = replacing.apply(data, where)
@@ -685,7 +683,7 @@ def load(reference: str | Path) -> Scenario:
     if default is not None and default not in controllers:
         raise InputError(f"{where}: default_controller {default!r} is not in controllers")
 
-    metric_options = metric_table(data.get("metrics", {}), f"{where}: metrics")
+    metric_options = metric_table(data.get("metrics", {}), f"{where}: metrics", catalog)
     scheduled = tuple(
         replacing.event(aliases, e, where)
         for e in events.parse(data.get("events", []), f"{where}: events")
@@ -717,12 +715,12 @@ def load(reference: str | Path) -> Scenario:
     )
 
 
-def metric_table(value: Any, where: str) -> dict[str, float]:
-    """A ``[metrics]`` table: options of the registered metrics (:mod:`cosim.base.plugins`),
-    each checked as the metric set declares (``positive`` or ``finite``)."""
+def metric_table(value: Any, where: str, catalog: Catalog) -> dict[str, float]:
+    """A ``[metrics]`` table: options of the registered metrics (``catalog``), each checked
+    as the metric set declares (``positive`` or ``finite``)."""
     if not value:
         return {}
-    kinds = plugins.registry().metric_options()
+    kinds = catalog.metric_options
     table = _table(value, where, set(kinds))
     return {
         key: (positive if kinds[key] == "positive" else finite)(v, f"{where}.{key}")

@@ -16,6 +16,7 @@ from cosim.base import files, scratch
 from cosim.base.archives import safe_extract
 from cosim.base.errors import InputError
 from cosim.config import events, integration
+from cosim.config.catalog import Catalog
 from cosim.config.integration import CO_SIMULATION, MODEL_EXCHANGE
 from cosim.config.names import checked, inverse
 from cosim.config.parameters import ParameterValue, finite, parameters_of, split_name, ssv_root
@@ -39,8 +40,9 @@ NS = {
 }
 
 
-def load_ssp(path: Path, workdir: Path | None = None) -> Scenario:
-    """A :class:`Scenario` from an SSP archive (extracted into ``workdir`` or a temp folder)."""
+def load_ssp(path: Path, catalog: Catalog, workdir: Path | None = None) -> Scenario:
+    """A :class:`Scenario` from an SSP archive (extracted into ``workdir`` or a temp folder);
+    ``catalog`` says which metric options its annotations may set."""
     path = Path(path)
     if not path.is_file():
         raise InputError(f"SSP archive {path} not found")
@@ -48,7 +50,7 @@ def load_ssp(path: Path, workdir: Path | None = None) -> Scenario:
     target = Path(workdir) if workdir is not None else scratch.hold("cosim-ssp-")
     try:
         safe_extract(path, target)
-        sc = _parse(path, target)
+        sc = _parse(path, target, catalog)
     except BaseException:
         if owned:
             scratch.release(target)
@@ -121,14 +123,14 @@ def _refuse_unsupported(system: ET.Element, path: Path) -> None:
         raise InputError(f"{path}: signal dictionaries are not supported")
 
 
-def _parse(path: Path, target: Path) -> Scenario:
+def _parse(path: Path, target: Path, catalog: Catalog) -> Scenario:
     try:
-        return _parse_ssd(path, target)
+        return _parse_ssd(path, target, catalog)
     except (TypeError, ValueError, AttributeError) as exc:
         raise InputError(f"{path}: SystemStructure.ssd is malformed: {exc}") from None
 
 
-def _parse_ssd(path: Path, target: Path) -> Scenario:
+def _parse_ssd(path: Path, target: Path, catalog: Catalog) -> Scenario:
     ssd = target / "SystemStructure.ssd"
     if not ssd.is_file():
         raise InputError(f"{path} has no SystemStructure.ssd")
@@ -218,6 +220,7 @@ def _parse_ssd(path: Path, target: Path) -> Scenario:
             for m in root.findall(".//cosim:MetricOption", NS)
         },
         f"{path}: metrics",
+        catalog,
     )
     scheduled = tuple(
         _event(e, f"{path}: event {i + 1}")

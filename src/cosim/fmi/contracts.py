@@ -58,7 +58,8 @@ def load(path: Path | None = None) -> Contracts:
     path = Path(path) if path is not None else paths.fmu_dir() / FILE
     if not path.exists():
         raise InputError(
-            f"contract file {path} not found: run python build.py (or give --contract FILE)"
+            f"contract file {path} not found: build the FMUs (python -m cosim build) or give "
+            "--contract FILE"
         )
     try:
         data = json.loads(files.read_text(path, "text", "contract file"))

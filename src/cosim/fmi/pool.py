@@ -87,7 +87,10 @@ def component_description(component: Component) -> ModelDescription:
     if not path.is_file():
         built_here = path.parent.resolve() == paths.fmu_dir().resolve()
         hint = (
-            ": run python build.py (with --fmi-version 3 for FMI 3.0 builds)" if built_here else ""
+            ": build them (python -m cosim build; --fmi-version 3 for FMI 3.0 builds) or set "
+            "COSIM_FMU_DIR to the folder that holds them"
+            if built_here
+            else ""
         )
         raise ResourceError(f"FMU {path} of component {component.name!r} not found{hint}")
     return model_description(path)
