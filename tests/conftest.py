@@ -200,6 +200,15 @@ def _in_process(args: list[str], cwd: Path | None, tmpdir: Path | None) -> Ran:
     return Ran(["cosim", *args], code, out.getvalue(), err.getvalue())
 
 
+def tune_ended(done, out: Path, feasible: bool) -> None:
+    """A tune of fixed seed ended as pinned: exit 0 with a feasible trial in its
+    ``trials.csv``, or exit 1 with none (the runs are deterministic, so either is certain)."""
+    import pandas as pd
+
+    assert done.returncode == (0 if feasible else 1), done.stderr
+    assert bool(pd.read_csv(out / "trials.csv")["feasible"].any()) == feasible
+
+
 def pytest_addoption(parser):
     parser.addoption(
         "--bless",

@@ -8,7 +8,7 @@ import re
 import pandas as pd
 import pytest
 from browser import rendered
-from conftest import SCENARIOS, run_cli
+from conftest import SCENARIOS, run_cli, tune_ended
 
 MC = SCENARIOS / "campaigns" / "helix-monte-carlo.toml"
 
@@ -55,7 +55,7 @@ def test_the_tune_page_marks_feasible_trials(fmu_dir, tmp_path):
         '[objective]\nmetric = "final_position_error"\n[constraints]\npeak_u_c = { max = 0.6 }\n'
     )
     done = run_cli("tune", str(spec), "--out", str(tmp_path / "o"), "--quiet")
-    assert done.returncode in (0, 1), done.stderr
+    tune_ended(done, tmp_path / "o", feasible=True)
     page = (tmp_path / "o" / "index.html").read_text()
     trials = pd.read_csv(tmp_path / "o" / "trials.csv")
     assert page.count('class="plotly-graph-div') == 1  # the objective by trial

@@ -10,7 +10,7 @@ import zipfile
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import SCENARIOS, run_cli
+from conftest import SCENARIOS, run_cli, tune_ended
 
 from auv_study.metrics import metrics
 from cosim import api, run_scenario
@@ -173,7 +173,7 @@ def test_a_reduced_paper_tune_runs_every_scenario_and_writes_a_set(fmu_dir, tmp_
         "2",
         tmpdir=tmp_path / "tmp",
     )
-    assert done.returncode in (0, 1), done.stderr  # 1: no feasible trial in two
+    tune_ended(done, out, feasible=False)  # two trials of seed 2014 meet not all eight bounds
     summary = json.loads((out / "summary.json").read_text())
     assert summary["trials"] == 2 and len(summary["constraints"]) == 8
     assert set(read_ssv(out / "best.ssv").values) == set(read_ssv(SHIPPED).values)

@@ -1,5 +1,8 @@
-"""Real time (issue 15): paced runs, late steps, step timing, the UDP stream. Timing
-asserts have generous margins: these machines are shared."""
+"""Real time: paced runs, late steps, step timing, the UDP stream.
+
+The fast tier asserts what no load can break: a paced run never ends before its time (the
+lower bounds). That it ends on time, and how late a late step is at most, depend on the
+machine's load: those upper bounds are in the slow tier, with generous margins."""
 
 from __future__ import annotations
 
@@ -36,10 +39,10 @@ def _run(path: Path, *extra: str) -> tuple[dict, str]:
     return json.loads(out.with_suffix(".json").read_text()), done.stderr
 
 
-def test_a_paced_run_keeps_to_the_wall_clock(probe_fmus, tmp_path):
+def test_a_paced_run_is_never_ahead_of_the_wall_clock(probe_fmus, tmp_path):
     sidecar, err = _run(_scenario(tmp_path, probe_fmus), "--realtime", "1")
     paced = sidecar["realtime"]
-    assert 2.0 <= paced["wall_time_s"] <= 2.5, paced
+    assert paced["wall_time_s"] >= 2.0, paced
     assert paced["steps"] == 200 and paced["factor"] == 1.0
     assert paced["achieved_factor"] == pytest.approx(2.0 / paced["wall_time_s"])
     assert set(paced["lateness_s"]) == {"p50", "p99", "p99.9", "max"}
@@ -49,17 +52,36 @@ def test_a_paced_run_keeps_to_the_wall_clock(probe_fmus, tmp_path):
     assert "200 steps in" in line and "deadline misses" in line
 
 
+@pytest.mark.slow
+def test_a_paced_run_ends_on_time(probe_fmus, tmp_path):
+    paced = _run(_scenario(tmp_path, probe_fmus), "--realtime", "1")[0]["realtime"]
+    assert 2.0 <= paced["wall_time_s"] <= 2.5, paced
+
+
+@pytest.mark.slow
 def test_a_faster_factor_takes_proportionally_less(probe_fmus, tmp_path):
     sidecar, _ = _run(_scenario(tmp_path, probe_fmus, stop=4.0), "--realtime", "4")
     assert 1.0 <= sidecar["realtime"]["wall_time_s"] <= 1.5
 
 
-def test_a_late_step_is_counted_and_its_lateness_does_not_accumulate(probe_fmus, tmp_path):
+def _late_step(probe_fmus, tmp_path) -> dict:
     """One step takes 50 ms more than its 10 ms: it and the few after it (they run at once)
-    are late, then the run is back on its deadlines and ends on time."""
+    are late, then the run is back on its deadlines."""
     path = _scenario(tmp_path, probe_fmus)
     path.write_text(path.read_text().replace("sleep_at = 100.0", "sleep_at = 0.5, sleep_s = 0.05"))
-    paced = _run(path, "--realtime", "1")[0]["realtime"]
+    return _run(path, "--realtime", "1")[0]["realtime"]
+
+
+def test_a_late_step_is_counted(probe_fmus, tmp_path):
+    paced = _late_step(probe_fmus, tmp_path)
+    assert paced["deadline_misses"] >= 1, paced
+    assert paced["lateness_s"]["max"] >= 0.035, paced
+    assert paced["wall_time_s"] >= 2.0, paced
+
+
+@pytest.mark.slow
+def test_a_late_steps_lateness_does_not_accumulate(probe_fmus, tmp_path):
+    paced = _late_step(probe_fmus, tmp_path)
     assert 1 <= paced["deadline_misses"] <= 8, paced
     assert 0.035 <= paced["lateness_s"]["max"] <= 0.2, paced
     assert 2.0 <= paced["wall_time_s"] <= 2.5, paced  # no drift: the grid stays
@@ -155,6 +177,7 @@ def test_timing_reports_each_component_and_the_chain(probe_fmus, tmp_path):
     assert bad.returncode == 2 and "no component 'nosuch'" in bad.stderr
 
 
+@pytest.mark.slow  # a wall-clock bound: how soon it ends depends on the load
 def test_an_interrupt_ends_a_slowly_paced_run_at_once(probe_fmus, tmp_path):
     """At FACTOR 0.001 one 10 ms step is held for 10 s: SIGINT still ends the run within
     about a second, with its partial result."""

@@ -18,7 +18,7 @@ import numpy as np
 import optuna
 import pandas as pd
 import pytest
-from conftest import ROOT, run_cli
+from conftest import ROOT, run_cli, tune_ended
 
 import cosim
 from cosim import api
@@ -292,7 +292,7 @@ def test_engines_give_the_serial_trials(fmu_dir, tmp_path):
         done = run_cli(
             "tune", str(spec), "--out", str(tmp_path / name), "--quiet", *extra, cwd=tmp_path
         )
-        assert done.returncode in (0, 1), done.stderr
+        tune_ended(done, tmp_path / name, feasible=True)
         tables[name] = _trials(tmp_path / name)
     assert len(tables["serial"]) == 6
     assert tables["pool"].equals(tables["serial"])
@@ -723,7 +723,7 @@ def test_constraints_scoped_to_a_scenario_and_controller(fmu_dir, tmp_path):
     )
     text = text.replace("trials = 12", "trials = 3").replace("stop_time = 5.0", "stop_time = 1.0")
     done = _tune(_spec(tmp_path, text), tmp_path / "out", cwd=tmp_path)
-    assert done.returncode in (0, 1), done.stderr
+    tune_ended(done, tmp_path / "out", feasible=True)
     trials = _trials(tmp_path / "out")
     column = "broken-line/backstepping:peak_u_c<=0.6"
     assert column in trials and len(trials) == 3
@@ -766,7 +766,7 @@ def test_scenario_controllers_and_objective_scenarios_choose_the_runs(fmu_dir, t
     assert spec.objective.takes("helix", "backstepping")
     assert not spec.objective.takes("broken-line", "hybrid")
     done = _tune(spec.path, tmp_path / "out", cwd=tmp_path)
-    assert done.returncode in (0, 1), done.stderr
+    tune_ended(done, tmp_path / "out", feasible=True)
     trials = _trials(tmp_path / "out").set_index("trial")
     k_v = float(trials.loc[0, "velocity.k_v"])
     finals = []
@@ -819,7 +819,7 @@ def test_an_objective_and_a_constraint_over_cases_are_the_worst_case(fmu_dir, tm
     text = SMALL.replace("trials = 12", "trials = 1").replace("stop_time = 5.0", "stop_time = 2.0")
     text = text.replace("[objective]", '[cases]\n"plant.x0" = { values = [0.0, 3.0] }\n[objective]')
     done = _tune(_spec(tmp_path, text), tmp_path / "out", cwd=tmp_path)
-    assert done.returncode in (0, 1), done.stderr
+    tune_ended(done, tmp_path / "out", feasible=True)
     best = json.loads((tmp_path / "out" / "summary.json").read_text())["best"]
     k_v = best["parameters"]["velocity.k_v"]
     finals, peaks = {}, {}

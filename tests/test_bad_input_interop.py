@@ -1,5 +1,6 @@
-"""Attacks on the features of issue 12 (plugins, --replace, contracts, bases, SSP refusals),
-each kept as a test: bad input is one line and exit 2, before anything is written."""
+"""Bad input to the interop features (exports, --replace, role contracts, plugins, scenario
+bases, SSP archives, run timeouts), each attack kept as a test: one line and exit 2, before
+anything is written."""
 
 from __future__ import annotations
 

@@ -1,5 +1,5 @@
-"""Attacks on the outputs added in issue 17: a Parquet run interrupted, killed or written
-twice at once, and an animation interrupted; nothing half-written stays under a name."""
+"""Parquet runs, animations and convergence studies interrupted, killed or written twice at
+once: nothing half-written stays under a name."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Optional engines name their extra, and a mistyped command is named (issue 25, item 9)."""
+"""Optional engines name their extra, and a mistyped command is named ."""
 
 from __future__ import annotations
 
