@@ -317,7 +317,7 @@ def _xcheck_arguments(parser: argparse.ArgumentParser) -> None:
 def _xcheck(args: argparse.Namespace) -> int:
     import json
 
-    from cosim.config.scenario import positive
+    from cosim.config.fields import positive
     from cosim.run import results
 
     from .xcheck import table, verdict, xcheck

@@ -37,7 +37,6 @@ import hashlib
 import itertools
 import json
 import math
-import tomllib
 from collections.abc import Iterator, Set
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -46,13 +45,12 @@ from typing import Any
 import numpy as np
 
 from cosim import api
-from cosim.base import files
 from cosim.base.errors import InputError
 from cosim.campaigns.criteria import Criterion
 from cosim.campaigns.criteria import parse as parse_criterion
-from cosim.config import paths
-from cosim.config.parameters import ParameterSet, finite
-from cosim.config.scenario import positive
+from cosim.config import fields, paths
+from cosim.config.fields import finite, positive
+from cosim.config.parameters import ParameterSet
 
 _TOP = {
     "scenario",
@@ -196,14 +194,10 @@ def check_vary(key: str, spec, where: str, keys: set[str], table: str = "vary") 
     w = f"{where}: {table}.{key}"
     if "." not in key:
         raise InputError(f"{w}: name it 'component.parameter'")
-    if not isinstance(spec, dict) or len(spec) != 1:
-        raise InputError(
-            f"{w} must be one of {{ uniform | normal | values | range | same_as = ... }}}}"
-        )
-    kind, args = next(iter(spec.items()))
+    kind, args = fields.distribution(
+        key, spec, w, "uniform | normal | values | range", keys, "varied"
+    )
     if kind == "same_as":
-        if not isinstance(args, str) or args not in keys or args == key:
-            raise InputError(f"{w}: same_as must name another varied parameter")
         return spec
     if kind not in DISTRIBUTIONS + GRIDS:
         raise InputError(f"{w}: unknown kind {kind!r}")
@@ -239,35 +233,16 @@ def scenario_reference(text: str, spec: Path, where: str, kind: str = "campaign"
     return scenario
 
 
-def read_toml(path: Path, what: str, keys: set[str]) -> dict:
-    """The table of a TOML data file whose top-level keys must be among ``keys``."""
-    text = files.read_text(path, "text", what)
-    try:
-        data = tomllib.loads(text)
-    except (tomllib.TOMLDecodeError, ValueError) as exc:
-        raise InputError(f"{path}: not valid TOML: {exc}") from None
-    except RecursionError:
-        raise InputError(f"{path}: not valid TOML: nested too deeply") from None
-    unknown = sorted(set(data) - keys)
-    if unknown:
-        raise InputError(f"{path}: unknown key {unknown[0]!r}")
-    return data
-
-
 def load(path: Path) -> Campaign:
     """Read and check a campaign file (errors name the key)."""
     path = Path(path)
-    data = read_toml(path, "campaign file", _TOP)
+    data = fields.read_toml(path, "campaign file", _TOP)
     where = str(path)
     if "scenario" not in data or not isinstance(data["scenario"], str):
         raise InputError(f'{where}: needs scenario = "name or path"')
     scenario = scenario_reference(data["scenario"], path, where)
-    runs = data.get("runs", 1)
-    if isinstance(runs, bool) or not isinstance(runs, int) or runs < 1:
-        raise InputError(f"{where}: runs must be a whole number >= 1")
-    seed = data.get("seed", 0)
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise InputError(f"{where}: seed must be a whole number >= 0")
+    runs = fields.whole(data.get("runs", 1), f"{where}: runs", 1)
+    seed = fields.whole(data.get("seed", 0), f"{where}: seed", 0)
     stop = finite(data["stop_time"], f"{where}: stop_time") if "stop_time" in data else None
     vary_raw = data.get("vary", {})
     if not isinstance(vary_raw, dict):

@@ -25,7 +25,7 @@ from typing import Any
 
 from cosim.base import plugins
 from cosim.base.errors import InputError
-from cosim.config.parameters import finite
+from cosim.config.fields import finite
 
 BOUNDS = ("max", "min")
 EVENT_KEYS = ("after_event", "event", "window")

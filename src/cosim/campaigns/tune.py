@@ -42,7 +42,8 @@ from cosim.campaigns.options import SERIAL, EngineOptions
 from cosim.campaigns.supervisor import TIMED_OUT
 from cosim.campaigns.tune_spec import TuneSpec, scenario_label
 from cosim.config import events
-from cosim.config.parameters import ParameterValue, printable, ssv_bytes
+from cosim.config.fields import printable
+from cosim.config.parameters import ParameterValue, ssv_bytes
 from cosim.fmi import fingerprint
 from cosim.fmi import versions as fmi
 from cosim.run import folders, results

@@ -50,23 +50,10 @@ from pathlib import Path
 
 from cosim.base import plugins
 from cosim.base.errors import InputError
-from cosim.campaigns.campaign import (
-    GRIDS,
-    check_vary,
-    grid,
-    read_toml,
-    run_timeout,
-    scenario_reference,
-)
-from cosim.config.parameters import (
-    ParameterSet,
-    ParameterValue,
-    checked,
-    distinct_names,
-    finite,
-    split_name,
-    values_table,
-)
+from cosim.campaigns.campaign import GRIDS, check_vary, grid, run_timeout, scenario_reference
+from cosim.config import fields
+from cosim.config.fields import finite
+from cosim.config.parameters import ParameterSet, ParameterValue, checked, split_name, values_table
 
 _TOP = {
     "scenarios",
@@ -225,35 +212,13 @@ class TuneSpec:
         return {**out, **(case or {})}
 
 
-def _whole(data: dict, key: str, default: int, where: str, low: int, high: int) -> int:
-    value = data.get(key, default)
-    if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
-        raise InputError(f"{where}: {key} must be a whole number from {low} to {high}")
-    return value
-
-
-def _choice(data: dict, key: str, default: str, allowed: tuple[str, ...], where: str) -> str:
-    value = data.get(key, default)
-    if value not in allowed:
-        raise InputError(f"{where}: {key} must be one of {', '.join(allowed)}")
-    return value
-
-
-def _names(value, where: str) -> tuple[str, ...]:
-    if not distinct_names(value):
-        raise InputError(f"{where} must be a non-empty list of distinct names")
-    return tuple(value)
-
-
 def _search(key: str, spec, where: str, keys: set[str]) -> dict:
     w = f"{where}: search.{key}"
     split_name(key, w)
-    if not isinstance(spec, dict) or len(spec) != 1:
-        raise InputError(f"{w} must be one of {{ uniform | log_uniform | values | same_as = ... }}")
-    kind, args = next(iter(spec.items()))
+    kind, args = fields.distribution(
+        key, spec, w, "uniform | log_uniform | values", keys, "searched"
+    )
     if kind == "same_as":
-        if not isinstance(args, str) or args not in keys or args == key:
-            raise InputError(f"{w}: same_as must name another searched parameter")
         return spec
     if kind in ("normal", "range"):
         raise InputError(
@@ -265,12 +230,7 @@ def _search(key: str, spec, where: str, keys: set[str]) -> dict:
         for v in args:
             if not isinstance(v, bool | str | int | float):
                 raise InputError(f"{w}: values must be numbers, true/false or text")
-        values = [
-            finite(v, w)
-            if isinstance(v, int | float) and not isinstance(v, bool)
-            else checked(v, w)
-            for v in args
-        ]
+        values = [finite(v, w) if fields.is_number(v) else checked(v, w) for v in args]
         if len(set(map(repr, values))) != len(values):
             raise InputError(f"{w}: values must be distinct")
         return {kind: values}
@@ -433,8 +393,10 @@ def _objective(
         raise InputError(f'{where}: objective needs metric = "..."')
     return Objective(
         _metric(data["metric"], f"{where}: objective.metric"),
-        _choice(data, "aggregate", "max", AGGREGATES, f"{where}: objective"),
-        _choice(data, "direction", "minimize", DIRECTIONS, f"{where}: objective"),
+        fields.choice(data.get("aggregate", "max"), f"{where}: objective: aggregate", AGGREGATES),
+        fields.choice(
+            data.get("direction", "minimize"), f"{where}: objective: direction", DIRECTIONS
+        ),
         _subset(data, "controllers", controllers, f"{where}: objective"),
         _subset(data, "scenarios", scenarios, f"{where}: objective"),
     )
@@ -447,7 +409,7 @@ def _subset(
     default: ``key``); None when ``data`` has no ``key``."""
     if key not in data:
         return None
-    names = _names(data[key], f"{where}.{key}")
+    names = fields.names(data[key], f"{where}.{key}")
     for name in names:
         if name not in known:
             raise InputError(
@@ -482,13 +444,13 @@ def load(
     """Read and check a tune spec (errors name the key); ``trials`` and ``seed`` override
     the spec's, ``parameter_sets`` (``--parameters``, ``--set``) go under the trials'."""
     path = Path(path)
-    data = read_toml(path, "tune spec", _TOP)
+    data = fields.read_toml(path, "tune spec", _TOP)
     where = str(path)
     if "scenarios" not in data:
         raise InputError(f'{where}: needs scenarios = ["name or path", ...]')
     scenarios = tuple(
         scenario_reference(s, path, where, "tune spec")
-        for s in _names(data["scenarios"], f"{where}: scenarios")
+        for s in fields.names(data["scenarios"], f"{where}: scenarios")
     )
     labels = [scenario_label(s) for s in scenarios]
     if len(set(labels)) != len(labels):
@@ -496,7 +458,9 @@ def load(
             f"{where}: scenarios must have distinct file names (constraints name them so)"
         )
     controllers: tuple[str | None, ...] = (
-        _names(data["controllers"], f"{where}: controllers") if "controllers" in data else (None,)
+        fields.names(data["controllers"], f"{where}: controllers")
+        if "controllers" in data
+        else (None,)
     )
     stop = finite(data["stop_time"], f"{where}: stop_time") if "stop_time" in data else None
     search_raw = data.get("search")
@@ -526,12 +490,12 @@ def load(
     runs = sum(len(only.get(s, controllers)) * len(cases[s]) for s in labels)
     if runs > MAX_RUNS_PER_TRIAL:
         raise InputError(f"{where}: {runs} runs per trial is more than {MAX_RUNS_PER_TRIAL}")
-    budget = _whole(data, "trials", 20, where, 1, MAX_TRIALS)
+    budget = fields.whole(data.get("trials", 20), f"{where}: trials", 1, MAX_TRIALS)
     if trials is not None:
-        budget = _whole({"trials": trials}, "trials", 0, "--trials", 1, MAX_TRIALS)
-    seed_value = _whole(data, "seed", 0, where, 0, 2**32 - 1)
+        budget = fields.whole(trials, "--trials: trials", 1, MAX_TRIALS)
+    seed_value = fields.whole(data.get("seed", 0), f"{where}: seed", 0, 2**32 - 1)
     if seed is not None:
-        seed_value = _whole({"seed": seed}, "seed", 0, "--seed", 0, 2**32 - 1)
+        seed_value = fields.whole(seed, "--seed: seed", 0, 2**32 - 1)
     content = {k: v for k, v in data.items() if k not in ("trials", "run_timeout")}
     return TuneSpec(
         path=path,
@@ -540,9 +504,13 @@ def load(
         stop_time=stop,
         trials=budget,
         seed=seed_value,
-        sampler=_choice(data, "sampler", "tpe", SAMPLERS, where),
-        startup_trials=_whole(data, "startup_trials", 10, where, 0, MAX_TRIALS),
-        parallel_trials=_whole(data, "parallel_trials", 1, where, 1, 1024),
+        sampler=fields.choice(data.get("sampler", "tpe"), f"{where}: sampler", SAMPLERS),
+        startup_trials=fields.whole(
+            data.get("startup_trials", 10), f"{where}: startup_trials", 0, MAX_TRIALS
+        ),
+        parallel_trials=fields.whole(
+            data.get("parallel_trials", 1), f"{where}: parallel_trials", 1, 1024
+        ),
         search=search,
         fixed=fixed,
         objective=_objective(data["objective"], where, controllers, tuple(labels)),

@@ -28,6 +28,7 @@ from cosim.cli.options import (
     replace_option,
     run_options,
 )
+from cosim.config import fields
 from cosim.config import scenario as scenarios
 
 
@@ -37,7 +38,7 @@ def _run(args: argparse.Namespace) -> int:
 
     label = Path(str(args.scenario)).stem
     if args.run_timeout is not None:
-        seconds = scenarios.positive(args.run_timeout, "--run-timeout")
+        seconds = fields.positive(args.run_timeout, "--run-timeout")
         process_guard.set_deadline(seconds, "--run-timeout")
     watching: list = []
     pacing = Pacing(args.realtime, args.stop_token) if args.realtime is not None else None
@@ -52,7 +53,7 @@ def _run(args: argparse.Namespace) -> int:
         result_format=args.format,
         progress=None if args.quiet else progress_bar(label),
         stop_token=args.stop_token,
-        max_output=scenarios.positive(args.max_output, "--max-output") * 2**30,
+        max_output=fields.positive(args.max_output, "--max-output") * 2**30,
         observers=watching,
     )
     for line in warnings:
@@ -160,7 +161,7 @@ def _converge(args: argparse.Namespace) -> int:
 
     names = [n.strip() for n in args.signals.split(",") if n.strip()] if args.signals else None
     if args.tol is not None:
-        scenarios.positive(args.tol, "--tol")
+        fields.positive(args.tol, "--tol")
     options = run_options(args)
     named = api.scenario_name(args.scenario)
     out = Path(os.path.abspath(args.out or Path("results") / f"{named}-converge"))

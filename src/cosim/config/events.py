@@ -29,13 +29,13 @@ applied, with its time.
 
 from __future__ import annotations
 
-import math
 import re
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
 from cosim.base.errors import InputError
+from cosim.config.fields import finite
 from cosim.config.parameters import toml_value
 
 VARIABLE_ACTIONS = ("set", "add", "scale")
@@ -152,8 +152,8 @@ def event(table: Any, where: str) -> Event:
             f"{where}: {action!r} does not act on {kind} ({target}); on {kind}: "
             f"{', '.join(allowed)}"
         )
-    at = _number(table["at"], f"{where}.at")
-    until = _number(table["until"], f"{where}.until") if "until" in table else None
+    at = finite(table["at"], f"{where}.at")
+    until = finite(table["until"], f"{where}.until") if "until" in table else None
     if until is not None and not until > at:
         raise InputError(f"{where}: until = {until!r} is not after at = {at!r}")
     raw = table[action]
@@ -161,7 +161,7 @@ def event(table: Any, where: str) -> Event:
     if action == "noise":
         if not isinstance(raw, dict) or "sd" not in raw or set(raw) - {"sd", "seed"}:
             raise InputError(f"{where}.noise must be {{ sd = number, seed = integer }}")
-        value = _number(raw["sd"], f"{where}.noise.sd")
+        value = finite(raw["sd"], f"{where}.noise.sd")
         if value < 0:
             raise InputError(f"{where}.noise.sd = {value!r} is negative")
         if "seed" in raw:
@@ -175,22 +175,10 @@ def event(table: Any, where: str) -> Event:
     elif action in ("set", "add") and isinstance(raw, int) and abs(raw) > 2**53:
         value = raw  # an Int64 or UInt64 value a float cannot hold: kept exact
     else:
-        value = _number(raw, f"{where}.{action}")
+        value = finite(raw, f"{where}.{action}")
         if action == "delay" and not value > 0:
             raise InputError(f"{where}.delay = {value!r} must be a positive time [s]")
     return Event(name, at, target, action, value, until, seed)
-
-
-def _number(value: Any, where: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise InputError(f"{where} must be a number, not {value!r}")
-    try:
-        number = float(value)
-    except OverflowError:
-        number = math.inf
-    if not math.isfinite(number):
-        raise InputError(f"{where} must be finite, not {value!r}")
-    return number
 
 
 def _seed(value: Any, where: str) -> int:

@@ -22,7 +22,7 @@ from pathlib import Path
 
 from cosim.base import files
 from cosim.base.errors import InputError
-from cosim.config.parameters import distinct_names
+from cosim.config.fields import distinct_names
 
 #: The key under which the scenario loader keeps a table's file as it was written (its
 #: ``file`` is then the resolved path, checked against the folder of the file naming it).

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from cosim.base.errors import InputError
+from cosim.config.fields import is_number
 
 CO_SIMULATION, MODEL_EXCHANGE = "co-simulation", "model-exchange"
 INTERFACES = (CO_SIMULATION, MODEL_EXCHANGE)
@@ -75,12 +76,10 @@ def solver(value: Any, where: str) -> Solver:
         )
     if method == "cvode":
         tol = value.get("relative_tolerance", RELATIVE_TOLERANCE)
-        if isinstance(tol, bool) or not isinstance(tol, int | float) or not 0 < tol < 1:
+        if not is_number(tol) or not 0 < tol < 1:
             raise InputError(f"{where}.relative_tolerance must be a number in (0, 1)")
         return Solver("cvode", float(tol))
     step = value.get("step")
-    if step is not None and (
-        isinstance(step, bool) or not isinstance(step, int | float) or not 0 < step < math.inf
-    ):
+    if step is not None and (not is_number(step) or not 0 < step < math.inf):
         raise InputError(f"{where}.step must be a positive number of seconds")
     return Solver(method, RELATIVE_TOLERANCE, None if step is None else float(step))

@@ -14,7 +14,6 @@ as a TOML value (``1.5``, ``true``, ``"text"``), and a bare word is a string.
 
 from __future__ import annotations
 
-import math
 import re
 import tomllib
 from collections.abc import Iterable, Mapping
@@ -25,6 +24,7 @@ from xml.etree import ElementTree as ET
 
 from cosim.base import files
 from cosim.base.errors import InputError
+from cosim.config.fields import finite, has_control, short_repr, valid_text
 
 ParameterValue = bool | int | float | str
 SSV = "http://ssp-standard.org/SSP1/SystemStructureParameterValues"
@@ -66,60 +66,12 @@ class ParameterSet:
 
 def split_name(key: str, where: str) -> tuple[str, str]:
     """``("component", "parameter")`` of ``"component.parameter"``."""
-    if _CONTROL.search(valid_text(key, where)):
+    if has_control(valid_text(key, where)):
         raise InputError(f"{where}: {short_repr(key)} holds a control character")
     comp, dot, param = key.partition(".")
     if not (comp and dot and param):
         raise InputError(f"{where}: {key!r} must be named 'component.parameter'")
     return comp, param
-
-
-def short_repr(value) -> str:
-    text = repr(value)
-    return text if len(text) <= 40 else f"{text[:37]}..."
-
-
-def finite(value, where: str) -> float:
-    """A finite number (not a boolean) as float; anything else an :class:`InputError`."""
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise InputError(f"{where} must be a number, not {short_repr(value)}")
-    try:
-        number = float(value)
-    except OverflowError:
-        raise InputError(f"{where} is too large: {short_repr(value)}") from None
-    if not math.isfinite(number):
-        raise InputError(f"{where} must be finite, not {short_repr(value)}")
-    return number
-
-
-def distinct_names(value: object) -> bool:
-    """Whether ``value`` is a non-empty list of distinct, non-empty strings."""
-    return (
-        isinstance(value, list)
-        and bool(value)
-        and all(isinstance(v, str) and v for v in value)
-        and len(set(value)) == len(value)
-    )
-
-
-def valid_text(value: str, where: str) -> str:
-    """A string that XML (SSV, SSD) and FMI can carry: UTF-8, no control characters."""
-    try:
-        value.encode("utf-8")
-    except UnicodeEncodeError:
-        raise InputError(f"{where}: {short_repr(value)} is not valid UTF-8 text") from None
-    if _ILLEGAL.search(value):
-        raise InputError(f"{where}: {short_repr(value)} holds a control character")
-    return value
-
-
-_CONTROL = re.compile("[\x00-\x1f\x7f]")  # not in a name: newlines and tabs neither
-_ILLEGAL = re.compile("[\x00-\x08\x0b\x0c\x0e-\x1f\x7f\ufffe\uffff]")
-
-
-def printable(value: str) -> str:
-    """``value`` with what XML cannot carry replaced by ``?`` (for descriptions)."""
-    return _ILLEGAL.sub("?", value.encode("utf-8", "replace").decode("utf-8"))
 
 
 def checked(value: ParameterValue, where: str) -> ParameterValue:

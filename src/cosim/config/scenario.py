@@ -9,8 +9,6 @@ from __future__ import annotations
 
 import hashlib
 import math
-import re
-import tomllib
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from dataclasses import replace as dataclass_replace
@@ -19,21 +17,13 @@ from typing import Any
 
 from cosim.base import files
 from cosim.base.errors import InputError
-from cosim.config import events, inputs, integration, paths, replacing
+from cosim.config import events, fields, inputs, integration, paths, replacing
 from cosim.config import names as names_module
 from cosim.config.catalog import Catalog
 from cosim.config.events import Event
 from cosim.config.inputs import InputTable
 from cosim.config.integration import Solver
-from cosim.config.parameters import (
-    ParameterSet,
-    ParameterValue,
-    finite,
-    read_ssv,
-    short_repr,
-    valid_text,
-    values_table,
-)
+from cosim.config.parameters import ParameterSet, ParameterValue, read_ssv, values_table
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
 MAX_STEPS = 1e9
@@ -155,9 +145,9 @@ class Scenario:
                 raise InputError(f"--algorithm must be one of {', '.join(ALGORITHMS)}")
             out = dataclass_replace(out, algorithm=algorithm)
         if step is not None:
-            out = dataclass_replace(out, step_size=positive(step, "--step"))
+            out = dataclass_replace(out, step_size=fields.positive(step, "--step"))
         if stop is not None:
-            out = dataclass_replace(out, stop_time=finite(stop, "--stop"))
+            out = dataclass_replace(out, stop_time=fields.finite(stop, "--stop"))
         _check_grid(out.start_time, out.stop_time, out.step_size, f"scenario {out.name}")
         return out
 
@@ -324,97 +314,18 @@ def _check_grid(start: float, stop: float, step: float, where: str) -> None:
         )
 
 
-def positive(value: Any, where: str) -> float:
-    """A finite number > 0, as float."""
-    number = finite(value, where)
-    if number <= 0.0:
-        raise InputError(f"{where} must be positive, not {value!r}")
-    return number
-
-
-def _string(value: Any, where: str) -> str:
-    if not isinstance(value, str) or not value:
-        raise InputError(f"{where} must be a non-empty string, not {value!r}")
-    return valid_text(value, where)
-
-
-_PLAIN = re.compile(r"[A-Za-z0-9][A-Za-z0-9._+-]{0,99}")
-
-
-def plain_name(value: Any, where: str) -> str:
-    """A name that is also a plain file name (results are named after scenarios and
-    controllers): letters, digits and ``. _ + -``, not starting with a dot or a dash."""
-    return _named(value, where, _PLAIN, "a plain name (letters, digits, . _ + -; no path")
-
-
-def _named(value: Any, where: str, pattern: re.Pattern, what: str) -> str:
-    """``value``, a string that ``pattern`` matches whole; else an :class:`InputError`
-    saying it must be ``what`` (its value cut short)."""
-    text = _string(value, where)
-    if not pattern.fullmatch(text):
-        raise InputError(f"{where} {short_repr(text)} must be {what}, at most 100 characters)")
-    return text
-
-
-_COMPONENT = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_+-]{0,99}")
-
-
-def component_name(value: Any, where: str) -> str:
-    """A component's name: a plain file name without a dot (its parameters are named
-    ``component.parameter``; an SSP archive keeps ``<component>.ssv``), at most 100
-    characters."""
-    return _named(
-        value, where, _COMPONENT, "a component name (letters, digits, _ + -; no dot, no path"
-    )
-
-
-def _text(value: Any, where: str) -> str:
-    if not isinstance(value, str):
-        raise InputError(f"{where} must be a string, not {value!r}")
-    return valid_text(value, where)
-
-
-def _table(value: Any, where: str, allowed: set[str] | None = None) -> dict[str, Any]:
-    if not isinstance(value, dict):
-        raise InputError(f"{where} must be a table, not {value!r}")
-    if allowed is not None:
-        unknown = sorted(set(value) - allowed)
-        if unknown:
-            raise InputError(f"{where}: unknown key {unknown[0]!r}")
-    return value
-
-
-def _strings(value: Any, where: str) -> tuple[str, ...]:
-    if not isinstance(value, list) or not value:
-        raise InputError(f"{where} must be a non-empty list of strings")
-    return tuple(_string(v, f"{where}[{i}]") for i, v in enumerate(value))
-
-
 def _parameters(value: Any, where: str) -> dict[str, ParameterValue]:
-    return values_table(_table(value, where), where)
+    return values_table(fields.table(value, where), where)
 
 
 def _resolve_files(data: dict, path: Path) -> None:
     """Each ``{ file = ... }`` parameter of one scenario file (before it is merged with
     its base) as the absolute path of that file, checked against the folder of the file
     that names it."""
-    tables: list[tuple[str, Any]] = []
-    components = data.get("components")
-    if isinstance(components, dict):
-        for name, spec in components.items():
-            if isinstance(spec, dict):
-                tables.append((f"components.{name}.parameters", spec.get("parameters")))
-    controllers = data.get("controllers")
-    if isinstance(controllers, dict):
-        for ctrl, overrides in controllers.items():
-            if isinstance(overrides, dict):
-                tables += [(f"controllers.{ctrl}.{c}", t) for c, t in overrides.items()]
-    for where, table in tables:
-        if not isinstance(table, dict):
-            continue
-        for key, item in table.items():
+    for where, values in _parameter_tables(data):
+        for key, item in values.items():
             if isinstance(item, dict) and set(item) == {"file"}:
-                table[key] = _file_parameter(item["file"], f"{path}: {where}.{key}", path.parent)
+                values[key] = _file_parameter(item["file"], f"{path}: {where}.{key}", path.parent)
     feeds = data.get("inputs")
     for i, spec in enumerate(feeds if isinstance(feeds, list) else []):
         if isinstance(spec, dict) and isinstance(spec.get("file"), str) and spec["file"]:
@@ -424,13 +335,32 @@ def _resolve_files(data: dict, path: Path) -> None:
             )
 
 
+def _parameter_tables(data: dict) -> list[tuple[str, dict]]:
+    """The parameter tables of a scenario file not yet checked, with their keys: each
+    component's ``parameters`` and each controller's tables (what is no table is left to
+    :func:`load` to refuse)."""
+    components, controllers = data.get("components"), data.get("controllers")
+    found = [
+        (f"components.{name}.parameters", spec.get("parameters"))
+        for name, spec in (components.items() if isinstance(components, dict) else ())
+        if isinstance(spec, dict)
+    ]
+    found += [
+        (f"controllers.{ctrl}.{c}", values)
+        for ctrl, overrides in (controllers.items() if isinstance(controllers, dict) else ())
+        if isinstance(overrides, dict)
+        for c, values in overrides.items()
+    ]
+    return [(where, values) for where, values in found if isinstance(values, dict)]
+
+
 def _file_parameter(
     value: Any, where: str, base: Path, instead: str = "--set COMPONENT.PARAMETER=PATH"
 ) -> str:
     """A parameter written ``{ file = "tables/line.csv" }``: a file below the scenario's
     folder (like its FMUs), passed to the FMU as an absolute path. A plain string is text,
     passed as it is; files from elsewhere are given on the command line (``--set``)."""
-    text = _string(value, f"{where}.file")
+    text = fields.string(value, f"{where}.file")
     path = Path(text) if Path(text).is_absolute() else base / text
     try:
         resolved = path.resolve()
@@ -486,7 +416,7 @@ def _fmu_path(value: Any, where: str, base: Path) -> Path:
     """An FMU by name (in the build folder) or by path, below the scenario's own folder or
     the build folder: a scenario file never points elsewhere (FMUs from elsewhere are given
     on the command line, ``--replace``)."""
-    text = _string(value, where)
+    text = fields.string(value, where)
     if not (text.endswith(".fmu") or "/" in text):
         return paths.fmu_dir() / f"{text}.fmu"
     path = Path(text)
@@ -535,21 +465,29 @@ def _read(path: Path, digest, folders: list[Path], chain: tuple[Path, ...] = ())
     raw = files.read_bounded(path, "text", "scenario")
     digest.update(raw)
     try:
-        data = tomllib.loads(raw.decode("utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError, ValueError) as exc:
+        source = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
         raise InputError(f"{path}: not valid TOML: {exc}") from None
-    except RecursionError:
-        raise InputError(f"{path}: not valid TOML: nested too deeply") from None
+    data = fields.parse_toml(source, path)
     _resolve_files(data, path)
     if "base" not in data:
         return data
-    name = data.pop("base")
+    chain = (*chain, path.resolve())
+    inherited = _read(_base_of(path, data.pop("base"), folders, chain), digest, folders, chain)
+    for key in ("name", "description"):
+        inherited.pop(key, None)
+    return _merge(inherited, data)
+
+
+def _base_of(path: Path, name: Any, folders: list[Path], chain: tuple[Path, ...]) -> Path:
+    """The file ``base = name`` of ``path`` names: in its folder, else the first of
+    ``folders`` that has it; never ``path`` itself, a link out of its folder, a file of the
+    ``chain`` read so far, or one more than :data:`MAX_BASE_DEPTH` deep."""
     if not isinstance(name, str) or Path(name).name != name or not name.endswith(".toml"):
         raise InputError(
             f"{path}: base must be the name of a .toml file (in the same folder "
             "or a scenario folder)"
         )
-    chain = (*chain, path.resolve())
     found = [
         f / name
         for f in (path.parent, *folders)
@@ -570,10 +508,7 @@ def _read(path: Path, digest, folders: list[Path], chain: tuple[Path, ...] = ())
         raise InputError(f"{path}: base files extend each other in a cycle: {cycle}")
     if len(chain) > MAX_BASE_DEPTH:
         raise InputError(f"{path}: base files nested deeper than {MAX_BASE_DEPTH}")
-    inherited = _read(base, digest, folders, chain)
-    for key in ("name", "description"):
-        inherited.pop(key, None)
-    return _merge(inherited, data)
+    return base
 
 
 def load(reference: str | Path, catalog: Catalog) -> Scenario:
@@ -588,101 +523,24 @@ def load(reference: str | Path, catalog: Catalog) -> Scenario:
     digest = hashlib.sha256()
     data = _read(path, digest, catalog.folders())
     where = str(path)
-    _table(data, where, _TOP_KEYS)
+    fields.table(data, where, _TOP_KEYS)
     aliases = replacing.apply(data, where)
-    for key in ("stop_time", "step_size", "components"):
-        if key not in data:
-            raise InputError(f"{where}: missing key {key!r}")
-    name = plain_name(data.get("name", path.stem), f"{where}: name")
-    start = finite(data.get("start_time", 0.0), f"{where}: start_time")
-    stop = finite(data["stop_time"], f"{where}: stop_time")
-    step = positive(data["step_size"], f"{where}: step_size")
-    _check_grid(start, stop, step, where)
-    algorithm = data.get("algorithm", "gauss-seidel")
-    if algorithm not in ALGORITHMS:
-        raise InputError(f"{where}: algorithm must be one of {', '.join(ALGORITHMS)}")
-
-    components: dict[str, Component] = {}
-    for cname, spec in _table(data["components"], f"{where}: components").items():
-        cwhere = f"{where}: components.{component_name(cname, f'{where}: component name')}"
-        spec = _table(spec, cwhere, _COMPONENT_KEYS)
-        if "fmu" not in spec:
-            raise InputError(f"{cwhere}: missing key 'fmu'")
-        if cname in (PARAMETER_SET_KEY, events.PREFIX):
-            raise InputError(f"{cwhere}: {cname!r} is a reserved name")
-        params = _parameters(spec.get("parameters", {}), f"{cwhere}.parameters")
-        role = _string(spec["role"], f"{cwhere}.role") if "role" in spec else None
-        components[cname] = Component(
-            cname,
-            _fmu_path(spec["fmu"], f"{cwhere}.fmu", path.parent),
-            params,
-            origin=dict.fromkeys(params, "scenario"),
-            role=role,
-            interface=(
-                integration.interface(spec["interface"], f"{cwhere}.interface")
-                if "interface" in spec
-                else None
-            ),
-            solver=integration.solver(spec.get("solver", {}), f"{cwhere}.solver"),
-            **_names(spec.get("names"), f"{cwhere}.names", path.parent, digest),
-        )
-    if not components:
-        raise InputError(f"{where}: no components")
-    order = _strings(data["order"], f"{where}: order") if "order" in data else tuple(components)
-    if sorted(order) != sorted(components):
-        raise InputError(f"{where}: order must list every component exactly once")
-
-    connections = []
-    if not isinstance(data.get("connections", []), list):
-        raise InputError(f"{where}: connections must be an array of tables")
-    for i, spec in enumerate(data.get("connections", [])):
-        cw = f"{where}: connections[{i}]"
-        spec = _table(spec, cw, _CONNECTION_KEYS)
-        for key in ("from", "to", "variables"):
-            if key not in spec:
-                raise InputError(f"{cw}: missing key {key!r}")
-        src, dst = _string(spec["from"], f"{cw}.from"), _string(spec["to"], f"{cw}.to")
-        for comp in (src, dst):
-            if comp not in components:
-                raise InputError(f"{cw}: unknown component {comp!r}")
-        out_vars = _strings(spec["variables"], f"{cw}.variables")
-        in_vars = _strings(spec.get("to_variables", list(out_vars)), f"{cw}.to_variables")
-        if len(in_vars) != len(out_vars):
-            raise InputError(f"{cw}: to_variables must be as long as variables")
-        connections += [Connection(src, a, dst, b) for a, b in zip(out_vars, in_vars)]
-    targets = [(c.target, c.target_var) for c in connections]
-    for t in targets:
-        if targets.count(t) > 1:
-            raise InputError(f"{where}: input {t[0]}.{t[1]} is connected twice")
-
-    record = _strings(data["record"], f"{where}: record") if "record" in data else ()
-    for item in record:
-        comp, _, _var = item.partition(".")
-        if comp not in components or not _var:
-            raise InputError(f"{where}: record entry {item!r} must be 'component.variable'")
-
-    controllers: dict[str, dict[str, dict[str, ParameterValue]]] = {}
-    controller_sets: dict[str, tuple[ParameterSet, ...]] = {}
-    for ctrl, overrides in _table(data.get("controllers", {}), f"{where}: controllers").items():
-        cw = f"{where}: controllers.{plain_name(ctrl, f'{where}: controller name')}"
-        controllers[ctrl] = {}
-        overrides = dict(_table(overrides, cw))
-        if PARAMETER_SET_KEY in overrides:
-            controller_sets[ctrl] = _controller_sets(
-                overrides.pop(PARAMETER_SET_KEY),
-                f"{cw}.{PARAMETER_SET_KEY}",
-                path.parent,
-                ctrl,
-                digest,
-            )
-        for comp, params in overrides.items():
-            if comp not in components:
-                raise InputError(f"{cw}: unknown component {comp!r}")
-            controllers[ctrl][comp] = _parameters(params, f"{cw}.{comp}")
+    fields.required(data, ("stop_time", "step_size", "components"), where)
+    name = fields.plain_name(data.get("name", path.stem), f"{where}: name")
+    start, stop, step = _time_grid(data, where)
+    algorithm = fields.choice(
+        data.get("algorithm", "gauss-seidel"), f"{where}: algorithm", ALGORITHMS
+    )
+    components = _components(data["components"], where, path.parent, digest)
+    order = _order(data, components, where)
+    connections = _connections(data.get("connections", []), components, where)
+    record = _record(data, components, where)
+    controllers, controller_sets = _controllers(
+        data.get("controllers", {}), components, where, path.parent, digest
+    )
     default = data.get("default_controller")
     if default is not None and default not in controllers:
         raise InputError(f"{where}: default_controller {default!r} is not in controllers")
-
     metric_options = metric_table(data.get("metrics", {}), f"{where}: metrics", catalog)
     scheduled = tuple(
         replacing.event(aliases, e, where)
@@ -692,18 +550,17 @@ def load(reference: str | Path, catalog: Catalog) -> Scenario:
         replacing.table(aliases, t) for t in inputs.from_scenario(data.get("inputs", []), where)
     )
     _check_feeds(tables, set(components), where)
-
     return Scenario(
         name=name,
         path=path,
         sha256=digest.hexdigest(),
-        description=_text(data.get("description", ""), f"{where}: description"),
+        description=fields.text(data.get("description", ""), f"{where}: description"),
         start_time=start,
         stop_time=stop,
         step_size=step,
         algorithm=algorithm,
         components=tuple(components[n] for n in order),
-        connections=tuple(connections),
+        connections=connections,
         record=record,
         controllers=controllers,
         default_controller=default,
@@ -715,15 +572,136 @@ def load(reference: str | Path, catalog: Catalog) -> Scenario:
     )
 
 
+def _time_grid(data: dict, where: str) -> tuple[float, float, float]:
+    """Start, stop and step of a scenario's table, on a grid float64 can represent."""
+    start = fields.finite(data.get("start_time", 0.0), f"{where}: start_time")
+    stop = fields.finite(data["stop_time"], f"{where}: stop_time")
+    step = fields.positive(data["step_size"], f"{where}: step_size")
+    _check_grid(start, stop, step, where)
+    return start, stop, step
+
+
+def _components(value: Any, where: str, base: Path, digest) -> dict[str, Component]:
+    """The ``[components]`` table, by name (at least one)."""
+    components = {
+        name: _component(name, spec, where, base, digest)
+        for name, spec in fields.table(value, f"{where}: components").items()
+    }
+    if not components:
+        raise InputError(f"{where}: no components")
+    return components
+
+
+def _component(name: Any, spec: Any, where: str, base: Path, digest) -> Component:
+    """One component's table (FMU paths and names files below ``base``)."""
+    cwhere = f"{where}: components.{fields.component_name(name, f'{where}: component name')}"
+    spec = fields.table(spec, cwhere, _COMPONENT_KEYS)
+    fields.required(spec, ("fmu",), cwhere)
+    if name in (PARAMETER_SET_KEY, events.PREFIX):
+        raise InputError(f"{cwhere}: {name!r} is a reserved name")
+    params = _parameters(spec.get("parameters", {}), f"{cwhere}.parameters")
+    role = fields.string(spec["role"], f"{cwhere}.role") if "role" in spec else None
+    interface = spec.get("interface")
+    return Component(
+        name,
+        _fmu_path(spec["fmu"], f"{cwhere}.fmu", base),
+        params,
+        origin=dict.fromkeys(params, "scenario"),
+        role=role,
+        interface=None
+        if interface is None
+        else integration.interface(interface, f"{cwhere}.interface"),
+        solver=integration.solver(spec.get("solver", {}), f"{cwhere}.solver"),
+        **_names(spec.get("names"), f"{cwhere}.names", base, digest),
+    )
+
+
+def _order(data: dict, components: Mapping[str, Component], where: str) -> tuple[str, ...]:
+    """The stepping order: ``order`` (every component once), else the table's."""
+    if "order" not in data:
+        return tuple(components)
+    order = fields.strings(data["order"], f"{where}: order")
+    if sorted(order) != sorted(components):
+        raise InputError(f"{where}: order must list every component exactly once")
+    return order
+
+
+def _connections(
+    value: Any, components: Mapping[str, Component], where: str
+) -> tuple[Connection, ...]:
+    """The ``[[connections]]``, one per variable; no input is connected twice."""
+    if not isinstance(value, list):
+        raise InputError(f"{where}: connections must be an array of tables")
+    connections = [
+        c
+        for i, spec in enumerate(value)
+        for c in _connection(spec, components, f"{where}: connections[{i}]")
+    ]
+    targets = [(c.target, c.target_var) for c in connections]
+    twice = next((t for t in targets if targets.count(t) > 1), None)
+    if twice is not None:
+        raise InputError(f"{where}: input {twice[0]}.{twice[1]} is connected twice")
+    return tuple(connections)
+
+
+def _connection(spec: Any, components: Mapping[str, Component], cw: str) -> list[Connection]:
+    """One ``[[connections]]`` table: ``variables`` of ``from`` feed ``to_variables`` of
+    ``to`` (the same names unless given)."""
+    spec = fields.table(spec, cw, _CONNECTION_KEYS)
+    fields.required(spec, ("from", "to", "variables"), cw)
+    src, dst = fields.string(spec["from"], f"{cw}.from"), fields.string(spec["to"], f"{cw}.to")
+    unknown = next((c for c in (src, dst) if c not in components), None)
+    if unknown is not None:
+        raise InputError(f"{cw}: unknown component {unknown!r}")
+    out_vars = fields.strings(spec["variables"], f"{cw}.variables")
+    in_vars = fields.strings(spec.get("to_variables", list(out_vars)), f"{cw}.to_variables")
+    if len(in_vars) != len(out_vars):
+        raise InputError(f"{cw}: to_variables must be as long as variables")
+    return [Connection(src, a, dst, b) for a, b in zip(out_vars, in_vars)]
+
+
+def _record(data: dict, components: Mapping[str, Component], where: str) -> tuple[str, ...]:
+    """The ``record`` list: ``component.variable`` entries of known components."""
+    record = fields.strings(data["record"], f"{where}: record") if "record" in data else ()
+    for item in record:
+        comp, _, variable = item.partition(".")
+        if comp not in components or not variable:
+            raise InputError(f"{where}: record entry {item!r} must be 'component.variable'")
+    return record
+
+
+def _controllers(
+    value: Any, components: Mapping[str, Component], where: str, base: Path, digest
+) -> tuple[dict[str, dict[str, dict[str, ParameterValue]]], dict[str, tuple[ParameterSet, ...]]]:
+    """The ``[controllers]``: each one's parameters by component, and its parameter sets."""
+    controllers: dict[str, dict[str, dict[str, ParameterValue]]] = {}
+    controller_sets: dict[str, tuple[ParameterSet, ...]] = {}
+    for ctrl, overrides in fields.table(value, f"{where}: controllers").items():
+        cw = f"{where}: controllers.{fields.plain_name(ctrl, f'{where}: controller name')}"
+        overrides = dict(fields.table(overrides, cw))
+        if PARAMETER_SET_KEY in overrides:
+            key = f"{cw}.{PARAMETER_SET_KEY}"
+            controller_sets[ctrl] = _controller_sets(
+                overrides.pop(PARAMETER_SET_KEY), key, base, ctrl, digest
+            )
+        unknown = next((c for c in overrides if c not in components), None)
+        if unknown is not None:
+            raise InputError(f"{cw}: unknown component {unknown!r}")
+        controllers[ctrl] = {
+            comp: _parameters(params, f"{cw}.{comp}") for comp, params in overrides.items()
+        }
+    return controllers, controller_sets
+
+
 def metric_table(value: Any, where: str, catalog: Catalog) -> dict[str, float]:
     """A ``[metrics]`` table: options of the registered metrics (``catalog``), each checked
     as the metric set declares (``positive`` or ``finite``)."""
     if not value:
         return {}
     kinds = catalog.metric_options
-    table = _table(value, where, set(kinds))
+    table = fields.table(value, where, set(kinds))
     return {
-        key: (positive if kinds[key] == "positive" else finite)(v, f"{where}.{key}")
+        key: (fields.positive if kinds[key] == "positive" else fields.finite)(v, f"{where}.{key}")
         for key, v in table.items()
     }
 

@@ -17,19 +17,11 @@ from cosim.base.archives import safe_extract
 from cosim.base.errors import InputError
 from cosim.config import events, integration
 from cosim.config.catalog import Catalog
+from cosim.config.fields import component_name, finite, plain_name, positive
 from cosim.config.integration import CO_SIMULATION, MODEL_EXCHANGE
 from cosim.config.names import checked, inverse
-from cosim.config.parameters import ParameterValue, finite, parameters_of, split_name, ssv_root
-from cosim.config.scenario import (
-    ALGORITHMS,
-    Component,
-    Connection,
-    Scenario,
-    component_name,
-    metric_table,
-    plain_name,
-    positive,
-)
+from cosim.config.parameters import ParameterValue, parameters_of, split_name, ssv_root
+from cosim.config.scenario import ALGORITHMS, Component, Connection, Scenario, metric_table
 
 NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",

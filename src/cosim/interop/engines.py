@@ -30,6 +30,7 @@ from cosim.api import prepare
 from cosim.base import scratch
 from cosim.base.errors import InputError, SimulationError
 from cosim.config import paths
+from cosim.config.fields import is_number
 from cosim.config.names import renamed, theirs
 from cosim.config.options import RunOptions, merged
 from cosim.config.scenario import Scenario
@@ -220,9 +221,7 @@ def run_ecos(scenario, options: RunOptions | None = None, **keywords: Any) -> pd
             target = theirs(by_name[conn.target].names, conn.target_var)
             ss.make_real_connection(f"{conn.source}::{source}", f"{conn.target}::{target}")
         params = {
-            f"{c.name}::{theirs(c.names, k)}": (
-                float(v) if isinstance(v, int | float) and not isinstance(v, bool) else v
-            )
+            f"{c.name}::{theirs(c.names, k)}": (float(v) if is_number(v) else v)
             for c in sc.components
             for k, v in c.parameters.items()
         }

@@ -13,6 +13,7 @@ from fmpy.model_description import ScalarVariable
 from cosim.base import memory
 from cosim.base.errors import InputError
 from cosim.config.events import CONNECTION, Event
+from cosim.config.fields import is_number
 from cosim.config.inputs import InputTable
 from cosim.config.names import renamed
 from cosim.config.parameters import ParameterValue
@@ -33,7 +34,7 @@ def coerce_value(var: ScalarVariable, value: Any, where: str) -> ParameterValue:
     """``value`` as the variable's type, or an :class:`InputError` saying ``where``."""
     type_ = kind(var)
     if type_ in ("Real", "Float32"):
-        if isinstance(value, bool) or not isinstance(value, int | float):
+        if not is_number(value):
             raise InputError(f"{where} is {var.type}: give a number, not {value!r}")
         if type_ == "Float32" and not abs(float(value)) <= FLOAT32_MAX:
             raise InputError(f"{where} is a Float32: {value!r} is beyond ±{FLOAT32_MAX:g}")

@@ -15,6 +15,7 @@ import numpy as np
 
 from cosim.base import scratch
 from cosim.base.errors import InputError, SimulationError
+from cosim.config.fields import is_number
 
 
 @dataclass
@@ -180,9 +181,7 @@ def _numeric_where_possible(table: Any) -> Any:
     out = table.copy()
     for name in out.columns:
         column = out[name]
-        if column.dtype == object and all(
-            v is None or (isinstance(v, int | float) and not isinstance(v, bool)) for v in column
-        ):
+        if column.dtype == object and all(v is None or is_number(v) for v in column):
             out[name] = pd.to_numeric(column).astype(float)
     return out
 
