@@ -35,7 +35,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from cosim.base.errors import InputError
-from cosim.config.fields import finite
+from cosim.config.fields import finite, required
 from cosim.config.parameters import toml_value
 
 VARIABLE_ACTIONS = ("set", "add", "scale")
@@ -122,21 +122,34 @@ def event(table: Any, where: str) -> Event:
             f"{where}: unknown key {unknown[0]!r} (keys: {', '.join(KEYS)} and one action of "
             f"{', '.join(ACTIONS)})"
         )
-    for key in ("name", "at", "target"):
-        if key not in table:
-            raise InputError(f"{where}: missing key {key!r}")
+    required(table, ("name", "at", "target"), where)
     name = table["name"]
     if not isinstance(name, str) or not _NAME.fullmatch(name):
         raise InputError(f"{where}.name must be a plain name (letters, digits, _ . + -)")
     where = f"event {name!r}"
+    action = _action(table, where)
+    target = _target(table["target"], action, where)
+    at = finite(table["at"], f"{where}.at")
+    until = finite(table["until"], f"{where}.until") if "until" in table else None
+    if until is not None and not until > at:
+        raise InputError(f"{where}: until = {until!r} is not after at = {at!r}")
+    value, seed = _value(action, table[action], where)
+    return Event(name, at, target, action, value, until, seed)
+
+
+def _action(table: dict, where: str) -> str:
+    """The one action key of an event table."""
     actions = [k for k in table if k in ACTIONS]
     if len(actions) != 1:
         raise InputError(
             f"{where} must have exactly one action of {', '.join(ACTIONS)} "
             f"(it has {', '.join(actions) or 'none'})"
         )
-    action = actions[0]
-    target = table["target"]
+    return actions[0]
+
+
+def _target(target: Any, action: str, where: str) -> str:
+    """An event's target, a variable or a connection that ``action`` acts on."""
     if not isinstance(target, str) or not (
         CONNECTION.match(target) or _VARIABLE.match(target.strip())
     ):
@@ -152,33 +165,35 @@ def event(table: Any, where: str) -> Event:
             f"{where}: {action!r} does not act on {kind} ({target}); on {kind}: "
             f"{', '.join(allowed)}"
         )
-    at = finite(table["at"], f"{where}.at")
-    until = finite(table["until"], f"{where}.until") if "until" in table else None
-    if until is not None and not until > at:
-        raise InputError(f"{where}: until = {until!r} is not after at = {at!r}")
-    raw = table[action]
-    seed = None
+    return target
+
+
+def _value(action: str, raw: Any, where: str) -> tuple[float | int | bool, int | None]:
+    """The action's value and, for ``noise``, its seed (see :class:`Event`)."""
     if action == "noise":
-        if not isinstance(raw, dict) or "sd" not in raw or set(raw) - {"sd", "seed"}:
-            raise InputError(f"{where}.noise must be {{ sd = number, seed = integer }}")
-        value = finite(raw["sd"], f"{where}.noise.sd")
-        if value < 0:
-            raise InputError(f"{where}.noise.sd = {value!r} is negative")
-        if "seed" in raw:
-            seed = _seed(raw["seed"], f"{where}.noise.seed")
-    elif action == "hold":
+        return _noise(raw, where)
+    if action == "hold":
         if raw is not True:
             raise InputError(f"{where}.hold must be true")
-        value = 0.0
-    elif action == "set" and isinstance(raw, bool):  # a Boolean input or parameter
-        value = raw
-    elif action in ("set", "add") and isinstance(raw, int) and abs(raw) > 2**53:
-        value = raw  # an Int64 or UInt64 value a float cannot hold: kept exact
-    else:
-        value = finite(raw, f"{where}.{action}")
-        if action == "delay" and not value > 0:
-            raise InputError(f"{where}.delay = {value!r} must be a positive time [s]")
-    return Event(name, at, target, action, value, until, seed)
+        return 0.0, None
+    if action == "set" and isinstance(raw, bool):  # a Boolean input or parameter
+        return raw, None
+    if action in ("set", "add") and isinstance(raw, int) and abs(raw) > 2**53:
+        return raw, None  # an Int64 or UInt64 value a float cannot hold: kept exact
+    value = finite(raw, f"{where}.{action}")
+    if action == "delay" and not value > 0:
+        raise InputError(f"{where}.delay = {value!r} must be a positive time [s]")
+    return value, None
+
+
+def _noise(raw: Any, where: str) -> tuple[float, int | None]:
+    """``noise = { sd = number, seed = integer }``: its sd (>= 0) and seed (None: 0)."""
+    if not isinstance(raw, dict) or "sd" not in raw or set(raw) - {"sd", "seed"}:
+        raise InputError(f"{where}.noise must be {{ sd = number, seed = integer }}")
+    value = finite(raw["sd"], f"{where}.noise.sd")
+    if value < 0:
+        raise InputError(f"{where}.noise.sd = {value!r} is negative")
+    return value, _seed(raw["seed"], f"{where}.noise.seed") if "seed" in raw else None
 
 
 def _seed(value: Any, where: str) -> int:

@@ -65,64 +65,13 @@ class InputTable:
 def read_table(path: Path, to: tuple[str, ...], where: str, layer: str, source: str) -> InputTable:
     """Read and check the input table at ``path`` (``where`` starts every message)."""
     raw = files.read_bounded(path, "text", f"{where}: input table")
-    try:
-        text = raw.decode("utf-8-sig")
-    except UnicodeDecodeError:
-        raise InputError(f"{where}: input table {source} is not UTF-8 text") from None
-    try:
-        lines = list(csv.reader(io.StringIO(text, newline="")))
-    except csv.Error as exc:
-        raise InputError(f"{where}: input table {source} is not CSV: {exc}") from None
-    lines = [[cell.strip() for cell in line] for line in lines if line]
-    if not lines:
-        raise InputError(f"{where}: input table {source} is empty")
-    header = [name.strip('"') for name in lines[0]]
-    if header[0] != "time":
-        raise InputError(f"{where}: input table {source}: the first column must be 'time'")
-    if len(header) < 2:
-        raise InputError(f"{where}: input table {source} has no column besides time")
-    if len(header) > MAX_COLUMNS:
-        raise InputError(
-            f"{where}: input table {source} has {len(header)} columns, more than {MAX_COLUMNS}"
-        )
-    seen: set[str] = set()
-    for name in header:
-        if not name or name in seen:
-            raise InputError(f"{where}: input table {source}: column {name!r} is empty or twice")
-        seen.add(name)
+    what = f"{where}: input table {source}"
+    lines = _lines(raw, what)
+    header = _header(lines[0], what)
     rows = lines[1:]
     if not rows:
-        raise InputError(f"{where}: input table {source} has no rows")
-    previous = -math.inf
-    for n, row in enumerate(rows, start=2):
-        if len(row) != len(header):
-            raise InputError(
-                f"{where}: input table {source}, line {n}: {len(row)} cells, "
-                f"the header has {len(header)}"
-            )
-        for name, cell in zip(header, row):
-            if cell.lower().lstrip("+-") in ("nan", "inf", "infinity"):
-                raise InputError(f"{where}: input table {source}, line {n}: {name} is {cell}")
-        try:
-            t = float(row[0])
-        except ValueError:
-            raise InputError(
-                f"{where}: input table {source}, line {n}: time {row[0]!r} is not a number"
-            ) from None
-        if not math.isfinite(t):
-            raise InputError(f"{where}: input table {source}, line {n}: time {row[0]} is infinite")
-        if t < previous:
-            raise InputError(
-                f"{where}: input table {source}, line {n}: time {t!r} is before the row "
-                f"above ({previous!r}); times must not decrease"
-            )
-        previous = t
-    first, last = float(rows[0][0]), float(rows[-1][0])
-    if not math.isfinite(last - first):
-        raise InputError(
-            f"{where}: input table {source}: its times span {first!r} to {last!r}, too far "
-            "apart to interpolate"
-        )
+        raise InputError(f"{what} has no rows")
+    _check_rows(rows, header, what)
     return InputTable(
         source=source,
         path=path.resolve(),
@@ -132,6 +81,76 @@ def read_table(path: Path, to: tuple[str, ...], where: str, layer: str, source: 
         sha256=hashlib.sha256(raw).hexdigest(),
         layer=layer,
     )
+
+
+def _lines(raw: bytes, what: str) -> list[list[str]]:
+    """The non-empty CSV lines of a table's bytes (UTF-8, a BOM allowed), cells stripped."""
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError:
+        raise InputError(f"{what} is not UTF-8 text") from None
+    try:
+        lines = list(csv.reader(io.StringIO(text, newline="")))
+    except csv.Error as exc:
+        raise InputError(f"{what} is not CSV: {exc}") from None
+    lines = [[cell.strip() for cell in line] for line in lines if line]
+    if not lines:
+        raise InputError(f"{what} is empty")
+    return lines
+
+
+def _header(line: list[str], what: str) -> list[str]:
+    """A table's header: ``time``, then at least one and at most :data:`MAX_COLUMNS` - 1
+    distinct, non-empty column names."""
+    header = [name.strip('"') for name in line]
+    if header[0] != "time":
+        raise InputError(f"{what}: the first column must be 'time'")
+    if len(header) < 2:
+        raise InputError(f"{what} has no column besides time")
+    if len(header) > MAX_COLUMNS:
+        raise InputError(f"{what} has {len(header)} columns, more than {MAX_COLUMNS}")
+    twice = next((n for i, n in enumerate(header) if not n or n in header[:i]), None)
+    if twice is not None:
+        raise InputError(f"{what}: column {twice!r} is empty or twice")
+    return header
+
+
+def _check_rows(rows: list[list[str]], header: list[str], what: str) -> None:
+    """Every row as wide as the header, with no NaN or infinity, at finite times that never
+    decrease and span less than a float can hold."""
+    previous = -math.inf
+    for n, row in enumerate(rows, start=2):
+        if len(row) != len(header):
+            raise InputError(f"{what}, line {n}: {len(row)} cells, the header has {len(header)}")
+        bad = next((i for i, c in enumerate(row) if c.lower().lstrip("+-") in _NOT_FINITE), None)
+        if bad is not None:
+            raise InputError(f"{what}, line {n}: {header[bad]} is {row[bad]}")
+        t = _time(row[0], f"{what}, line {n}")
+        if t < previous:
+            raise InputError(
+                f"{what}, line {n}: time {t!r} is before the row above ({previous!r}); "
+                "times must not decrease"
+            )
+        previous = t
+    first, last = float(rows[0][0]), float(rows[-1][0])
+    if not math.isfinite(last - first):
+        raise InputError(
+            f"{what}: its times span {first!r} to {last!r}, too far apart to interpolate"
+        )
+
+
+_NOT_FINITE = ("nan", "inf", "infinity")
+
+
+def _time(cell: str, where: str) -> float:
+    """A row's time: a finite number."""
+    try:
+        t = float(cell)
+    except ValueError:
+        raise InputError(f"{where}: time {cell!r} is not a number") from None
+    if not math.isfinite(t):
+        raise InputError(f"{where}: time {cell} is infinite")
+    return t
 
 
 def components_of(value: object, where: str) -> tuple[str, ...]:

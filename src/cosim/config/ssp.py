@@ -123,77 +123,18 @@ def _parse(path: Path, target: Path, catalog: Catalog) -> Scenario:
 
 
 def _parse_ssd(path: Path, target: Path, catalog: Catalog) -> Scenario:
-    ssd = target / "SystemStructure.ssd"
-    if not ssd.is_file():
-        raise InputError(f"{path} has no SystemStructure.ssd")
-    data = files.read_bounded(ssd, "text", f"{path}: SystemStructure.ssd")
-    try:
-        root = ET.fromstring(data)
-    except ET.ParseError as exc:
-        raise InputError(f"{path}: SystemStructure.ssd is not valid XML: {exc}") from None
+    root = _root(path, target)
     system = root.find("ssd:System", NS)
     if system is None:
         raise InputError(f"{path}: SystemStructure.ssd has no System")
     _refuse_unsupported(system, path)
-    components: list[Component] = []
-    for element in system.findall("ssd:Elements/ssd:Component", NS):
-        if not element.get("name"):
-            raise InputError(f"{path}: a component has no name")
-        name = component_name(element.get("name"), f"{path}: component name")
-        fmu = (target / element.get("source", "")).resolve()
-        if target.resolve() not in fmu.parents:
-            raise InputError(f"{path}: component {name!r} source is outside the archive")
-        if any(c.name == name for c in components):
-            raise InputError(f"{path}: two components are called {name!r}")
-        params = _bound(element, path, target, f"{path}: component {name!r}")
-        components.append(Component(name, fmu, params, origin=dict.fromkeys(params, "scenario")))
+    components = _components(system, path, target)
     names = {c.name for c in components}
-    for key, value in _bound(system, path, target, f"{path}: system").items():
-        comp, param = split_name(key, f"{path}: system parameter binding")
-        if comp not in names:
-            raise InputError(f"{path}: system parameter {key!r} names no component")
-        components = [
-            c.updated({param: value}, "scenario") if c.name == comp else c for c in components
-        ]
-    connections = []
-    for c in system.findall("ssd:Connections/ssd:Connection", NS):
-        if any(child.tag.endswith("Transformation") for child in c):
-            raise InputError(
-                f"{path}: connection {c.get('startElement')}."
-                f"{c.get('startConnector')}: transformations are not supported"
-            )
-        conn = Connection(
-            c.get("startElement") or "",
-            c.get("startConnector") or "",
-            c.get("endElement") or "",
-            c.get("endConnector") or "",
-        )
-        if conn.source not in names or conn.target not in names:
-            raise InputError(f"{path}: connection {conn} names an unknown component")
-        connections.append(conn)
-    experiment = root.find("ssd:DefaultExperiment", NS)
-    start = float(experiment.get("startTime", 0.0)) if experiment is not None else 0.0
-    stop_text = experiment.get("stopTime") if experiment is not None else None
-    stop = float(stop_text) if stop_text else None
-    step = root.find(".//osp:FixedStepAlgorithm", NS)
-    if stop is None or step is None:
-        raise InputError(
-            f"{path}: needs a DefaultExperiment stopTime and an OSP FixedStepAlgorithm baseStepSize"
-        )
+    connections = _connections(system, names, path)
+    start, stop, step = _experiment(root, path)
     master = root.find(".//cosim:Master", NS)
-    record = tuple(r.get("variable") or "" for r in root.findall(".//cosim:Record", NS))
-    for item in record:
-        comp, _, var = item.partition(".")
-        if comp not in names or not var:
-            raise InputError(
-                f"{path}: record entry {item!r} must be 'component.variable' "
-                "of a component of the system"
-            )
-    roles = {r.get("component"): r.get("role") or None for r in root.findall(".//cosim:Role", NS)}
-    unknown = sorted(str(c) for c in roles if c not in names)
-    if unknown:
-        raise InputError(f"{path}: a role is given to {unknown[0]!r}, no component of the system")
-    components = [replace(c, role=roles.get(c.name)) for c in components]
+    record = _record(root, names, path)
+    components = _with_roles(root, components, names, path)
     components = _carried_files(root, components, target, path)
     components = _how_run(root, system, components, path)
     by_name = {c.name: c for c in components}
@@ -218,9 +159,11 @@ def _parse_ssd(path: Path, target: Path, catalog: Catalog) -> Scenario:
         _event(e, f"{path}: event {i + 1}")
         for i, e in enumerate(root.findall(".//cosim:Event", NS))
     )
-    algorithm = master.get("algorithm", "gauss-seidel") if master is not None else "gauss-seidel"
+    settings: dict[str, str] = dict(master.attrib) if master is not None else {}
+    algorithm = settings.get("algorithm", "gauss-seidel")
     if algorithm not in ALGORITHMS:
         raise InputError(f"{path}: algorithm {algorithm!r} must be one of {', '.join(ALGORITHMS)}")
+    controller = settings.get("controller")
     sc = Scenario(
         name=plain_name(system.get("name") or path.stem, f"{path}: system name"),
         path=path,
@@ -228,19 +171,113 @@ def _parse_ssd(path: Path, target: Path, catalog: Catalog) -> Scenario:
         description=system.get("description", ""),
         start_time=finite(start, f"{path}: startTime"),
         stop_time=finite(stop, f"{path}: stopTime"),
-        step_size=positive(float(step.get("baseStepSize", "nan")), f"{path}: baseStepSize"),
+        step_size=positive(step, f"{path}: baseStepSize"),
         algorithm=algorithm,
         components=tuple(components),
         connections=tuple(connections),
         record=record,
         controllers={},
         default_controller=None,
-        controller=plain_name(master.get("controller"), f"{path}: controller")
-        if master is not None and master.get("controller")
-        else None,
+        controller=plain_name(controller, f"{path}: controller") if controller else None,
         metric_options=metric_options,
     ).with_events(scheduled)
     return sc.with_options()  # checks the time grid
+
+
+def _root(path: Path, target: Path) -> ET.Element:
+    """The root of the extracted archive's ``SystemStructure.ssd`` (read with a bound)."""
+    ssd = target / "SystemStructure.ssd"
+    if not ssd.is_file():
+        raise InputError(f"{path} has no SystemStructure.ssd")
+    data = files.read_bounded(ssd, "text", f"{path}: SystemStructure.ssd")
+    try:
+        return ET.fromstring(data)
+    except ET.ParseError as exc:
+        raise InputError(f"{path}: SystemStructure.ssd is not valid XML: {exc}") from None
+
+
+def _components(system: ET.Element, path: Path, target: Path) -> list[Component]:
+    """The system's components (FMUs inside the archive, names unique) with the values
+    their own and the system's parameter bindings give them."""
+    components: list[Component] = []
+    for element in system.findall("ssd:Elements/ssd:Component", NS):
+        if not element.get("name"):
+            raise InputError(f"{path}: a component has no name")
+        name = component_name(element.get("name"), f"{path}: component name")
+        fmu = (target / element.get("source", "")).resolve()
+        if target.resolve() not in fmu.parents:
+            raise InputError(f"{path}: component {name!r} source is outside the archive")
+        if any(c.name == name for c in components):
+            raise InputError(f"{path}: two components are called {name!r}")
+        params = _bound(element, path, target, f"{path}: component {name!r}")
+        components.append(Component(name, fmu, params, origin=dict.fromkeys(params, "scenario")))
+    names = {c.name for c in components}
+    for key, value in _bound(system, path, target, f"{path}: system").items():
+        comp, param = split_name(key, f"{path}: system parameter binding")
+        if comp not in names:
+            raise InputError(f"{path}: system parameter {key!r} names no component")
+        components = [
+            c.updated({param: value}, "scenario") if c.name == comp else c for c in components
+        ]
+    return components
+
+
+def _connections(system: ET.Element, names: set[str], path: Path) -> list[Connection]:
+    """The system's connections, as the SSD names the variables (no transformations)."""
+    connections = []
+    for c in system.findall("ssd:Connections/ssd:Connection", NS):
+        if any(child.tag.endswith("Transformation") for child in c):
+            raise InputError(
+                f"{path}: connection {c.get('startElement')}."
+                f"{c.get('startConnector')}: transformations are not supported"
+            )
+        conn = Connection(
+            c.get("startElement") or "",
+            c.get("startConnector") or "",
+            c.get("endElement") or "",
+            c.get("endConnector") or "",
+        )
+        if conn.source not in names or conn.target not in names:
+            raise InputError(f"{path}: connection {conn} names an unknown component")
+        connections.append(conn)
+    return connections
+
+
+def _experiment(root: ET.Element, path: Path) -> tuple[float, float, float]:
+    """Start, stop and step of the ``DefaultExperiment`` and the OSP algorithm."""
+    experiment = root.find("ssd:DefaultExperiment", NS)
+    start = float(experiment.get("startTime", 0.0)) if experiment is not None else 0.0
+    stop_text = experiment.get("stopTime") if experiment is not None else None
+    step = root.find(".//osp:FixedStepAlgorithm", NS)
+    if not stop_text or step is None:
+        raise InputError(
+            f"{path}: needs a DefaultExperiment stopTime and an OSP FixedStepAlgorithm baseStepSize"
+        )
+    return start, float(stop_text), float(step.get("baseStepSize", "nan"))
+
+
+def _record(root: ET.Element, names: set[str], path: Path) -> tuple[str, ...]:
+    """The recorded columns the annotation lists, each of a component of the system."""
+    record = tuple(r.get("variable") or "" for r in root.findall(".//cosim:Record", NS))
+    for item in record:
+        comp, _, var = item.partition(".")
+        if comp not in names or not var:
+            raise InputError(
+                f"{path}: record entry {item!r} must be 'component.variable' "
+                "of a component of the system"
+            )
+    return record
+
+
+def _with_roles(
+    root: ET.Element, components: list[Component], names: set[str], path: Path
+) -> list[Component]:
+    """The components with the roles the annotation gives them."""
+    roles = {r.get("component"): r.get("role") or None for r in root.findall(".//cosim:Role", NS)}
+    unknown = sorted(str(c) for c in roles if c not in names)
+    if unknown:
+        raise InputError(f"{path}: a role is given to {unknown[0]!r}, no component of the system")
+    return [replace(c, role=roles.get(c.name)) for c in components]
 
 
 def _ours(comp: Component, fmu_name: str) -> str:

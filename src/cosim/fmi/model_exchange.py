@@ -91,10 +91,21 @@ class _Tables:
 _SILENT: list[ctypes.c_void_p] = []
 
 
-def _cvode_class() -> type:
-    """FMPy's CVode solver, made to stop on a failed FMU call instead of printing it
-    (ctypes ignores exceptions in callbacks), and able to stop at a given time."""
-    from fmpy.sundials import CVodeSolver
+@dataclass(frozen=True)
+class _Sundials:
+    """The SUNDIALS functions our CVode calls besides FMPy's, with their ctypes signatures."""
+
+    set_stop: Any  # CVodeSetStopTime
+    set_logger: Any  # SUNContext_SetLogger
+    destroy_vector: Any
+    destroy_matrix: Any
+    free_solver: Any
+    free_context: Any
+
+
+def _sundials() -> _Sundials:
+    """The functions of FMPy's SUNDIALS libraries our CVode needs, declared; the first call
+    also makes the one logger that writes nowhere (one open file), for every solver."""
     from fmpy.sundials.libraries import sundials_core, sundials_cvode
 
     set_stop = sundials_cvode.CVodeSetStopTime
@@ -102,7 +113,7 @@ def _cvode_class() -> type:
     create, set_logger = sundials_core.SUNLogger_Create, sundials_core.SUNContext_SetLogger
     create.argtypes = [ctypes.c_int, ctypes.c_int, ctypes.POINTER(ctypes.c_void_p)]
     set_logger.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
-    if not _SILENT:  # one logger that writes nowhere (one open file), for every solver
+    if not _SILENT:
         logger = ctypes.c_void_p()
         if create(0, 0, ctypes.byref(logger)) == 0:
             for level in ("Error", "Warning"):
@@ -110,74 +121,87 @@ def _cvode_class() -> type:
                 setter.argtypes = [ctypes.c_void_p, ctypes.c_char_p]
                 setter(logger, os.devnull.encode())
             _SILENT.append(logger)
-
     free = [sundials_core.N_VDestroy, sundials_core.SUNMatDestroy, sundials_core.SUNLinSolFree]
     for function in free:
         function.argtypes = [ctypes.c_void_p]
     free_context = sundials_core.SUNContext_Free
     free_context.argtypes = [ctypes.POINTER(ctypes.c_void_p)]
+    return _Sundials(set_stop, set_logger, free[0], free[1], free[2], free_context)
 
-    class Cvode(CVodeSolver):
-        failure: BaseException | None = None
 
-        def __init__(self, **arguments):
-            super().__init__(**arguments)
-            # SUNDIALS prints its errors on stderr and its warnings on stdout (where the
-            # command prints its result's path); the run says them in one line instead
-            # (the error handler FMPy pushed keeps the message)
-            if _SILENT:
-                set_logger(self.sunctx, _SILENT[0])
+def _cvode_class() -> type:
+    """FMPy's CVode solver, made to stop on a failed FMU call instead of printing it
+    (ctypes ignores exceptions in callbacks), and able to stop at a given time."""
+    from fmpy.sundials import CVodeSolver
 
-        def f(self, t, y, ydot, user_data):
-            try:
-                return super().f(t, y, ydot, user_data)
-            except BaseException as exc:  # noqa: BLE001 - kept, raised after CVode returns
-                self.failure = self.failure or exc
-                return -1  # unrecoverable: CVode returns at once
+    return type("Cvode", (_Guarded, CVodeSolver), {"library": _sundials()})
 
-        def g(self, t, y, gout, user_data):
-            try:
-                return super().g(t, y, gout, user_data)
-            except BaseException as exc:  # noqa: BLE001
-                self.failure = self.failure or exc
-                return -1
 
-        def __del__(self):
-            """FMPy frees CVode's memory only: the vectors, the matrix, the linear solver
-            and the context too (a campaign makes one solver per run)."""
-            destroy_vector, destroy_matrix, free_solver = free
-            if hasattr(self, "cvode_mem"):  # a solver that failed to start has less
-                super().__del__()
-            for name, function in (
-                ("x", destroy_vector),
-                ("abstol", destroy_vector),
-                ("LS", free_solver),
-                ("A", destroy_matrix),
-            ):
-                if getattr(self, name, None):
-                    function(getattr(self, name))
-            if getattr(self, "sunctx", None):
-                free_context(ctypes.byref(ctypes.c_void_p(self.sunctx.value)))
+class _Guarded:
+    """What our CVode adds to FMPy's ``CVodeSolver``, which :func:`_cvode_class` mixes it
+    into (``super()`` is that solver): a failed FMU call kept and raised after CVode
+    returns, a stop time, silence, and every SUNDIALS object freed."""
 
-        def stop_at(self, time: float) -> None:
-            set_stop(self.cvode_mem, time)
+    failure: BaseException | None = None
+    library: _Sundials
+    cvode_mem: Any  # FMPy's, once started
 
-        def step(self, t, t_next):
-            self.failure = None
-            try:
-                result = super().step(t, t_next)
-            except RuntimeError:
-                if self.failure is None:
-                    code, _where, _file, message = self.error_info or (0, "", "", "")
-                    said = " ".join(str(message).split()) or "no message"
-                    raise IntegrationFailed(f"CVode failed (flag {code}): {said}") from None
-            if self.failure is not None:
-                if isinstance(self.failure, FMICallException):
-                    raise self.failure
-                raise IntegrationFailed(f"CVode failed: {self.failure}")
-            return result
+    def __init__(self, **arguments):
+        super().__init__(**arguments)
+        # SUNDIALS prints its errors on stderr and its warnings on stdout (where the
+        # command prints its result's path); the run says them in one line instead
+        # (the error handler FMPy pushed keeps the message)
+        if _SILENT:
+            self.library.set_logger(self.sunctx, _SILENT[0])
 
-    return Cvode
+    def f(self, t, y, ydot, user_data):
+        try:
+            return super().f(t, y, ydot, user_data)
+        except BaseException as exc:  # noqa: BLE001 - kept, raised after CVode returns
+            self.failure = self.failure or exc
+            return -1  # unrecoverable: CVode returns at once
+
+    def g(self, t, y, gout, user_data):
+        try:
+            return super().g(t, y, gout, user_data)
+        except BaseException as exc:  # noqa: BLE001
+            self.failure = self.failure or exc
+            return -1
+
+    def __del__(self):
+        """FMPy frees CVode's memory only: the vectors, the matrix, the linear solver
+        and the context too (a campaign makes one solver per run)."""
+        library = self.library
+        if hasattr(self, "cvode_mem"):  # a solver that failed to start has less
+            super().__del__()
+        for name, function in (
+            ("x", library.destroy_vector),
+            ("abstol", library.destroy_vector),
+            ("LS", library.free_solver),
+            ("A", library.destroy_matrix),
+        ):
+            if getattr(self, name, None):
+                function(getattr(self, name))
+        if getattr(self, "sunctx", None):
+            library.free_context(ctypes.byref(ctypes.c_void_p(self.sunctx.value)))
+
+    def stop_at(self, time: float) -> None:
+        self.library.set_stop(self.cvode_mem, time)
+
+    def step(self, t, t_next):
+        self.failure = None
+        try:
+            result = super().step(t, t_next)
+        except RuntimeError:
+            if self.failure is None:
+                code, _where, _file, message = self.error_info or (0, "", "", "")
+                said = " ".join(str(message).split()) or "no message"
+                raise IntegrationFailed(f"CVode failed (flag {code}): {said}") from None
+        if self.failure is not None:
+            if isinstance(self.failure, FMICallException):
+                raise self.failure
+            raise IntegrationFailed(f"CVode failed: {self.failure}")
+        return result
 
 
 class FixedStep:

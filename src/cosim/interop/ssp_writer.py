@@ -21,10 +21,11 @@ from __future__ import annotations
 
 from xml.etree import ElementTree as ET
 
+from cosim.config.events import Event
 from cosim.config.integration import MODEL_EXCHANGE, Solver
 from cosim.config.names import theirs
 from cosim.config.parameters import ParameterValue
-from cosim.config.scenario import Scenario
+from cosim.config.scenario import Component, Scenario
 from cosim.config.ssp import NS
 from cosim.fmi.versions import kind
 from cosim.run.checks import model_variables, typed_parameters
@@ -57,34 +58,7 @@ def system_structure(
     system = _sub(root, "ssd", "System", name=sc.name, description=sc.description)
     elements = _sub(system, "ssd", "Elements")
     for comp in sc.components:
-        element = _sub(
-            elements,
-            "ssd",
-            "Component",
-            name=comp.name,
-            type="application/x-fmu-sharedlibrary",
-            source=f"resources/{comp.fmu.name}",
-            **({"implementation": "ModelExchange"} if comp.interface == MODEL_EXCHANGE else {}),
-        )
-        connectors = _sub(element, "ssd", "Connectors")
-        for v in model_variables(comp).values():  # the FMU's own names: SSP tools read them
-            type_ = kind(v)  # SSP 1.0 has FMI 2.0's types: FMI 3.0's Float64 is Real
-            if v.causality in ("input", "output", "parameter") and type_ in (
-                "Real",
-                "Boolean",
-                "String",
-            ):
-                connector = _sub(
-                    connectors,
-                    "ssd",
-                    "Connector",
-                    name=theirs(comp.names, v.name),
-                    kind=v.causality,
-                )
-                _sub(connector, "ssc", type_)
-        if applied.get(comp.name):
-            bindings = _sub(element, "ssd", "ParameterBindings")
-            _sub(bindings, "ssd", "ParameterBinding", source=parameter_file(comp.name))
+        _component(elements, comp, bool(applied.get(comp.name)))
     connections = _sub(system, "ssd", "Connections")
     by_name = {comp.name: comp for comp in sc.components}
     for c in sc.connections:
@@ -105,9 +79,43 @@ def system_structure(
     _sub(
         _sub(osp, "osp", "Algorithm"), "osp", "FixedStepAlgorithm", baseStepSize=repr(sc.step_size)
     )
-    ours = _sub(annotations, "ssc", "Annotation", type="com.auv-cosim")
+    _annotation(_sub(annotations, "ssc", "Annotation", type="com.auv-cosim"), sc, files)
+    ET.indent(root)
+    return root
+
+
+#: The variable types SSP 1.0 connectors carry (FMI 2.0's: FMI 3.0's Float64 is Real).
+_CONNECTED = ("Real", "Boolean", "String")
+
+
+def _component(elements: ET.Element, comp: Component, bound: bool) -> None:
+    """A component's element: its FMU, its connectors under the FMU's own names (SSP
+    tools read them) and, if ``bound``, the binding of its parameter file."""
+    element = _sub(
+        elements,
+        "ssd",
+        "Component",
+        name=comp.name,
+        type="application/x-fmu-sharedlibrary",
+        source=f"resources/{comp.fmu.name}",
+        **({"implementation": "ModelExchange"} if comp.interface == MODEL_EXCHANGE else {}),
+    )
+    connectors = _sub(element, "ssd", "Connectors")
+    for v in model_variables(comp).values():
+        if v.causality in ("input", "output", "parameter") and kind(v) in _CONNECTED:
+            name = theirs(comp.names, v.name)
+            connector = _sub(connectors, "ssd", "Connector", name=name, kind=v.causality)
+            _sub(connector, "ssc", kind(v))
+    if bound:
+        bindings = _sub(element, "ssd", "ParameterBindings")
+        _sub(bindings, "ssd", "ParameterBinding", source=parameter_file(comp.name))
+
+
+def _annotation(ours: ET.Element, sc: Scenario, files: tuple[tuple[str, str], ...]) -> None:
+    """Our annotation (one ``cosim:Master``, as an ``ssc:Annotation`` holds one element in
+    SSP 1.0): what our loader reads back and other tools ignore (export warns of events)."""
     master = _sub(ours, "cosim", "Master", algorithm=sc.algorithm, controller=sc.controller or "")
-    for item in sc.record:  # inside Master: an ssc:Annotation holds one element (SSP 1.0)
+    for item in sc.record:
         _sub(master, "cosim", "Record", variable=item)
     for comp in sc.components:
         if comp.role:
@@ -117,33 +125,32 @@ def system_structure(
     for component, parameter in files:  # relative to the archive: our loader resolves it
         _sub(master, "cosim", "File", component=component, parameter=parameter)
     for comp in sc.components:  # the scenario's names of the FMU's variables, and solvers
-        for ours, fmu_name in comp.names.items():
-            _sub(master, "cosim", "Name", component=comp.name, name=ours, variable=fmu_name)
+        for name, fmu_name in comp.names.items():
+            _sub(master, "cosim", "Name", component=comp.name, name=name, variable=fmu_name)
         if comp.interface == MODEL_EXCHANGE or comp.solver != Solver():
-            settings = {
-                k: repr(v)
-                for k, v in comp.solver.describe().items()
-                if k != "method" and v is not None
-            }
-            _sub(
-                master,
-                "cosim",
-                "Solver",
-                component=comp.name,
-                method=comp.solver.method,
-                **settings,
-            )
-    for e in sc.events:  # cosim.config.events; other tools ignore them (export warns)
-        attrib = {"name": e.name, "at": repr(e.at), "target": e.target, "action": e.action}
-        if e.until is not None:
-            attrib["until"] = repr(e.until)
-        if e.action != "hold":
-            attrib["value"] = repr(e.value)
-        if e.seed is not None:
-            attrib["seed"] = str(e.seed)
-        _sub(master, "cosim", "Event", **attrib)
-    ET.indent(root)
-    return root
+            _solver(master, comp)
+    for e in sc.events:  # cosim.config.events
+        _sub(master, "cosim", "Event", **_event_attributes(e))
+
+
+def _solver(master: ET.Element, comp: Component) -> None:
+    """A Model Exchange component's solver and its settings."""
+    settings = {
+        k: repr(v) for k, v in comp.solver.describe().items() if k != "method" and v is not None
+    }
+    _sub(master, "cosim", "Solver", component=comp.name, method=comp.solver.method, **settings)
+
+
+def _event_attributes(e: Event) -> dict[str, str]:
+    """An event as the attributes of its ``cosim:Event``."""
+    attrib = {"name": e.name, "at": repr(e.at), "target": e.target, "action": e.action}
+    if e.until is not None:
+        attrib["until"] = repr(e.until)
+    if e.action != "hold":
+        attrib["value"] = repr(e.value)
+    if e.seed is not None:
+        attrib["seed"] = str(e.seed)
+    return attrib
 
 
 def parameter_file(component: str) -> str:
