@@ -74,8 +74,6 @@ def test_resume_runs_only_what_is_missing(fmu_dir, tmp_path):
         f'scenario = "{SCENARIOS / "helix-controller.toml"}"',
     )
     path = tmp_path / "mc.toml"
-    # a criterion taken after 20 s could judge no run of 5 s: refused, so not asked
-    text = text.replace("rms_position_error_after = { max = 0.05 }\n", "")
     path.write_text("stop_time = 5.0\n" + text)
     out = tmp_path / "out"
     assert run_cli("sweep", str(path), "--out", str(out), "--runs", "2").returncode == 0

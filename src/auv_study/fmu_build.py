@@ -434,6 +434,7 @@ def roles_table(document: dict | None = None) -> str:
 
 
 DOCS = CHECKOUT / "docs"
+README = CHECKOUT / "README.md"
 DROP_IN = DOCS / "drop-in.md"
 DROP_IN_START = "<!-- controller-table:start -->"
 DROP_IN_END = "<!-- controller-table:end -->"
@@ -486,7 +487,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
         type=Path,
         metavar="FILE",
         help="write the variable tables (Markdown) to FILE, refresh the roles table of "
-        "docs/contract.md and the controller's table in docs/drop-in.md (a checkout's), and stop",
+        "docs/contract.md, the controller's table in docs/drop-in.md and the commands of "
+        "README.md (a checkout's), and stop",
     )
     parser.add_argument(
         "--script", type=Path, help="build only this wrapper script (e.g. a plant variant)"
@@ -505,7 +507,13 @@ def run(args: argparse.Namespace) -> int:
         roles = DOCS / "contract.md"
         _refresh(roles, ROLES_START, ROLES_END, roles_table(document))
         _refresh(DROP_IN, DROP_IN_START, DROP_IN_END, controller_table(document))
-        print(f"wrote {args.interface}, the roles table of {roles} and the table of {DROP_IN}")
+        from cosim.cli.program import COMMANDS_END, COMMANDS_START, command_table
+
+        _refresh(README, COMMANDS_START, COMMANDS_END, command_table())
+        print(
+            f"wrote {args.interface}, the roles table of {roles}, the table of {DROP_IN} and "
+            f"the commands of {README}"
+        )
         return 0
     if args.script or args.model_id:
         if not (args.script and args.model_id):

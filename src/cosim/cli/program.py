@@ -42,6 +42,21 @@ def commands() -> tuple[str, ...]:
     return (*ENGINE_COMMANDS, *plugins.registry().commands)
 
 
+#: The README's table of the commands lies between these lines (``build.py --interface``
+#: refreshes it from :func:`command_table`; a test keeps it so).
+COMMANDS_START = "<!-- commands:start -->"
+COMMANDS_END = "<!-- commands:end -->"
+
+
+def command_table() -> str:
+    """A Markdown table of every subcommand (the engine's, then the plugins') with its help
+    line, from the same :class:`~cosim.base.plugins.Command` records as the parser."""
+    rows = [f"| `{c.name}` | {c.help} |" for c in (*ENGINE, *plugins.registry().commands.values())]
+    return "\n".join(
+        [COMMANDS_START, "| command | what it does |", "|---|---|", *rows, COMMANDS_END]
+    )
+
+
 def _no_typo(word: str) -> None:
     """A first word that is no scenario but close to a command is a typo of that command
     (``rnu helix``): an :class:`InputError` that says so, rather than running ``rnu``."""
