@@ -5,8 +5,8 @@
   handed over in a :class:`~cosim.config.catalog.Catalog`); the first folder holding
   ``NAME.toml`` wins.
 * Built FMUs: ``COSIM_FMU_DIR``, else ``build/fmus`` of the source checkout the engine runs
-  from (where ``python build.py`` writes them), else ``build/fmus`` in the working folder
-  (an installed package: ``python build.py --out DIR`` with ``COSIM_FMU_DIR=DIR``).
+  from, else ``build/fmus`` in the working folder (an installed package); the FMU build
+  (``python -m cosim build``, ``python build.py``) writes where this says.
 """
 
 from __future__ import annotations
