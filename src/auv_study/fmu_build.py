@@ -20,7 +20,7 @@ says 3, so the kit maps the same ``Var`` rows to pythonfmu3 (:mod:`auv_fmu.fmi3`
 
 Usage: ``python -m cosim build [--out DIR] [--fmi-version 2|3]`` (default: where the
 engine looks, :func:`cosim.config.paths.fmu_dir`: ``$COSIM_FMU_DIR``, else ``build/fmus``
-of the checkout or of the working folder; FMI 3.0: ``fmus3`` beside it); a variant of one
+of the checkout or of the working folder; FMI 3.0: ``build/fmus3`` there); a variant of one
 FMU (say, a plant with other dynamics, importing ``auv`` and ``auv_fmu`` like the scripts
 in ``fmus/``): ``python -m cosim build --script my_plant.py --model-id AUVPlant --out
 variants/``
@@ -144,7 +144,7 @@ def _file_of(name: str) -> Path:
     """The source file of the bundled module ``name`` (one :func:`_imports` found)."""
     path = _module_file(name)
     if path is None:
-        raise SystemExit(f"build.py: module {name} is not in {SOURCE}")
+        raise SystemExit(f"build: module {name} is not in {SOURCE}")
     return path
 
 
@@ -214,7 +214,7 @@ def add_units(fmu: Path, variables, units: dict[str, dict[str, int]]) -> None:
     missing = [u for u in used if u not in units]
     if missing:
         raise SystemExit(
-            f"build.py: unit(s) {', '.join(missing)} missing from auv_fmu.variables.UNITS"
+            f"build: unit(s) {', '.join(missing)} missing from auv_fmu.variables.UNITS"
         )
     definitions = ET.Element("UnitDefinitions")
     for name in used:
@@ -249,7 +249,7 @@ def build_fmu(script: Path, model_id: str, out: Path, version: int = 2) -> Path:
     FmuBuilder = builder.FmuBuilder  # noqa: N806 (the builders' class)
     if not FmuBuilder.has_binary():  # e.g. an FMU's bundled pythonfmu shadows the real one
         raise SystemExit(
-            f"build.py: {builder.__name__} at {FmuBuilder.__module__} has no binaries; "
+            f"build: {builder.__name__} at {FmuBuilder.__module__} has no binaries; "
             "build in a fresh process"
         )
     with tempfile.TemporaryDirectory(prefix="auv-cosim-build-") as tmp:
@@ -286,7 +286,7 @@ def check_fmi3(fmu: Path) -> Path:
         root = ET.fromstring(archive.read("modelDescription.xml"))
     cs = root.find("CoSimulation")
     if root.get("fmiVersion") != "3.0" or cs is None or cs.get("canGetAndSetFMUState") != "true":
-        raise SystemExit(f"build.py: {fmu} is not the FMI 3.0 co-simulation FMU expected")
+        raise SystemExit(f"build: {fmu} is not the FMI 3.0 co-simulation FMU expected")
     return fmu
 
 
@@ -335,7 +335,7 @@ def contract(scripts: dict[str, Path] | None = None) -> dict:
         by_name = {v["name"]: v for v in fmus[role.model]["variables"]}
         missing = [n for n in (*role.required, *role.optional) if n not in by_name]
         if missing:
-            raise SystemExit(f"build.py: role {role.name}: {role.model} has no {missing[0]}")
+            raise SystemExit(f"build: role {role.name}: {role.model} has no {missing[0]}")
         roles[role.name] = {
             "model": role.model,
             **{
@@ -538,5 +538,5 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return run(parser.parse_args(argv))
     except InputError as exc:
-        print(f"build.py: {exc}", file=sys.stderr)
+        print(f"build: {exc}", file=sys.stderr)
         return 2

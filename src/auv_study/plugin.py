@@ -348,7 +348,7 @@ def _build(args: argparse.Namespace) -> int:
 COMMANDS = (
     Command(
         "build",
-        "build the FMUs (into build/fmus, or $COSIM_FMU_DIR) from the installed wrappers",
+        "build the FMUs (into build/fmus, or $COSIM_FMU_DIR) from the package's wrappers",
         "Build the study's FMUs (the paper's five, the controller as one FMU, the plant "
         "variants) with pythonfmu into --out (default: where the engine looks for them: "
         "$COSIM_FMU_DIR, else build/fmus), and contracts.json beside them; --fmi-version 3 "

@@ -12,6 +12,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
+from types import MappingProxyType
 
 from cosim.config import paths
 
@@ -29,6 +30,10 @@ class Catalog:
     scenario_folders: tuple[Path, ...] = ()
     commands: tuple[str, ...] = ()
     metric_options: Mapping[str, str] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        # read-only, as the rest (a copy: the caller's dict may change)
+        object.__setattr__(self, "metric_options", MappingProxyType(dict(self.metric_options)))
 
     def folders(self) -> list[Path]:
         """The folders searched for named scenarios, in order (:mod:`cosim.config.paths`)."""

@@ -109,9 +109,11 @@ def _header(line: list[str], what: str) -> list[str]:
         raise InputError(f"{what} has no column besides time")
     if len(header) > MAX_COLUMNS:
         raise InputError(f"{what} has {len(header)} columns, more than {MAX_COLUMNS}")
-    twice = next((n for i, n in enumerate(header) if not n or n in header[:i]), None)
-    if twice is not None:
-        raise InputError(f"{what}: column {twice!r} is empty or twice")
+    seen: set[str] = set()
+    for name in header:
+        if not name or name in seen:
+            raise InputError(f"{what}: column {name!r} is empty or twice")
+        seen.add(name)
     return header
 
 

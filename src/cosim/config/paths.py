@@ -19,7 +19,7 @@ from pathlib import Path
 from cosim.base.errors import InputError
 
 #: The source checkout this package runs from, if it does (``src/cosim`` in it).
-CHECKOUT = Path(__file__).resolve().parents[2]
+CHECKOUT = Path(__file__).resolve().parents[3]
 
 
 def scenario_dirs(registered: Iterable[Path] = ()) -> list[Path]:
