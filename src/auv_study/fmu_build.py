@@ -33,7 +33,9 @@ import ast
 import hashlib
 import importlib.util
 import json
+import os
 import re
+import shutil
 import sys
 import tempfile
 import zipfile
@@ -41,6 +43,7 @@ from pathlib import Path
 from xml.etree import ElementTree as ET
 
 import auv
+from cosim.base import files
 from cosim.base.errors import InputError
 from cosim.config import paths
 
@@ -244,7 +247,18 @@ def add_units(fmu: Path, variables, units: dict[str, dict[str, int]]) -> None:
 
 def build_fmu(script: Path, model_id: str, out: Path, version: int = 2) -> Path:
     """Build the FMU whose wrapper class ``model_id`` is in ``script`` into ``out``, for
-    FMI ``version`` (2 or 3)."""
+    FMI ``version`` (2 or 3). It is made whole in a private folder of ``out`` and renamed
+    into place: a killed build or a second one at once never leaves a partial FMU."""
+    private = Path(tempfile.mkdtemp(prefix=".build-", dir=out))
+    try:
+        built = _build_into(script, model_id, private, version)
+        return built.replace(out / built.name)
+    finally:
+        shutil.rmtree(private, ignore_errors=True)
+
+
+def _build_into(script: Path, model_id: str, out: Path, version: int) -> Path:
+    """:func:`build_fmu` into the folder ``out`` (the caller's own)."""
     builder = _builder(version)
     FmuBuilder = builder.FmuBuilder  # noqa: N806 (the builders' class)
     if not FmuBuilder.has_binary():  # e.g. an FMU's bundled pythonfmu shadows the real one
@@ -349,12 +363,12 @@ def contract(scripts: dict[str, Path] | None = None) -> dict:
 
 
 def write_contract(out: Path, document: dict) -> Path:
-    """Write ``contracts.json`` into ``out`` atomically."""
-    path = out / "contracts.json"
-    tmp = path.with_name(".contracts.json.tmp")
-    tmp.write_text(json.dumps(document, indent=1) + "\n")
-    tmp.replace(path)
-    return path
+    """Write ``contracts.json`` into ``out`` atomically (a temporary file of its own, so two
+    builds at once never write into one)."""
+    handle, name = tempfile.mkstemp(prefix=".contracts-", suffix=".tmp", dir=out)
+    with os.fdopen(handle, "w") as tmp:
+        tmp.write(json.dumps(document, indent=1) + "\n")
+    return Path(name).replace(out / "contracts.json")
 
 
 def interface_markdown(document: dict | None = None) -> str:
@@ -518,17 +532,40 @@ def run(args: argparse.Namespace) -> int:
     if args.script or args.model_id:
         if not (args.script and args.model_id):
             raise InputError("--script and --model-id go together")
-        if not args.script.is_file():
-            raise InputError(f"--script {args.script}: no such file")
-        built = build_fmu(args.script.resolve(), args.model_id, out, args.fmi_version)
+        _has_class(args.script, args.model_id)
+        built = build_fmu(args.script.resolve(), args.model_id, _folder(out), args.fmi_version)
         print(f"built {built}")
         return 0
-    out.mkdir(parents=True, exist_ok=True)
+    _folder(out)
     for model_id in FMUS:
         path = build_fmu(wrapper_folder() / FMUS[model_id], model_id, out, args.fmi_version)
         print(f"built {path}")
     print(f"wrote {write_contract(out, contract())}")
     return 0
+
+
+def _folder(out: Path) -> Path:
+    """``--out``, made if missing; a file there is bad input."""
+    if out.exists() and not out.is_dir():
+        raise InputError(f"--out {out}: not a folder")
+    out.mkdir(parents=True, exist_ok=True)
+    return out
+
+
+def _has_class(script: Path, model_id: str) -> None:
+    """``--script`` is a Python file that defines the class ``--model-id`` (read, not run)."""
+    if not script.is_file():
+        raise InputError(f"--script {script}: no such file")
+    source = files.read_text(script, "text", "--script")
+    try:
+        tree = ast.parse(source, str(script))
+    except SyntaxError as exc:
+        raise InputError(f"--script {script}: not Python: {exc.msg} (line {exc.lineno})") from None
+    classes = sorted(n.name for n in tree.body if isinstance(n, ast.ClassDef))
+    if model_id not in classes:
+        raise InputError(
+            f"--script {script} has no class {model_id!r} (it has: {', '.join(classes) or 'none'})"
+        )
 
 
 def main(argv: list[str] | None = None) -> int:
