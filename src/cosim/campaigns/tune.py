@@ -289,15 +289,12 @@ def _label(spec: TuneSpec, job_id: str) -> tuple[str, str | None]:
 
 def _case(spec: TuneSpec, job_id: str) -> str:
     """`` [key=value, ...]`` of a run's case, if it has one."""
-    _, i, _, k = job_id.split(":")
-    case = spec.cases_of(spec.scenarios[int(i)])[int(k)]
+    _, scenario, _, number = job_id.split(":")
+    case = spec.cases_of(spec.scenarios[int(scenario)])[int(number)]
     if not case:
         return ""
-    return (
-        " ["
-        + ", ".join(f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}" for k, v in case.items())
-        + "]"
-    )
+    values = (f"{key}={v:g}" if isinstance(v, float) else f"{key}={v}" for key, v in case.items())
+    return f" [{', '.join(values)}]"
 
 
 def _value(row: dict, metric: str) -> float:
